@@ -1,0 +1,3 @@
+"""lcegait.experiments — runnable studies and the ``lcegait`` command line."""
+
+__all__: list[str] = []

@@ -1,0 +1,228 @@
+"""The ``lcegait`` command line.
+
+Subcommands
+-----------
+``simulate SCENE [--json] [--reference] [--plot FILE] [--n-modes N] [--no-static-correction]
+[--quadrature N]``
+    Simulate a scene (a TOML path or a bundled name) and print a summary or one JSON object.
+``scenes``
+    List the bundled scenes.
+``demo [--out DIR]``
+    Simulate the bundled default scene, print a summary, save a plot and the JSON.
+
+Bad input (a scene error, a missing file) prints one line ``lcegait: error: ...`` and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_SCENE = "paper-printed-pulsed"
+
+
+def _finite_or_none(values: np.ndarray) -> list[float | None]:
+    return [float(v) if math.isfinite(v) else None for v in np.asarray(values, dtype=float)]
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def simulation_report(
+    scene_source: str,
+    *,
+    reference: bool = False,
+    n_modes: int | None = None,
+    static_correction: bool | None = None,
+    quadrature_points: int | None = None,
+) -> tuple[dict[str, Any], Any]:
+    """Run one simulation and build the JSON report of ``lcegait simulate``.
+
+    Parameters
+    ----------
+    scene_source : str
+        Path of a scene TOML file or a bundled scene name.
+    reference : bool
+        Use the method-of-lines reference solver instead of the modal model.
+    n_modes, static_correction, quadrature_points : optional
+        Force the modal model's fidelity.
+
+    Returns
+    -------
+    report : dict
+        Keys ``t``, ``T_heater``, ``T_max``, ``curvature``, ``radius_mm`` (``None`` for an
+        infinite radius), ``steady`` {``T_heater`` [°C], ``radius_mm``}, ``response_time`` [s]
+        (``None`` if the steady curvature is 0) and ``info``.  ``steady`` and ``response_time``
+        refer to constant heating at ``heater.power`` whatever the schedule.
+    result : plant.Result
+        The simulation itself.
+    """
+    import plant
+
+    scene = plant.load_scene(scene_source)
+    choice = plant.choose_fidelity(
+        scene,
+        n_modes=n_modes,
+        static_correction=static_correction,
+        quadrature_points=quadrature_points,
+    )
+    if reference:
+        result = plant.reference_simulate(scene)
+    else:
+        result = plant.simulate(
+            scene,
+            n_modes=n_modes,
+            static_correction=static_correction,
+            quadrature_points=quadrature_points,
+        )
+    steady = choice.plant.steady(1.0)
+    report = {
+        "t": result.t.tolist(),
+        "T_heater": result.T_heater.tolist(),
+        "T_max": result.T_max.tolist(),
+        "curvature": result.curvature.tolist(),
+        "radius_mm": _finite_or_none(result.radius_mm),
+        "steady": {
+            "T_heater": steady["T_heater"],
+            "radius_mm": _finite_or_none(plant.radius_mm(np.array([steady["curvature"]])))[0],
+        },
+        "response_time": plant.response_time(choice.plant),
+        "info": _jsonable(result.info),
+    }
+    return report, result
+
+
+def _fmt(value: float | None) -> str:
+    return "none" if value is None else f"{value:.4g}"
+
+
+def _summary(scene_name: str, report: dict[str, Any]) -> str:
+    t = np.asarray(report["t"])
+    radius = np.array([np.inf if r is None else r for r in report["radius_mm"]])
+    info = report["info"]
+    lines = [
+        f"scene            {scene_name}",
+        f"model            {info.get('model')}  modes={info.get('n_modes', '-')}  "
+        f"static_correction={info.get('static_correction', '-')}  "
+        f"quadrature={info.get('quadrature_points', '-')}",
+        f"samples          {t.size} over {t[-1]:g} s",
+        f"T_heater  final  {report['T_heater'][-1]:.3f} °C   max {max(report['T_heater']):.3f} °C",
+        f"T_max     max    {max(report['T_max']):.3f} °C",
+        f"radius    min    {radius.min():.4g} mm   final {radius[-1]:.4g} mm",
+        f"steady (constant heating): T_heater {report['steady']['T_heater']:.3f} °C, "
+        f"radius {_fmt(report['steady']['radius_mm'])} mm, "
+        f"response time {_fmt(report['response_time'])} s",
+        f"wall time        {info.get('wall_time_s', float('nan')) * 1e3:.1f} ms",
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    report, result = simulation_report(
+        args.scene,
+        reference=args.reference,
+        n_modes=args.n_modes,
+        static_correction=False if args.no_static_correction else None,
+        quadrature_points=args.quadrature,
+    )
+    if args.plot:
+        from .plots import plot_results
+
+        plot_results([result], [report["info"].get("model", "")], args.plot, title=args.scene)
+    if args.json:
+        json.dump(report, sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        print(_summary(args.scene, report))
+    return 0
+
+
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    import plant
+
+    for name in plant.bundled_scenes():
+        print(name)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    import plant
+
+    from .plots import plot_results
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report, result = simulation_report(args.scene)
+    print(_summary(args.scene, report))
+    reference = plant.reference_simulate(plant.load_scene(args.scene))
+    dev = float(np.max(np.abs(reference.T_heater - result.T_heater)))
+    print(
+        f"reference solver: max |ΔT_heater| = {dev:.2e} K "
+        f"(modal {result.info['wall_time_s'] * 1e3:.1f} ms, "
+        f"reference {reference.info['wall_time_s'] * 1e3:.0f} ms)"
+    )
+    png = plot_results([result, reference], ["modal", "reference"], out / "demo.png", args.scene)
+    (out / "demo.json").write_text(json.dumps(report, allow_nan=False))
+    print(f"wrote {png} and {out / 'demo.json'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``lcegait``."""
+    parser = argparse.ArgumentParser(prog="lcegait", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="simulate a scene")
+    sim.add_argument("scene", help="scene TOML file or bundled scene name")
+    sim.add_argument("--json", action="store_true", help="print one JSON object")
+    sim.add_argument("--reference", action="store_true", help="use the reference solver")
+    sim.add_argument("--plot", metavar="FILE", help="save a PNG plot")
+    sim.add_argument("--n-modes", type=int, help="force the number of modes")
+    sim.add_argument(
+        "--no-static-correction", action="store_true", help="drop the static correction"
+    )
+    sim.add_argument("--quadrature", type=int, help="force Gauss points across active layers")
+    sim.set_defaults(func=_cmd_simulate)
+
+    scenes = sub.add_parser("scenes", help="list bundled scenes")
+    scenes.set_defaults(func=_cmd_scenes)
+
+    demo = sub.add_parser("demo", help="simulate the default scene and plot it")
+    demo.add_argument("--scene", default=DEFAULT_SCENE)
+    demo.add_argument("--out", default="out/demo")
+    demo.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``lcegait`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ValueError, FileNotFoundError, IsADirectoryError) as exc:
+        # scene errors are ValueErrors naming the key; one line, no traceback
+        print(f"lcegait: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

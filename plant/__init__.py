@@ -1,0 +1,86 @@
+"""lcegait.plant — the Wiener plant of a thermally actuated LCE bimorph.
+
+Scene in, temperatures and curvature out: the truncated modal series of layered heat conduction
+(the linear thermal part) followed by a static multilayer-beam map from the temperature profile
+to curvature, plus an independent method-of-lines reference solver to validate it.
+"""
+
+from .curvature import (
+    CurvatureMap,
+    SectionProperties,
+    curvature_from_resultants,
+    curvature_map,
+    eigenstrain,
+    radius_mm,
+    section_properties,
+)
+from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
+from .model import Plant, response_time, simulate
+from .modes import (
+    ModalBasis,
+    SingularPlantError,
+    ThermalStack,
+    modal_basis,
+    modal_rates,
+    steady_profile,
+)
+
+# TEMP: from .reference import reference_simulate
+from .response import lag_integral, modal_outputs, modal_states, segment_start_states
+from .result import Result
+from .scene import (
+    Control,
+    Environment,
+    Heater,
+    Layer,
+    Scene,
+    SceneError,
+    Schedule,
+    ShrinkCurve,
+    Simulation,
+    Tolerance,
+    bundled_scenes,
+    load_scene,
+    schedule_segments,
+)
+
+__all__ = [
+    "Control",
+    "CurvatureMap",
+    "Environment",
+    "FidelityChoice",
+    "Heater",
+    "Layer",
+    "ModalBasis",
+    "Plant",
+    "Result",
+    "Scene",
+    "SceneError",
+    "Schedule",
+    "SectionProperties",
+    "ShrinkCurve",
+    "Simulation",
+    "SingularPlantError",
+    "ThermalStack",
+    "Tolerance",
+    "bundled_scenes",
+    "choose_fidelity",
+    "curvature_from_resultants",
+    "curvature_map",
+    "eigenstrain",
+    "lag_integral",
+    "load_scene",
+    "modal_basis",
+    "modal_error_bound",
+    "modal_outputs",
+    "modal_rates",
+    "modal_states",
+    "radius_mm",
+    # "reference_simulate",
+    "response_time",
+    "schedule_segments",
+    "section_properties",
+    "segment_start_states",
+    "simulate",
+    "steady_profile",
+]

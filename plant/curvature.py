@@ -1,0 +1,248 @@
+"""The static nonlinearity: temperature profile → curvature of a multilayer Euler–Bernoulli strip.
+
+Each layer carries an eigenstrain ε⁰(z, T): minus the shrink strain of an active (LCE) layer, plus
+optional linear thermal expansion relative to ambient.  With the modulus-weighted section integrals
+A = Σ∫E dz, B = Σ∫E z dz, the neutral axis is z_b = B / A, and force and moment balance give the
+exact small-strain curvature (the seed paper's Eq. (21))
+
+    κ_std = (M − z_b N) / D_c,   N = Σ∫E ε⁰ dz,  M = Σ∫E ε⁰ z dz,  D_c = Σ∫E (z − z_b)² dz.
+
+Sign convention of this package: ``curvature = −κ_std`` is positive when the strip curls toward
+its top face (what a shrinking top layer does); radii are reported as magnitudes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .scene import Layer
+
+__all__ = [
+    "CurvatureMap",
+    "SectionProperties",
+    "curvature_from_resultants",
+    "curvature_map",
+    "eigenstrain",
+    "radius_mm",
+    "section_properties",
+]
+
+
+@dataclass(frozen=True)
+class SectionProperties:
+    """Modulus-weighted section integrals of a stack (per unit width).
+
+    Attributes
+    ----------
+    axial : float
+        A = Σ∫E dz [N/m].
+    neutral_axis : float
+        z_b = B / A [m], the modulus-weighted centroid.
+    bending : float
+        D_c = Σ∫E (z − z_b)² dz [N m], bending stiffness about z_b.
+    """
+
+    axial: float
+    neutral_axis: float
+    bending: float
+
+
+def section_properties(layers: Sequence[Layer]) -> SectionProperties:
+    """Axial stiffness, neutral axis and centroidal bending stiffness of a stack.
+
+    Parameters
+    ----------
+    layers : sequence of Layer
+        Bottom (z = 0) to top.
+
+    Returns
+    -------
+    SectionProperties
+        Computed in centroidal form, so no cancellation even at extreme modulus contrast.
+    """
+    z = np.concatenate([[0.0], np.cumsum([layer.thickness for layer in layers])])
+    modulus = np.array([layer.modulus for layer in layers])
+    axial = float(np.sum(modulus * np.diff(z)))
+    first = float(np.sum(modulus * np.diff(z**2) / 2.0))
+    z_b = first / axial
+    zc = z - z_b
+    bending = float(np.sum(modulus * np.diff(zc**3) / 3.0))
+    return SectionProperties(axial, z_b, bending)
+
+
+def eigenstrain(layer: Layer, temperature_c: ArrayLike, ambient: float) -> NDArray[np.float64]:
+    """Stress-free strain of a layer at given temperatures.
+
+    Parameters
+    ----------
+    layer : Layer
+        The layer (its shrink curve and thermal expansion coefficient).
+    temperature_c : array_like
+        Temperatures [°C].
+    ambient : float
+        Reference (stress-free) temperature for thermal expansion [°C].
+
+    Returns
+    -------
+    ndarray
+        ε⁰ [-]: −shrink(T) + α_th (T − ambient); zero for a passive layer without expansion.
+    """
+    temperature = np.asarray(temperature_c, dtype=float)
+    strain = np.zeros_like(temperature)
+    if layer.shrink_strain is not None:
+        strain -= layer.shrink_strain(temperature)
+    if layer.thermal_expansion != 0.0:
+        strain += layer.thermal_expansion * (temperature - ambient)
+    return strain
+
+
+def curvature_from_resultants(
+    axial_force: ArrayLike, moment: ArrayLike, section: SectionProperties
+) -> NDArray[np.float64]:
+    """Curvature [1/m] from the eigenstrain resultants N = Σ∫E ε⁰ dz and M = Σ∫E ε⁰ z dz.
+
+    Parameters
+    ----------
+    axial_force : array_like
+        N [N/m].
+    moment : array_like
+        M [N].
+    section : SectionProperties
+        From :func:`section_properties`.
+
+    Returns
+    -------
+    ndarray
+        Curvature [1/m], positive when the strip curls toward its top face.
+    """
+    n = np.asarray(axial_force, dtype=float)
+    m = np.asarray(moment, dtype=float)
+    return (section.neutral_axis * n - m) / section.bending
+
+
+def radius_mm(curvature: ArrayLike) -> NDArray[np.float64]:
+    """Radius magnitude [mm] from curvature [1/m]; ``inf`` where the curvature is exactly 0."""
+    kappa = np.abs(np.asarray(curvature, dtype=float))
+    with np.errstate(divide="ignore"):
+        return np.where(kappa > 0.0, 1e3 / np.where(kappa > 0.0, kappa, 1.0), np.inf)
+
+
+@dataclass(frozen=True)
+class CurvatureMap:
+    """Gauss–Legendre quadrature of the eigenstrain resultants over the active layers.
+
+    Build it with :func:`curvature_map`; call it with temperatures at :attr:`z`.
+
+    Attributes
+    ----------
+    layers : tuple of Layer
+        The stack.
+    ambient : float
+        Stress-free temperature for thermal expansion [°C].
+    z : ndarray
+        Quadrature nodes [m] (all active layers, bottom to top).
+    weights : ndarray
+        E × Gauss weight × half-thickness at each node [N/m].
+    layer_of_node : ndarray of int
+        Index of the layer each node belongs to.
+    points_per_layer : tuple of int
+        Quadrature points used in each layer (0 for layers without eigenstrain).
+    section : SectionProperties
+        Stiffness data of the stack.
+    """
+
+    layers: tuple[Layer, ...]
+    ambient: float
+    z: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    layer_of_node: NDArray[np.int64]
+    points_per_layer: tuple[int, ...]
+    section: SectionProperties
+
+    def resultants(
+        self, temperature_c: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Eigenstrain resultants (N [N/m], M [N]) for temperatures [°C] at the nodes.
+
+        ``temperature_c`` has shape ``(..., len(z))``; the results have shape ``(...)``.
+        """
+        temperature = np.asarray(temperature_c, dtype=float)
+        if temperature.shape[-1] != self.z.size:
+            raise ValueError(
+                f"temperature_c has {temperature.shape[-1]} values per sample, expected "
+                f"{self.z.size} (one per quadrature node)"
+            )
+        strain = np.empty_like(temperature)
+        for i, layer in enumerate(self.layers):
+            sel = self.layer_of_node == i
+            if np.any(sel):
+                strain[..., sel] = eigenstrain(layer, temperature[..., sel], self.ambient)
+        weighted = strain * self.weights
+        return weighted.sum(axis=-1), weighted @ self.z
+
+    def __call__(self, temperature_c: ArrayLike) -> NDArray[np.float64]:
+        """Curvature [1/m] for temperatures [°C] at the nodes, shape ``(..., len(z))``."""
+        if self.z.size == 0:
+            return np.zeros(np.shape(temperature_c)[:-1])
+        n, m = self.resultants(temperature_c)
+        return curvature_from_resultants(n, m, self.section)
+
+
+def curvature_map(
+    layers: Sequence[Layer], ambient: float, n_points: int | Sequence[int] = 4
+) -> CurvatureMap:
+    """Build the quadrature of the curvature map.
+
+    Parameters
+    ----------
+    layers : sequence of Layer
+        Bottom to top.
+    ambient : float
+        Stress-free temperature for thermal expansion [°C].
+    n_points : int or sequence of int
+        Gauss–Legendre points across each layer that has an eigenstrain (one number for all, or
+        one per layer; entries for passive layers are ignored).  One point is exact for an
+        isothermal layer with a linear strain law.
+
+    Returns
+    -------
+    CurvatureMap
+    """
+    layers = tuple(layers)
+    if isinstance(n_points, int | np.integer):
+        counts = [int(n_points)] * len(layers)
+    else:
+        counts = [int(c) for c in n_points]
+        if len(counts) != len(layers):
+            raise ValueError(f"n_points has {len(counts)} entries for {len(layers)} layers")
+    z_edges = np.concatenate([[0.0], np.cumsum([layer.thickness for layer in layers])])
+    nodes: list[NDArray[np.float64]] = []
+    weights: list[NDArray[np.float64]] = []
+    owner: list[NDArray[np.int64]] = []
+    used: list[int] = []
+    for i, layer in enumerate(layers):
+        if not layer.is_active:
+            used.append(0)
+            continue
+        if counts[i] < 1:
+            raise ValueError(f"n_points for layer {i} ({layer.name}) must be >= 1, got {counts[i]}")
+        x, w = np.polynomial.legendre.leggauss(counts[i])
+        half = 0.5 * layer.thickness
+        nodes.append(z_edges[i] + half * (x + 1.0))
+        weights.append(layer.modulus * half * w)
+        owner.append(np.full(counts[i], i, dtype=np.int64))
+        used.append(counts[i])
+    empty = not nodes
+    return CurvatureMap(
+        layers=layers,
+        ambient=float(ambient),
+        z=np.zeros(0) if empty else np.concatenate(nodes),
+        weights=np.zeros(0) if empty else np.concatenate(weights),
+        layer_of_node=np.zeros(0, dtype=np.int64) if empty else np.concatenate(owner),
+        points_per_layer=tuple(used),
+        section=section_properties(layers),
+    )

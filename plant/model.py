@@ -1,0 +1,290 @@
+"""The Wiener plant of a scene at a chosen fidelity, and :func:`simulate`.
+
+:class:`Plant` bundles the truncated modal series (the linear thermal part) with the curvature map
+(the static nonlinearity).  The fidelity is three numbers: modes kept, whether the dropped modes'
+steady contribution is kept as a feedthrough (static correction), and Gauss points across each
+active layer.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .curvature import CurvatureMap, curvature_map
+from .modes import ModalBasis, ThermalStack, modal_basis, steady_profile
+from .response import modal_outputs
+from .result import Result
+from .scene import Scene, Schedule, load_scene, schedule_segments
+
+__all__ = ["Plant", "profile_points", "response_time", "simulate"]
+
+
+def profile_points(
+    basis: ModalBasis, per_half_wave: int = 4, cap: int = 200
+) -> NDArray[np.float64]:
+    """Heights [m] at which the profile maximum ``T_max`` is searched.
+
+    Every layer boundary plus a uniform grid per layer that puts ``per_half_wave`` points on each
+    half-wavelength of the fastest retained mode (at least 3, at most ``cap`` per layer).
+    """
+    stack = basis.stack
+    edges = stack.boundaries
+    fastest = basis.wavenumbers[-1]  # λ of the fastest mode in each layer [1/m]
+    pts: list[NDArray[np.float64]] = []
+    for i in range(stack.n_layers):
+        half_waves = fastest[i] * stack.thickness[i] / np.pi
+        n = int(np.clip(np.ceil(per_half_wave * half_waves) + 1, 3, cap))
+        pts.append(np.linspace(edges[i], edges[i + 1], n)[:-1])
+    pts.append(edges[-1:])
+    return np.concatenate(pts)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Wiener model of a scene: modal thermal dynamics → curvature map.
+
+    Use :meth:`build` to construct it.  The input u is the fraction of ``scene.heater.power``.
+
+    Attributes
+    ----------
+    scene : Scene
+    basis : ModalBasis
+        The retained modes.
+    static_correction : bool
+        Whether the dropped modes' steady response is added as a feedthrough.
+    curvature : CurvatureMap
+        Quadrature of the static map.
+    input_gains : ndarray, shape (n,)
+        bₙ = Zₙ(z_h) q per unit u [K/s].
+    z_outputs : ndarray
+        Output heights [m]: the heater plane, then the profile points for ``T_max``, then the
+        curvature quadrature nodes.
+    output_matrix : ndarray, shape (p, n)
+        Zₙ at ``z_outputs``.
+    feedthrough : ndarray, shape (p,)
+        Static correction per unit u [K] (zeros if disabled).
+    """
+
+    scene: Scene
+    basis: ModalBasis
+    static_correction: bool
+    curvature: CurvatureMap
+    input_gains: NDArray[np.float64]
+    z_outputs: NDArray[np.float64]
+    output_matrix: NDArray[np.float64]
+    feedthrough: NDArray[np.float64]
+    n_profile: int
+
+    @classmethod
+    def build(
+        cls,
+        scene: Scene | str | dict[str, Any],
+        n_modes: int = 8,
+        static_correction: bool = True,
+        quadrature_points: int = 4,
+        basis: ModalBasis | None = None,
+    ) -> Plant:
+        """Construct the plant.
+
+        Parameters
+        ----------
+        scene : Scene, str or dict
+            Anything :func:`~plant.scene.load_scene` accepts.
+        n_modes : int
+            Modes kept (≥ 1).
+        static_correction : bool
+            Keep the dropped modes' steady contribution as a direct feedthrough (DC matching).
+        quadrature_points : int
+            Gauss points across each active layer.
+        basis : ModalBasis, optional
+            A precomputed basis with at least ``n_modes`` modes (it is truncated).
+        """
+        scene = load_scene(scene)
+        stack = ThermalStack.from_scene(scene)
+        if basis is None:
+            basis = modal_basis(stack, n_modes)
+        else:
+            basis = basis.truncate(n_modes)
+        cmap = curvature_map(scene.layers, scene.environment.ambient, quadrature_points)
+        z_h = scene.heater_z
+        z_prof = profile_points(basis)
+        z_out = np.concatenate([[z_h], z_prof, cmap.z])
+        shapes = basis.shapes(z_out)  # (p, n)
+        gains = basis.shapes([z_h])[0] * scene.heater.flux
+        if static_correction:
+            exact = steady_profile(stack, scene.heater.interface, z_out) * scene.heater.flux
+            kept = shapes @ (gains / basis.rates)
+            feed = exact - kept
+        else:
+            feed = np.zeros(z_out.size)
+        return cls(scene, basis, static_correction, cmap, gains, z_out, shapes, feed, z_prof.size)
+
+    @property
+    def n_modes(self) -> int:
+        """Number of retained modes."""
+        return self.basis.n_modes
+
+    @property
+    def quadrature_points(self) -> int:
+        """Largest number of Gauss points used in an active layer."""
+        return max(self.curvature.points_per_layer, default=0)
+
+    def _split(self, temps: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        ambient = self.scene.environment.ambient
+        heater = temps[:, 0] + ambient
+        prof = temps[:, : 1 + self.n_profile] + ambient
+        nodes = temps[:, 1 + self.n_profile :] + ambient
+        return {
+            "T_heater": heater,
+            "T_max": prof.max(axis=1),
+            "curvature": self.curvature(nodes),
+        }
+
+    def respond(
+        self, starts: ArrayLike, levels: ArrayLike, t: ArrayLike
+    ) -> dict[str, NDArray[np.float64]]:
+        """Heater temperature [°C], profile maximum [°C] and curvature [1/m] at times ``t`` [s].
+
+        Parameters
+        ----------
+        starts, levels : array_like
+            Piecewise-constant u (fraction of heater power): ``levels[k]`` from ``starts[k]``.
+        t : array_like
+            Output times [s].
+        """
+        temps = modal_outputs(
+            self.basis.rates,
+            self.input_gains,
+            self.output_matrix,
+            starts,
+            levels,
+            t,
+            feedthrough=self.feedthrough if self.static_correction else None,
+        )
+        return self._split(temps)
+
+    def steady(self, u: float = 1.0) -> dict[str, float]:
+        """Steady heater temperature [°C], ``T_max`` [°C] and curvature [1/m] at constant u.
+
+        Uses the exact steady profile (independent of the truncation).
+        """
+        stack = self.basis.stack
+        theta = steady_profile(stack, self.scene.heater.interface, self.z_outputs)
+        temps = (theta * self.scene.heater.flux * u)[None, :]
+        out = self._split(temps)
+        return {key: float(val[0]) for key, val in out.items()}
+
+    def simulate(self, schedule: Schedule | None = None, times: ArrayLike | None = None) -> Result:
+        """Simulate a schedule (default: the scene's) at ``times`` (default: the scene's grid)."""
+        start = time.perf_counter()
+        sched = schedule if schedule is not None else self.scene.heater.schedule
+        t = self.scene.simulation.times if times is None else np.asarray(times, dtype=float)
+        duration = max(float(t.max()) if t.size else 0.0, self.scene.simulation.duration)
+        starts, levels = schedule_segments(sched, duration)
+        out = self.respond(starts, levels, t)
+        info: dict[str, Any] = {
+            "model": "modal",
+            "n_modes": self.n_modes,
+            "static_correction": self.static_correction,
+            "quadrature_points": self.quadrature_points,
+            "profile_points": self.n_profile,
+            "segments": int(starts.size),
+            "slowest_time_constant_s": float(1.0 / self.basis.rates[0]),
+        }
+        info["wall_time_s"] = time.perf_counter() - start
+        return Result(t, out["T_heater"], out["T_max"], out["curvature"], info)
+
+
+def simulate(
+    scene: Scene | str | dict[str, Any],
+    *,
+    n_modes: int | None = None,
+    static_correction: bool | None = None,
+    quadrature_points: int | None = None,
+    times: ArrayLike | None = None,
+) -> Result:
+    """Simulate a scene with the modal Wiener model.
+
+    Parameters
+    ----------
+    scene : Scene, str or dict
+        Anything :func:`~plant.scene.load_scene` accepts.
+    n_modes : int, optional
+        Force the number of modes; by default the smallest that meets the scene's temperature
+        tolerance is chosen (see :func:`plant.fidelity.choose_fidelity`).
+    static_correction : bool, optional
+        Force the static correction on or off (default on).
+    quadrature_points : int, optional
+        Force the Gauss points across active layers (default chosen from the radius tolerance).
+    times : array_like, optional
+        Output times [s] (default: ``scene.simulation.times``).
+
+    Returns
+    -------
+    Result
+        ``info`` reports the fidelity used, how it was chosen, the error estimates and the wall
+        time.
+    """
+    from .fidelity import choose_fidelity  # local: fidelity builds plants itself
+
+    start = time.perf_counter()
+    scene = load_scene(scene)
+    t = scene.simulation.times if times is None else np.asarray(times, dtype=float)
+    choice = choose_fidelity(
+        scene,
+        times=t,
+        n_modes=n_modes,
+        static_correction=static_correction,
+        quadrature_points=quadrature_points,
+    )
+    result = choice.plant.simulate(times=t)
+    result.info.update(choice.info)
+    result.info["wall_time_s"] = time.perf_counter() - start
+    return result
+
+
+def response_time(plant: Plant, fraction: float = 0.8, u: float = 1.0) -> float | None:
+    """Heating time [s] at which the curvature first reaches ``fraction`` of its steady value.
+
+    Parameters
+    ----------
+    plant : Plant
+    fraction : float
+        Fraction of the steady curvature (0.8 is the seed paper's definition).
+    u : float
+        Constant input (fraction of heater power) applied from t = 0.
+
+    Returns
+    -------
+    float or None
+        The time [s], or ``None`` when the steady curvature is 0 (nothing to respond).
+    """
+    if not 0.0 < fraction < 1.0:
+        raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
+    from scipy.optimize import brentq
+
+    steady = plant.steady(u)["curvature"]
+    if steady == 0.0:
+        return None
+    target = fraction * abs(steady)
+    starts, levels = np.array([0.0]), np.array([float(u)])
+
+    def gap(t: float) -> float:
+        return float(np.abs(plant.respond(starts, levels, [t])["curvature"][0]) - target)
+
+    # e^{-40} of the slowest mode is left at the end of the scan: the crossing lies inside
+    horizon = 40.0 / float(plant.basis.rates[0])
+    grid = np.linspace(0.0, horizon, 4001)
+    kappa = np.abs(plant.respond(starts, levels, grid)["curvature"])
+    above = np.nonzero(kappa >= target)[0]
+    if above.size == 0:
+        return None
+    i = int(above[0])
+    if i == 0:
+        return 0.0
+    return float(brentq(gap, grid[i - 1], grid[i], xtol=1e-12 * horizon, rtol=1e-12))

@@ -1,0 +1,371 @@
+"""Eigen-solution of layered 1-D heat conduction with Robin faces.
+
+In layer i the temperature rise obeys ∂θ/∂t = αᵢ ∂²θ/∂z²; θ and the flux k ∂θ/∂z are continuous at
+interfaces, and k ∂θ/∂z = h_b θ at z = 0, −k ∂θ/∂z = h_t θ at the top.  Separation of variables
+gives decay rates μₙ (common to all layers, λᵢₙ = √(μₙ/αᵢ)) and piecewise-sinusoidal shapes Zₙ(z),
+orthogonal with weight ρc = k/α.
+
+Root finding uses the *scaled Prüfer angle*.  In layer i write kλθ = ρ sin ψ and k θ' = ρ cos ψ:
+inside the layer ρ is constant and ψ grows by exactly λᵢ dᵢ; at an interface θ and kθ' are
+continuous, so tan ψ is multiplied by the effusivity ratio rᵢ = eᵢ₊₁ / eᵢ (e = k / √α,
+independent of μ) without leaving its π-interval.  The angle at the top face, minus the top
+boundary angle, is a strictly increasing function G(√μ) with G = nπ exactly at the n-th
+eigenvalue (Sturm oscillation theorem), so every root has its own bracket and none can be missed
+or found twice, whatever the diffusivity contrast.  No exponentials or determinants appear, so
+nothing overflows for large λd.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .scene import Environment, Layer, Scene
+
+__all__ = [
+    "ModalBasis",
+    "SingularPlantError",
+    "ThermalStack",
+    "modal_basis",
+    "modal_rates",
+    "steady_profile",
+]
+
+_PI = np.pi
+
+
+class SingularPlantError(ValueError):
+    """Both faces are insulated: μ₁ = 0, the plant is an integrator with no steady state."""
+
+
+@dataclass(frozen=True)
+class ThermalStack:
+    """Thermal description of a layer stack (bottom to top).
+
+    Attributes
+    ----------
+    thickness : ndarray
+        Layer thicknesses [m].
+    conductivity : ndarray
+        k [W/(m K)].
+    diffusivity : ndarray
+        α [m²/s].
+    h_bottom, h_top : float
+        Convection coefficients of the bottom (z = 0) and top faces [W/(m² K)]; 0 = insulated.
+    """
+
+    thickness: NDArray[np.float64]
+    conductivity: NDArray[np.float64]
+    diffusivity: NDArray[np.float64]
+    h_bottom: float
+    h_top: float
+
+    def __post_init__(self) -> None:
+        for name in ("thickness", "conductivity", "diffusivity"):
+            arr = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if arr.ndim != 1 or not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+                raise ValueError(f"ThermalStack.{name} must be positive and finite, got {arr}")
+            object.__setattr__(self, name, arr)
+        if not (self.thickness.size == self.conductivity.size == self.diffusivity.size):
+            raise ValueError("ThermalStack: thickness, conductivity, diffusivity differ in length")
+        for name in ("h_bottom", "h_top"):
+            h = float(getattr(self, name))
+            if not (np.isfinite(h) and h >= 0):
+                raise ValueError(f"ThermalStack.{name} must be finite and >= 0, got {h!r}")
+            object.__setattr__(self, name, h)
+        if self.h_bottom == 0.0 and self.h_top == 0.0:
+            raise SingularPlantError(
+                "h_bottom = h_top = 0: both faces insulated, the first decay rate is 0 and the "
+                "thermal plant has no steady state (singular); give one face h > 0"
+            )
+
+    @classmethod
+    def from_layers(cls, layers: Sequence[Layer], environment: Environment) -> ThermalStack:
+        """Stack from scene layers and environment."""
+        return cls(
+            thickness=np.array([layer.thickness for layer in layers]),
+            conductivity=np.array([layer.conductivity for layer in layers]),
+            diffusivity=np.array([layer.diffusivity for layer in layers]),
+            h_bottom=environment.h_bottom,
+            h_top=environment.h_top,
+        )
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> ThermalStack:
+        """Stack of a :class:`~plant.scene.Scene`."""
+        return cls.from_layers(scene.layers, scene.environment)
+
+    @property
+    def n_layers(self) -> int:
+        """Number of layers."""
+        return int(self.thickness.size)
+
+    @property
+    def boundaries(self) -> NDArray[np.float64]:
+        """z of the layer boundaries, bottom face first [m]."""
+        return np.concatenate([[0.0], np.cumsum(self.thickness)])
+
+    @property
+    def heat_capacity(self) -> NDArray[np.float64]:
+        """Volumetric heat capacity ρc = k / α per layer [J/(m³ K)]."""
+        return self.conductivity / self.diffusivity
+
+    @property
+    def effusivity(self) -> NDArray[np.float64]:
+        """Thermal effusivity-like ratio k / √α per layer [W s^½/(m² K)]."""
+        return self.conductivity / np.sqrt(self.diffusivity)
+
+    @property
+    def diffusion_time(self) -> float:
+        """τ = Σ dᵢ / √αᵢ [s^½]: √μₙ ≈ nπ / τ for large n."""
+        return float(np.sum(self.thickness / np.sqrt(self.diffusivity)))
+
+    def layer_of(self, z: ArrayLike) -> NDArray[np.int64]:
+        """Index of the layer containing each z (a boundary belongs to the layer above it)."""
+        zz = np.asarray(z, dtype=float)
+        edges = self.boundaries
+        if np.any(zz < -1e-12 * edges[-1]) or np.any(zz > edges[-1] * (1 + 1e-12)):
+            raise ValueError(f"z outside the stack [0, {edges[-1]!r}] m")
+        return np.clip(np.searchsorted(edges, zz, side="right") - 1, 0, self.n_layers - 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Prüfer angle and root bracketing
+# ---------------------------------------------------------------------------------------------
+
+
+def _remap(angle: NDArray[np.float64], ratio: float) -> NDArray[np.float64]:
+    """Interface jump of the scaled Prüfer angle: tan ψ ← ratio · tan ψ, same π-interval."""
+    turns = np.floor(angle / _PI)
+    frac = angle - turns * _PI
+    return turns * _PI + np.arctan2(ratio * np.sin(frac), np.cos(frac))
+
+
+def _oscillation_angle(stack: ThermalStack, root_rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """G(s), s = √μ: strictly increasing, G = nπ at the n-th eigenvalue."""
+    s = np.asarray(root_rate, dtype=float)
+    k, a, d = stack.conductivity, stack.diffusivity, stack.thickness
+    ratios = stack.effusivity[1:] / stack.effusivity[:-1]
+    psi = np.arctan2(k[0] * s / np.sqrt(a[0]), stack.h_bottom)
+    for i in range(stack.n_layers):
+        psi = psi + s * d[i] / np.sqrt(a[i])
+        if i < stack.n_layers - 1:
+            psi = _remap(psi, float(ratios[i]))
+    top_angle = _PI - np.arctan2(k[-1] * s / np.sqrt(a[-1]), stack.h_top)
+    return psi - top_angle + _PI
+
+
+def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
+    """The first ``n_modes`` decay rates μₙ [1/s], ascending.
+
+    Parameters
+    ----------
+    stack : ThermalStack
+        The layers and face conditions.
+    n_modes : int
+        How many eigenvalues (≥ 1).
+
+    Returns
+    -------
+    ndarray
+        μ₁ < μ₂ < … [1/s].  Each is the unique root of G(√μ) = nπ in a bracket derived from
+        |G(s) − sτ| < Lπ (L layers), refined by vectorised bisection to full double precision, so
+        the n-th value is the n-th eigenvalue by construction.
+    """
+    if n_modes < 1:
+        raise ValueError(f"n_modes must be >= 1, got {n_modes}")
+    tau = stack.diffusion_time
+    n = np.arange(1, n_modes + 1, dtype=float)
+    layers = stack.n_layers
+    target = n * _PI
+    lo = np.maximum(0.0, (n - layers) * _PI / tau)
+    hi = (n + layers) * _PI / tau
+    # Bisection halves the bracket each pass; ~60 passes reach the spacing of doubles.  The loop
+    # is over iterations, vectorised over all modes.
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        below = _oscillation_angle(stack, mid) < target
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+        if np.all(hi - lo <= 4.0 * np.finfo(float).eps * hi):
+            break
+    s = 0.5 * (lo + hi)
+    return s * s
+
+
+# ---------------------------------------------------------------------------------------------
+# Shapes and norms
+# ---------------------------------------------------------------------------------------------
+
+
+def _sin2_integral(
+    phase: NDArray[np.float64], wavenumber: NDArray[np.float64], d: float
+) -> NDArray[np.float64]:
+    """∫₀^d sin²(phase + λ s) ds without cancellation for small or large λd."""
+    x = wavenumber * d
+    y = 2.0 * x
+    # (y − sin y)/y by series for small y, where the direct form cancels
+    small = y < 0.3
+    ys = np.where(small, y, 0.0)
+    series = ys**2 * (
+        1 / 6
+        - ys**2
+        * (
+            1 / 120
+            - ys**2
+            * (1 / 5040 - ys**2 * (1 / 362880 - ys**2 * (1 / 39916800 - ys**2 / 6227020800)))
+        )
+    )
+    yl = np.where(small, 1.0, y)
+    direct = (yl - np.sin(yl)) / yl
+    one_minus_sinc = np.where(small, series, direct)  # (y − sin y)/y
+    cos_part = d * (1.0 - 0.5 * one_minus_sinc)  # ∫cos²(λs) ds = d/2 + sin(2x)/(4λ)
+    sin_part = d * 0.5 * one_minus_sinc  # ∫sin²(λs) ds = (2x − sin 2x)/(4λ)
+    cross = d * 0.5 * np.sin(x) * np.where(x > 0, np.sin(x) / np.where(x > 0, x, 1.0), 1.0)
+    sp, cp = np.sin(phase), np.cos(phase)
+    return sp * sp * cos_part + 2.0 * sp * cp * cross + cp * cp * sin_part
+
+
+@dataclass(frozen=True)
+class ModalBasis:
+    """Decay rates and orthonormal shapes of the first modes of a :class:`ThermalStack`.
+
+    Shape n in layer i is  Zₙ(z) = cₙᵢ sin(ψₙᵢ + λₙᵢ (z − zᵢ)),  normalised so that
+    Σᵢ ∫ ρcᵢ Zₙ² dz = 1 [J/(m² K)], hence for a unit planar source at z_h the modal input gain is
+    Zₙ(z_h).
+
+    Attributes
+    ----------
+    stack : ThermalStack
+    rates : ndarray, shape (n,)
+        μₙ [1/s].
+    wavenumbers : ndarray, shape (n, L)
+        λₙᵢ = √(μₙ / αᵢ) [1/m].
+    phases : ndarray, shape (n, L)
+        ψₙᵢ at the bottom of each layer (reduced mod 2π) [rad].
+    coefficients : ndarray, shape (n, L)
+        cₙᵢ [m K / J^½].
+    """
+
+    stack: ThermalStack
+    rates: NDArray[np.float64]
+    wavenumbers: NDArray[np.float64]
+    phases: NDArray[np.float64]
+    coefficients: NDArray[np.float64]
+
+    @property
+    def n_modes(self) -> int:
+        """Number of modes."""
+        return int(self.rates.size)
+
+    def shapes(self, z: ArrayLike) -> NDArray[np.float64]:
+        """Zₙ(z) at heights ``z`` [m]; shape ``(len(z), n_modes)``."""
+        zz = np.atleast_1d(np.asarray(z, dtype=float))
+        layer = self.stack.layer_of(zz)
+        local = zz - self.stack.boundaries[layer]
+        arg = self.phases[:, layer] + self.wavenumbers[:, layer] * local[None, :]
+        return (self.coefficients[:, layer] * np.sin(arg)).T
+
+    def truncate(self, n_modes: int) -> ModalBasis:
+        """The first ``n_modes`` modes of this basis."""
+        if not 1 <= n_modes <= self.n_modes:
+            raise ValueError(f"n_modes must lie in 1..{self.n_modes}, got {n_modes}")
+        return ModalBasis(
+            self.stack,
+            self.rates[:n_modes],
+            self.wavenumbers[:n_modes],
+            self.phases[:n_modes],
+            self.coefficients[:n_modes],
+        )
+
+
+def modal_basis(stack: ThermalStack, n_modes: int) -> ModalBasis:
+    """Rates, shapes and closed-form norms of the first ``n_modes`` modes.
+
+    Parameters
+    ----------
+    stack : ThermalStack
+    n_modes : int
+
+    Returns
+    -------
+    ModalBasis
+        With shapes normalised to unit ρc-weighted norm (computed in closed form per layer).
+    """
+    rates = modal_rates(stack, n_modes)
+    k, a, d = stack.conductivity, stack.diffusivity, stack.thickness
+    root = np.sqrt(rates)[:, None]
+    lam = root / np.sqrt(a)[None, :]  # (n, L)
+    ratios = stack.effusivity[1:] / stack.effusivity[:-1]
+    layers = stack.n_layers
+    phase = np.empty_like(lam)
+    amp = np.empty_like(lam)
+    # Prüfer amplitude/angle at the bottom of each layer; the absolute angle is propagated
+    # unreduced so that the π-interval bookkeeping of the interface map stays exact.
+    psi = np.arctan2(k[0] * lam[:, 0], stack.h_bottom)
+    rho = np.ones_like(psi)
+    for i in range(layers):
+        phase[:, i] = psi
+        amp[:, i] = rho
+        psi = psi + lam[:, i] * d[i]
+        if i < layers - 1:
+            r = float(ratios[i])
+            rho = rho * np.hypot(r * np.sin(psi), np.cos(psi))
+            psi = _remap(psi, r)
+    # θ = ρ/(kλ) sin(…) in layer i; weighted norm Σ ρc ∫θ² = Σ ρ² ∫sin² / (k μ)
+    norm2 = np.zeros(n_modes)
+    for i in range(layers):
+        norm2 += amp[:, i] ** 2 * _sin2_integral(phase[:, i], lam[:, i], float(d[i])) / k[i]
+    norm2 /= rates
+    coeff = amp / (k[None, :] * lam) / np.sqrt(norm2)[:, None]
+    return ModalBasis(stack, rates, lam, np.mod(phase, 2 * _PI), coeff)
+
+
+# ---------------------------------------------------------------------------------------------
+# Steady state (the exact DC solution, used for the static correction)
+# ---------------------------------------------------------------------------------------------
+
+
+def steady_profile(stack: ThermalStack, heater_interface: int, z: ArrayLike) -> NDArray[np.float64]:
+    """Steady temperature rise per unit heater flux [K m²/W] at heights ``z``.
+
+    Parameters
+    ----------
+    stack : ThermalStack
+    heater_interface : int
+        Boundary index of the planar source (0 = bottom face … L = top face).
+    z : array_like
+        Heights [m].
+
+    Returns
+    -------
+    ndarray
+        θ(z) / q: piecewise linear; the heat splits between the faces in inverse proportion to
+        the thermal resistances 1/h + Σ d/k of the two paths (an insulated face takes none).
+    """
+    if not 0 <= heater_interface <= stack.n_layers:
+        raise ValueError(
+            f"heater_interface must lie in 0..{stack.n_layers}, got {heater_interface}"
+        )
+    edges = stack.boundaries
+    cell_resistance = stack.thickness / stack.conductivity
+    # R(z) = ∫₀^z dz'/k, piecewise linear
+    cum = np.concatenate([[0.0], np.cumsum(cell_resistance)])
+    zz = np.asarray(z, dtype=float)
+    layer = stack.layer_of(zz)
+    r_of_z = cum[layer] + (zz - edges[layer]) / stack.conductivity[layer]
+    r_heater = cum[heater_interface]
+    g_bottom = 0.0 if stack.h_bottom == 0 else 1.0 / (1.0 / stack.h_bottom + r_heater)
+    g_top = 0.0 if stack.h_top == 0 else 1.0 / (1.0 / stack.h_top + cum[-1] - r_heater)
+    theta_heater = 1.0 / (g_bottom + g_top)
+    flux_down = g_bottom * theta_heater
+    flux_up = g_top * theta_heater
+    below = r_of_z <= r_heater
+    return np.where(
+        below,
+        theta_heater - flux_down * (r_heater - r_of_z),
+        theta_heater - flux_up * (r_of_z - r_heater),
+    )

@@ -1,0 +1,678 @@
+"""Scenes: the validated description of one simulation situation.
+
+A scene is a TOML file (or the equivalent ``dict``) describing the layer stack, the heater and its
+schedule, the environment, the simulation horizon and tolerance, and optionally what a controller
+must achieve.  :func:`load_scene` turns it into a frozen, typed :class:`Scene`.  Every problem with
+the input raises :class:`SceneError` (a :class:`ValueError`) whose message names the key path and
+the offending value.
+
+Units are SI except temperatures (°C) and the radius band (mm).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "Control",
+    "Environment",
+    "Heater",
+    "Layer",
+    "Scene",
+    "SceneError",
+    "Schedule",
+    "ShrinkCurve",
+    "Simulation",
+    "Tolerance",
+    "bundled_scenes",
+    "load_scene",
+    "schedule_segments",
+]
+
+ScheduleKind = Literal["constant", "pulsed", "duty", "piecewise"]
+
+
+class SceneError(ValueError):
+    """A scene value is missing, unknown, of the wrong type or out of range.
+
+    Parameters
+    ----------
+    key : str
+        Dotted key path of the offending entry, e.g. ``"layers[1].thickness"``.
+    message : str
+        What is wrong with it.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        super().__init__(f"{key}: {message}" if key else message)
+
+
+# ---------------------------------------------------------------------------------------------
+# Typed scene pieces
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ShrinkCurve:
+    """Piecewise-linear shrink strain of an active layer versus temperature.
+
+    Clamped outside its range: below the first temperature the strain is ``strain[0]``, above
+    the last it is ``strain[-1]``.
+
+    Attributes
+    ----------
+    temperature : tuple of float
+        Strictly increasing knot temperatures [°C].
+    strain : tuple of float
+        Shrink (contraction) strain at the knots [-]; positive means the layer shortens.
+    """
+
+    temperature: tuple[float, ...]
+    strain: tuple[float, ...]
+
+    def __call__(self, temperature_c: NDArray[np.float64] | float) -> NDArray[np.float64]:
+        """Shrink strain [-] at temperatures ``temperature_c`` [°C] (clamped at the ends)."""
+        return np.asarray(np.interp(temperature_c, self.temperature, self.strain), dtype=float)
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One layer of the stack (bottom to top in :attr:`Scene.layers`).
+
+    Attributes
+    ----------
+    name : str
+        Label used in reports.
+    thickness : float
+        [m]
+    conductivity : float
+        Thermal conductivity k [W/(m K)].
+    diffusivity : float
+        Thermal diffusivity α [m²/s]; the volumetric heat capacity is k / α [J/(m³ K)].
+    modulus : float
+        Young's modulus E [Pa].
+    shrink_strain : ShrinkCurve or None
+        Temperature-driven shrink strain; ``None`` for a passive layer.
+    thermal_expansion : float
+        Linear thermal expansion coefficient [1/K] relative to the ambient temperature
+        (0 neglects it, as the seed paper does for PI).
+    """
+
+    name: str
+    thickness: float
+    conductivity: float
+    diffusivity: float
+    modulus: float
+    shrink_strain: ShrinkCurve | None = None
+    thermal_expansion: float = 0.0
+
+    @property
+    def heat_capacity(self) -> float:
+        """Volumetric heat capacity ρc = k / α [J/(m³ K)]."""
+        return self.conductivity / self.diffusivity
+
+    @property
+    def is_active(self) -> bool:
+        """True if the layer has a temperature-dependent eigenstrain (shrink or expansion)."""
+        return self.shrink_strain is not None or self.thermal_expansion != 0.0
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Normalised heater input u(t) ∈ [0, 1] (fraction of :attr:`Heater.power`).
+
+    Kinds
+    -----
+    ``constant``
+        u = 1 from t = 0.
+    ``pulsed``
+        On for ``on_time`` at the start of every ``period``, off for the rest.
+    ``duty``
+        Period k is on for ``duty[k] * period``, then off; after the list the heater is off unless
+        ``repeat`` is true (then the list cycles).
+    ``piecewise``
+        ``levels[i]`` holds from ``times[i]`` until the next time; the last level holds; u = 0
+        before ``times[0]``.
+    """
+
+    kind: ScheduleKind
+    period: float | None = None
+    on_time: float | None = None
+    duty: tuple[float, ...] = ()
+    repeat: bool = False
+    times: tuple[float, ...] = ()
+    levels: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class Heater:
+    """The planar heater.
+
+    Attributes
+    ----------
+    interface : int
+        Boundary index where the heater sits: 0 is the bottom face, ``i`` the top of
+        ``layers[i-1]``, ``len(layers)`` the top face.
+    power : float
+        Nominal heater power at u = 1 [W].
+    area : float
+        Area over which the power spreads [m²]; the flux density is ``power / area``.
+    schedule : Schedule
+        Normalised input u(t).
+    """
+
+    interface: int
+    power: float
+    area: float
+    schedule: Schedule
+
+    @property
+    def flux(self) -> float:
+        """Heat flux density at u = 1 [W/m²]."""
+        return self.power / self.area
+
+
+@dataclass(frozen=True)
+class Environment:
+    """Ambient temperature [°C] and convection coefficients of the two faces [W/(m² K)]."""
+
+    ambient: float
+    h_bottom: float
+    h_top: float
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Accuracy the scene asks for: temperature [K, absolute], radius [-, relative]."""
+
+    temperature: float = 0.01
+    radius: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Horizon ``duration`` [s], output spacing ``dt`` [s] and the :class:`Tolerance`."""
+
+    duration: float
+    dt: float
+    tolerance: Tolerance = field(default_factory=Tolerance)
+
+    @property
+    def times(self) -> NDArray[np.float64]:
+        """Uniform output times 0, dt, 2 dt, ... ≤ duration [s] (the end is included)."""
+        n = math.floor(self.duration / self.dt + 1e-9)
+        t = np.arange(n + 1, dtype=float) * self.dt
+        if self.duration - t[-1] > 1e-9 * self.duration:
+            t = np.append(t, self.duration)
+        return t
+
+
+@dataclass(frozen=True)
+class Control:
+    """What a controller must achieve (all optional).
+
+    Attributes
+    ----------
+    band_mm : tuple of float or None
+        Radius band (low, high) [mm].
+    period : float or None
+        Gait period [s].
+    power_max : float or None
+        Heater capability [W].
+    temperature_limit : float or None
+        Never-exceed temperature anywhere in the stack [°C].
+    pwm_period : float or None
+        Heater PWM period [s]; 0 means continuous power.
+    strip_length : float or None
+        Strip length for stride and speed [m].
+    """
+
+    band_mm: tuple[float, float] | None = None
+    period: float | None = None
+    power_max: float | None = None
+    temperature_limit: float | None = None
+    pwm_period: float | None = None
+    strip_length: float | None = None
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One validated situation: stack, heater, environment, horizon, tolerance, control goal."""
+
+    name: str
+    layers: tuple[Layer, ...]
+    heater: Heater
+    environment: Environment
+    simulation: Simulation
+    control: Control | None = None
+
+    @property
+    def boundaries(self) -> NDArray[np.float64]:
+        """z of the layer boundaries, bottom face first (length ``len(layers) + 1``) [m]."""
+        return np.concatenate([[0.0], np.cumsum([layer.thickness for layer in self.layers])])
+
+    @property
+    def heater_z(self) -> float:
+        """Height of the heater plane [m]."""
+        return float(self.boundaries[self.heater.interface])
+
+    def with_schedule(self, schedule: Schedule) -> Scene:
+        """A copy of the scene with another heater schedule."""
+        return replace(self, heater=replace(self.heater, schedule=schedule))
+
+
+# ---------------------------------------------------------------------------------------------
+# Schedules as piecewise-constant segments
+# ---------------------------------------------------------------------------------------------
+
+
+def schedule_segments(
+    schedule: Schedule, duration: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Piecewise-constant form of a schedule on [0, duration].
+
+    Parameters
+    ----------
+    schedule : Schedule
+        The heater schedule.
+    duration : float
+        Horizon [s].
+
+    Returns
+    -------
+    starts : ndarray
+        Segment start times [s], strictly increasing, ``starts[0] == 0`` and all ``< duration``.
+    levels : ndarray
+        u on each segment [-]; u(t) = ``levels[k]`` for ``starts[k] <= t < starts[k+1]`` and the
+        last level holds to the end.  Adjacent equal levels are merged.
+    """
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be a positive finite number of seconds, got {duration!r}")
+    times: list[float] = []
+    values: list[float] = []
+    if schedule.kind == "constant":
+        times, values = [0.0], [1.0]
+    elif schedule.kind == "pulsed":
+        period, on_time = float(schedule.period or 0.0), float(schedule.on_time or 0.0)
+        n_periods = math.ceil(duration / period)
+        for k in range(n_periods):
+            times += [k * period, k * period + on_time]
+            values += [1.0, 0.0]
+    elif schedule.kind == "duty":
+        period = float(schedule.period or 0.0)
+        n_list = len(schedule.duty)
+        n_periods = math.ceil(duration / period) if schedule.repeat else n_list
+        for k in range(n_periods):
+            d = schedule.duty[k % n_list]
+            times += [k * period, (k + d) * period]
+            values += [1.0, 0.0]
+        if not times:
+            times, values = [0.0], [0.0]
+    elif schedule.kind == "piecewise":
+        times, values = list(schedule.times), list(schedule.levels)
+        if times[0] > 0.0:
+            times, values = [0.0, *times], [0.0, *values]
+    else:  # pragma: no cover - validated at load time
+        raise ValueError(f"unknown schedule kind {schedule.kind!r}")
+
+    starts_out: list[float] = []
+    levels_out: list[float] = []
+    for t, v in zip(times, values, strict=True):
+        if t >= duration:
+            break
+        if starts_out and t <= starts_out[-1]:
+            # zero-length segment (e.g. duty 0 or 1): the later value wins at that instant
+            levels_out[-1] = v
+        else:
+            starts_out.append(t)
+            levels_out.append(v)
+        if len(levels_out) >= 2 and levels_out[-1] == levels_out[-2]:
+            starts_out.pop()
+            levels_out.pop()
+    return np.asarray(starts_out, dtype=float), np.asarray(levels_out, dtype=float)
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading and validation
+# ---------------------------------------------------------------------------------------------
+
+_SCENE_KEYS = {"name", "layers", "heater", "environment", "simulation", "control"}
+_LAYER_KEYS = {
+    "name",
+    "thickness",
+    "conductivity",
+    "diffusivity",
+    "modulus",
+    "shrink_strain",
+    "thermal_expansion",
+}
+_HEATER_KEYS = {"interface", "power", "area", "schedule"}
+_ENV_KEYS = {"ambient", "h_bottom", "h_top"}
+_SIM_KEYS = {"duration", "dt", "tolerance"}
+_TOL_KEYS = {"temperature", "radius"}
+_CONTROL_KEYS = {
+    "band_mm",
+    "period",
+    "power_max",
+    "temperature_limit",
+    "pwm_period",
+    "strip_length",
+}
+_SCHEDULE_KEYS: dict[str, set[str]] = {
+    "constant": {"kind"},
+    "pulsed": {"kind", "period", "on_time"},
+    "duty": {"kind", "period", "duty", "repeat"},
+    "piecewise": {"kind", "times", "levels"},
+}
+
+
+def _table(value: Any, key: str, allowed: set[str], required: set[str]) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise SceneError(key or "scene", f"expected a table, got {type(value).__name__} {value!r}")
+    for k in value:
+        if k not in allowed:
+            where = f"{key}.{k}" if key else str(k)
+            raise SceneError(
+                where, f"unknown key (value {value[k]!r}; allowed: {', '.join(sorted(allowed))})"
+            )
+    for k in sorted(required):
+        if k not in value:
+            raise SceneError(f"{key}.{k}" if key else k, "missing required key")
+    return value
+
+
+def _number(
+    value: Any,
+    key: str,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    integer: bool = False,
+) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise SceneError(key, f"expected a number, got {type(value).__name__} {value!r}")
+    if integer and not isinstance(value, int):
+        raise SceneError(key, f"expected an integer, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise SceneError(key, f"must be finite, got {value!r}")
+    if positive and not x > 0:
+        raise SceneError(key, f"must be > 0, got {value!r}")
+    if nonnegative and x < 0:
+        raise SceneError(key, f"must be >= 0, got {value!r}")
+    return x
+
+
+def _numbers(value: Any, key: str, *, min_len: int = 1) -> tuple[float, ...]:
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+        raise SceneError(key, f"expected a list of numbers, got {type(value).__name__} {value!r}")
+    out = tuple(_number(v, f"{key}[{i}]") for i, v in enumerate(value))
+    if len(out) < min_len:
+        raise SceneError(key, f"needs at least {min_len} value(s), got {len(out)}")
+    return out
+
+
+def _string(value: Any, key: str) -> str:
+    if not isinstance(value, str) or not value:
+        raise SceneError(key, f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def _shrink(value: Any, key: str) -> ShrinkCurve:
+    tab = _table(value, key, {"temperature", "strain"}, {"temperature", "strain"})
+    temps = _numbers(tab["temperature"], f"{key}.temperature")
+    strains = _numbers(tab["strain"], f"{key}.strain")
+    if len(temps) != len(strains):
+        raise SceneError(
+            key,
+            f"temperature and strain have unequal lengths ({len(temps)} vs {len(strains)})",
+        )
+    for i in range(1, len(temps)):
+        if not temps[i] > temps[i - 1]:
+            raise SceneError(
+                f"{key}.temperature",
+                f"must be strictly increasing, got {temps[i - 1]!r} then {temps[i]!r} at index {i}",
+            )
+    return ShrinkCurve(temps, strains)
+
+
+def _layer(value: Any, key: str) -> Layer:
+    tab = _table(
+        value,
+        key,
+        _LAYER_KEYS,
+        {"name", "thickness", "conductivity", "diffusivity", "modulus"},
+    )
+    shrink = (
+        _shrink(tab["shrink_strain"], f"{key}.shrink_strain") if "shrink_strain" in tab else None
+    )
+    return Layer(
+        name=_string(tab["name"], f"{key}.name"),
+        thickness=_number(tab["thickness"], f"{key}.thickness", positive=True),
+        conductivity=_number(tab["conductivity"], f"{key}.conductivity", positive=True),
+        diffusivity=_number(tab["diffusivity"], f"{key}.diffusivity", positive=True),
+        modulus=_number(tab["modulus"], f"{key}.modulus", positive=True),
+        shrink_strain=shrink,
+        thermal_expansion=_number(tab.get("thermal_expansion", 0.0), f"{key}.thermal_expansion"),
+    )
+
+
+def _schedule(value: Any, key: str) -> Schedule:
+    if not isinstance(value, Mapping):
+        raise SceneError(key, f"expected a table, got {type(value).__name__} {value!r}")
+    if "kind" not in value:
+        raise SceneError(f"{key}.kind", "missing required key")
+    kind = value["kind"]
+    if kind not in _SCHEDULE_KEYS:
+        raise SceneError(
+            f"{key}.kind", f"unknown schedule kind {kind!r} (allowed: {', '.join(_SCHEDULE_KEYS)})"
+        )
+    allowed = _SCHEDULE_KEYS[kind]
+    tab = _table(value, key, allowed, allowed - {"repeat"})
+    if kind == "constant":
+        return Schedule("constant")
+    if kind == "pulsed":
+        period = _number(tab["period"], f"{key}.period", positive=True)
+        on_time = _number(tab["on_time"], f"{key}.on_time", nonnegative=True)
+        if on_time > period:
+            raise SceneError(f"{key}.on_time", f"{on_time!r} exceeds period {period!r}")
+        return Schedule("pulsed", period=period, on_time=on_time)
+    if kind == "duty":
+        period = _number(tab["period"], f"{key}.period", positive=True)
+        duty = _numbers(tab["duty"], f"{key}.duty")
+        for i, d in enumerate(duty):
+            if not 0.0 <= d <= 1.0:
+                raise SceneError(f"{key}.duty[{i}]", f"must lie in [0, 1], got {d!r}")
+        repeat = tab.get("repeat", False)
+        if not isinstance(repeat, bool):
+            raise SceneError(f"{key}.repeat", f"expected true or false, got {repeat!r}")
+        return Schedule("duty", period=period, duty=duty, repeat=repeat)
+    times = _numbers(tab["times"], f"{key}.times")
+    levels = _numbers(tab["levels"], f"{key}.levels")
+    if len(times) != len(levels):
+        raise SceneError(
+            key, f"times and levels have unequal lengths ({len(times)} vs {len(levels)})"
+        )
+    if times[0] < 0:
+        raise SceneError(f"{key}.times[0]", f"must be >= 0, got {times[0]!r}")
+    for i in range(1, len(times)):
+        if not times[i] > times[i - 1]:
+            raise SceneError(
+                f"{key}.times",
+                f"must be strictly increasing, got {times[i - 1]!r} then {times[i]!r} at index {i}",
+            )
+    for i, u in enumerate(levels):
+        if not 0.0 <= u <= 1.0:
+            raise SceneError(f"{key}.levels[{i}]", f"must lie in [0, 1], got {u!r}")
+    return Schedule("piecewise", times=times, levels=levels)
+
+
+def _control(value: Any, key: str, heater_power: float, ambient: float) -> Control:
+    tab = _table(value, key, _CONTROL_KEYS, set())
+    band: tuple[float, float] | None = None
+    if "band_mm" in tab:
+        vals = _numbers(tab["band_mm"], f"{key}.band_mm", min_len=2)
+        if len(vals) != 2:
+            raise SceneError(f"{key}.band_mm", f"expected [low, high], got {list(vals)!r}")
+        if not 0 < vals[0] < vals[1]:
+            raise SceneError(f"{key}.band_mm", f"needs 0 < low < high, got {list(vals)!r}")
+        band = (vals[0], vals[1])
+
+    def opt(name: str, **kw: bool) -> float | None:
+        return _number(tab[name], f"{key}.{name}", **kw) if name in tab else None
+
+    power_max = opt("power_max", positive=True)
+    if power_max is not None and heater_power > power_max * (1 + 1e-12):
+        raise SceneError(
+            f"{key}.power_max",
+            f"{power_max!r} W is below the nominal heater.power {heater_power!r} W",
+        )
+    limit = opt("temperature_limit")
+    if limit is not None and not limit > ambient:
+        raise SceneError(
+            f"{key}.temperature_limit",
+            f"{limit!r} °C must exceed the ambient temperature {ambient!r} °C",
+        )
+    return Control(
+        band_mm=band,
+        period=opt("period", positive=True),
+        power_max=power_max,
+        temperature_limit=limit,
+        pwm_period=opt("pwm_period", nonnegative=True),
+        strip_length=opt("strip_length", positive=True),
+    )
+
+
+def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
+    top = _table(data, "", _SCENE_KEYS, {"name", "layers", "heater", "environment", "simulation"})
+    name = _string(top["name"], "name")
+
+    raw_layers = top["layers"]
+    if isinstance(raw_layers, str | bytes | Mapping) or not isinstance(raw_layers, Sequence):
+        raise SceneError("layers", f"expected an array of tables, got {raw_layers!r}")
+    if len(raw_layers) < 1:
+        raise SceneError("layers", "needs at least one layer")
+    layers = tuple(_layer(v, f"layers[{i}]") for i, v in enumerate(raw_layers))
+
+    env_tab = _table(top["environment"], "environment", _ENV_KEYS, _ENV_KEYS)
+    env = Environment(
+        ambient=_number(env_tab["ambient"], "environment.ambient"),
+        h_bottom=_number(env_tab["h_bottom"], "environment.h_bottom", nonnegative=True),
+        h_top=_number(env_tab["h_top"], "environment.h_top", nonnegative=True),
+    )
+    if env.h_bottom == 0.0 and env.h_top == 0.0:
+        raise SceneError(
+            "environment",
+            "h_bottom = h_top = 0: both faces insulated, so no heat leaves the strip; the "
+            "thermal plant is singular (an integrator, no steady state). Give one face h > 0.",
+        )
+
+    h_tab = _table(top["heater"], "heater", _HEATER_KEYS, _HEATER_KEYS)
+    interface = int(_number(h_tab["interface"], "heater.interface", integer=True))
+    if not 0 <= interface <= len(layers):
+        raise SceneError(
+            "heater.interface",
+            f"{interface} is out of range 0..{len(layers)} (0 = bottom face, "
+            f"{len(layers)} = top face)",
+        )
+    heater = Heater(
+        interface=interface,
+        power=_number(h_tab["power"], "heater.power", nonnegative=True),
+        area=_number(h_tab["area"], "heater.area", positive=True),
+        schedule=_schedule(h_tab["schedule"], "heater.schedule"),
+    )
+
+    s_tab = _table(top["simulation"], "simulation", _SIM_KEYS, {"duration", "dt"})
+    tol = Tolerance()
+    if "tolerance" in s_tab:
+        t_tab = _table(s_tab["tolerance"], "simulation.tolerance", _TOL_KEYS, set())
+        tol = Tolerance(
+            temperature=_number(
+                t_tab.get("temperature", tol.temperature),
+                "simulation.tolerance.temperature",
+                positive=True,
+            ),
+            radius=_number(
+                t_tab.get("radius", tol.radius), "simulation.tolerance.radius", positive=True
+            ),
+        )
+    sim = Simulation(
+        duration=_number(s_tab["duration"], "simulation.duration", positive=True),
+        dt=_number(s_tab["dt"], "simulation.dt", positive=True),
+        tolerance=tol,
+    )
+    if sim.dt > sim.duration:
+        raise SceneError("simulation.dt", f"{sim.dt!r} s exceeds duration {sim.duration!r} s")
+
+    control = (
+        _control(top["control"], "control", heater.power, env.ambient) if "control" in top else None
+    )
+    return Scene(name, layers, heater, env, sim, control)
+
+
+def bundled_scenes() -> list[str]:
+    """Names of the scenes shipped with the package (usable in :func:`load_scene`)."""
+    folder = resources.files("plant") / "scenes"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scene(source: str | Path | Mapping[str, Any] | Scene) -> Scene:
+    """Load and validate a scene.
+
+    Parameters
+    ----------
+    source : str, Path, dict or Scene
+        A path to a TOML file, the name of a bundled scene (see :func:`bundled_scenes`), a dict
+        with the TOML structure, or an already validated :class:`Scene` (returned unchanged).
+
+    Returns
+    -------
+    Scene
+        The frozen, validated scene.
+
+    Raises
+    ------
+    SceneError
+        If a key is unknown or missing, a value has the wrong type, is not finite or is out of
+        range; the message names the key path and the value.
+    FileNotFoundError
+        If ``source`` is neither an existing file nor a bundled scene name.
+
+    Examples
+    --------
+    >>> scene = load_scene("paper-printed-pulsed")
+    >>> scene.heater.schedule.kind
+    'pulsed'
+    """
+    if isinstance(source, Scene):
+        return source
+    if isinstance(source, Mapping):
+        return _scene_from_dict(source)
+    path = Path(source)
+    if path.is_file():
+        text = path.read_text(encoding="utf-8")
+        origin = str(path)
+    else:
+        name = str(source)
+        if name not in bundled_scenes():
+            raise FileNotFoundError(
+                f"scene {name!r} is neither a file nor a bundled scene "
+                f"(bundled: {', '.join(bundled_scenes())})"
+            )
+        text = (resources.files("plant") / "scenes" / f"{name}.toml").read_text(encoding="utf-8")
+        origin = f"bundled scene {name!r}"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError("", f"{origin} is not valid TOML: {exc}") from None
+    return _scene_from_dict(data)

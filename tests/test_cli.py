@@ -1,0 +1,91 @@
+"""The ``lcegait`` command line: JSON contract and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from experiments.cli import main
+
+KEYS = {"t", "T_heater", "T_max", "curvature", "radius_mm", "steady", "response_time", "info"}
+
+
+def run_json(capsys, *args: str) -> dict:
+    assert main(["simulate", *args, "--json"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1, "exactly one JSON object on one line"
+    return json.loads(out)
+
+
+def test_simulate_json_contract(capsys) -> None:
+    data = run_json(capsys, "paper-printed-pulsed")
+    assert set(data) == KEYS
+    n = len(data["t"])
+    assert n == 1501  # 75 s at 0.05 s, both ends
+    for key in ("T_heater", "T_max", "curvature", "radius_mm"):
+        assert len(data[key]) == n
+    assert data["radius_mm"][0] is None  # zero curvature at t = 0 -> infinite radius -> null
+    assert set(data["steady"]) == {"T_heater", "radius_mm"}
+    # steady heater temperature of the printed data (closed form 87.41 °C)
+    assert data["steady"]["T_heater"] == pytest.approx(87.41, abs=0.01)
+    assert data["response_time"] > 0
+    info = data["info"]
+    for key in ("n_modes", "quadrature_points", "static_correction", "estimated_error",
+                "wall_time_s"):
+        assert key in info
+    assert np.all(np.asarray(data["T_max"]) >= np.asarray(data["T_heater"]) - 1e-12)
+
+
+def test_simulate_forced_fidelity_is_reported(capsys) -> None:
+    data = run_json(capsys, "paper-printed-constant", "--n-modes", "7",
+                    "--no-static-correction", "--quadrature", "3")
+    assert data["info"]["n_modes"] == 7
+    assert data["info"]["static_correction"] is False
+    assert data["info"]["quadrature_points"] == 3
+
+
+def test_response_time_is_null_without_steady_curvature(tmp_path, capsys) -> None:
+    text = (tmp_path / "s.toml")
+    from importlib import resources
+
+    src = (resources.files("plant") / "scenes" / "paper-printed-constant.toml").read_text()
+    text.write_text(src.replace("power = 0.237", "power = 0.0"))
+    data = run_json(capsys, str(text))
+    assert data["response_time"] is None
+    assert data["steady"]["radius_mm"] is None
+
+
+def test_bad_scene_gives_one_line_and_exit_2(tmp_path, capsys) -> None:
+    from importlib import resources
+
+    src = (resources.files("plant") / "scenes" / "paper-printed-pulsed.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace("thickness = 0.5e-3", "thickness = -0.5e-3"))
+    assert main(["simulate", str(bad), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "layers[1].thickness" in err and "-0.0005" in err
+    assert "Traceback" not in err
+
+
+def test_console_script_reports_missing_scene_without_traceback() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", "simulate", "no-such-scene", "--json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert proc.stderr.startswith("lcegait: error:") and "Traceback" not in proc.stderr
+
+
+def test_plot_is_written(tmp_path, capsys) -> None:
+    png = tmp_path / "fig.png"
+    assert main(["simulate", "paper-printed-pulsed", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+    assert "radius" in capsys.readouterr().out
