@@ -9,7 +9,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 project = "lcegait"
 author = "lcegait developers"
-copyright = "2026, lcegait developers"  # noqa: A001 - Sphinx's name
+copyright = "2026, lcegait developers"
 
 extensions = [
     "myst_parser",
@@ -28,3 +28,32 @@ napoleon_numpy_docstring = True
 napoleon_google_docstring = False
 napoleon_use_rtype = False
 html_theme = "alabaster"
+
+
+def _generate(app: object) -> None:
+    """Regenerate the paper-reproduction figures and tables, so the docs cannot go stale."""
+    import contextlib
+    import io
+
+    from experiments.paper import anchor_table, run
+
+    out = Path(__file__).resolve().parent / "_generated"
+    out.mkdir(exist_ok=True)
+    with contextlib.redirect_stdout(io.StringIO()):
+        run("all", out)
+    presets = ("paper-printed-pulsed", "paper-calibrated-pulsed")
+    lines = [
+        "| anchor | paper | printed preset | error | calibrated preset | error |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in anchor_table(presets):
+        cells = [row["anchor"], f"{row['paper']:.4g}"]
+        for name in presets:
+            cells += [f"{row[name]:.4g}", f"{row[name + ' error']:+.2%}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    (out / "anchors.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def setup(app: object) -> None:
+    """Sphinx hook: generate the reproduction outputs before reading the sources."""
+    app.connect("builder-inited", _generate)  # type: ignore[attr-defined]

@@ -9,6 +9,10 @@ Subcommands
     List the bundled scenes.
 ``demo [--out DIR]``
     Simulate the bundled default scene, print a summary, save a plot and the JSON.
+``reproduce {fig2,fig3,fig4,all} [--out DIR]``
+    The seed paper's figures: PNG + CSV + a printed table each.
+``calibrate paper [--write DIR] [--json]`` / ``calibrate fit SCENE --data CSV --param PATH ...``
+    Least-squares calibration (see :mod:`plant.calibrate`); ``paper`` regenerates the presets.
 
 Bad input (a scene error, a missing file) prints one line ``lcegait: error: ...`` and exits 2.
 """
@@ -185,6 +189,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .paper import run
+
+    run(args.figure, args.out)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lcegait``."""
     parser = argparse.ArgumentParser(prog="lcegait", description=__doc__.splitlines()[0])
@@ -205,6 +216,14 @@ def build_parser() -> argparse.ArgumentParser:
     scenes = sub.add_parser("scenes", help="list bundled scenes")
     scenes.set_defaults(func=_cmd_scenes)
 
+    rep = sub.add_parser("reproduce", help="reproduce the seed paper's figures")
+    rep.add_argument("figure", choices=["fig2", "fig3", "fig4", "all"])
+    rep.add_argument("--out", default="out/paper", help="output folder")
+    rep.set_defaults(func=_cmd_reproduce)
+
+    # the calibration command keeps its own parser (plant.calibrate.main)
+    sub.add_parser("calibrate", help="fit scene parameters to data", add_help=False)
+
     demo = sub.add_parser("demo", help="simulate the default scene and plot it")
     demo.add_argument("--scene", default=DEFAULT_SCENE)
     demo.add_argument("--out", default="out/demo")
@@ -215,6 +234,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``lcegait`` console script; returns the exit code."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "calibrate":
+        from plant.calibrate import main as calibrate_main
+
+        return int(calibrate_main(argv[1:]))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

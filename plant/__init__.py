@@ -5,6 +5,15 @@ Scene in, temperatures and curvature out: the truncated modal series of layered 
 to curvature, plus an independent method-of-lines reference solver to validate it.
 """
 
+from .calibrate import (
+    CalibrationReport,
+    Observation,
+    ScalarParameter,
+    ShrinkCurveParameters,
+    calibrate,
+    dump_scene_toml,
+    read_observations_csv,
+)
 from .curvature import (
     CurvatureMap,
     SectionProperties,
@@ -24,8 +33,7 @@ from .modes import (
     modal_rates,
     steady_profile,
 )
-
-# TEMP: from .reference import reference_simulate
+from .reference import reference_simulate
 from .response import lag_integral, modal_outputs, modal_states, segment_start_states
 from .result import Result
 from .scene import (
@@ -41,10 +49,13 @@ from .scene import (
     Tolerance,
     bundled_scenes,
     load_scene,
+    override,
+    scene_to_dict,
     schedule_segments,
 )
 
 __all__ = [
+    "CalibrationReport",
     "Control",
     "CurvatureMap",
     "Environment",
@@ -52,21 +63,26 @@ __all__ = [
     "Heater",
     "Layer",
     "ModalBasis",
+    "Observation",
     "Plant",
     "Result",
+    "ScalarParameter",
     "Scene",
     "SceneError",
     "Schedule",
     "SectionProperties",
     "ShrinkCurve",
+    "ShrinkCurveParameters",
     "Simulation",
     "SingularPlantError",
     "ThermalStack",
     "Tolerance",
     "bundled_scenes",
+    "calibrate",
     "choose_fidelity",
     "curvature_from_resultants",
     "curvature_map",
+    "dump_scene_toml",
     "eigenstrain",
     "lag_integral",
     "load_scene",
@@ -75,9 +91,12 @@ __all__ = [
     "modal_outputs",
     "modal_rates",
     "modal_states",
+    "override",
     "radius_mm",
-    # "reference_simulate",
+    "read_observations_csv",
+    "reference_simulate",
     "response_time",
+    "scene_to_dict",
     "schedule_segments",
     "section_properties",
     "segment_start_states",

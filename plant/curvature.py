@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -192,6 +193,14 @@ class CurvatureMap:
         return curvature_from_resultants(n, m, self.section)
 
 
+@lru_cache(maxsize=64)
+def _gauss_legendre(points: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    nodes, weights = np.polynomial.legendre.leggauss(points)
+    nodes.setflags(write=False)
+    weights.setflags(write=False)
+    return nodes, weights
+
+
 def curvature_map(
     layers: Sequence[Layer], ambient: float, n_points: int | Sequence[int] = 4
 ) -> CurvatureMap:
@@ -230,7 +239,7 @@ def curvature_map(
             continue
         if counts[i] < 1:
             raise ValueError(f"n_points for layer {i} ({layer.name}) must be >= 1, got {counts[i]}")
-        x, w = np.polynomial.legendre.leggauss(counts[i])
+        x, w = _gauss_legendre(counts[i])
         half = 0.5 * layer.thickness
         nodes.append(z_edges[i] + half * (x + 1.0))
         weights.append(layer.modulus * half * w)

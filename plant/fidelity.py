@@ -86,7 +86,9 @@ def modal_error_bound(
     ndarray, shape (basis.n_modes,)
         Entry N−1 bounds max |T_heater − exact| over the output samples for N modes.
     """
-    t = np.sort(np.asarray(times, dtype=float))
+    t = np.asarray(times, dtype=float)
+    if t.size > 1 and np.any(np.diff(t) < 0):
+        t = np.sort(t)
     starts, levels = schedule_segments(scene.heater.schedule, max(float(t[-1]), 1e-300))
     q = scene.heater.flux
     z_h = scene.heater_z
@@ -152,10 +154,17 @@ def choose_fidelity(
     tol = scene.simulation.tolerance
     stack = ThermalStack.from_scene(scene)
     how: dict[str, str] = {}
-    pool = max(MAX_MODES, n_modes or 0)
-    big = modal_basis(stack, pool)
     correction = True if static_correction is None else bool(static_correction)
-    bounds = modal_error_bound(big, scene, t, correction)
+    # grow the candidate pool only as far as needed: most scenes settle within a few modes
+    for pool in (32, max(MAX_MODES, n_modes or 0)):
+        if n_modes is not None and n_modes > pool:
+            continue
+        big = modal_basis(stack, pool)
+        bounds = modal_error_bound(big, scene, t, correction)
+        # the last entry uses μ_N for μ_{N+1}; only trust it in the final pool
+        usable = bounds[:-1] if pool < MAX_MODES else bounds
+        if n_modes is not None or np.any(usable <= 0.5 * tol.temperature):
+            break
     if n_modes is None:
         ok = np.nonzero(bounds <= 0.5 * tol.temperature)[0]
         n = int(ok[0]) + 1 if ok.size else pool

@@ -137,11 +137,11 @@ class Plant:
     def _split(self, temps: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         ambient = self.scene.environment.ambient
         heater = temps[:, 0] + ambient
-        prof = temps[:, : 1 + self.n_profile] + ambient
+        prof_max = temps[:, : 1 + self.n_profile].max(axis=1) + ambient
         nodes = temps[:, 1 + self.n_profile :] + ambient
         return {
             "T_heater": heater,
-            "T_max": prof.max(axis=1),
+            "T_max": prof_max,
             "curvature": self.curvature(nodes),
         }
 

@@ -172,8 +172,8 @@ def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
     -------
     ndarray
         μ₁ < μ₂ < … [1/s].  Each is the unique root of G(√μ) = nπ in a bracket derived from
-        |G(s) − sτ| < Lπ (L layers), refined by vectorised bisection to full double precision, so
-        the n-th value is the n-th eigenvalue by construction.
+        |G(s) − sτ| < Lπ (L layers), refined by vectorised Illinois iteration to full double
+        precision, so the n-th value is the n-th eigenvalue by construction.
     """
     if n_modes < 1:
         raise ValueError(f"n_modes must be >= 1, got {n_modes}")
@@ -183,16 +183,30 @@ def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
     target = n * _PI
     lo = np.maximum(0.0, (n - layers) * _PI / tau)
     hi = (n + layers) * _PI / tau
-    # Bisection halves the bracket each pass; ~60 passes reach the spacing of doubles.  The loop
-    # is over iterations, vectorised over all modes.
+    # Illinois (modified false position) on each bracket, vectorised over all modes: G is smooth
+    # and monotone there, so it converges superlinearly, and the bracket never loses its root.
+    g_lo = _oscillation_angle(stack, lo) - target
+    g_hi = _oscillation_angle(stack, hi) - target
+    side = np.zeros(n_modes, dtype=int)
+    eps = 4.0 * np.finfo(float).eps
     for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        below = _oscillation_angle(stack, mid) < target
-        lo = np.where(below, mid, lo)
-        hi = np.where(below, hi, mid)
-        if np.all(hi - lo <= 4.0 * np.finfo(float).eps * hi):
+        x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
+        g = _oscillation_angle(stack, x) - target
+        left = g < 0  # root above x
+        lo = np.where(left, x, lo)
+        hi = np.where(left, hi, x)
+        g_lo_new = np.where(left, g, g_lo)
+        g_hi_new = np.where(left, g_hi, g)
+        # Illinois step: halve the stale end's value when the same end moves twice running
+        g_hi_new = np.where(left & (side == 1), 0.5 * g_hi_new, g_hi_new)
+        g_lo_new = np.where(~left & (side == -1), 0.5 * g_lo_new, g_lo_new)
+        side = np.where(left, 1, -1)
+        g_lo, g_hi = g_lo_new, g_hi_new
+        done = (hi - lo <= eps * hi) | (g == 0)
+        if np.all(done):
             break
-    s = 0.5 * (lo + hi)
+    s = np.where(g == 0, x, 0.5 * (lo + hi))
     return s * s
 
 

@@ -35,6 +35,8 @@ __all__ = [
     "Tolerance",
     "bundled_scenes",
     "load_scene",
+    "override",
+    "scene_to_dict",
     "schedule_segments",
 ]
 
@@ -676,3 +678,149 @@ def load_scene(source: str | Path | Mapping[str, Any] | Scene) -> Scene:
     except tomllib.TOMLDecodeError as exc:
         raise SceneError("", f"{origin} is not valid TOML: {exc}") from None
     return _scene_from_dict(data)
+
+
+_LAYER_OVERRIDES = {"thickness", "conductivity", "diffusivity", "modulus", "thermal_expansion"}
+
+
+def override(scene: Scene, changes: Mapping[str, float]) -> Scene:
+    """A copy of ``scene`` with some physical values replaced (for mismatch studies).
+
+    Parameters
+    ----------
+    scene : Scene
+    changes : mapping of str to float
+        Keys: ``h_top``, ``h_bottom``, ``ambient`` [°C], ``power`` [W] (heater.power),
+        ``power_max`` [W] (control.power_max), ``layers.N.KEY`` with KEY one of thickness,
+        conductivity, diffusivity, modulus, thermal_expansion, and ``layers.N.shrink_shift``
+        [K] (moves the shrink curve along T) or ``layers.N.shrink_scale`` [-] (scales its strain).
+
+    Returns
+    -------
+    Scene
+        Validated again, so bad values raise :class:`SceneError` naming the key.
+    """
+    env = scene.environment
+    heater = scene.heater
+    control = scene.control
+    layers = list(scene.layers)
+    for key, raw in changes.items():
+        value = _number(raw, key)
+        if key in ("h_top", "h_bottom", "ambient"):
+            env = replace(env, **{key: value})
+        elif key == "power":
+            heater = replace(heater, power=value)
+        elif key == "power_max":
+            control = replace(control or Control(), power_max=value)
+        elif key.startswith("layers."):
+            parts = key.split(".")
+            if len(parts) != 3 or not parts[1].isdigit() or int(parts[1]) >= len(layers):
+                raise SceneError(key, f"expected layers.N.KEY with N in 0..{len(layers) - 1}")
+            i, attr = int(parts[1]), parts[2]
+            layer = layers[i]
+            if attr in _LAYER_OVERRIDES:
+                changed: dict[str, Any] = {attr: value}
+                layers[i] = replace(layer, **changed)
+            elif attr in ("shrink_shift", "shrink_scale") and layer.shrink_strain is not None:
+                curve = layer.shrink_strain
+                if attr == "shrink_shift":
+                    curve = ShrinkCurve(tuple(t + value for t in curve.temperature), curve.strain)
+                else:
+                    curve = ShrinkCurve(curve.temperature, tuple(e * value for e in curve.strain))
+                layers[i] = replace(layer, shrink_strain=curve)
+            else:
+                raise SceneError(key, f"cannot override {attr!r} of layer {i} ({layer.name})")
+        else:
+            raise SceneError(
+                key,
+                "unknown override (allowed: h_top, h_bottom, ambient, power, power_max, "
+                "layers.N.KEY)",
+            )
+    new = replace(scene, layers=tuple(layers), environment=env, heater=heater, control=control)
+    return _scene_from_dict(scene_to_dict(new))
+
+
+def _schedule_to_dict(schedule: Schedule) -> dict[str, Any]:
+    kind = schedule.kind
+    if kind == "constant":
+        return {"kind": "constant"}
+    if kind == "pulsed":
+        return {"kind": "pulsed", "period": schedule.period, "on_time": schedule.on_time}
+    if kind == "duty":
+        out: dict[str, Any] = {
+            "kind": "duty",
+            "period": schedule.period,
+            "duty": list(schedule.duty),
+        }
+        if schedule.repeat:
+            out["repeat"] = True
+        return out
+    if kind == "piecewise":
+        return {"kind": "piecewise", "times": list(schedule.times), "levels": list(schedule.levels)}
+    raise ValueError(f"unknown schedule kind {kind!r}")
+
+
+def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
+    """The TOML-structured dict of a scene: ``load_scene(scene_to_dict(s)) == s``.
+
+    Parameters
+    ----------
+    scene : Scene
+    defaults : bool
+        Also write keys that hold their default value (``thermal_expansion = 0``); by default
+        they are left out, as in the bundled files.
+
+    Returns
+    -------
+    dict
+        Plain ``dict`` / ``list`` / ``float`` / ``int`` / ``str`` / ``bool`` values only.
+    """
+    layers: list[dict[str, Any]] = []
+    for layer in scene.layers:
+        entry: dict[str, Any] = {
+            "name": layer.name,
+            "thickness": layer.thickness,
+            "conductivity": layer.conductivity,
+            "diffusivity": layer.diffusivity,
+            "modulus": layer.modulus,
+        }
+        if layer.shrink_strain is not None:
+            entry["shrink_strain"] = {
+                "temperature": list(layer.shrink_strain.temperature),
+                "strain": list(layer.shrink_strain.strain),
+            }
+        if defaults or layer.thermal_expansion != 0.0:
+            entry["thermal_expansion"] = layer.thermal_expansion
+        layers.append(entry)
+    tol = scene.simulation.tolerance
+    out: dict[str, Any] = {
+        "name": scene.name,
+        "layers": layers,
+        "heater": {
+            "interface": int(scene.heater.interface),
+            "power": scene.heater.power,
+            "area": scene.heater.area,
+            "schedule": _schedule_to_dict(scene.heater.schedule),
+        },
+        "environment": {
+            "ambient": scene.environment.ambient,
+            "h_bottom": scene.environment.h_bottom,
+            "h_top": scene.environment.h_top,
+        },
+        "simulation": {
+            "duration": scene.simulation.duration,
+            "dt": scene.simulation.dt,
+            "tolerance": {"temperature": tol.temperature, "radius": tol.radius},
+        },
+    }
+    if scene.control is not None:
+        control: dict[str, Any] = {}
+        c = scene.control
+        if c.band_mm is not None:
+            control["band_mm"] = list(c.band_mm)
+        for key in ("period", "power_max", "temperature_limit", "pwm_period", "strip_length"):
+            value = getattr(c, key)
+            if value is not None:
+                control[key] = value
+        out["control"] = control
+    return out

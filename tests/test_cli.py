@@ -34,22 +34,34 @@ def test_simulate_json_contract(capsys) -> None:
     assert data["steady"]["T_heater"] == pytest.approx(87.41, abs=0.01)
     assert data["response_time"] > 0
     info = data["info"]
-    for key in ("n_modes", "quadrature_points", "static_correction", "estimated_error",
-                "wall_time_s"):
+    for key in (
+        "n_modes",
+        "quadrature_points",
+        "static_correction",
+        "estimated_error",
+        "wall_time_s",
+    ):
         assert key in info
     assert np.all(np.asarray(data["T_max"]) >= np.asarray(data["T_heater"]) - 1e-12)
 
 
 def test_simulate_forced_fidelity_is_reported(capsys) -> None:
-    data = run_json(capsys, "paper-printed-constant", "--n-modes", "7",
-                    "--no-static-correction", "--quadrature", "3")
+    data = run_json(
+        capsys,
+        "paper-printed-constant",
+        "--n-modes",
+        "7",
+        "--no-static-correction",
+        "--quadrature",
+        "3",
+    )
     assert data["info"]["n_modes"] == 7
     assert data["info"]["static_correction"] is False
     assert data["info"]["quadrature_points"] == 3
 
 
 def test_response_time_is_null_without_steady_curvature(tmp_path, capsys) -> None:
-    text = (tmp_path / "s.toml")
+    text = tmp_path / "s.toml"
     from importlib import resources
 
     src = (resources.files("plant") / "scenes" / "paper-printed-constant.toml").read_text()

@@ -12,7 +12,9 @@ from plant import Layer, ShrinkCurve, curvature_map, eigenstrain, radius_mm, sec
 def timoshenko(t1: float, t2: float, e1: float, e2: float, mismatch: float) -> float:
     """Timoshenko (1925) bimetal curvature for free-strain mismatch ε₂ − ε₁ (concave to layer 1)."""
     m, n, h = t1 / t2, e1 / e2, t1 + t2
-    return 6 * mismatch * (1 + m) ** 2 / (h * (3 * (1 + m) ** 2 + (1 + m * n) * (m**2 + 1 / (m * n))))
+    return (
+        6 * mismatch * (1 + m) ** 2 / (h * (3 * (1 + m) ** 2 + (1 + m * n) * (m**2 + 1 / (m * n))))
+    )
 
 
 SHRINK = ShrinkCurve((25.0, 40.0, 70.0, 100.0), (0.0, 0.0, 0.09, 0.24))
@@ -26,11 +28,14 @@ def bilayer(t1=0.05e-3, t2=0.5e-3, e1=2.5e9, e2=0.5e6, shrink=SHRINK, expansion=
 
 
 @pytest.mark.parametrize("temperature", [50.0, 80.0, 100.0, 130.0])
-@pytest.mark.parametrize(("t1", "t2", "e1", "e2"), [
-    (0.05e-3, 0.5e-3, 2.5e9, 0.5e6),
-    (1e-3, 1e-3, 1e9, 1e9),
-    (2e-6, 5e-3, 70e9, 3e6),
-])
+@pytest.mark.parametrize(
+    ("t1", "t2", "e1", "e2"),
+    [
+        (0.05e-3, 0.5e-3, 2.5e9, 0.5e6),
+        (1e-3, 1e-3, 1e9, 1e9),
+        (2e-6, 5e-3, 70e9, 3e6),
+    ],
+)
 def test_uniform_temperature_matches_timoshenko(temperature, t1, t2, e1, e2) -> None:
     layers = bilayer(t1, t2, e1, e2)
     cmap = curvature_map(layers, 25.0, n_points=1)
@@ -60,7 +65,9 @@ def paper_eq21_radius(layers, temperature_of_z) -> float:
     z1 = layers[0].thickness
     z2 = z1 + layers[1].thickness
     zb = (e1 * z1**2 + e2 * (z2**2 - z1**2)) / (2 * (e1 * z1 + e2 * (z2 - z1)))
-    num = quad(lambda z: e1 * (z - zb) ** 2, 0, z1)[0] + quad(lambda z: e2 * (z - zb) ** 2, z1, z2)[0]
+    num = (
+        quad(lambda z: e1 * (z - zb) ** 2, 0, z1)[0] + quad(lambda z: e2 * (z - zb) ** 2, z1, z2)[0]
+    )
 
     def strain(z: float) -> float:  # the paper's ε₂⁰ enters σ = E(ε − ε⁰): a shrink is negative
         return -float(layers[1].shrink_strain(temperature_of_z(z)))
@@ -107,8 +114,9 @@ def test_zero_strain_gives_zero_curvature_and_infinite_radius() -> None:
 
 def test_shrink_table_is_clamped_at_its_ends() -> None:
     layer = bilayer()[1]
-    np.testing.assert_allclose(eigenstrain(layer, [0.0, 25.0, 100.0, 400.0], 25.0),
-                               [0.0, 0.0, -0.24, -0.24])
+    np.testing.assert_allclose(
+        eigenstrain(layer, [0.0, 25.0, 100.0, 400.0], 25.0), [0.0, 0.0, -0.24, -0.24]
+    )
 
 
 def test_section_properties_in_centroidal_form() -> None:

@@ -44,9 +44,7 @@ def test_bundled_scenes_load_and_carry_the_printed_values() -> None:
 
 def test_dict_and_file_sources_agree(tmp_path) -> None:
     path = tmp_path / "s.toml"
-    path.write_text(
-        (resources.files("plant") / "scenes" / "paper-printed-pulsed.toml").read_text()
-    )
+    path.write_text((resources.files("plant") / "scenes" / "paper-printed-pulsed.toml").read_text())
     assert load_scene(path) == load_scene(base()) == load_scene(str(path))
     scene = load_scene(base())
     assert load_scene(scene) is scene
@@ -103,19 +101,43 @@ BAD = [
     (("heater", "interface"), -1, "heater.interface", "out of range"),
     (("heater", "interface"), 1.5, "heater.interface", "integer"),
     (("heater", "schedule", "on_time"), 30.0, "heater.schedule.on_time", "exceeds period"),
-    (("heater", "schedule"), {"kind": "duty", "period": 5.0, "duty": [0.5, 1.2]},
-     "heater.schedule.duty[1]", "[0, 1]"),
-    (("heater", "schedule"), {"kind": "duty", "period": 5.0, "duty": [-0.1]},
-     "heater.schedule.duty[0]", "[0, 1]"),
+    (
+        ("heater", "schedule"),
+        {"kind": "duty", "period": 5.0, "duty": [0.5, 1.2]},
+        "heater.schedule.duty[1]",
+        "[0, 1]",
+    ),
+    (
+        ("heater", "schedule"),
+        {"kind": "duty", "period": 5.0, "duty": [-0.1]},
+        "heater.schedule.duty[0]",
+        "[0, 1]",
+    ),
     (("heater", "schedule"), {"kind": "sine"}, "heater.schedule.kind", "unknown schedule kind"),
-    (("heater", "schedule"), {"kind": "piecewise", "times": [0.0, 2.0, 1.0], "levels": [1, 0, 1]},
-     "heater.schedule.times", "strictly increasing"),
-    (("heater", "schedule"), {"kind": "piecewise", "times": [0.0], "levels": [1.0, 0.0]},
-     "heater.schedule", "unequal lengths"),
-    (("layers", 1, "shrink_strain"), {"temperature": [25.0, 25.0], "strain": [0.0, 0.1]},
-     "layers[1].shrink_strain.temperature", "strictly increasing"),
-    (("layers", 1, "shrink_strain"), {"temperature": [25.0, 50.0], "strain": [0.0]},
-     "layers[1].shrink_strain", "unequal lengths"),
+    (
+        ("heater", "schedule"),
+        {"kind": "piecewise", "times": [0.0, 2.0, 1.0], "levels": [1, 0, 1]},
+        "heater.schedule.times",
+        "strictly increasing",
+    ),
+    (
+        ("heater", "schedule"),
+        {"kind": "piecewise", "times": [0.0], "levels": [1.0, 0.0]},
+        "heater.schedule",
+        "unequal lengths",
+    ),
+    (
+        ("layers", 1, "shrink_strain"),
+        {"temperature": [25.0, 25.0], "strain": [0.0, 0.1]},
+        "layers[1].shrink_strain.temperature",
+        "strictly increasing",
+    ),
+    (
+        ("layers", 1, "shrink_strain"),
+        {"temperature": [25.0, 50.0], "strain": [0.0]},
+        "layers[1].shrink_strain",
+        "unequal lengths",
+    ),
     (("simulation", "dt"), 0.0, "simulation.dt", "> 0"),
     (("simulation", "duration"), -5.0, "simulation.duration", "> 0"),
     (("simulation", "tolerance", "temperature"), 0.0, "simulation.tolerance.temperature", "> 0"),

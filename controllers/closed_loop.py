@@ -1,0 +1,395 @@
+"""Closed-loop harness and gait metrics.
+
+:func:`simulate_closed_loop` runs a controller against a *true* plant that may differ from the
+design model (convection, ambient, heater capability, layer properties, shrink curve).  Time
+advances in control slots; within a slot the heater's power is piecewise constant (PWM on/off or
+a continuous level), so the plant is stepped exactly with the modal solution — no ODE solver, no
+time-step error.
+
+Gait metrics follow SPEC §4: for a strip of length L bent to radius R the end-to-end chord is
+2R·sin(L/2R); the stride per cycle is the chord difference between the cycle's extremes; speed is
+stride per period; energy per unit distance is the cycle's heater energy over its stride.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from plant import Plant, Scene, load_scene, radius_mm
+from plant.scene import override
+
+from .actuators import Heater, HeaterSensor
+from .design_model import ModalModel
+
+__all__ = [
+    "ClosedLoopResult",
+    "Controller",
+    "CycleMetrics",
+    "chord_mm",
+    "simulate_closed_loop",
+    "true_plant",
+]
+
+
+class Controller(Protocol):
+    """What the harness needs from a controller.
+
+    ``step`` is called at the start of every slot of length ``sample_time`` with the sensor
+    reading (``None`` if the sample was lost) and returns the heater duty in [0, 1] for that
+    slot.  ``cycle_starts`` lists the times [s] at which gait cycles began (heating onsets).
+    """
+
+    name: str
+    sample_time: float
+    cycle_starts: list[float]
+
+    def reset(self) -> None:
+        """Forget all state (called before a run)."""
+
+    def step(self, t: float, measurement: float | None) -> float:
+        """Duty for the slot starting at ``t`` [s]."""
+
+
+def chord_mm(radius: NDArray[np.float64] | float, length_m: float) -> NDArray[np.float64]:
+    """End-to-end chord [mm] of a strip of length ``length_m`` [m] bent to ``radius`` [mm]."""
+    r = np.asarray(radius, dtype=float) * 1e-3
+    with np.errstate(invalid="ignore", divide="ignore"):
+        chord = np.where(np.isinf(r), length_m, 2.0 * r * np.sin(length_m / (2.0 * r)))
+    return np.asarray(chord * 1e3, dtype=float)
+
+
+@dataclass(frozen=True)
+class CycleMetrics:
+    """One gait cycle (from one heating onset to the next).
+
+    Attributes
+    ----------
+    start, period : float
+        [s].
+    min_radius_mm, max_radius_mm : float
+        Extremes of the radius over the cycle [mm].
+    band_violation_mm : float
+        Largest excursion outside the band [mm] (0 if none).
+    stroke_mm : float
+        max − min radius [mm].
+    stride_mm : float
+        Chord difference between the extremes [mm].
+    energy_J : float
+        Heater energy [J].
+    peak_T_C : float
+        Highest temperature anywhere in the stack [°C].
+    """
+
+    start: float
+    period: float
+    min_radius_mm: float
+    max_radius_mm: float
+    band_violation_mm: float
+    stroke_mm: float
+    stride_mm: float
+    energy_J: float
+    peak_T_C: float
+
+    @property
+    def speed_mm_s(self) -> float:
+        """Stride per period [mm/s]."""
+        return self.stride_mm / self.period
+
+    @property
+    def energy_per_mm_J(self) -> float:
+        """Energy per unit distance [J/mm] (inf for a zero stride)."""
+        return self.energy_J / self.stride_mm if self.stride_mm > 0 else math.inf
+
+
+@dataclass
+class ClosedLoopResult:
+    """Time series and gait metrics of one closed-loop run.
+
+    Attributes
+    ----------
+    t : ndarray
+        Sample times [s]: every slot start and every switching instant inside a slot.
+    T_heater, T_max : ndarray
+        True heater-plane and maximum temperatures [°C].
+    curvature : ndarray
+        True curvature [1/m].
+    power : ndarray
+        Heater power on [t[i], t[i+1]) [W].
+    measured : ndarray
+        Sensor readings at slot starts [°C] (NaN where dropped); ``t_measured`` their times.
+    duty : ndarray
+        Commanded duty per slot.
+    cycles : list of CycleMetrics
+    summary : dict
+        Metrics over the cycles after start-up (see :func:`summarise`).
+    """
+
+    t: NDArray[np.float64]
+    T_heater: NDArray[np.float64]
+    T_max: NDArray[np.float64]
+    curvature: NDArray[np.float64]
+    power: NDArray[np.float64]
+    t_measured: NDArray[np.float64]
+    measured: NDArray[np.float64]
+    duty: NDArray[np.float64]
+    cycles: list[CycleMetrics]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def radius_mm(self) -> NDArray[np.float64]:
+        """Radius magnitude [mm]."""
+        return radius_mm(self.curvature)
+
+
+def true_plant(
+    scene: Scene, overrides: Mapping[str, float] | None = None, n_modes: int = 24
+) -> tuple[Plant, float]:
+    """The simulated "real" plant and its heater capability [W] after ``overrides``.
+
+    ``n_modes`` modes with the static correction: at 24 the heater-temperature error of the
+    paper stack is below 1e-3 K for delays of 10 ms after a switch.
+    """
+    true_scene = override(scene, dict(overrides or {}))
+    if true_scene.control is None or true_scene.control.power_max is None:
+        power_max = true_scene.heater.power
+    else:
+        power_max = true_scene.control.power_max
+    return Plant.build(true_scene, n_modes=n_modes, quadrature_points=8), power_max
+
+
+class _ExactStepper:
+    """The true plant's state, advanced exactly over constant-power segments."""
+
+    def __init__(self, model: ModalModel) -> None:
+        self.model = model
+        self.x = np.zeros(model.n_states)
+        self.last_power = 0.0
+
+    def outputs(self) -> tuple[float, float, NDArray[np.float64]]:
+        # left limit of the power: temperature is continuous across a switch
+        m = self.model
+        temps = m.temperatures(self.x, self.last_power)[0]
+        return float(temps[0]), float(temps[: 1 + m.n_profile].max()), temps[1 + m.n_profile :]
+
+    def advance(self, duration: float, power: float) -> None:
+        self.x = self.model.advance(self.x, duration, power)
+        self.last_power = power
+
+
+def simulate_closed_loop(
+    scene: Scene | str | Mapping[str, Any],
+    controller: Controller,
+    plant_overrides: Mapping[str, float] | None = None,
+    sensor: HeaterSensor | None = None,
+    duration: float | None = None,
+    *,
+    cycles: int | None = None,
+    startup_cycles: int = 3,
+    n_modes: int = 24,
+) -> ClosedLoopResult:
+    """Run ``controller`` against the (possibly mismatched) true plant.
+
+    Parameters
+    ----------
+    scene : Scene, str or dict
+        The design scene; its ``[control]`` table supplies ``power_max``, ``pwm_period``,
+        ``band_mm``, ``strip_length``.
+    controller : Controller
+        Designed on the nominal model.
+    plant_overrides : mapping, optional
+        Changes that make the true plant differ (see :func:`plant.scene.override`), e.g.
+        ``{"h_top": 9.0, "h_bottom": 9.0, "power_max": 0.36}``.
+    sensor : HeaterSensor, optional
+        Measurement model (default: ideal).
+    duration : float, optional
+        Simulated time [s]; default ``cycles`` × the scene's gait period, or the scene duration.
+    cycles : int, optional
+        Number of gait periods to simulate (used when ``duration`` is not given).
+    startup_cycles : int
+        Cycles excluded from the summary metrics.
+    n_modes : int
+        Modes of the true plant.
+
+    Returns
+    -------
+    ClosedLoopResult
+    """
+    scene = load_scene(scene)
+    ctrl = scene.control
+    if ctrl is None:
+        raise ValueError("scene has no [control] table: band_mm, power_max, ... are needed")
+    if duration is None:
+        period = ctrl.period or scene.heater.schedule.period or scene.simulation.duration
+        duration = float(cycles * period) if cycles is not None else scene.simulation.duration
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration!r}")
+    plant, power_max = true_plant(scene, plant_overrides, n_modes)
+    heater = Heater(power_max, ctrl.pwm_period if ctrl.pwm_period is not None else 0.5)
+    sensor = sensor if sensor is not None else HeaterSensor()
+    stepper = _ExactStepper(ModalModel(plant))
+    controller.reset()
+    slot = float(controller.sample_time)
+    n_slots = math.ceil(duration / slot - 1e-9)
+
+    times: list[float] = []
+    t_heater: list[float] = []
+    t_max: list[float] = []
+    nodes: list[NDArray[np.float64]] = []
+    powers: list[float] = []
+    meas_t = np.empty(n_slots)
+    meas = np.empty(n_slots)
+    duties = np.empty(n_slots)
+    t = 0.0
+    for k in range(n_slots):
+        t = k * slot
+        th, tm, tn = stepper.outputs()
+        reading = sensor.read(th)
+        meas_t[k] = t
+        meas[k] = np.nan if reading is None else reading
+        duty = float(controller.step(t, reading))
+        duties[k] = duty
+        elapsed = 0.0
+        for length, power in heater.segments(duty, slot):
+            if elapsed > 0.0:
+                th, tm, tn = stepper.outputs()
+            times.append(t + elapsed)
+            t_heater.append(th)
+            t_max.append(tm)
+            nodes.append(tn)
+            powers.append(power)
+            stepper.advance(length, power)
+            elapsed += length
+    th, tm, tn = stepper.outputs()
+    times.append(n_slots * slot)
+    t_heater.append(th)
+    t_max.append(tm)
+    nodes.append(tn)
+    powers.append(stepper.last_power)
+
+    t_arr = np.asarray(times)
+    kappa = plant.curvature(np.asarray(nodes))
+    result = ClosedLoopResult(
+        t=t_arr,
+        T_heater=np.asarray(t_heater),
+        T_max=np.asarray(t_max),
+        curvature=np.asarray(kappa, dtype=float),
+        power=np.asarray(powers),
+        t_measured=meas_t,
+        measured=meas,
+        duty=duties,
+        cycles=[],
+    )
+    band = ctrl.band_mm
+    length = ctrl.strip_length or 17e-3
+    starts = list(controller.cycle_starts)
+    if len(starts) >= 2:
+        # the run's end closes the last cycle if that cycle has had a full typical period
+        typical = float(np.median(np.diff(starts)))
+        if t_arr[-1] - starts[-1] >= typical * (1 - 1e-6):
+            starts.append(float(t_arr[-1]))
+    result.cycles = cycle_metrics(result, starts, band, length)
+    result.summary = summarise(result, band, startup_cycles, ctrl.temperature_limit)
+    result.summary["controller"] = controller.name
+    result.summary["overrides"] = dict(plant_overrides or {})
+    return result
+
+
+def cycle_metrics(
+    result: ClosedLoopResult,
+    cycle_starts: Sequence[float],
+    band_mm: tuple[float, float] | None,
+    strip_length: float,
+) -> list[CycleMetrics]:
+    """Per-cycle metrics for the complete cycles between consecutive ``cycle_starts``."""
+    out: list[CycleMetrics] = []
+    radius = result.radius_mm
+    t = result.t
+    seg_len = np.diff(t)
+    energy_per_seg = result.power[:-1] * seg_len
+    for start, end in itertools.pairwise(cycle_starts):
+        sel = (t >= start - 1e-9) & (t <= end + 1e-9)
+        if not np.any(sel):
+            continue
+        r = radius[sel]
+        lo, hi = float(np.min(r)), float(np.max(r))
+        violation = 0.0
+        if band_mm is not None:
+            violation = float(max(0.0, band_mm[0] - lo, hi - band_mm[1]))
+        seg = (t[:-1] >= start - 1e-9) & (t[:-1] < end - 1e-9)
+        stride = float(abs(chord_mm(hi, strip_length) - chord_mm(lo, strip_length)))
+        out.append(
+            CycleMetrics(
+                start=float(start),
+                period=float(end - start),
+                min_radius_mm=lo,
+                max_radius_mm=hi,
+                band_violation_mm=violation,
+                stroke_mm=hi - lo,
+                stride_mm=stride,
+                energy_J=float(np.sum(energy_per_seg[seg])),
+                peak_T_C=float(np.max(result.T_max[sel])),
+            )
+        )
+    return out
+
+
+def summarise(
+    result: ClosedLoopResult,
+    band_mm: tuple[float, float] | None,
+    startup_cycles: int,
+    temperature_limit: float | None,
+) -> dict[str, Any]:
+    """Metrics over the cycles after start-up (the keys of ``lcegait design --json``).
+
+    ``band_violation_mm`` is the largest excursion outside the band over *all samples* from the
+    end of the start-up cycles on; the other entries average (or take extremes over) the cycles
+    after start-up.
+    """
+    steady = result.cycles[startup_cycles:]
+    summary: dict[str, Any] = {
+        "cycles_total": len(result.cycles),
+        "cycles_evaluated": len(steady),
+        "peak_T_C": float(np.max(result.T_max)),
+    }
+    if temperature_limit is not None:
+        summary["temperature_limit_C"] = temperature_limit
+        summary["temperature_ok"] = bool(np.max(result.T_max) <= temperature_limit)
+    if not steady:
+        summary.update(
+            band_violation_mm=math.nan,
+            min_radius_mm=math.nan,
+            max_radius_mm=math.nan,
+            period_s=math.nan,
+            stroke_mm=math.nan,
+            speed_mm_s=math.nan,
+            energy_per_mm_J=math.nan,
+        )
+        return summary
+    t0 = steady[0].start
+    sel = result.t >= t0 - 1e-9
+    r = result.radius_mm[sel]
+    violation = 0.0
+    if band_mm is not None:
+        violation = float(max(0.0, band_mm[0] - np.min(r), np.max(r) - band_mm[1]))
+    total_time = sum(c.period for c in steady)
+    total_stride = sum(c.stride_mm for c in steady)
+    total_energy = sum(c.energy_J for c in steady)
+    summary.update(
+        band_violation_mm=violation,
+        min_radius_mm=float(min(c.min_radius_mm for c in steady)),
+        max_radius_mm=float(max(c.max_radius_mm for c in steady)),
+        period_s=total_time / len(steady),
+        stroke_mm=float(np.mean([c.stroke_mm for c in steady])),
+        speed_mm_s=total_stride / total_time,
+        energy_per_mm_J=total_energy / total_stride if total_stride > 0 else math.inf,
+        cycle_min_radius_mm=[c.min_radius_mm for c in steady],
+        cycle_max_radius_mm=[c.max_radius_mm for c in steady],
+    )
+    return summary

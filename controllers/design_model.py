@@ -1,0 +1,144 @@
+"""The modal plant in the form controllers use: power in watts, exact segment stepping.
+
+:class:`ModalModel` is a thin wrapper around a :class:`plant.Plant`: the modal rates, the input
+gain per watt, the output rows (heater plane, profile points for ``T_max``, curvature quadrature
+nodes) and the static-correction feedthrough.  Everything is exact for piecewise-constant power.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from plant import Plant, steady_profile
+
+__all__ = ["ModalModel", "Outputs"]
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Heater-plane temperature [°C], maximum temperature [°C] and curvature [1/m]."""
+
+    T_heater: NDArray[np.float64]
+    T_max: NDArray[np.float64]
+    curvature: NDArray[np.float64]
+
+
+class ModalModel:
+    """Exact stepping of the modal plant with heater power [W] as input.
+
+    Parameters
+    ----------
+    plant : Plant
+        The Wiener plant (its modes, static correction and curvature quadrature are used).
+    """
+
+    def __init__(self, plant: Plant) -> None:
+        basis = plant.basis
+        scene = plant.scene
+        self.plant = plant
+        self.rates: NDArray[np.float64] = basis.rates
+        self.gain_per_watt: NDArray[np.float64] = (
+            basis.shapes([scene.heater_z])[0] / scene.heater.area
+        )
+        self.c: NDArray[np.float64] = plant.output_matrix
+        exact = (
+            steady_profile(basis.stack, scene.heater.interface, plant.z_outputs) / scene.heater.area
+        )
+        self.d: NDArray[np.float64] = (
+            exact - self.c @ (self.gain_per_watt / self.rates)
+            if plant.static_correction
+            else np.zeros(self.c.shape[0])
+        )
+        self.ambient = float(scene.environment.ambient)
+        self.n_profile = plant.n_profile
+        self.cmap = plant.curvature
+
+    @property
+    def n_states(self) -> int:
+        """Number of modal states."""
+        return int(self.rates.size)
+
+    def advance(self, x: NDArray[np.float64], duration: float, power: float) -> NDArray[np.float64]:
+        """State after ``duration`` [s] at constant ``power`` [W] (exact)."""
+        decay = np.exp(-self.rates * duration)
+        equilibrium = self.gain_per_watt * power / self.rates
+        return equilibrium + (x - equilibrium) * decay
+
+    def run(
+        self, x: NDArray[np.float64], segments: Sequence[tuple[float, float]]
+    ) -> NDArray[np.float64]:
+        """State after a sequence of (duration [s], power [W]) segments."""
+        for duration, power in segments:
+            x = self.advance(x, duration, power)
+        return x
+
+    def temperatures(
+        self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0
+    ) -> NDArray[np.float64]:
+        """Temperatures [°C] at the plant's output heights for state(s) ``x`` (..., n).
+
+        ``power`` is the input's left limit (feedthrough of the static correction).
+        """
+        xs = np.atleast_2d(x)
+        p = np.broadcast_to(np.asarray(power, dtype=float), xs.shape[:1])
+        return xs @ self.c.T + p[:, None] * self.d[None, :] + self.ambient
+
+    def outputs(self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0) -> Outputs:
+        """Heater temperature, maximum temperature and curvature for state(s) ``x``."""
+        temps = self.temperatures(x, power)
+        return Outputs(
+            T_heater=temps[:, 0],
+            T_max=temps[:, : 1 + self.n_profile].max(axis=1),
+            curvature=np.asarray(self.cmap(temps[:, 1 + self.n_profile :]), dtype=float),
+        )
+
+    def steady_state(self, power: float) -> NDArray[np.float64]:
+        """Modal state at steady state under constant ``power`` [W]."""
+        return self.gain_per_watt * power / self.rates
+
+    def periodic_start(self, segments: Sequence[tuple[float, float]]) -> NDArray[np.float64]:
+        """State at the start of the periodic steady state of a repeated segment sequence."""
+        period = sum(length for length, _ in segments)
+        forced = self.run(np.zeros(self.n_states), segments)
+        return forced / -np.expm1(-self.rates * period)
+
+    def trajectory(
+        self,
+        x0: NDArray[np.float64],
+        segments: Sequence[tuple[float, float]],
+        samples_per_segment: int = 20,
+        power_before: float = 0.0,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Sampled states over a segment sequence.
+
+        ``power_before`` is the power just before t = 0 (the left limit there).
+
+        Returns
+        -------
+        t : ndarray
+            Sample times [s] from 0 (segment ends included).
+        x : ndarray, shape (len(t), n)
+            States.
+        power_left : ndarray
+            Input left limit at each sample [W] (for the feedthrough).
+        """
+        ts = [0.0]
+        xs = [np.asarray(x0, dtype=float)]
+        ps = [float(power_before)]
+        t0 = 0.0
+        x = np.asarray(x0, dtype=float)
+        for length, power in segments:
+            tau = np.linspace(0.0, length, samples_per_segment + 1)[1:]
+            decay = np.exp(-np.outer(tau, self.rates))
+            eq = self.gain_per_watt * power / self.rates
+            block = eq + (x - eq) * decay
+            ts.extend(t0 + tau)
+            xs.extend(block)
+            ps.extend([power] * tau.size)
+            x = block[-1]
+            t0 += length
+        return np.asarray(ts), np.asarray(xs), np.asarray(ps)

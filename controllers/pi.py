@@ -1,0 +1,463 @@
+"""PI feedback on the heater temperature, designed with python-control, and a PI-driven gait.
+
+:func:`design_pi` places the crossover and phase margin of a discrete PI on the sampled thermal
+plant (power → heater-plane temperature, ZOH at the control slot) and verifies both with
+``control.stability_margins``.  :class:`PIController` adds back-calculation anti-windup against
+0 … P_max and setpoint weighting (less overshoot on set-point steps).
+
+:class:`PIGait` turns it into a gait: each cycle boosts, then *holds* the heater temperature at
+the value whose profile gives the small-radius band edge (the reference comes from the curvature
+target through the inverse static map, the hold power is its feedforward, and integral action
+makes the hold exact whatever h, ambient or P_max are), then cools with the heater off until the
+period ends.  The cooling length sets the large-radius edge; it is corrected once per cycle from
+the measured cooling curve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from plant import Plant, radius_mm
+from plant.export import to_statespace
+
+from .actuators import Heater
+from .design_model import ModalModel
+from .estimator import EstimatorSettings, ModalKalmanFilter
+from .feedforward import Infeasible, power_limit, static_inverse
+
+__all__ = ["PIController", "PIGains", "PIGait", "PISpec", "design_pi", "design_pi_gait"]
+
+
+@dataclass(frozen=True)
+class PISpec:
+    """Loop-shape targets for :func:`design_pi`.
+
+    Attributes
+    ----------
+    crossover : float
+        Gain-crossover frequency [rad/s].
+    phase_margin : float
+        [deg].
+    sample_time : float
+        Control slot [s].
+    """
+
+    crossover: float = 1.0
+    phase_margin: float = 60.0
+    sample_time: float = 0.5
+
+
+@dataclass(frozen=True)
+class PIGains:
+    """A discrete PI u = kp·e + Σ ki·Ts·e and its verified margins.
+
+    Attributes
+    ----------
+    kp : float
+        [W/K].
+    ki : float
+        [W/(K s)].
+    sample_time : float
+        [s].
+    gain_margin : float
+        [-] (inf if the phase never crosses −180°).
+    phase_margin : float
+        [deg].
+    crossover : float
+        Measured gain-crossover frequency [rad/s].
+    """
+
+    kp: float
+    ki: float
+    sample_time: float
+    gain_margin: float
+    phase_margin: float
+    crossover: float
+
+
+def design_pi(plant: Plant, spec: PISpec | None = None) -> PIGains:
+    """PI gains meeting a crossover and phase margin on the sampled thermal plant.
+
+    Parameters
+    ----------
+    plant : Plant
+        Nominal plant; the loop is power [W] → heater-plane temperature [K].
+    spec : PISpec
+
+    Returns
+    -------
+    PIGains
+
+    Raises
+    ------
+    ValueError
+        If the specification needs a negative gain (crossover beyond what a PI can reach with
+        that margin) or the verified margins miss the targets by more than 2°/5 %.
+    """
+    import control
+
+    spec = spec or PISpec()
+    ts = spec.sample_time
+    g = control.c2d(to_statespace(plant, outputs=["T_heater"]), ts, "zoh")
+    w = spec.crossover
+    z = np.exp(1j * w * ts)
+    g_w = complex(np.squeeze(g(z)))
+    # C(z) = kp + ki·Ts·z/(z − 1) must equal e^{j(φm − π)} / G at the crossover
+    target = np.exp(1j * (math.radians(spec.phase_margin) - math.pi)) / g_w
+    integ = ts * z / (z - 1)
+    # target = kp + ki·integ, with kp, ki real: two real equations
+    m = np.array([[1.0, integ.real], [0.0, integ.imag]])
+    kp, ki = np.linalg.solve(m, np.array([target.real, target.imag]))
+    if not (kp > 0 and ki > 0):
+        raise ValueError(
+            f"crossover {w:g} rad/s with {spec.phase_margin:g}° margin needs kp={kp:.3g}, "
+            f"ki={ki:.3g}; choose a lower crossover or margin"
+        )
+    c = control.tf([kp + ki * ts, -kp], [1.0, -1.0], ts)
+    gm, pm, _, _, wgc, _ = control.stability_margins(c * g)
+    gm = float(gm) if gm is not None and np.isfinite(gm) else math.inf
+    if abs(float(pm) - spec.phase_margin) > 2.0 or abs(float(wgc) / w - 1.0) > 0.05:
+        raise ValueError(
+            f"verified margins (pm {float(pm):.1f}°, crossover {float(wgc):.3g} rad/s) miss the "
+            f"specification ({spec.phase_margin:g}°, {w:g} rad/s)"
+        )
+    return PIGains(float(kp), float(ki), ts, gm, float(pm), float(wgc))
+
+
+@dataclass
+class PIController:
+    """Discrete PI with back-calculation anti-windup and setpoint weighting.
+
+    u = u_ff + kp·(β·r − y) + I,  clipped to [u_min, u_max];
+    I ← I + ki·Ts·(r − y) + (Ts / T_t)·(u − v), where v is the unclipped output.
+
+    Attributes
+    ----------
+    gains : PIGains
+    u_min, u_max : float
+        Actuator limits [W].
+    setpoint_weight : float
+        β ∈ [0, 1]: 1 is a plain PI, smaller values cut the overshoot after set-point steps.
+    tracking_time : float or None
+        T_t [s]; default kp/ki (the integral time).
+    """
+
+    gains: PIGains
+    u_min: float
+    u_max: float
+    setpoint_weight: float = 0.5
+    tracking_time: float | None = None
+    integral: float = 0.0
+
+    def reset(self, integral: float = 0.0) -> None:
+        """Set the integrator state [W]."""
+        self.integral = integral
+
+    def update(self, reference: float, measurement: float, feedforward: float = 0.0) -> float:
+        """One sample: the saturated actuator command [W]."""
+        g = self.gains
+        error = reference - measurement
+        v = feedforward + g.kp * (self.setpoint_weight * reference - measurement) + self.integral
+        u = min(self.u_max, max(self.u_min, v))
+        t_t = self.tracking_time or g.kp / g.ki
+        self.integral += g.ki * g.sample_time * error + g.sample_time / t_t * (u - v)
+        return u
+
+
+def fit_trough(readings: list[tuple[float | None, float]]) -> float | None:
+    """Temperature at the end of a cooling phase from its readings [°C].
+
+    ``readings`` holds (sensor reading or ``None``, model temperature) pairs at the slot starts of
+    the cooling phase, the model temperature being the design model's *open-loop* cooling curve
+    from the state at which cooling began.  The readings are fitted as α + β·(m − m_end): the model
+    supplies the shape, α and β absorb an offset and a cooling rate that differ from the design,
+    and the fit averages the sensor noise over every sample.  Returns α (``None`` with fewer than
+    three readings).
+    """
+    pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
+    if len(pairs) < 3:
+        return None
+    y = np.array([p[0] for p in pairs])
+    m = np.array([p[1] for p in pairs]) - readings[-1][1]
+    design = np.column_stack([np.ones_like(m), m])
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    return float(coef[0])
+
+
+@dataclass
+class PIGait:
+    """Gait controller: boost, PI hold at the hot edge, heater off to the period end.
+
+    Every cycle of fixed ``period`` has three phases:
+
+    1. *boost*: full power until the heater temperature reaches :attr:`T_boost`, the value at
+       which, on the nominal orbit, the slowest mode is 95 % of the way to its hold value (the
+       fast, local part of the heater temperature hardly depends on h or ambient, so the
+       threshold carries over to a mismatched strip; the model predicts the rise within a slot,
+       so the boost can end inside one);
+    2. *hold*: the PI, with the hold power as feedforward, keeps the measured heater temperature
+       at :attr:`T_hot` until ``heat_time``;
+    3. *cool*: heater off until the period ends.
+
+    Once per cycle the trough (from :func:`fit_trough` on the cooling readings) is compared with
+    its nominal value and ``heat_time`` is corrected by an integral law whose sensitivity is the
+    design value refined by a secant estimate (kept within ×0.5…2), so slower or faster cooling
+    of the real strip moves the on/off split instead of the band edge.
+
+    Use :func:`design_pi_gait` to build it.
+    """
+
+    pi: PIController
+    estimator: ModalKalmanFilter
+    model: ModalModel
+    T_hot: float
+    power_hot: float
+    T_boost: float
+    T_trough: float
+    trough_sensitivity: float
+    heat_time_nominal: float
+    period: float
+    power_max: float
+    heater: Heater
+    sample_time: float = 0.5
+    trough_gain: float = 0.3
+    name: str = "pi"
+    cycle_starts: list[float] = field(default_factory=list)
+    heat_time: float = 0.0
+    sensitivity: float = 1.0
+    boosting: bool = False
+    history: list[dict[str, float]] = field(default_factory=list)
+    cooling: list[tuple[float | None, float]] = field(default_factory=list)
+    _open_loop: np.ndarray | None = field(default=None, repr=False)
+
+    def reset(self) -> None:
+        """Start a new run from ambient."""
+        self.estimator.reset()
+        self.pi.reset()
+        self.cycle_starts = []
+        self.heat_time = self.heat_time_nominal
+        self.sensitivity = self.trough_sensitivity
+        self.boosting = False
+        self.history = []
+        self.cooling = []
+        self._open_loop = None
+
+    def _new_cycle(self, t: float) -> None:
+        k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
+        trough = fit_trough(self.cooling)
+        if k >= 2 and trough is not None:
+            error = trough - self.T_trough
+            last = self.history[-1] if self.history else None
+            if last is not None and abs(self.heat_time - last["heat_time_before"]) > 0.05:
+                secant = (trough - last["trough"]) / (self.heat_time - last["heat_time_before"])
+                nominal = self.trough_sensitivity
+                self.sensitivity = float(np.clip(secant, 0.5 * nominal, 2.0 * nominal))
+            # full steps while the start-up error dominates, then a gain that averages noise
+            gain = 1.0 if k <= 3 else self.trough_gain
+            before = self.heat_time
+            limit = self.period - 2 * self.sample_time
+            step = gain * error / self.sensitivity
+            self.heat_time = float(min(limit, max(2 * self.sample_time, before - step)))
+            self.history.append(
+                {"t": t, "trough": trough, "heat_time_before": before, "heat_time": self.heat_time}
+            )
+        self.cycle_starts.append(t)
+        self.boosting = True
+        self.cooling = []
+        self._open_loop = None
+
+    def step(self, t: float, measurement: float | None) -> float:
+        """Duty for the slot starting at ``t`` [s]."""
+        self.estimator.correct(measurement)
+        slot = self.sample_time
+        if self.cycle_starts and t >= self.cycle_starts[-1] + self.heat_time + slot:
+            # cooling: keep each reading with the model's open-loop cooling curve at that instant
+            if self._open_loop is None:
+                self._open_loop = self.estimator.x[:-1].copy()
+            else:
+                self._open_loop = self.model.advance(self._open_loop, slot, 0.0)
+            curve = float(self.model.temperatures(self._open_loop, 0.0)[0, 0])
+            self.cooling.append((measurement, curve))
+        if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
+            self._new_cycle(t)
+        start = self.cycle_starts[-1]
+        heat_end = start + self.heat_time
+        reading = measurement if measurement is not None else self.estimator.T_heater
+        if self.boosting and t >= heat_end:
+            self.boosting = False  # never boost past the heating phase, whatever the estimate
+        if self.boosting:
+            m = self.model
+            x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
+            rise = float(m.temperatures(x_full, self.power_max)[0, 0]) - self.estimator.T_heater
+            if rise > 0 and reading + rise > self.T_boost:
+                frac = min(1.0, max(0.0, (self.T_boost - reading) / rise))
+                duty = frac + (1.0 - frac) * self.power_hot / self.power_max
+                self.boosting = False
+            else:
+                duty = 1.0
+        elif t < heat_end:
+            # the hold regulates the sensor itself (integral action averages its noise); the
+            # model-based estimate only stands in for a lost sample
+            power = self.pi.update(self.T_hot, reading, self.power_hot)
+            duty = power / self.power_max * min(1.0, (heat_end - t) / slot)
+        else:
+            duty = 0.0
+        duty = self.heater.quantise(duty)
+        self.estimator.predict(self.heater.segments(duty, slot))
+        return duty
+
+
+def _hold_point(
+    model: ModalModel, heater: Heater, slot: float, r_target: float, power_guess: float
+) -> tuple[float, float]:
+    """(hold power [W], sampled heater temperature [°C]) whose PWM ripple dips to ``r_target``.
+
+    The PWM heater is fully on for part of each slot, so during a hold the radius ripples below
+    its average; the hold is placed so that the ripple's minimum sits on the target, and the
+    temperature setpoint is what the sensor reads at the slot starts.
+    """
+
+    def orbit(power: float) -> tuple[float, float]:
+        if heater.pwm_period:
+            segs = heater.segments(power / heater.power_max, slot)
+        else:
+            segs = [(slot, power)]
+        x0 = model.periodic_start(segs)
+        _, xs, ps = model.trajectory(x0, segs, 16, power_before=segs[-1][1])
+        out = model.outputs(xs, ps)
+        return float(np.min(radius_mm(out.curvature))), float(out.T_heater[0])
+
+    if heater.pwm_period == 0.0:
+        return power_guess, orbit(power_guess)[1]
+    lo, hi = 0.7 * power_guess, min(heater.power_max, power_guess)
+    power = brentq(lambda p: orbit(p)[0] - r_target, lo, hi, xtol=1e-9)
+    return float(power), orbit(power)[1]
+
+
+def _cooling_to_radius(
+    model: ModalModel, x_hot: np.ndarray, power_max: float, r_target: float
+) -> tuple[float, float]:
+    """(heater temperature at the trough [°C], cooling time [s]) that peak the radius at target.
+
+    After the heater comes back on the LCE top keeps cooling for a moment, so the radius peaks
+    slightly after the trough; the cooling length is chosen so that this peak equals the target.
+    """
+    tau = 1.0 / float(model.rates[0])
+
+    def peak_radius(t_cool: float) -> float:
+        x_sw = model.advance(x_hot, t_cool, 0.0)
+        _, xs, ps = model.trajectory(x_sw, [(2.0, power_max)], 40, power_before=0.0)
+        return float(np.max(radius_mm(model.outputs(xs, ps).curvature)))
+
+    hi = tau
+    while peak_radius(hi) < r_target:
+        hi *= 2.0
+        if hi > 200 * tau:
+            raise Infeasible(f"cooling never reaches {r_target:g} mm", (0.0, peak_radius(hi)))
+    t_cool = brentq(lambda tc: peak_radius(tc) - r_target, 1e-6, hi, xtol=1e-6)
+    x_sw = model.advance(x_hot, t_cool, 0.0)
+    return float(model.outputs(x_sw, 0.0).T_heater[0]), float(t_cool)
+
+
+def design_pi_gait(
+    plant: Plant,
+    band_mm: tuple[float, float],
+    *,
+    period: float,
+    power_max: float,
+    pwm_period: float = 0.5,
+    temperature_limit: float | None = None,
+    spec: PISpec | None = None,
+    margin: tuple[float, float] = (0.01, 0.015),
+    boost_fraction: float = 0.95,
+    estimator: EstimatorSettings | None = None,
+) -> PIGait:
+    """Design the PI gait on the nominal plant.
+
+    Parameters
+    ----------
+    plant : Plant
+        Nominal design plant.
+    band_mm : (float, float)
+        Radius band [mm].
+    period : float
+        Gait period [s].
+    power_max : float
+        Nominal heater capability [W].
+    pwm_period : float
+        Control slot and PWM period [s].
+    temperature_limit : float, optional
+        [°C]; the hold must stay below it.
+    spec : PISpec, optional
+        Loop specification (its sample time is replaced by the slot).
+    margin : (float, float)
+        Aim this fraction inside the small and the large edge (noise and ripple headroom).
+    boost_fraction : float
+        How far the full-power boost takes the slowest mode towards its hold value (below 1,
+        so a strip that heats faster than designed does not overshoot the small-radius edge).
+    estimator : EstimatorSettings, optional
+
+    Raises
+    ------
+    Infeasible
+        If the hold needs more than the usable power, or cooling cannot fit the period.
+    """
+    model = ModalModel(plant)
+    slot = pwm_period if pwm_period > 0 else 0.5
+    base = spec or PISpec()
+    gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
+    r_lo = band_mm[0] * (1 + margin[0])
+    r_hi = band_mm[1] * (1 - margin[1])
+    p_lim = power_limit(model, power_max, temperature_limit)
+    heater = Heater(power_max, pwm_period)
+    hot = static_inverse(model, 1e3 / r_lo)
+    if hot.power_W > p_lim:
+        steady = float(radius_mm(model.outputs(model.steady_state(p_lim), p_lim).curvature)[0])
+        raise Infeasible(
+            f"holding {r_lo:.4g} mm needs {hot.power_W:.4g} W, above the usable {p_lim:.4g} W",
+            (steady, math.inf),
+        )
+    power_hot, t_hot = _hold_point(model, heater, slot, r_lo, hot.power_W)
+    x_hot = model.steady_state(power_hot)
+    t_trough, t_cool = _cooling_to_radius(model, x_hot, power_max, r_hi)
+    heat_time = period - t_cool
+    if heat_time <= 2 * slot:
+        raise Infeasible(
+            f"cooling from {r_lo:.4g} to {r_hi:.4g} mm takes {t_cool:.3g} s, leaving no time to "
+            f"heat within the {period:g} s period",
+            (r_lo, r_hi),
+        )
+    # d(trough temperature)/d(heat time) = − cooling rate at the trough [K/s]
+    delta = 1e-3
+    earlier = float(model.outputs(model.advance(x_hot, t_cool - delta, 0.0), 0.0).T_heater[0])
+    sensitivity = (earlier - t_trough) / delta
+    # boost threshold: heater temperature when the slowest mode, rising from the trough at full
+    # power, has covered `boost_fraction` of its way to the hold value
+    x_trough = model.advance(x_hot, t_cool, 0.0)
+    mu, b = float(model.rates[0]), float(model.gain_per_watt[0])
+    full = b * power_max / mu
+    target = float(x_trough[0]) + boost_fraction * (b * power_hot / mu - float(x_trough[0]))
+    t_boost = math.log((full - float(x_trough[0])) / (full - target)) / mu
+    x_boost = model.advance(x_trough, t_boost, power_max)
+    threshold = float(model.temperatures(x_boost, power_max)[0, 0])
+    settings = estimator or EstimatorSettings()
+    kf = ModalKalmanFilter(model, slot, power_max, settings)
+    return PIGait(
+        pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),
+        estimator=kf,
+        model=model,
+        T_hot=t_hot,
+        power_hot=power_hot,
+        T_boost=threshold,
+        T_trough=t_trough,
+        trough_sensitivity=sensitivity,
+        heat_time_nominal=heat_time,
+        period=period,
+        power_max=power_max,
+        heater=heater,
+        sample_time=slot,
+    )

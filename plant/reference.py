@@ -1,0 +1,520 @@
+"""Independent high-fidelity reference solver: method of lines on a graded finite-volume mesh.
+
+The layered heat-conduction problem of SPEC §2 is discretised in z by vertex-centred finite
+volumes with a node on every layer boundary (so the heater plane is a node), lumped heat capacity
+per node and a conductance k/Δz per edge.  Robin faces and the planar heater enter the node
+balances exactly.  The resulting linear ODE system
+
+    C dθ/dt = −K θ + f u(t),        θ = T − T_ambient,  θ(0) = 0,
+
+(C diagonal, K symmetric tridiagonal) is integrated with an error-controlled implicit Runge–Kutta
+method (Radau IIA, order 5) using the constant sparse analytic Jacobian −C⁻¹K, restarted at every
+switching instant of the piecewise-constant heater input.  No eigen-decomposition is used anywhere,
+so this is a genuinely different method from the modal model and can validate it.
+
+Mesh rule (see :func:`reference_mesh`)
+--------------------------------------
+Right after a heater switch, each layer next to the heater responds like a semi-infinite solid:
+the heater temperature steps by θ₁(t) = a √t with a = 2 q / (√π Σ eⱼ) (eⱼ = kⱼ / √αⱼ the thermal
+effusivities of the adjacent layers) and the disturbance has penetrated ℓ(t) = √(α t).  A
+second-order scheme then errs by about c θ₁(t) (Δz / ℓ(t))² at the heater, with Δz the cells
+within ℓ(t) of it; c ≈ 0.1 was measured (uniform meshes, paper stack, see the tests).  Requiring
+this to stay below a target ``tol / 10`` for every output time at or after t₁ (the earliest output
+after a switch) gives the local cell size Δz(x) ≤ B √(x + ℓ₁) at distance x from the heater, with
+B² = (tol / 10) √α / (c a) and ℓ₁ = √(α t₁).  The quadratic mapping
+x(ξ) = d (w ξ + (1 − w) ξ²), ξ ∈ [0, 1] uniform, produces exactly Δz ∝ √(x + ℓ₁) with
+w = 2 r (√(1 + 1/r) − 1), r = ℓ₁ / d, and then needs N ≥ 2 √(d (1 − w)) / B cells.  Layers not
+touching the heater are uniform with Δz ≤ B √d.  Every layer has at least 4 cells.  The mapping is
+smooth and fixed while N varies, so the scheme stays second-order accurate under refinement.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+
+from .curvature import curvature_from_resultants, eigenstrain, section_properties
+from .result import Result
+from .scene import Layer, Scene, schedule_segments
+
+__all__ = ["ReferenceMesh", "reference_mesh", "reference_simulate"]
+
+#: Measured error constant of the semi-infinite error model (module docstring).
+_ERROR_CONSTANT = 0.1
+#: Fraction of the scene's temperature tolerance allotted to the spatial error.
+_SPATIAL_SHARE = 0.1
+#: Fraction of the scene's temperature tolerance used as the integrator's atol.
+_TIME_SHARE = 0.01
+#: Fewest cells in any layer.
+_MIN_CELLS = 4
+#: Output samples evaluated at once (bounds memory to about n_nodes × this × 8 bytes).
+_CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class ReferenceMesh:
+    """Vertex-centred finite-volume mesh of the stack and its lumped matrices (per unit area).
+
+    Attributes
+    ----------
+    z : ndarray
+        Node heights, bottom face first [m]; every layer boundary is a node.
+    cell_layer : ndarray of int
+        Layer index of each cell (``len(z) - 1`` cells).
+    boundary_nodes : ndarray of int
+        Node index of each layer boundary (``len(layers) + 1`` entries).
+    heater_node : int
+        Node at the heater plane.
+    capacity : ndarray
+        Lumped heat capacity of each node, C [J/(m² K)].
+    conductance : ndarray
+        Edge conductance k / Δz of each cell [W/(m² K)].
+    cells_per_layer : tuple of int
+        Number of cells in each layer.
+    grading : tuple of float
+        Mapping parameter w of each layer (1 = uniform, smaller = finer at the heater side).
+    t_first : float
+        Earliest output time after a heater switch that the default cell counts were chosen for
+        [s].
+    """
+
+    z: NDArray[np.float64]
+    cell_layer: NDArray[np.int64]
+    boundary_nodes: NDArray[np.int64]
+    heater_node: int
+    capacity: NDArray[np.float64]
+    conductance: NDArray[np.float64]
+    cells_per_layer: tuple[int, ...]
+    grading: tuple[float, ...]
+    t_first: float
+
+    @property
+    def nodes(self) -> int:
+        """Number of nodes."""
+        return int(self.z.size)
+
+    def stiffness(self, h_bottom: float, h_top: float) -> sp.csr_matrix:
+        """Conductance matrix K [W/(m² K)] including the Robin faces (sparse, tridiagonal).
+
+        Parameters
+        ----------
+        h_bottom, h_top : float
+            Convection coefficients of the bottom and top faces [W/(m² K)].
+        """
+        g = self.conductance
+        diag = np.zeros(self.nodes)
+        diag[:-1] += g
+        diag[1:] += g
+        diag[0] += h_bottom
+        diag[-1] += h_top
+        return sp.diags([-g, diag, -g], [-1, 0, 1], format="csr")
+
+
+# ---------------------------------------------------------------------------------------------
+# Mesh
+# ---------------------------------------------------------------------------------------------
+
+
+def _heater_step_coefficient(scene: Scene) -> float:
+    """a in θ₁(t) = a √t, the semi-infinite heater response to a unit step of u [K/√s]."""
+    i = scene.heater.interface
+    adjacent = [scene.layers[j] for j in (i - 1, i) if 0 <= j < len(scene.layers)]
+    effusivity = sum(layer.conductivity / math.sqrt(layer.diffusivity) for layer in adjacent)
+    return 2.0 * scene.heater.flux / (math.sqrt(math.pi) * effusivity)
+
+
+def _first_output_gap(times: NDArray[np.float64], starts: NDArray[np.float64]) -> float:
+    """Smallest positive delay between a switching instant and a later output time [s]."""
+    horizon = float(times[-1]) if times.size else 0.0
+    if horizon <= 0.0:
+        return math.inf
+    k = np.searchsorted(starts, times, side="right") - 1
+    gaps = times - starts[np.maximum(k, 0)]
+    gaps = gaps[gaps > 1e-9 * horizon]  # an output at a switch itself is not a transient
+    return float(gaps.min()) if gaps.size else math.inf
+
+
+def _layer_counts(
+    scene: Scene, t_first: float, tolerance: float
+) -> tuple[list[int], list[float]]:
+    """Default cells per layer and grading parameters w (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        The situation.
+    t_first : float
+        Earliest output delay after a heater switch [s] (``inf`` if none).
+    tolerance : float
+        Temperature tolerance [K].
+
+    Returns
+    -------
+    counts : list of int
+        Cells per layer.
+    grading : list of float
+        Mapping parameter w per layer (1 = uniform); independent of ``tolerance``.
+    """
+    i_heat = scene.heater.interface
+    a = _heater_step_coefficient(scene)
+    target = _SPATIAL_SHARE * tolerance
+    # below this delay the heater has moved by less than the target: nothing to resolve there
+    t1 = max(t_first, (target / a) ** 2) if a > 0.0 else t_first
+    counts: list[int] = []
+    grading: list[float] = []
+    for j, layer in enumerate(scene.layers):
+        d = layer.thickness
+        w = 1.0
+        if j in (i_heat - 1, i_heat) and math.isfinite(t1):
+            r = math.sqrt(layer.diffusivity * t1) / d
+            w = min(1.0, 2.0 * r * (math.sqrt(1.0 + 1.0 / r) - 1.0))
+        grading.append(w)
+        if a <= 0.0:
+            counts.append(_MIN_CELLS)
+            continue
+        b = math.sqrt(target * math.sqrt(layer.diffusivity) / (_ERROR_CONSTANT * a))
+        # graded: Δz(x) = (d/N) sqrt(w² + 4 (1 − w) x / d) ≤ B sqrt(x + ℓ₁); uniform: d/N ≤ B √d
+        need = 2.0 * math.sqrt(d * (1.0 - w)) / b if w < 1.0 else math.sqrt(d) / b
+        counts.append(max(_MIN_CELLS, math.ceil(need - 1e-9)))
+    return counts, grading
+
+
+def reference_mesh(
+    scene: Scene,
+    cells: int | Sequence[int] | None = None,
+    times: ArrayLike | None = None,
+) -> ReferenceMesh:
+    """Build the graded finite-volume mesh of the reference solver.
+
+    Parameters
+    ----------
+    scene : Scene
+        The situation (stack, heater, tolerance, schedule).
+    cells : int or sequence of int, optional
+        Cells in every layer (int) or per layer (sequence).  Default: chosen from
+        ``scene.simulation.tolerance.temperature`` [K] by the rule in the module docstring.  The
+        grading shape does not depend on ``cells``, so refining keeps the mapping fixed.
+    times : array_like, optional
+        Output times [s] the mesh must serve (default ``scene.simulation.times``); the earliest
+        output after a heater switch sets how fine the cells next to the heater must be.
+
+    Returns
+    -------
+    ReferenceMesh
+    """
+    t_out = scene.simulation.times if times is None else np.asarray(times, dtype=float)
+    horizon = float(t_out[-1]) if t_out.size and t_out[-1] > 0 else scene.simulation.duration
+    starts, _ = schedule_segments(scene.heater.schedule, horizon)
+    t_first = _first_output_gap(t_out, starts)
+    auto_counts, grading = _layer_counts(scene, t_first, scene.simulation.tolerance.temperature)
+    n_layers = len(scene.layers)
+    if cells is None:
+        counts = auto_counts
+    elif isinstance(cells, int | np.integer):
+        counts = [int(cells)] * n_layers
+    else:
+        counts = [int(c) for c in cells]
+        if len(counts) != n_layers:
+            raise ValueError(f"cells has {len(counts)} entries for {n_layers} layers")
+    for j, c in enumerate(counts):
+        if c < 1:
+            raise ValueError(f"cells for layer {j} ({scene.layers[j].name}) must be >= 1, got {c}")
+
+    bounds = scene.boundaries
+    i_heat = scene.heater.interface
+    pieces: list[NDArray[np.float64]] = [np.zeros(1)]
+    owner: list[NDArray[np.int64]] = []
+    for j, layer in enumerate(scene.layers):
+        xi = np.linspace(0.0, 1.0, counts[j] + 1)
+        w = grading[j]
+        frac = w * xi + (1.0 - w) * xi**2  # fine end at xi = 0
+        if j == i_heat - 1:  # heater on top of this layer: fine end at the top
+            frac = 1.0 - frac[::-1]
+        x = bounds[j] + layer.thickness * frac
+        x[0], x[-1] = bounds[j], bounds[j + 1]
+        pieces.append(x[1:])
+        owner.append(np.full(counts[j], j, dtype=np.int64))
+    z = np.concatenate(pieces)
+    cell_layer = np.concatenate(owner)
+    dz = np.diff(z)
+    if np.any(dz <= 0.0):
+        raise ValueError("mesh has non-positive cells (layer too thin for the cell count?)")
+    k = np.array([scene.layers[j].conductivity for j in cell_layer])
+    rho_c = np.array([scene.layers[j].heat_capacity for j in cell_layer])
+    capacity = np.zeros(z.size)
+    capacity[:-1] += 0.5 * rho_c * dz
+    capacity[1:] += 0.5 * rho_c * dz
+    boundary_nodes = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return ReferenceMesh(
+        z=z,
+        cell_layer=cell_layer,
+        boundary_nodes=boundary_nodes,
+        heater_node=int(boundary_nodes[i_heat]),
+        capacity=capacity,
+        conductance=k / dz,
+        cells_per_layer=tuple(counts),
+        grading=tuple(grading),
+        t_first=t_first,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Curvature: exact integration of the piecewise-linear FV field through the eigenstrain law
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _LayerQuadrature:
+    """Per active layer: nodal weights of the chord integrals and the eigenstrain kinks."""
+
+    layer: Layer
+    nodes: slice
+    weight_n: NDArray[np.float64]  # E ∫ φ_j dz          [Pa m]
+    weight_m: NDArray[np.float64]  # E ∫ φ_j z dz        [Pa m²]
+    z_low: NDArray[np.float64]  # lower node of each cell [m]
+    dz: NDArray[np.float64]  # cell sizes [m]
+    kink_t: NDArray[np.float64]  # knot temperatures [°C]
+    kink_c: NDArray[np.float64]  # E × slope change of ε⁰ at each knot [Pa/K]
+
+
+def _quadrature(scene: Scene, mesh: ReferenceMesh) -> list[_LayerQuadrature]:
+    out: list[_LayerQuadrature] = []
+    for j, layer in enumerate(scene.layers):
+        if not layer.is_active:
+            continue
+        lo, hi = int(mesh.boundary_nodes[j]), int(mesh.boundary_nodes[j + 1])
+        zn = mesh.z[lo : hi + 1]
+        dz = np.diff(zn)
+        za = zn[:-1]
+        e = layer.modulus
+        wn = np.zeros(zn.size)
+        wn[:-1] += 0.5 * dz
+        wn[1:] += 0.5 * dz
+        wm = np.zeros(zn.size)
+        wm[:-1] += dz * (0.5 * za + dz / 6.0)
+        wm[1:] += dz * (0.5 * za + dz / 3.0)
+        if layer.shrink_strain is not None and len(layer.shrink_strain.temperature) > 1:
+            tk = np.asarray(layer.shrink_strain.temperature, dtype=float)
+            sk = np.diff(np.asarray(layer.shrink_strain.strain, dtype=float)) / np.diff(tk)
+            slope_change = np.diff(np.concatenate([[0.0], sk, [0.0]]))
+            keep = slope_change != 0.0
+            kink_t, kink_c = tk[keep], -e * slope_change[keep]  # ε⁰ = −shrink
+        else:
+            kink_t, kink_c = np.zeros(0), np.zeros(0)
+        out.append(
+            _LayerQuadrature(layer, slice(lo, hi + 1), e * wn, e * wm, za, dz, kink_t, kink_c)
+        )
+    return out
+
+
+def _curvature(
+    temperature_c: NDArray[np.float64],
+    quad: list[_LayerQuadrature],
+    ambient: float,
+    section: Any,
+) -> NDArray[np.float64]:
+    """Curvature [1/m] from nodal temperatures [°C], shape (n_samples, n_nodes).
+
+    T is linear on each cell and ε⁰(T) piecewise linear, so E ε⁰(T(z)) is piecewise linear in z.
+    The chord of the nodal values is integrated exactly (weights ``weight_n``/``weight_m``); where
+    a cell straddles a knot of the shrink curve, the exact triangle between chord and kinked
+    integrand is added (area u_a u_b / (2 |u_a − u_b|), centroid at (1 + x₀)/3 of the cell).
+    """
+    n_samples = temperature_c.shape[0]
+    n_force = np.zeros(n_samples)
+    moment = np.zeros(n_samples)
+    for q in quad:
+        t_layer = temperature_c[:, q.nodes]
+        strain = eigenstrain(q.layer, t_layer, ambient)
+        n_force += strain @ q.weight_n
+        moment += strain @ q.weight_m
+        for tk, ck in zip(q.kink_t, q.kink_c, strict=True):
+            u = t_layer - tk
+            ua, ub = u[:, :-1], u[:, 1:]
+            rows, cols = np.nonzero(ua * ub < 0.0)
+            if rows.size == 0:
+                continue
+            a, b = ua[rows, cols], ub[rows, cols]
+            area = a * b / (2.0 * np.abs(a - b))  # ≤ 0: convex kink lies below its chord
+            x0 = a / (a - b)
+            dz = q.dz[cols]
+            dn = ck * dz * area
+            dm = dn * (q.z_low[cols] + dz * (1.0 + x0) / 3.0)
+            n_force += np.bincount(rows, weights=dn, minlength=n_samples)
+            moment += np.bincount(rows, weights=dm, minlength=n_samples)
+    if not quad:
+        return np.zeros(n_samples)
+    return curvature_from_resultants(n_force, moment, section)
+
+
+# ---------------------------------------------------------------------------------------------
+# Solver
+# ---------------------------------------------------------------------------------------------
+
+
+def _steady_rise(scene: Scene) -> float:
+    """Steady heater temperature rise at u = 1 from series resistances [K] (scale for rtol)."""
+    i = scene.heater.interface
+    env = scene.environment
+    r_b = sum(layer.thickness / layer.conductivity for layer in scene.layers[:i])
+    r_t = sum(layer.thickness / layer.conductivity for layer in scene.layers[i:])
+    g_b = 1.0 / (r_b + 1.0 / env.h_bottom) if env.h_bottom > 0 else 0.0
+    g_t = 1.0 / (r_t + 1.0 / env.h_top) if env.h_top > 0 else 0.0
+    return scene.heater.flux / (g_b + g_t)
+
+
+def reference_simulate(
+    scene: Scene,
+    *,
+    cells: int | Sequence[int] | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
+    times: ArrayLike | None = None,
+    method: str = "Radau",
+) -> Result:
+    """Simulate a scene with the independent method-of-lines reference solver.
+
+    Parameters
+    ----------
+    scene : Scene
+        The situation to simulate (validated, see :func:`plant.scene.load_scene`).
+    cells : int or sequence of int, optional
+        Cells per layer (one number for all layers, or one per layer).  Default: chosen from the
+        scene's temperature tolerance [K] so the spatial error at the heater is about a tenth of
+        it (see :func:`reference_mesh`).
+    rtol : float, optional
+        Relative tolerance of the time integrator [-].  Default: ``10 * atol / θ_ss`` with θ_ss
+        the steady heater rise at full power [K], capped to [1e-10, 1e-4].
+    atol : float, optional
+        Absolute tolerance of the time integrator [K].  Default: tolerance / 100.
+    times : array_like, optional
+        Non-decreasing output times ≥ 0 [s].  Default: ``scene.simulation.times``.
+    method : {"Radau", "BDF"}
+        Implicit integrator of :func:`scipy.integrate.solve_ivp`.  Radau (order 5, stiffly
+        accurate) is the default: on the paper's pulsed scene it reached a given maximum error
+        over a 1 ms output grid in fewer RHS evaluations and less wall time than BDF (e.g. 7e-5 K
+        in 0.15 s against 1.4e-3 K in 0.11 s or 1.0e-4 K in 0.19 s for BDF), and its accuracy per
+        step matters more than step cost for a 3-diagonal system of a few dozen nodes.
+
+    Returns
+    -------
+    Result
+        ``t`` [s], ``T_heater`` [°C] (heater node), ``T_max`` [°C] (max over the nodes),
+        ``curvature`` [1/m] and ``info`` with keys ``model``, ``method``, ``cells_per_layer``,
+        ``grading``, ``nodes``, ``smallest_cell_m``, ``t_first``, ``rtol``, ``atol``,
+        ``segments``, ``nfev``, ``njev``, ``nlu``, ``wall_time_s``.
+
+    Notes
+    -----
+    The input u(t) is piecewise constant (:func:`plant.scene.schedule_segments`); the integrator
+    is restarted at every switching instant with the previous segment's final state, so no step
+    straddles a discontinuity.  Output values come from the integrator's continuous extension,
+    evaluated in chunks to bound memory.
+    """
+    wall0 = _time.perf_counter()
+    if method not in ("Radau", "BDF"):
+        raise ValueError(f"method must be 'Radau' or 'BDF', got {method!r}")
+    t_out = scene.simulation.times if times is None else np.asarray(times, dtype=float)
+    if t_out.ndim != 1 or t_out.size == 0:
+        raise ValueError("times must be a non-empty 1-D array of output times [s]")
+    if not np.all(np.isfinite(t_out)) or t_out[0] < 0.0 or np.any(np.diff(t_out) < 0.0):
+        raise ValueError("times must be finite, >= 0 and non-decreasing")
+    tol = scene.simulation.tolerance.temperature
+    atol_v = float(_TIME_SHARE * tol if atol is None else atol)
+    if rtol is None:
+        scale = max(_steady_rise(scene), 1.0)
+        rtol_v = float(min(max(10.0 * atol_v / scale, 1e-10), 1e-4))
+    else:
+        rtol_v = float(rtol)
+
+    mesh = reference_mesh(scene, cells=cells, times=t_out)
+    env = scene.environment
+    stiffness = mesh.stiffness(env.h_bottom, env.h_top)
+    inv_c = 1.0 / mesh.capacity
+    jac = (-(sp.diags(inv_c) @ stiffness)).tocsc()
+    jac_csr = jac.tocsr()
+    forcing = np.zeros(mesh.nodes)
+    forcing[mesh.heater_node] = scene.heater.flux * inv_c[mesh.heater_node]
+
+    horizon = float(t_out[-1])
+    if horizon > 0.0:
+        starts, levels = schedule_segments(scene.heater.schedule, horizon)
+    else:
+        starts, levels = np.zeros(1), np.zeros(1)
+    ends = np.append(starts[1:], horizon)
+
+    quad = _quadrature(scene, mesh)
+    section = section_properties(scene.layers)
+    ambient = env.ambient
+    n_out = t_out.size
+    t_heater = np.empty(n_out)
+    t_max = np.empty(n_out)
+    kappa = np.empty(n_out)
+
+    def emit(idx: NDArray[np.int64], theta: NDArray[np.float64]) -> None:
+        """Store outputs for samples ``idx`` from θ [K] of shape (n_nodes, len(idx))."""
+        t_heater[idx] = theta[mesh.heater_node] + ambient
+        t_max[idx] = theta.max(axis=0) + ambient
+        kappa[idx] = _curvature(theta.T + ambient, quad, ambient, section)
+
+    # samples belong to the segment that contains them (the last one also owns its end)
+    seg_of = np.clip(np.searchsorted(starts, t_out, side="right") - 1, 0, starts.size - 1)
+    y = np.zeros(mesh.nodes)
+    nfev = njev = nlu = 0
+    for k, (t0, t1, u) in enumerate(zip(starts, ends, levels, strict=True)):
+        idx_all = np.nonzero(seg_of == k)[0]
+        if t1 <= t0 or (u == 0.0 and not np.any(y)):
+            for lo in range(0, idx_all.size, _CHUNK):
+                idx = idx_all[lo : lo + _CHUNK]
+                emit(idx, np.repeat(y[:, None], idx.size, axis=1))
+            continue
+        drive = forcing * u
+
+        def rhs(_t: float, state: NDArray[np.float64], drive: NDArray[np.float64] = drive) -> Any:
+            return jac_csr @ state + drive
+
+        sol = solve_ivp(
+            rhs,
+            (float(t0), float(t1)),
+            y,
+            method=method,
+            jac=jac,
+            rtol=rtol_v,
+            atol=atol_v,
+            dense_output=True,
+        )
+        if not sol.success:
+            raise RuntimeError(f"reference integrator failed on [{t0}, {t1}] s: {sol.message}")
+        nfev += int(sol.nfev)
+        njev += int(sol.njev)
+        nlu += int(sol.nlu)
+        for lo in range(0, idx_all.size, _CHUNK):
+            idx = idx_all[lo : lo + _CHUNK]
+            emit(idx, np.atleast_2d(sol.sol(t_out[idx])).reshape(mesh.nodes, idx.size))
+        y = sol.y[:, -1].copy()
+
+    info: dict[str, Any] = {
+        "model": "reference",
+        "method": f"method of lines, vertex-centred FV, scipy solve_ivp {method}",
+        "cells_per_layer": list(mesh.cells_per_layer),
+        "grading": list(mesh.grading),
+        "nodes": mesh.nodes,
+        "smallest_cell_m": float(np.diff(mesh.z).min()),
+        "t_first": mesh.t_first,
+        "rtol": rtol_v,
+        "atol": atol_v,
+        "segments": int(starts.size),
+        "nfev": nfev,
+        "njev": njev,
+        "nlu": nlu,
+        "wall_time_s": _time.perf_counter() - wall0,
+    }
+    return Result(t=t_out.copy(), T_heater=t_heater, T_max=t_max, curvature=kappa, info=info)
