@@ -55,6 +55,8 @@ _SPATIAL_SHARE = 0.1
 _TIME_SHARE = 0.01
 #: Fewest cells in any layer.
 _MIN_CELLS = 4
+#: Largest system handed to the integrator as a dense Jacobian (sparse above).
+_DENSE_MAX_NODES = 64
 #: Output samples evaluated at once (bounds memory to about n_nodes × this × 8 bytes).
 _CHUNK = 4096
 
@@ -391,8 +393,9 @@ def reference_simulate(
         scene's temperature tolerance [K] so the spatial error at the heater is about a tenth of
         it (see :func:`reference_mesh`).
     rtol : float, optional
-        Relative tolerance of the time integrator [-].  Default: ``10 * atol / θ_ss`` with θ_ss
-        the steady heater rise at full power [K], capped to [1e-10, 1e-4].
+        Relative tolerance of the time integrator [-].  Default: ``atol / θ_ss`` with θ_ss the
+        steady heater rise at full power [K] (at least 1 K), capped to [1e-10, 1e-4].  A looser
+        rtol lets the continuous extension err by up to tol/10 in the first step after a switch.
     atol : float, optional
         Absolute tolerance of the time integrator [K].  Default: tolerance / 100.
     times : array_like, optional
@@ -431,7 +434,7 @@ def reference_simulate(
     atol_v = float(_TIME_SHARE * tol if atol is None else atol)
     if rtol is None:
         scale = max(_steady_rise(scene), 1.0)
-        rtol_v = float(min(max(10.0 * atol_v / scale, 1e-10), 1e-4))
+        rtol_v = float(min(max(atol_v / scale, 1e-10), 1e-4))
     else:
         rtol_v = float(rtol)
 
@@ -439,8 +442,12 @@ def reference_simulate(
     env = scene.environment
     stiffness = mesh.stiffness(env.h_bottom, env.h_top)
     inv_c = 1.0 / mesh.capacity
-    jac = (-(sp.diags(inv_c) @ stiffness)).tocsc()
-    jac_csr = jac.tocsr()
+    jac_csr = (-(sp.diags(inv_c) @ stiffness)).tocsr()
+    # The Jacobian is built sparse and analytically.  The integrator gets the storage that is
+    # faster for it: LAPACK dense LU beats SuperLU's per-call overhead up to about 64 nodes
+    # (paper pulsed scene, 1 ms output: 0.068 s against 0.074 s at 16 nodes), sparse LU wins
+    # above (0.22 s against 0.35 s at 151 nodes).
+    jac: Any = jac_csr.toarray() if mesh.nodes <= _DENSE_MAX_NODES else jac_csr.tocsc()
     forcing = np.zeros(mesh.nodes)
     forcing[mesh.heater_node] = scene.heater.flux * inv_c[mesh.heater_node]
 
