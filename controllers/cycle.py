@@ -5,17 +5,18 @@ Each cycle of fixed period T heats with PWM pulses of average power P for t_on, 
 quantities y = (heater temperature at the end of heating, heater temperature at the end of the
 period) — the proxies of the small- and large-radius extremes.
 
-The sensitivity S = ∂y/∂θ at the nominal periodic orbit comes from the exact periodic solution of
-the modal model.  After each cycle the regulator measures y (the peak from the Kalman filter at the
-end of heating, the trough from a fit of the last cooling readings) and applies the integral law
+The first cycle starts from ambient and needs more energy than a periodic one; its knobs are
+solved on the exact modal model so that the nominal strip enters its periodic orbit after one
+cycle.  For the next few (start-up) cycles the regulator re-plans each cycle on the model from the
+Kalman filter's state, corrected by the previous cycle's prediction error (a Newton solve on the
+cycle map).  After that it applies the integral law
 
-    θ_{k+1} = θ_k − g_k S⁻¹ (y_k − τ_k − y_ref),
+    θ_{k+1} = θ_k − g S⁻¹ (y_k − y_ref),
 
-where τ_k is the model's estimate of how far cycle k still was from a periodic orbit (the start-up
-from ambient), so the law corrects model errors, not transients.  g_k = 1 (deadbeat on the design
-sensitivity) for the first updates, then g < 1, whose pole 1 − g averages sensor noise over cycles
-(:func:`learning_noise_gain`).  A strip that differs from the design (h, ambient, heater
-capability) therefore ends with its extremes on the targets.  No intra-cycle feedback is used.
+with S = ∂y/∂θ the sensitivity of the exact periodic solution at the nominal orbit and g < 1, whose
+pole 1 − g averages sensor noise over cycles (:func:`learning_noise_gain`).  A strip that differs
+from the design (h, ambient, heater capability) therefore ends with its extremes on the targets.
+No intra-cycle feedback is used: each cycle itself is open loop.
 """
 
 from __future__ import annotations
@@ -116,6 +117,7 @@ class CycleRegulator:
     on_time_bounds: tuple[float, float]
     sample_time: float = 0.5
     learning_gain: float = 0.3
+    startup_cycles: int = 3
     trough_samples: int = 4
     name: str = "cycle"
     cycle_starts: list[float] = field(default_factory=list)
@@ -126,16 +128,11 @@ class CycleRegulator:
     history: list[dict[str, float]] = field(default_factory=list)
     cooling: list[tuple[float | None, float]] = field(default_factory=list)
     _open_loop: NDArray[np.float64] | None = field(default=None, repr=False)
-    _last: tuple[NDArray[np.float64], NDArray[np.float64]] | None = field(default=None, repr=False)
-    _design_inverse: NDArray[np.float64] | None = field(default=None, repr=False)
+    predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     _startup: NDArray[np.float64] | None = field(default=None, repr=False)
 
     def reset(self) -> None:
         """Start from ambient with the nominal knobs."""
-        if self._design_inverse is None:
-            self._design_inverse = self.inverse_sensitivity.copy()
-        self.inverse_sensitivity = self._design_inverse.copy()
-        self._last = None
         self.estimator.reset()
         self.cycle_starts = []
         if self._startup is None:
@@ -209,50 +206,57 @@ class CycleRegulator:
                 break
         return theta
 
-    def _learn(self, trough: float | None) -> None:
-        y = np.array([self.peak, np.nan if trough is None else trough])
-        if not np.all(np.isfinite(y)):
-            return
-        k = len(self.cycle_starts)
-        error = y - self.y_ref
-        # deadbeat steps on the design sensitivity (refined by Broyden) while the start-up error
-        # dominates, then the gain g, whose pole 1 − g averages sensor noise over cycles
-        gain = 1.0 if k <= 3 else self.learning_gain
-        if k == 1:
-            # the first cycle was the start-up one: its error is the model error of the strip,
-            # to be removed from the periodic knobs
-            base = np.array([self.gait.power, self.gait.on_time])
-        else:
-            base = self.theta
-            if self._last is not None and k <= 3:
-                d_theta = self.theta - self._last[0]
-                d_y = y - self._last[1]
-                h_dy = self.inverse_sensitivity @ d_y
-                denom = float(d_theta @ h_dy)
-                if np.linalg.norm(d_y) > 0.3 and abs(denom) > 1e-12:
-                    update = np.outer(d_theta - h_dy, d_theta @ self.inverse_sensitivity) / denom
-                    candidate = self.inverse_sensitivity + update
-                    ratio = np.linalg.norm(candidate) / np.linalg.norm(self.inverse_sensitivity)
-                    if 0.5 < ratio < 2.0:
-                        self.inverse_sensitivity = candidate
+    def _plan(self, x0: NDArray[np.float64], model_error: NDArray[np.float64]) -> None:
+        """Knobs whose model prediction from ``x0``, plus ``model_error``, hits the targets."""
+        theta = self.theta.copy()
         lo = np.array([self.power_bounds[0], self.on_time_bounds[0]])
         hi = np.array([self.power_bounds[1], self.on_time_bounds[1]])
-        new = np.clip(base - gain * self.inverse_sensitivity @ error, lo, hi)
-        if k >= 2:
-            self._last = (self.theta.copy(), y.copy())
-        else:
-            self._last = None
-        self.theta = new
-        self.history.append(
-            {
-                "cycle": k,
-                "peak": float(y[0]),
-                "trough": float(y[1]),
-                "power": float(self.theta[0]),
-                "on_time": float(self.theta[1]),
-            }
-        )
-        self._load()
+        steps = np.array([1e-3 * self.heater.power_max, 1e-2])
+        for _ in range(6):
+            base = self.predict(x0, theta)
+            residual = base + model_error - self.y_ref
+            jac = np.column_stack(
+                [
+                    (self.predict(x0, theta + np.eye(2)[j] * steps[j]) - base) / steps[j]
+                    for j in (0, 1)
+                ]
+            )
+            try:
+                delta = np.linalg.solve(jac, residual)
+            except np.linalg.LinAlgError:  # pragma: no cover - the map is regular in practice
+                break
+            theta = np.clip(theta - delta, lo, hi)
+            if np.all(np.abs(delta) < 1e-7 * np.maximum(np.abs(theta), 1.0)):
+                break
+        self.theta = theta
+
+    def _learn(self, trough: float | None, x_now: NDArray[np.float64]) -> None:
+        y = np.array([self.peak, np.nan if trough is None else trough])
+        k = len(self.cycle_starts)
+        if np.all(np.isfinite(y)):
+            if k <= self.startup_cycles:
+                # start-up: the strip is not on its orbit yet, so re-plan the coming cycle on the
+                # model from the estimated state, corrected by the last cycle's prediction error
+                self._plan(x_now, y - self.predicted)
+            else:
+                # periodic regime: integral law on the cycle errors, pole 1 − g
+                lo = np.array([self.power_bounds[0], self.on_time_bounds[0]])
+                hi = np.array([self.power_bounds[1], self.on_time_bounds[1]])
+                step = self.learning_gain * self.inverse_sensitivity @ (y - self.y_ref)
+                self.theta = np.clip(self.theta - step, lo, hi)
+            self.history.append(
+                {
+                    "cycle": k,
+                    "peak": float(y[0]),
+                    "trough": float(y[1]),
+                    "predicted_peak": float(self.predicted[0]),
+                    "predicted_trough": float(self.predicted[1]),
+                    "power": float(self.theta[0]),
+                    "on_time": float(self.theta[1]),
+                }
+            )
+            self._load()
+        self.predicted = self.predict(x_now, self.theta)
 
     def step(self, t: float, measurement: float | None) -> float:
         """Duty for the slot starting at ``t`` [s]."""
@@ -268,7 +272,9 @@ class CycleRegulator:
             self.cooling.append((measurement, curve))
         if not self.cycle_starts or t >= self.cycle_starts[-1] + period - 1e-9:
             if self.cycle_starts:
-                self._learn(fit_trough(self.cooling[-self.trough_samples :]))
+                self._learn(fit_trough(self.cooling[-self.trough_samples :]), self.estimator.x[:-1])
+            else:
+                self.predicted = self.y_ref.copy()  # the start-up knobs were solved for it
             self.cycle_starts.append(t)
             self.peak = float("nan")
             self.cooling = []
