@@ -7,8 +7,12 @@ Subcommands
     Simulate a scene (a TOML path or a bundled name) and print a summary or one JSON object.
 ``scenes``
     List the bundled scenes.
+``design [SCENE] [--plant KEY=VALUE ...] [--sensor KEY=VALUE ...] [--cycles N] [--json]``
+    Design feedforward, PI and cycle-to-cycle gait controllers on the nominal scene (default
+    ``gait-default``) and evaluate them on the true strip; an infeasible band exits 3.
 ``demo [--out DIR]``
-    Simulate the bundled default scene, print a summary, save a plot and the JSON.
+    The main job: ``design`` on ``gait-default`` for every band-tracking mismatch case, with
+    tables and plots.
 ``reproduce {fig2,fig3,fig4,all} [--out DIR]``
     The seed paper's figures: PNG + CSV + a printed table each.
 ``calibrate paper [--write DIR] [--json]`` / ``calibrate fit SCENE --data CSV --param PATH ...``
@@ -24,12 +28,9 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-DEFAULT_SCENE = "paper-printed-pulsed"
 
 
 def _finite_or_none(values: np.ndarray) -> list[float | None]:
@@ -168,24 +169,49 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    import plant
+    from .gait_regulation import run_main_job
 
-    from .plots import plot_results
+    run_main_job(args.scene, args.out, args.cycles)
+    return 0
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    report, result = simulation_report(args.scene)
-    print(_summary(args.scene, report))
-    reference = plant.reference_simulate(plant.load_scene(args.scene))
-    dev = float(np.max(np.abs(reference.T_heater - result.T_heater)))
-    print(
-        f"reference solver: max |ΔT_heater| = {dev:.2e} K "
-        f"(modal {result.info['wall_time_s'] * 1e3:.1f} ms, "
-        f"reference {reference.info['wall_time_s'] * 1e3:.0f} ms)"
-    )
-    png = plot_results([result, reference], ["modal", "reference"], out / "demo.png", args.scene)
-    (out / "demo.json").write_text(json.dumps(report, allow_nan=False))
-    print(f"wrote {png} and {out / 'demo.json'}")
+
+def _key_values(items: Sequence[str] | None, option: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{option} {item!r}: expected KEY=VALUE")
+        try:
+            out[key] = float(value)
+        except ValueError:
+            raise ValueError(f"{option} {key}: expected a number, got {value!r}") from None
+        if not math.isfinite(out[key]):
+            raise ValueError(f"{option} {key}: must be finite, got {value!r}")
+    return out
+
+
+_SENSOR_KEYS = {"noise", "bias", "dropout", "seed"}
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from .gait_regulation import design_report, run_main_job
+
+    overrides = _key_values(args.plant, "--plant")
+    sensor = _key_values(args.sensor, "--sensor")
+    unknown = sorted(set(sensor) - _SENSOR_KEYS)
+    if unknown:
+        raise ValueError(
+            f"--sensor {unknown[0]}: unknown key (allowed: {', '.join(sorted(_SENSOR_KEYS))})"
+        )
+    if args.json or overrides or sensor:
+        report = design_report(args.scene, overrides, sensor, args.cycles)
+        if args.json:
+            json.dump(_jsonable(report), sys.stdout, allow_nan=False)
+            sys.stdout.write("\n")
+        else:
+            print(json.dumps(_jsonable(report), indent=2, allow_nan=False))
+        return 0 if report["feasible"] else 3
+    run_main_job(args.scene, args.out, args.cycles)
     return 0
 
 
@@ -224,9 +250,29 @@ def build_parser() -> argparse.ArgumentParser:
     # the calibration command keeps its own parser (plant.calibrate.main)
     sub.add_parser("calibrate", help="fit scene parameters to data", add_help=False)
 
-    demo = sub.add_parser("demo", help="simulate the default scene and plot it")
-    demo.add_argument("--scene", default=DEFAULT_SCENE)
+    design = sub.add_parser("design", help="design and evaluate gait controllers")
+    design.add_argument("scene", nargs="?", default="gait-default")
+    design.add_argument(
+        "--plant",
+        action="append",
+        metavar="KEY=VALUE",
+        help="true-plant override (h_top, h_bottom, ambient, power_max, layers.N.KEY)",
+    )
+    design.add_argument(
+        "--sensor",
+        action="append",
+        metavar="KEY=VALUE",
+        help="sensor model: noise [K RMS], bias [K], dropout [-], seed",
+    )
+    design.add_argument("--cycles", type=int, default=12, help="cycles after start-up")
+    design.add_argument("--json", action="store_true")
+    design.add_argument("--out", default="out/design", help="folder for the plots")
+    design.set_defaults(func=_cmd_design)
+
+    demo = sub.add_parser("demo", help="the main job: gait design on gait-default, all cases")
+    demo.add_argument("--scene", default="gait-default")
     demo.add_argument("--out", default="out/demo")
+    demo.add_argument("--cycles", type=int, default=12)
     demo.set_defaults(func=_cmd_demo)
     return parser
 

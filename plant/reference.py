@@ -144,9 +144,7 @@ def _first_output_gap(times: NDArray[np.float64], starts: NDArray[np.float64]) -
     return float(gaps.min()) if gaps.size else math.inf
 
 
-def _layer_counts(
-    scene: Scene, t_first: float, tolerance: float
-) -> tuple[list[int], list[float]]:
+def _layer_counts(scene: Scene, t_first: float, tolerance: float) -> tuple[list[int], list[float]]:
     """Default cells per layer and grading parameters w (module docstring).
 
     Parameters
@@ -402,10 +400,10 @@ def reference_simulate(
         Non-decreasing output times ≥ 0 [s].  Default: ``scene.simulation.times``.
     method : {"Radau", "BDF"}
         Implicit integrator of :func:`scipy.integrate.solve_ivp`.  Radau (order 5, stiffly
-        accurate) is the default: on the paper's pulsed scene it reached a given maximum error
-        over a 1 ms output grid in fewer RHS evaluations and less wall time than BDF (e.g. 7e-5 K
-        in 0.15 s against 1.4e-3 K in 0.11 s or 1.0e-4 K in 0.19 s for BDF), and its accuracy per
-        step matters more than step cost for a 3-diagonal system of a few dozen nodes.
+        accurate) is the default because it is faster at equal accuracy: on the paper's pulsed
+        scenes with 1 ms output it reached a 2e-5 K maximum time error in 0.074 s (α_LCE as
+        printed) and 0.093 s (α_LCE = 1.54e-6), where BDF needed rtol = 1e-7 and 0.104 s /
+        0.128 s; at equal rtol BDF errs 10-20 times more.
 
     Returns
     -------
@@ -413,7 +411,8 @@ def reference_simulate(
         ``t`` [s], ``T_heater`` [°C] (heater node), ``T_max`` [°C] (max over the nodes),
         ``curvature`` [1/m] and ``info`` with keys ``model``, ``method``, ``cells_per_layer``,
         ``grading``, ``nodes``, ``smallest_cell_m``, ``t_first``, ``rtol``, ``atol``,
-        ``segments``, ``nfev``, ``njev``, ``nlu``, ``wall_time_s``.
+        ``segments``, ``nfev``, ``njev``, ``nlu``, ``wall_time_s``, plus the nodal profile at
+        the last output time: ``z_nodes`` [m] and ``T_final`` [°C] (arrays).
 
     Notes
     -----
@@ -478,12 +477,12 @@ def reference_simulate(
     nfev = njev = nlu = 0
     for k, (t0, t1, u) in enumerate(zip(starts, ends, levels, strict=True)):
         idx_all = np.nonzero(seg_of == k)[0]
-        if t1 <= t0 or (u == 0.0 and not np.any(y)):
+        drive = forcing * u
+        if t1 <= t0 or not (np.any(drive) or np.any(y)):  # nothing happens on this segment
             for lo in range(0, idx_all.size, _CHUNK):
                 idx = idx_all[lo : lo + _CHUNK]
                 emit(idx, np.repeat(y[:, None], idx.size, axis=1))
             continue
-        drive = forcing * u
 
         def rhs(_t: float, state: NDArray[np.float64], drive: NDArray[np.float64] = drive) -> Any:
             return jac_csr @ state + drive
@@ -522,6 +521,8 @@ def reference_simulate(
         "nfev": nfev,
         "njev": njev,
         "nlu": nlu,
+        "z_nodes": mesh.z.copy(),
+        "T_final": y + ambient,
         "wall_time_s": _time.perf_counter() - wall0,
     }
     return Result(t=t_out.copy(), T_heater=t_heater, T_max=t_max, curvature=kappa, info=info)

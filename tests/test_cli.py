@@ -101,3 +101,36 @@ def test_plot_is_written(tmp_path, capsys) -> None:
     assert main(["simulate", "paper-printed-pulsed", "--plot", str(png)]) == 0
     assert png.stat().st_size > 10_000
     assert "radius" in capsys.readouterr().out
+
+
+def test_design_json_contract(capsys) -> None:
+    assert (
+        main(
+            ["design", "--json", "--cycles", "10", "--plant", "h_top=10.0", "--sensor", "noise=0.1"]
+        )
+        == 0
+    )
+    data = json.loads(capsys.readouterr().out)
+    assert data["feasible"] is True
+    assert set(data["controllers"]) == {"feedforward", "pi", "cycle"}
+    keys = {
+        "band_violation_mm",
+        "min_radius_mm",
+        "max_radius_mm",
+        "period_s",
+        "stroke_mm",
+        "speed_mm_s",
+        "energy_per_mm_J",
+        "peak_T_C",
+    }
+    for metrics in data["controllers"].values():
+        assert set(metrics) == keys
+        assert 0 < metrics["min_radius_mm"] < metrics["max_radius_mm"]
+
+
+def test_design_bad_override_is_one_line(capsys) -> None:
+    assert main(["design", "--json", "--plant", "h_sideways=3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "h_sideways" in err
+    assert main(["design", "--json", "--sensor", "noise=abc"]) == 2
+    assert "noise" in capsys.readouterr().err

@@ -128,3 +128,24 @@ def test_heater_on_a_face_and_one_insulated_face() -> None:
     assert p.steady()["T_heater"] == pytest.approx(expected, rel=1e-12)
     late = plant.simulate(scene, n_modes=50, times=[400.0])
     assert late.T_heater[0] == pytest.approx(expected, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["paper-printed-pulsed", "paper-calibrated-pulsed"])
+def test_modal_agrees_with_the_reference_solver(name: str) -> None:
+    scene = plant.load_scene(name)
+    modal = plant.simulate(scene)
+    ref = plant.reference_simulate(scene)
+    np.testing.assert_array_equal(modal.t, ref.t)
+    assert np.max(np.abs(modal.T_heater - ref.T_heater)) <= scene.simulation.tolerance.temperature
+    assert np.max(np.abs(modal.T_max - ref.T_max)) <= 2 * scene.simulation.tolerance.temperature
+    bent = np.abs(ref.curvature) >= 1.0  # R <= 1 m
+    rel = np.abs(modal.curvature[bent] - ref.curvature[bent]) / np.abs(ref.curvature[bent])
+    assert np.max(rel) < 1e-2
+
+
+def test_modal_agrees_with_the_reference_at_1ms_output() -> None:
+    scene = plant.load_scene("paper-printed-pulsed")
+    t = np.linspace(0.0, 75.0, 75001)
+    modal = plant.simulate(scene, times=t)
+    ref = plant.reference_simulate(scene, times=t)
+    assert np.max(np.abs(modal.T_heater - ref.T_heater)) <= 0.01
