@@ -39,7 +39,7 @@ def _generate(app: object) -> None:
 
     out = Path(__file__).resolve().parent / "_generated"
     out.mkdir(exist_ok=True)
-    with contextlib.redirect_stdout(io.StringIO()):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         run("all", out)
     presets = ("paper-printed-pulsed", "paper-calibrated-pulsed")
     lines = [

@@ -1157,7 +1157,7 @@ def calibrate(
         Treat the sigmas as absolute 1-σ uncertainties (covariance (JᵀJ)⁻¹); otherwise scale by
         the residual variance s² = Σr² / (m − n) like :func:`scipy.optimize.curve_fit`.
     flag_residual : float
-        Flag (and warn about) data whose |weighted residual| exceeds this [-].
+        Flag (and warn about) data whose weighted residual exceeds, in magnitude, this [-].
     condition_limit : float
         Warn when the condition number of the column-scaled Jacobian exceeds this [-].
     max_nfev, ftol, xtol, gtol, diff_step, loss

@@ -84,7 +84,7 @@ def modal_error_bound(
     Returns
     -------
     ndarray, shape (basis.n_modes,)
-        Entry N−1 bounds max |T_heater − exact| over the output samples for N modes.
+        Entry N−1 bounds the largest absolute T_heater error over the output samples for N modes.
     """
     t = np.asarray(times, dtype=float)
     if t.size > 1 and np.any(np.diff(t) < 0):

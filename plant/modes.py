@@ -172,7 +172,7 @@ def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
     -------
     ndarray
         μ₁ < μ₂ < … [1/s].  Each is the unique root of G(√μ) = nπ in a bracket derived from
-        |G(s) − sτ| < Lπ (L layers), refined by vectorised Illinois iteration to full double
+        abs(G(s) − sτ) < Lπ (L layers), refined by vectorised Illinois iteration to full double
         precision, so the n-th value is the n-th eigenvalue by construction.
     """
     if n_modes < 1:
