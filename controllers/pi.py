@@ -225,6 +225,7 @@ class PIGait:
     heater: Heater
     sample_time: float = 0.5
     trough_gain: float = 0.3
+    trough_samples: int = 4
     name: str = "pi"
     cycle_starts: list[float] = field(default_factory=list)
     heat_time: float = 0.0
@@ -248,7 +249,7 @@ class PIGait:
 
     def _new_cycle(self, t: float) -> None:
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
-        trough = fit_trough(self.cooling)
+        trough = fit_trough(self.cooling[-self.trough_samples :])
         if k >= 2 and trough is not None:
             error = trough - self.T_trough
             last = self.history[-1] if self.history else None

@@ -200,11 +200,11 @@ def test_feedforward_alone_leaves_the_band_under_mismatch(scene, controllers) ->
     assert {"h x0.75", "h x1.25", "ambient 20 C", "P_max x0.9"} <= set(failures)
 
 
-# Known gaps (measured, see the controllers issue notes): the PI gait's cold edge sits 2.7 %
-# beyond the band on a strip with 25 % less convection and, with 0.3 K sensor noise, one cycle's
-# cold extreme falls 1 % short of the 5 % window; the cycle regulator needs a fourth start-up
-# cycle when convection is 25 % higher.  strict=True makes a fix show up as a failure.
-KNOWN_GAPS = {("pi", "h x0.75"), ("pi", "noise 0.3 K"), ("cycle", "h x1.25")}
+# Known gaps (measured, see the controllers issue notes): with 0.3 K sensor noise the PI gait's
+# cold extreme jitters by about ±4 % from cycle to cycle (the hold passes noise into the state at
+# which cooling starts), which crosses the +2 % / −5 % window in 5 of 6 seeds; the cycle regulator
+# needs a fourth start-up cycle when convection is 25 % higher.  strict=True makes a fix show up.
+KNOWN_GAPS = {("pi", "noise 0.3 K"), ("cycle", "h x1.25")}
 
 
 @pytest.mark.slow
