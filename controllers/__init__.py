@@ -16,7 +16,7 @@ from .closed_loop import (
 )
 from .cycle import CycleRegulator, cycle_outputs, cycle_sensitivity, design_cycle_regulator
 from .design_model import ModalModel
-from .estimator import EstimatorSettings, ModalKalmanFilter
+from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
 from .feedforward import (
     Infeasible,
     PulsedGait,
@@ -29,10 +29,11 @@ from .feedforward import (
     static_inverse,
 )
 from .open_loop import OpenLoopGait
-from .pi import PIController, PIGains, PIGait, PISpec, design_pi, design_pi_gait, fit_trough
+from .pi import PIController, PIGains, PIGait, PISpec, design_pi, design_pi_gait
 
 __all__ = [
     "ClosedLoopResult",
+    "CoolingLog",
     "Controller",
     "CycleMetrics",
     "CycleRegulator",

@@ -30,9 +30,8 @@ from plant import Plant
 
 from .actuators import Heater
 from .design_model import ModalModel
-from .estimator import EstimatorSettings, ModalKalmanFilter
+from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter
 from .feedforward import PulsedGait, design_pulsed_gait, pulse_duties, pulse_segments
-from .pi import fit_trough
 
 __all__ = [
     "CycleRegulator",
@@ -118,7 +117,6 @@ class CycleRegulator:
     sample_time: float = 0.5
     learning_gain: float = 0.3
     startup_cycles: int = 3
-    trough_samples: int = 4
     name: str = "cycle"
     cycle_starts: list[float] = field(default_factory=list)
     theta: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
@@ -126,8 +124,7 @@ class CycleRegulator:
     peak: float = float("nan")
     inverse_sensitivity: NDArray[np.float64] = field(default_factory=lambda: np.eye(2))
     history: list[dict[str, float]] = field(default_factory=list)
-    cooling: list[tuple[float | None, float]] = field(default_factory=list)
-    _open_loop: NDArray[np.float64] | None = field(default=None, repr=False)
+    cooling: CoolingLog = field(default_factory=CoolingLog)
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     _startup: NDArray[np.float64] | None = field(default=None, repr=False)
 
@@ -140,8 +137,7 @@ class CycleRegulator:
         self.theta = self._startup.copy()
         self.peak = float("nan")
         self.history = []
-        self.cooling = []
-        self._open_loop = None
+        self.cooling.clear()
         self._load()
 
     def _load(self) -> None:
@@ -263,22 +259,15 @@ class CycleRegulator:
         self.estimator.correct(measurement)
         period, slot = self.gait.period, self.sample_time
         if self.cycle_starts and t >= self.cycle_starts[-1] + float(self.theta[1]) + slot:
-            # cooling: keep each reading with the model's open-loop curve at that instant
-            if self._open_loop is None:
-                self._open_loop = self.estimator.x[:-1].copy()
-            else:
-                self._open_loop = self.estimator.model.advance(self._open_loop, slot, 0.0)
-            curve = float(self.estimator.model.temperatures(self._open_loop, 0.0)[0, 0])
-            self.cooling.append((measurement, curve))
+            self.cooling.record(self.estimator, measurement, slot)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + period - 1e-9:
             if self.cycle_starts:
-                self._learn(fit_trough(self.cooling[-self.trough_samples :]), self.estimator.x[:-1])
+                self._learn(self.cooling.trough(), self.estimator.x[:-1])
             else:
                 self.predicted = self.y_ref.copy()  # the start-up knobs were solved for it
             self.cycle_starts.append(t)
             self.peak = float("nan")
-            self.cooling = []
-            self._open_loop = None
+            self.cooling.clear()
         phase = t - self.cycle_starts[-1]
         j = min(round(phase / slot), self.duties.size - 1)
         duty = self.heater.quantise(float(self.duties[j]))

@@ -10,14 +10,14 @@ The gain is the stationary one from ``control.dlqe`` (python-control) on the per
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .design_model import ModalModel
 
-__all__ = ["EstimatorSettings", "ModalKalmanFilter"]
+__all__ = ["CoolingLog", "EstimatorSettings", "ModalKalmanFilter", "fit_trough"]
 
 
 @dataclass(frozen=True)
@@ -125,3 +125,62 @@ class ModalKalmanFilter:
         m = self.model
         temps = m.temperatures(self.x[: self.n], self.last_power)[0] + self.x[-1]
         return float(m.cmap(temps[1 + m.n_profile :]))
+
+
+def fit_trough(readings: list[tuple[float | None, float]]) -> float | None:
+    """Temperature at the end of a cooling phase from its readings [°C].
+
+    ``readings`` holds (sensor reading or ``None``, model temperature) pairs at the slot starts of
+    the cooling phase, the model temperature being the design model's *open-loop* cooling curve
+    from the state at which cooling began.  The readings are fitted as α + β·(m − m_end): the model
+    supplies the shape, α and β absorb an offset and a cooling rate that differ from the design,
+    and the fit averages the sensor noise over every sample.  Returns α (``None`` with fewer than
+    three readings).
+    """
+    pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
+    if len(pairs) < 3:
+        return None
+    y = np.array([p[0] for p in pairs])
+    m = np.array([p[1] for p in pairs]) - readings[-1][1]
+    design = np.column_stack([np.ones_like(m), m])
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    return float(coef[0])
+
+
+@dataclass
+class CoolingLog:
+    """Sensor readings of a cooling phase beside the model's open-loop cooling curve.
+
+    The curve starts from the filter's estimate at the first recorded slot and is then advanced
+    with the heater off, so it carries the model's *shape* of the cooling without being pulled by
+    the readings; :meth:`trough` fits the last ``samples`` readings to it (:func:`fit_trough`).
+
+    Attributes
+    ----------
+    samples : int
+        Readings used by :meth:`trough` (a short window keeps the fit unbiased when the strip
+        cools at another rate than the design).
+    """
+
+    samples: int = 4
+    readings: list[tuple[float | None, float]] = field(default_factory=list)
+    _state: NDArray[np.float64] | None = field(default=None, repr=False)
+
+    def clear(self) -> None:
+        """Forget the phase (call when a new cooling phase begins or ends)."""
+        self.readings = []
+        self._state = None
+
+    def record(self, estimator: ModalKalmanFilter, measurement: float | None, slot: float) -> None:
+        """Add the reading at a slot start of the cooling phase [°C] (``None`` if lost)."""
+        model = estimator.model
+        if self._state is None:
+            self._state = estimator.x[:-1].copy()
+        else:
+            self._state = model.advance(self._state, slot, 0.0)
+        curve = float(model.temperatures(self._state, 0.0)[0, 0])
+        self.readings.append((measurement, curve))
+
+    def trough(self) -> float | None:
+        """Fitted temperature at the last recorded reading [°C] (``None`` if too few)."""
+        return fit_trough(self.readings[-self.samples :])

@@ -26,10 +26,18 @@ from plant.export import to_statespace
 
 from .actuators import Heater
 from .design_model import ModalModel
-from .estimator import EstimatorSettings, ModalKalmanFilter
+from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
 from .feedforward import Infeasible, power_limit, static_inverse
 
-__all__ = ["PIController", "PIGains", "PIGait", "PISpec", "design_pi", "design_pi_gait"]
+__all__ = [
+    "PIController",
+    "PIGains",
+    "PIGait",
+    "PISpec",
+    "design_pi",
+    "design_pi_gait",
+    "fit_trough",
+]
 
 
 @dataclass(frozen=True)
@@ -168,26 +176,6 @@ class PIController:
         return u
 
 
-def fit_trough(readings: list[tuple[float | None, float]]) -> float | None:
-    """Temperature at the end of a cooling phase from its readings [°C].
-
-    ``readings`` holds (sensor reading or ``None``, model temperature) pairs at the slot starts of
-    the cooling phase, the model temperature being the design model's *open-loop* cooling curve
-    from the state at which cooling began.  The readings are fitted as α + β·(m − m_end): the model
-    supplies the shape, α and β absorb an offset and a cooling rate that differ from the design,
-    and the fit averages the sensor noise over every sample.  Returns α (``None`` with fewer than
-    three readings).
-    """
-    pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
-    if len(pairs) < 3:
-        return None
-    y = np.array([p[0] for p in pairs])
-    m = np.array([p[1] for p in pairs]) - readings[-1][1]
-    design = np.column_stack([np.ones_like(m), m])
-    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
-    return float(coef[0])
-
-
 @dataclass
 class PIGait:
     """Gait controller: boost, PI hold at the hot edge, heater off to the period end.
@@ -203,8 +191,8 @@ class PIGait:
        at :attr:`T_hot` until ``heat_time``;
     3. *cool*: heater off until the period ends.
 
-    Once per cycle the trough (from :func:`fit_trough` on the cooling readings) is compared with
-    its nominal value and ``heat_time`` is corrected by an integral law whose sensitivity is the
+    Once per cycle the trough (fitted by :class:`~controllers.estimator.CoolingLog` to the last
+    cooling readings) is compared with its nominal value and ``heat_time`` is corrected by an integral law whose sensitivity is the
     design value refined by a secant estimate (kept within ×0.5…2), so slower or faster cooling
     of the real strip moves the on/off split instead of the band edge.
 
@@ -225,15 +213,13 @@ class PIGait:
     heater: Heater
     sample_time: float = 0.5
     trough_gain: float = 0.3
-    trough_samples: int = 4
     name: str = "pi"
     cycle_starts: list[float] = field(default_factory=list)
     heat_time: float = 0.0
     sensitivity: float = 1.0
     boosting: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
-    cooling: list[tuple[float | None, float]] = field(default_factory=list)
-    _open_loop: np.ndarray | None = field(default=None, repr=False)
+    cooling: CoolingLog = field(default_factory=CoolingLog)
 
     def reset(self) -> None:
         """Start a new run from ambient."""
@@ -244,12 +230,11 @@ class PIGait:
         self.sensitivity = self.trough_sensitivity
         self.boosting = False
         self.history = []
-        self.cooling = []
-        self._open_loop = None
+        self.cooling.clear()
 
     def _new_cycle(self, t: float) -> None:
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
-        trough = fit_trough(self.cooling[-self.trough_samples :])
+        trough = self.cooling.trough()
         if k >= 2 and trough is not None:
             error = trough - self.T_trough
             last = self.history[-1] if self.history else None
@@ -268,21 +253,14 @@ class PIGait:
             )
         self.cycle_starts.append(t)
         self.boosting = True
-        self.cooling = []
-        self._open_loop = None
+        self.cooling.clear()
 
     def step(self, t: float, measurement: float | None) -> float:
         """Duty for the slot starting at ``t`` [s]."""
         self.estimator.correct(measurement)
         slot = self.sample_time
         if self.cycle_starts and t >= self.cycle_starts[-1] + self.heat_time + slot:
-            # cooling: keep each reading with the model's open-loop cooling curve at that instant
-            if self._open_loop is None:
-                self._open_loop = self.estimator.x[:-1].copy()
-            else:
-                self._open_loop = self.model.advance(self._open_loop, slot, 0.0)
-            curve = float(self.model.temperatures(self._open_loop, 0.0)[0, 0])
-            self.cooling.append((measurement, curve))
+            self.cooling.record(self.estimator, measurement, slot)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
             self._new_cycle(t)
         start = self.cycle_starts[-1]
