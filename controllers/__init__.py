@@ -33,8 +33,8 @@ from .pi import PIController, PIGains, PIGait, PISpec, design_pi, design_pi_gait
 
 __all__ = [
     "ClosedLoopResult",
-    "CoolingLog",
     "Controller",
+    "CoolingLog",
     "CycleMetrics",
     "CycleRegulator",
     "EstimatorSettings",
