@@ -192,9 +192,10 @@ class PIGait:
     3. *cool*: heater off until the period ends.
 
     Once per cycle the trough (fitted by :class:`~controllers.estimator.CoolingLog` to the last
-    cooling readings) is compared with its nominal value and ``heat_time`` is corrected by an integral law whose sensitivity is the
-    design value refined by a secant estimate (kept within ×0.5…2), so slower or faster cooling
-    of the real strip moves the on/off split instead of the band edge.
+    cooling readings) is compared with its nominal value and ``heat_time`` is corrected by an
+    integral law whose sensitivity is the design value refined by a secant estimate (kept within
+    ×0.5…2), so slower or faster cooling of the real strip moves the on/off split instead of the
+    band edge.
 
     Use :func:`design_pi_gait` to build it.
     """
