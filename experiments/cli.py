@@ -92,12 +92,9 @@ def simulation_report(
     if reference:
         result = plant.reference_simulate(scene)
     else:
-        result = plant.simulate(
-            scene,
-            n_modes=n_modes,
-            static_correction=static_correction,
-            quadrature_points=quadrature_points,
-        )
+        from plant.model import simulate_choice
+
+        result = simulate_choice(choice)
     steady = choice.plant.steady(1.0)
     report = {
         "t": result.t.tolist(),

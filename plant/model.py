@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,7 +21,10 @@ from .response import modal_outputs
 from .result import Result
 from .scene import Scene, Schedule, load_scene, schedule_segments
 
-__all__ = ["Plant", "profile_points", "response_time", "simulate"]
+if TYPE_CHECKING:  # pragma: no cover
+    from .fidelity import FidelityChoice
+
+__all__ = ["Plant", "profile_points", "response_time", "simulate", "simulate_choice"]
 
 
 def profile_points(
@@ -242,7 +245,23 @@ def simulate(
         static_correction=static_correction,
         quadrature_points=quadrature_points,
     )
-    result = choice.plant.simulate(times=t)
+    result = simulate_choice(choice, t)
+    result.info["wall_time_s"] = time.perf_counter() - start  # the choice included
+    return result
+
+
+def simulate_choice(choice: FidelityChoice, times: ArrayLike | None = None) -> Result:
+    """Simulate with an already chosen fidelity (what :func:`simulate` does after choosing).
+
+    Parameters
+    ----------
+    choice : FidelityChoice
+        From :func:`plant.fidelity.choose_fidelity`.
+    times : array_like, optional
+        Output times [s] (default: the scene's grid).
+    """
+    start = time.perf_counter()
+    result = choice.plant.simulate(times=times)
     result.info.update(choice.info)
     result.info["wall_time_s"] = time.perf_counter() - start
     return result
