@@ -144,18 +144,30 @@ def _remap(angle: NDArray[np.float64], ratio: float) -> NDArray[np.float64]:
     return turns * _PI + np.arctan2(ratio * np.sin(frac), np.cos(frac))
 
 
+def _co_remap(angle: NDArray[np.float64], ratio: float) -> NDArray[np.float64]:
+    """The interface jump in the co-angle χ = ψ − π/2: tan χ ← tan χ / ratio, same π-interval."""
+    turns = np.floor(angle / _PI + 0.5)
+    frac = angle - turns * _PI  # in [−π/2, π/2)
+    return turns * _PI + np.arctan2(np.sin(frac), ratio * np.cos(frac))
+
+
 def _oscillation_angle(stack: ThermalStack, root_rate: NDArray[np.float64]) -> NDArray[np.float64]:
-    """G(s), s = √μ: strictly increasing, G = nπ at the n-th eigenvalue."""
+    """G(s) − π, s = √μ: strictly increasing, equal to (n − 1)π at the n-th eigenvalue.
+
+    Evaluated in the co-angle χ = ψ − π/2, which starts at −atan(h_b / kλ) and ends against
+    atan(h_t / kλ): near the first root of a nearly insulated stack (small Biot number) both are
+    small and carry their full relative precision, where ψ itself would sit next to π/2 and lose
+    it to cancellation.
+    """
     s = np.asarray(root_rate, dtype=float)
     k, a, d = stack.conductivity, stack.diffusivity, stack.thickness
     ratios = stack.effusivity[1:] / stack.effusivity[:-1]
-    psi = np.arctan2(k[0] * s / np.sqrt(a[0]), stack.h_bottom)
+    chi = -np.arctan2(stack.h_bottom, k[0] * s / np.sqrt(a[0]))
     for i in range(stack.n_layers):
-        psi = psi + s * d[i] / np.sqrt(a[i])
+        chi = chi + s * d[i] / np.sqrt(a[i])
         if i < stack.n_layers - 1:
-            psi = _remap(psi, float(ratios[i]))
-    top_angle = _PI - np.arctan2(k[-1] * s / np.sqrt(a[-1]), stack.h_top)
-    return psi - top_angle + _PI
+            chi = _co_remap(chi, float(ratios[i]))
+    return chi - np.arctan2(stack.h_top, k[-1] * s / np.sqrt(a[-1]))
 
 
 def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
@@ -180,7 +192,7 @@ def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
     tau = stack.diffusion_time
     n = np.arange(1, n_modes + 1, dtype=float)
     layers = stack.n_layers
-    target = n * _PI
+    target = (n - 1.0) * _PI
     lo = np.maximum(0.0, (n - layers) * _PI / tau)
     hi = (n + layers) * _PI / tau
     # Illinois (modified false position) on each bracket, vectorised over all modes: G is smooth
@@ -190,7 +202,8 @@ def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
     side = np.zeros(n_modes, dtype=int)
     eps = 4.0 * np.finfo(float).eps
     for _ in range(200):
-        x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        with np.errstate(invalid="ignore", divide="ignore"):  # flat bracket: bisect instead
+            x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
         g = _oscillation_angle(stack, x) - target
         left = g < 0  # root above x

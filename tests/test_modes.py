@@ -266,3 +266,15 @@ def test_modal_series_converges_to_exact_steady_profile() -> None:
     exact = steady_profile(stack, 1, z)
     # the series converges like 1/N at the source, faster elsewhere
     assert np.max(np.abs(series - exact)) < 2e-3 * np.max(exact)
+
+
+@pytest.mark.parametrize("h", [1e-3, 1e-7, 1e-12])
+def test_first_rate_keeps_relative_precision_at_tiny_biot(h: float) -> None:
+    # one slab, insulated bottom: β tan β = Bi with Bi = h d / k tiny; the lumped limit
+    # β² = Bi (1 − Bi/3 + ...) is the independent reference
+    d, k, a = 2e-6, 500.0, 1e-3
+    biot = h * d / k
+    beta2 = biot * (1 - biot / 3 + 4 * biot**2 / 45)
+    for n in (1, 16):
+        mu1 = modal_rates(slab(d, k, a, 0.0, h), n)[0]
+        assert mu1 == pytest.approx(beta2 * a / d**2, rel=1e-14)
