@@ -17,6 +17,8 @@ Subcommands
     The seed paper's figures: PNG + CSV + a printed table each.
 ``calibrate paper [--write DIR] [--json]`` / ``calibrate fit SCENE --data CSV --param PATH ...``
     Least-squares calibration (see :mod:`plant.calibrate`); ``paper`` regenerates the presets.
+``tradeoff SCENE [--out DIR] [--dt DT]``
+    Runtime versus error of every fidelity knob, with the automatic choice marked.
 
 Bad input (a scene error, a missing file) prints one line ``lcegait: error: ...`` and exits 2.
 """
@@ -244,8 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="out/paper", help="output folder")
     rep.set_defaults(func=_cmd_reproduce)
 
-    # the calibration command keeps its own parser (plant.calibrate.main)
+    # these commands keep their own parsers (plant.calibrate.main, experiments.tradeoff.main)
     sub.add_parser("calibrate", help="fit scene parameters to data", add_help=False)
+    sub.add_parser("tradeoff", help="runtime vs error of every fidelity knob", add_help=False)
 
     design = sub.add_parser("design", help="design and evaluate gait controllers")
     design.add_argument("scene", nargs="?", default="gait-default")
@@ -282,6 +285,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from plant.calibrate import main as calibrate_main
 
         return int(calibrate_main(argv[1:]))
+    if argv and argv[0] == "tradeoff":
+        from .tradeoff import main as tradeoff_main
+
+        return int(tradeoff_main(argv[1:]))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
