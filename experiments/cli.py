@@ -10,6 +10,9 @@ Subcommands
 ``design [SCENE] [--plant KEY=VALUE ...] [--sensor KEY=VALUE ...] [--cycles N] [--json]``
     Design feedforward, PI and cycle-to-cycle gait controllers on the nominal scene (default
     ``gait-default``) and evaluate them on the true strip; an infeasible band exits 3.
+``optimize [SCENE] [--objective energy|rate] [--plant KEY=VALUE ...] [--json] [--compare]``
+    The CasADi optimal periodic gait (checked on the exact model) and the paper-style schedule;
+    ``--compare`` also runs the comparison with the PI, cycle and MPC controllers (plots).
 ``demo [--out DIR]``
     The main job: ``design`` on ``gait-default`` for every band-tracking mismatch case, with
     tables and plots.
@@ -214,6 +217,35 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from .optimize import optimize_report, run_comparison
+
+    overrides = _key_values(args.plant, "--plant")
+    report = optimize_report(args.scene, args.objective, overrides)
+    if args.json:
+        json.dump(_jsonable(report), sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        keys = (
+            "success",
+            "objective",
+            "period_s",
+            "min_radius_mm",
+            "max_radius_mm",
+            "energy_per_mm_J",
+            "speed_mm_s",
+            "solve_time_s",
+            "paper_schedule",
+        )
+        for key in keys:
+            print(f"{key:18s} {_jsonable(report.get(key))}")
+        if not report["success"]:
+            print(f"{'reason':18s} {report.get('reason')}")
+    if args.compare:
+        run_comparison(args.scene, args.out)
+    return 0 if report["success"] else 3
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .paper import run
 
@@ -268,6 +300,24 @@ def build_parser() -> argparse.ArgumentParser:
     design.add_argument("--json", action="store_true")
     design.add_argument("--out", default="out/design", help="folder for the plots")
     design.set_defaults(func=_cmd_design)
+
+    opt = sub.add_parser("optimize", help="CasADi optimal periodic gait")
+    opt.add_argument("scene", nargs="?", default="gait-default")
+    opt.add_argument("--objective", choices=["energy", "rate"], default="energy")
+    opt.add_argument(
+        "--plant",
+        action="append",
+        metavar="KEY=VALUE",
+        help="change the scene before the design (e.g. power_max=0.2)",
+    )
+    opt.add_argument("--json", action="store_true")
+    opt.add_argument(
+        "--compare",
+        action="store_true",
+        help="also compare with the PI, cycle and MPC controllers (slow)",
+    )
+    opt.add_argument("--out", default="out/optimize", help="folder for the comparison plots")
+    opt.set_defaults(func=_cmd_optimize)
 
     demo = sub.add_parser("demo", help="the main job: gait design on gait-default, all cases")
     demo.add_argument("--scene", default="gait-default")

@@ -156,13 +156,17 @@ def design_report(
     plant_overrides: Mapping[str, float] | None = None,
     sensor: Mapping[str, float] | None = None,
     cycles: int = 12,
+    include_mpc: bool = True,
 ) -> dict[str, Any]:
     """The JSON object of ``lcegait design --json``.
+
+    ``include_mpc`` adds the CasADi MPC (designed on the nominal scene, about 15 s per run).
 
     Returns
     -------
     dict
-        ``{"feasible": True, "controllers": {name: metrics}}`` or, when the band cannot be
+        ``{"feasible": True, "controllers": {name: metrics}}`` (names ``feedforward``, ``pi``,
+        ``cycle`` and ``mpc``) or, when the band cannot be
         reached, ``{"feasible": False, "reason": ..., "reachable_band_mm": [lo, hi]}``.
     """
     scene = plant.load_scene(scene_source)
@@ -179,6 +183,11 @@ def design_report(
     for name, ctl in controllers.items():
         res = run_case(scene, ctl, dict(plant_overrides or {}), dict(sensor or {}), cycles)
         out["controllers"][name] = _metrics(res)
+    if include_mpc:
+        from .optimize import mpc_metrics  # CasADi only when the MPC entry is asked for
+
+        mpc = mpc_metrics(scene, plant_overrides, sensor, cycles)
+        out["controllers"]["mpc"] = {key: mpc[key] for key in METRIC_KEYS}
     return out
 
 

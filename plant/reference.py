@@ -14,18 +14,23 @@ so this is a genuinely different method from the modal model and can validate it
 
 Mesh rule (see :func:`reference_mesh`)
 --------------------------------------
-Right after a heater switch, each layer next to the heater responds like a semi-infinite solid:
-the heater temperature steps by θ₁(t) = a √t with a = 2 q / (√π Σ eⱼ) (eⱼ = kⱼ / √αⱼ the thermal
-effusivities of the adjacent layers) and the disturbance has penetrated ℓ(t) = √(α t).  A
-second-order scheme then errs by about c θ₁(t) (Δz / ℓ(t))² at the heater, with Δz the cells
-within ℓ(t) of it; c ≈ 0.1 was measured (uniform meshes, paper stack, see the tests).  Requiring
-this to stay below a target ``tol / 10`` for every output time at or after t₁ (the earliest output
-after a switch) gives the local cell size Δz(x) ≤ B √(x + ℓ₁) at distance x from the heater, with
-B² = (tol / 10) √α / (c a) and ℓ₁ = √(α t₁).  The quadratic mapping
+Right after a heater switch the stack near the heater responds like a semi-infinite solid: the
+heater temperature steps by θ₁(t) = a √t with a = 2 q / (√π (e_below + e_above)), where e = k / √α
+is the effusivity of the layer holding the diffusion front on each side at the earliest output
+time t₁ after a switch, and the disturbance has penetrated ℓ(t) = √(α t).  A second-order scheme
+then errs by about c θ₁(t) (Δz / ℓ(t))² at the heater, with Δz the cells within ℓ(t) of it;
+c ≈ 0.1 was measured (uniform meshes, paper stack).  Requiring this to stay below ``tol / 10``
+for every output at or after t₁ gives the local cell size Δz(x) ≤ B √(x + ℓ₁) at distance x from
+the heater, with B² = (tol / 10) √α / (c a) and ℓ₁ = √(α t₁).  The quadratic mapping
 x(ξ) = d (w ξ + (1 − w) ξ²), ξ ∈ [0, 1] uniform, produces exactly Δz ∝ √(x + ℓ₁) with
-w = 2 r (√(1 + 1/r) − 1), r = ℓ₁ / d, and then needs N ≥ 2 √(d (1 − w)) / B cells.  Layers not
-touching the heater are uniform with Δz ≤ B √d.  Every layer has at least 4 cells.  The mapping is
-smooth and fixed while N varies, so the scheme stays second-order accurate under refinement.
+w = 2 r (√(1 + 1/r) − 1), r = ℓ₁ / d, and then needs N ≥ 2 √(d (1 − w)) / B cells.  Layers that
+the front does not reach by t₁ (measured in diffusion time-roots Σ d / √α from the heater) are
+uniform with Δz ≤ B √d.  Every layer has at least 4 cells, except quasi-static ones
+(d² / α ≤ t₁ / 100, e.g. a metal film), which get at least 1.  The mapping is smooth and does
+not change with N, so the scheme stays second-order accurate under refinement.
+
+Measured on the paper's pulsed scene (tol 0.01 K): 7 + 4 cells (50 ms output) or 11 + 4 cells
+(1 ms output), heater error 1.1e-3 K against an 8× finer mesh, falling 4.0× per halving.
 """
 
 from __future__ import annotations
@@ -125,11 +130,28 @@ class ReferenceMesh:
 # ---------------------------------------------------------------------------------------------
 
 
-def _heater_step_coefficient(scene: Scene) -> float:
-    """a in θ₁(t) = a √t, the semi-infinite heater response to a unit step of u [K/√s]."""
+def _sides(scene: Scene) -> tuple[list[int], list[int]]:
+    """Layer indices below and above the heater, each ordered outward from the heater."""
     i = scene.heater.interface
-    adjacent = [scene.layers[j] for j in (i - 1, i) if 0 <= j < len(scene.layers)]
-    effusivity = sum(layer.conductivity / math.sqrt(layer.diffusivity) for layer in adjacent)
+    return list(range(i - 1, -1, -1)), list(range(i, len(scene.layers)))
+
+
+def _heater_step_coefficient(scene: Scene, t1: float) -> float:
+    """a in θ₁(t) = a √t, the heater response at t ≈ t1 to a unit step of u [K/√s].
+
+    On each side, the effusivity e = k / √α is that of the layer holding the diffusion front
+    √(α t1) (found by accumulating the diffusion time-roots d / √α outward from the heater), so a
+    thin layer next to the heater (e.g. a metal film) does not hide the layer that takes the heat.
+    """
+    effusivity = 0.0
+    for side in _sides(scene):
+        reach = 0.0
+        for j in side:
+            layer = scene.layers[j]
+            reach += layer.thickness / math.sqrt(layer.diffusivity)
+            if reach >= math.sqrt(t1) or j == side[-1]:
+                effusivity += layer.conductivity / math.sqrt(layer.diffusivity)
+                break
     return 2.0 * scene.heater.flux / (math.sqrt(math.pi) * effusivity)
 
 
@@ -163,27 +185,37 @@ def _layer_counts(scene: Scene, t_first: float, tolerance: float) -> tuple[list[
     grading : list of float
         Mapping parameter w per layer (1 = uniform); independent of ``tolerance``.
     """
-    i_heat = scene.heater.interface
-    a = _heater_step_coefficient(scene)
     target = _SPATIAL_SHARE * tolerance
+    a = _heater_step_coefficient(scene, t_first)
     # below this delay the heater has moved by less than the target: nothing to resolve there
     t1 = max(t_first, (target / a) ** 2) if a > 0.0 else t_first
+    # diffusion time-root distance from the heater to the near end of each layer [√s]
+    near = [0.0] * len(scene.layers)
+    for side in _sides(scene):
+        reach = 0.0
+        for j in side:
+            near[j] = reach
+            reach += scene.layers[j].thickness / math.sqrt(scene.layers[j].diffusivity)
     counts: list[int] = []
     grading: list[float] = []
     for j, layer in enumerate(scene.layers):
-        d = layer.thickness
+        d, sqrt_alpha = layer.thickness, math.sqrt(layer.diffusivity)
         w = 1.0
-        if j in (i_heat - 1, i_heat) and math.isfinite(t1):
-            r = math.sqrt(layer.diffusivity * t1) / d
+        if math.isfinite(t1) and near[j] < math.sqrt(t1):  # front at t1 lies beyond its near end
+            r = sqrt_alpha * (math.sqrt(t1) - near[j]) / d
             w = min(1.0, 2.0 * r * (math.sqrt(1.0 + 1.0 / r) - 1.0))
         grading.append(w)
+        # a layer that equilibrates internally far faster than any output resolves is quasi-static
+        # (linear profile, represented exactly by one cell); extra cells there only add stiffness
+        quasi_static = math.isfinite(t1) and (d / sqrt_alpha) ** 2 <= 0.01 * t1
+        n_min = 1 if quasi_static else _MIN_CELLS
         if a <= 0.0:
-            counts.append(_MIN_CELLS)
+            counts.append(n_min)
             continue
-        b = math.sqrt(target * math.sqrt(layer.diffusivity) / (_ERROR_CONSTANT * a))
+        b = math.sqrt(target * sqrt_alpha / (_ERROR_CONSTANT * a))
         # graded: Δz(x) = (d/N) sqrt(w² + 4 (1 − w) x / d) ≤ B sqrt(x + ℓ₁); uniform: d/N ≤ B √d
         need = 2.0 * math.sqrt(d * (1.0 - w)) / b if w < 1.0 else math.sqrt(d) / b
-        counts.append(max(_MIN_CELLS, math.ceil(need - 1e-9)))
+        counts.append(max(n_min, math.ceil(need - 1e-9)))
     return counts, grading
 
 
@@ -236,7 +268,7 @@ def reference_mesh(
         xi = np.linspace(0.0, 1.0, counts[j] + 1)
         w = grading[j]
         frac = w * xi + (1.0 - w) * xi**2  # fine end at xi = 0
-        if j == i_heat - 1:  # heater on top of this layer: fine end at the top
+        if j < i_heat:  # layer below the heater: fine end at its top
             frac = 1.0 - frac[::-1]
         x = bounds[j] + layer.thickness * frac
         x[0], x[-1] = bounds[j], bounds[j + 1]

@@ -112,7 +112,7 @@ def test_design_json_contract(capsys) -> None:
     )
     data = json.loads(capsys.readouterr().out)
     assert data["feasible"] is True
-    assert set(data["controllers"]) == {"feedforward", "pi", "cycle"}
+    assert set(data["controllers"]) == {"feedforward", "pi", "cycle", "mpc"}
     keys = {
         "band_violation_mm",
         "min_radius_mm",

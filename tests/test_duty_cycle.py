@@ -1,0 +1,110 @@
+"""Optimal periodic duty cycles: verified independently on the truth plant of the harness."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import plant
+from controllers import ModalModel, chord_mm, design_pulsed_gait, simulate_closed_loop
+from controllers.duty_cycle import (
+    DutyCycleResult,
+    OCPModel,
+    optimal_periodic_gait,
+    smooth_curvature,
+)
+from experiments.optimize import DutyPlayback
+
+BAND = (4.2, 27.4)
+
+
+@pytest.fixture(scope="module")
+def scene() -> plant.Scene:
+    return plant.load_scene("gait-default")
+
+
+@pytest.fixture(scope="module")
+def model(scene) -> ModalModel:
+    return ModalModel(plant.Plant.build(scene, n_modes=12, quadrature_points=8))
+
+
+@pytest.fixture(scope="module")
+def gait(model) -> DutyCycleResult:
+    return optimal_periodic_gait(model, BAND, objective="energy")
+
+
+def test_optimal_gait_succeeds_and_reports(gait) -> None:
+    assert gait.success, gait.reason
+    assert gait.binding is None
+    assert gait.ipopt["success"] is True
+    assert gait.period_s == pytest.approx(25.0)
+    assert len(gait.duty) == 50 and all(0.0 <= d <= 1.0 for d in gait.duty)
+    assert max(gait.slacks.values()) <= 1e-5
+    assert gait.check is not None
+    # the measured smoothing error respects the documented bound
+    assert 0.0 < gait.check.smoothing_error <= gait.smoothing_error_bound
+
+
+def test_optimal_gait_holds_on_the_truth_plant(scene, gait) -> None:
+    # independent check: the harness's 24-mode truth plant, PWM through Heater.segments
+    res = simulate_closed_loop(
+        scene, DutyPlayback(gait.duty, gait.slot_s), cycles=8, startup_cycles=4
+    )
+    s = res.summary
+    assert s["cycles_evaluated"] >= 3
+    assert s["min_radius_mm"] >= BAND[0] * (1 - 1e-3)
+    assert s["max_radius_mm"] <= BAND[1] * (1 + 1e-3)
+    assert all(r <= BAND[0] * 1.02 for r in s["cycle_min_radius_mm"])
+    assert all(r >= BAND[1] * 0.98 for r in s["cycle_max_radius_mm"])
+    assert s["temperature_ok"]
+    assert s["energy_per_mm_J"] == pytest.approx(gait.check.energy_per_mm_J, rel=2e-2)
+
+
+def test_optimal_gait_uses_less_energy_per_mm_than_the_pulsed_schedule(model, gait) -> None:
+    ff = design_pulsed_gait(
+        model, BAND, power_max=0.4, period=25.0, temperature_limit=120.0, pwm_period=0.5
+    )
+    stride = float(chord_mm(ff.max_radius_mm, 17e-3) - chord_mm(ff.min_radius_mm, 17e-3))
+    ff_per_mm = ff.energy_per_cycle_J / stride
+    assert gait.check is not None
+    assert gait.check.energy_per_mm_J < 0.9 * ff_per_mm
+
+
+def test_smoothing_error_bound_holds_on_random_profiles(model) -> None:
+    rng = np.random.default_rng(1)
+    temps = rng.uniform(20.0, 110.0, size=(400, model.cmap.z.size))
+    err = np.abs(smooth_curvature(model, temps, 1.0) - model.cmap(temps))
+    assert np.max(err) <= OCPModel.from_modal(model).smoothing_error_bound(1.0) * (1 + 1e-12)
+    # w = 0 is the exact piecewise-linear curve
+    assert np.allclose(smooth_curvature(model, temps, 0.0), model.cmap(temps), atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "limiter"),
+    [
+        ({"band_mm": (2.0, 27.4)}, "temperature limit"),
+        ({"band_mm": BAND, "power_max": 0.2}, "heater capability"),
+    ],
+)
+def test_unreachable_band_is_reported(model, kwargs, limiter) -> None:
+    res = optimal_periodic_gait(model, **kwargs)
+    assert res.success is False
+    assert res.binding == "reach_small"
+    assert "small-radius edge" in res.reason and limiter in res.reason
+    assert res.slacks["reach_small"] > 1e-3, "the slack shows the violated constraint"
+    lo, _hi = res.reachable_band_mm
+    assert lo > kwargs["band_mm"][0] and math.isfinite(lo)
+    d = res.as_dict()
+    assert d["success"] is False and d["binding"] == "reach_small"
+
+
+@pytest.mark.slow
+def test_rate_objective_gives_a_shorter_feasible_period(model, gait) -> None:
+    fast = optimal_periodic_gait(model, BAND, objective="rate")
+    assert fast.success, fast.reason
+    assert fast.period_s < gait.period_s
+    assert fast.check is not None and gait.check is not None
+    assert fast.check.speed_mm_s > gait.check.speed_mm_s
+    assert fast.check.min_radius_mm >= BAND[0] and fast.check.max_radius_mm <= BAND[1]
