@@ -444,7 +444,7 @@ def reference_simulate(
         ``curvature`` [1/m] and ``info`` with keys ``model``, ``method``, ``cells_per_layer``,
         ``grading``, ``nodes``, ``smallest_cell_m``, ``t_first``, ``rtol``, ``atol``,
         ``segments``, ``nfev``, ``njev``, ``nlu``, ``wall_time_s``, plus the nodal profile at
-        the last output time: ``z_nodes`` [m] and ``T_final`` [°C] (arrays).
+        the last output time: ``z_nodes`` [m] and ``T_final`` [°C] (lists, JSON-ready).
 
     Notes
     -----
@@ -553,8 +553,8 @@ def reference_simulate(
         "nfev": nfev,
         "njev": njev,
         "nlu": nlu,
-        "z_nodes": mesh.z.copy(),
-        "T_final": y + ambient,
+        "z_nodes": mesh.z.tolist(),
+        "T_final": (y + ambient).tolist(),
         "wall_time_s": _time.perf_counter() - wall0,
     }
     return Result(t=t_out.copy(), T_heater=t_heater, T_max=t_max, curvature=kappa, info=info)

@@ -143,6 +143,35 @@ def _scene_dict(name: str) -> dict[str, Any]:
     return tomllib.loads(text)
 
 
+def test_thin_metal_film_stack() -> None:
+    """PI / PI / Au / PI / LCE with the heater on the gold film (SPEC §1 heater build-up)."""
+    shrink = {"temperature": [25.0, 40.0, 100.0], "strain": [0.0, 0.0, 0.24]}
+    layers = [
+        _layer("PI", 5e-5, 0.12, 7.75e-8, 2.5e9),
+        _layer("PI-a", 1.3e-6, 0.12, 7.75e-8, 2.5e9),
+        _layer("Au", 2e-7, 317.0, 1.27e-4, 79e9),
+        _layer("PI-b", 1.3e-6, 0.12, 7.75e-8, 2.5e9),
+        _layer("LCE", 5e-4, 0.4, 1.54e-6, 0.5e6, shrink_strain=shrink),
+    ]
+    scene = _scene(
+        layers,
+        interface=3,
+        schedule={"kind": "pulsed", "period": 25.0, "on_time": 20.0},
+        duration=75.0,
+    )
+    default = reference_simulate(scene)
+    counts = default.info["cells_per_layer"]
+    assert counts[2] == 1  # quasi-static film: one cell, no needless stiffness
+    # the layers behind the film are graded toward the heater, the rule sees through the film
+    assert default.info["grading"][0] < 0.9 and default.info["grading"][4] < 0.9
+    fine_cells = [c if c == 1 else 8 * c for c in counts]
+    fine = reference_simulate(scene, cells=fine_cells, rtol=1e-7, atol=1e-6)
+    tol = scene.simulation.tolerance.temperature
+    assert np.max(np.abs(default.T_heater - fine.T_heater)) < tol / 5
+    steady = _steady_heater_rise(scene.with_schedule(Schedule(kind="constant")))
+    assert 0 < default.T_heater.max() - 25.0 < steady
+
+
 # ---------------------------------------------------------------------------------------------
 # 1. Steady state
 # ---------------------------------------------------------------------------------------------
@@ -156,7 +185,8 @@ def test_steady_state_matches_series_resistances_and_balances_energy() -> None:
     assert res.T_heater[-1] == pytest.approx(exact, abs=1e-4)
     assert res.T_max[-1] == pytest.approx(exact, abs=1e-4)
     # the whole steady profile is piecewise linear, which the FV scheme represents exactly
-    z, temp = res.info["z_nodes"], res.info["T_final"] - scene.environment.ambient
+    z = np.asarray(res.info["z_nodes"])
+    temp = np.asarray(res.info["T_final"]) - scene.environment.ambient
     env, q = scene.environment, scene.heater.flux
     theta_h = exact - env.ambient
     r_b = 1.0 / env.h_bottom + sum(lay.thickness / lay.conductivity for lay in scene.layers[:1])
@@ -415,7 +445,7 @@ def test_curvature_kinked_strain_matches_brute_force_quadrature() -> None:
     ]
     scene = _scene(layers, interface=1, duration=120.0)
     res = reference_simulate(scene, times=np.array([0.0, 120.0]), cells=[6, 5])
-    z, temp = res.info["z_nodes"], res.info["T_final"]
+    z, temp = np.asarray(res.info["z_nodes"]), np.asarray(res.info["T_final"])
     lce = scene.layers[1]
     assert lce.shrink_strain is not None
     t_lce = temp[6:]
