@@ -203,9 +203,7 @@ def modal_outputs(
     chunk = max(1, _CHUNK_ELEMENTS // max(mu.size, c.shape[0], 1))
     for lo in range(0, tt.size, chunk):
         tc = tt[lo : lo + chunk]
-        # einsum, not BLAS: with few modes the inner dimension is tiny and BLAS's dgemm is
-        # up to 15x slower for this shape
-        block = np.einsum("pn,nm->pm", c, _states_at(mu, b, s, u, tc, x_start))
+        block = c @ _states_at(mu, b, s, u, tc, x_start)
         if d is not None:
             left = np.searchsorted(s, tc, side="left") - 1
             u_left = np.where(left >= 0, u[np.maximum(left, 0)], 0.0)
@@ -249,7 +247,7 @@ def _uniform_outputs(
             idx = run[lo : lo + chunk]
             tau0 = float(t[idx[0]] - s[k])
             amp = (x_start[k] - eq) * np.exp(-mu * tau0)
-            block = np.einsum("pn,nm->pm", c * amp, table[:, : idx.size])
+            block = (c * amp) @ table[:, : idx.size]
             out[:, idx[0] : idx[-1] + 1] = block + constant[:, None]
         if d is not None and t[run[0]] == s[k]:
             # exactly at the switch the feedthrough takes the left limit of the input
