@@ -12,7 +12,8 @@ dropped modes, τ_min the shortest time from a switch to the next output sample 
 shortest constant-input segment.  Without the correction the bound is tail(N) · max u.
 
 Quadrature.  The curvature with n Gauss points is compared with 32 points on snapshots of the
-simulated profile; the smallest n within a quarter of the radius tolerance is kept.
+simulated profile; the smallest n within half the radius tolerance is kept (the other half is
+left to the temperature error's effect on the curvature).
 """
 
 from __future__ import annotations
@@ -182,7 +183,7 @@ def choose_fidelity(
     if quadrature_points is None:
         q_points, q_err = _choose_quadrature(scene, big.truncate(n), correction, t, tol.radius)
         how["quadrature_points"] = (
-            f"smallest Gauss count within {tol.radius / 4:g} (relative) of "
+            f"smallest Gauss count within {tol.radius / 2:g} (relative) of "
             f"{_QUADRATURE_REFERENCE} points on profile snapshots"
         )
     else:
@@ -241,6 +242,6 @@ def _choose_quadrature(
     dev = 0.0
     for points in QUADRATURE_CANDIDATES:
         dev = float(np.max(np.abs(kappa(points) - ref) / scale))
-        if dev <= radius_tol / 4:
+        if dev <= radius_tol / 2:
             return points, dev
     return QUADRATURE_CANDIDATES[-1], dev
