@@ -198,6 +198,7 @@ def _plot(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, axes = plt.subplots(len(results), 1, figsize=(8.0, 2.2 * len(results)), sharex=True)
     for ax, (name, res) in zip(np.atleast_1d(axes), results.items(), strict=True):
@@ -206,6 +207,9 @@ def _plot(
         ax.plot(res.t, r, lw=0.8)
         ax.set_yscale("log")
         ax.set_ylim(band[0] * 0.6, band[1] * 2.5)
+        ax.set_yticks([band[0], 10.0, band[1]])
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_ylabel("radius [mm]")
         ax.set_title(f"{name}", fontsize=9)
     np.atleast_1d(axes)[-1].set_xlabel("time [s]")
