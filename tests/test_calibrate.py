@@ -197,7 +197,6 @@ def test_stored_presets_equal_a_fresh_calibration(paper_report: CalibrationRepor
         assert stored_t.shape == fresh_t.shape == (5,)
         assert np.max(np.abs(stored_t - fresh_t)) < 0.05
         assert np.max(np.abs(stored_s - fresh_s)) < 1e-4
-    assert paper_report.wall_time < 10.0
 
 
 def test_stored_presets_match_the_structure_asked_for() -> None:

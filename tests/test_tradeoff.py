@@ -79,14 +79,28 @@ def test_truth_is_consistent(study: tuple[Any, tradeoff.Truth], short_scene: Sce
     assert truth.t.size == short_scene.simulation.times.size
 
 
-def test_automatic_choice_meets_tolerance_and_is_near_front(
+def test_automatic_choice_meets_tolerance_and_is_not_oversized(
     study: tuple[list[tradeoff.TradeoffRow], Any],
 ) -> None:
     rows, _ = study
     auto = rows[0]
     assert auto.meets_tolerance, auto
-    # near the front: at most 3x the runtime of the fastest row that is at least as accurate
-    assert tradeoff.runtime_ratio_to_front(rows, auto) <= 3.0
+    # "not much bigger than the smallest model that meets the tolerance", judged on the model's
+    # size, not on wall time (timings belong in benchmarks, not unit tests): no more than
+    # twice the modes, nor twice the Gauss points, of the smallest passing forced run
+    passing_modes = [
+        int(r.n_modes or 0)
+        for r in rows
+        if r.sweep == "modes" and r.static_correction and r.meets_tolerance
+    ]
+    passing_points = [
+        int(r.quadrature_points or 0)
+        for r in rows
+        if r.sweep == "quadrature" and r.meets_tolerance
+    ]
+    assert passing_modes and passing_points
+    assert int(auto.n_modes or 0) <= 2 * min(passing_modes)
+    assert int(auto.quadrature_points or 0) <= 2 * min(passing_points)
 
 
 def test_knobs_behave_as_documented(study: tuple[list[tradeoff.TradeoffRow], Any]) -> None:
