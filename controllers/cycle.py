@@ -8,8 +8,10 @@ period) — the proxies of the small- and large-radius extremes.
 The first cycle starts from ambient and needs more energy than a periodic one; its knobs are
 solved on the exact modal model so that the nominal strip enters its periodic orbit after one
 cycle.  For the next few (start-up) cycles the regulator re-plans each cycle on the model from the
-Kalman filter's state, corrected by the previous cycle's prediction error (a Newton solve on the
-cycle map).  After that it applies the integral law
+Kalman filter's state, corrected by the expected prediction error (a Newton solve on the cycle
+map): the last cycle's error, and, while the strip is still warming up, its change with the cycle's
+start temperature (a strip that loses more heat than the design falls further behind the model
+the warmer it is, so the error of a start-up cycle grows).  After that it applies the integral law
 
     θ_{k+1} = θ_k − g S⁻¹ (y_k − y_ref),
 
@@ -103,7 +105,7 @@ class CycleRegulator:
     power_bounds, on_time_bounds : (float, float)
         Limits of the knobs [W], [s].
     learning_gain : float
-        g of the integral law once the start-up is over (the first two updates use 1).
+        g of the integral law once the ``startup_cycles`` model-based re-plans are over.
     inverse_sensitivity : ndarray, shape (2, 2)
         S⁻¹ at the nominal orbit [(W, s) per K].
     """
@@ -127,6 +129,8 @@ class CycleRegulator:
     cooling: CoolingLog = field(default_factory=CoolingLog)
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     _startup: NDArray[np.float64] | None = field(default=None, repr=False)
+    _errors: list[tuple[float, NDArray[np.float64]]] = field(default_factory=list, repr=False)
+    _start_T: list[float] = field(default_factory=list, repr=False)
 
     def reset(self) -> None:
         """Start from ambient with the nominal knobs."""
@@ -137,7 +141,8 @@ class CycleRegulator:
         self.theta = self._startup.copy()
         self.peak = float("nan")
         self.history = []
-        self.cooling.clear()
+        self.cooling.reset()
+        self._errors, self._start_T = [], []
         self._load()
 
     def _load(self) -> None:
@@ -226,14 +231,33 @@ class CycleRegulator:
                 break
         self.theta = theta
 
+    def _startup_error(self, error: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Expected prediction error of the coming start-up cycle [K].
+
+        The model error of a cycle depends on where it starts: a strip that loses more heat than
+        the design falls further behind the prediction the warmer it already is.  The error is
+        therefore modelled as linear in the heater temperature at the cycle start, its slope the
+        secant through the last two cycles (clipped to ±0.2 K/K); the first re-plan, with one
+        cycle seen, uses the last error alone.  ``error`` belongs to the cycle just ended.
+        """
+        self._errors.append((self._start_T[-1], error.copy()))
+        now = self.estimator.T_heater  # start of the coming cycle
+        if len(self._errors) < 2:
+            return error
+        (s0, e0), (s1, e1) = self._errors[-2:]
+        if not s0 + 0.5 < s1 < now:
+            return error  # not warming steadily: the secant would mix in the knobs' changes
+        slope = np.clip((e1 - e0) / (s1 - s0), -0.2, 0.2)
+        return error + slope * (now - s1)
+
     def _learn(self, trough: float | None, x_now: NDArray[np.float64]) -> None:
         y = np.array([self.peak, np.nan if trough is None else trough])
         k = len(self.cycle_starts)
         if np.all(np.isfinite(y)):
             if k <= self.startup_cycles:
                 # start-up: the strip is not on its orbit yet, so re-plan the coming cycle on the
-                # model from the estimated state, corrected by the last cycle's prediction error
-                self._plan(x_now, y - self.predicted)
+                # model from the estimated state, corrected by the expected prediction error
+                self._plan(x_now, self._startup_error(y - self.predicted))
             else:
                 # periodic regime: integral law on the cycle errors, pole 1 − g
                 lo = np.array([self.power_bounds[0], self.on_time_bounds[0]])
@@ -266,6 +290,7 @@ class CycleRegulator:
             else:
                 self.predicted = self.y_ref.copy()  # the start-up knobs were solved for it
             self.cycle_starts.append(t)
+            self._start_T.append(self.estimator.T_heater)
             self.peak = float("nan")
             self.cooling.clear()
         phase = t - self.cycle_starts[-1]

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from .design_model import ModalModel
 
-__all__ = ["CoolingLog", "EstimatorSettings", "ModalKalmanFilter", "fit_trough"]
+__all__ = ["CoolingLog", "EstimatorSettings", "ModalKalmanFilter", "fit_cooling", "fit_trough"]
 
 
 @dataclass(frozen=True)
@@ -127,15 +127,29 @@ class ModalKalmanFilter:
         return float(m.cmap(temps[1 + m.n_profile :]))
 
 
-def fit_trough(readings: list[tuple[float | None, float]]) -> float | None:
-    """Temperature at the end of a cooling phase from its readings [°C].
+def fit_trough(
+    readings: list[tuple[float | None, float]], slope: float | None = None
+) -> float | None:
+    """Temperature at the end of a cooling phase from its readings [°C] (see :func:`fit_cooling`).
+
+    ``None`` with fewer than three readings.
+    """
+    fit = fit_cooling(readings, slope)
+    return None if fit is None else fit[0]
+
+
+def fit_cooling(
+    readings: list[tuple[float | None, float]], slope: float | None = None
+) -> tuple[float, float] | None:
+    """Temperature at the end of a cooling phase from its readings, and the fitted slope.
 
     ``readings`` holds (sensor reading or ``None``, model temperature) pairs at the slot starts of
     the cooling phase, the model temperature being the design model's *open-loop* cooling curve
     from the state at which cooling began.  The readings are fitted as α + β·(m − m_end): the model
     supplies the shape, α and β absorb an offset and a cooling rate that differ from the design,
-    and the fit averages the sensor noise over every sample.  Returns α (``None`` with fewer than
-    three readings).
+    and the fit averages the sensor noise over every sample.  With ``slope`` given, β is fixed to
+    it and only α is fitted (half the noise of the two-parameter fit on a short phase).  Returns
+    (α [°C], β), or ``None`` with fewer than three readings.
     """
     pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
     if len(pairs) < 3:
@@ -144,7 +158,10 @@ def fit_trough(readings: list[tuple[float | None, float]]) -> float | None:
     m = np.array([p[1] for p in pairs]) - readings[-1][1]
     design = np.column_stack([np.ones_like(m), m])
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
-    return float(coef[0])
+    beta = float(coef[1])
+    if slope is None:
+        return float(coef[0]), beta
+    return float(np.mean(y - slope * m)), beta
 
 
 @dataclass
@@ -153,23 +170,38 @@ class CoolingLog:
 
     The curve starts from the filter's estimate at the first recorded slot and is then advanced
     with the heater off, so it carries the model's *shape* of the cooling without being pulled by
-    the readings; :meth:`trough` fits the last ``samples`` readings to it (:func:`fit_trough`).
+    the readings.  :meth:`trough` fits the readings to it (:func:`fit_trough`): the slope β (the
+    strip's cooling rate relative to the design) is a property of the strip, so it is averaged
+    over the cooling phases seen so far (weight 1/n, floored at ``slope_weight``) and held fixed
+    in the fit of the phase's end temperature, which then averages the noise of all ``samples``
+    readings with one free parameter.
 
     Attributes
     ----------
     samples : int
-        Readings used by :meth:`trough` (a short window keeps the fit unbiased when the strip
-        cools at another rate than the design).
+        Readings used by :meth:`trough` (the last ones of the phase).
+    slope_weight : float
+        Floor of the weight of a new phase in the running slope average (1: no averaging, the
+        two-parameter fit of each phase alone).
     """
 
     samples: int = 4
+    slope_weight: float = 0.2
     readings: list[tuple[float | None, float]] = field(default_factory=list)
+    slope: float | None = None
+    phases: int = 0
     _state: NDArray[np.float64] | None = field(default=None, repr=False)
 
     def clear(self) -> None:
         """Forget the phase (call when a new cooling phase begins or ends)."""
         self.readings = []
         self._state = None
+
+    def reset(self) -> None:
+        """Forget the phase and the learned slope (a new run)."""
+        self.clear()
+        self.slope = None
+        self.phases = 0
 
     def record(self, estimator: ModalKalmanFilter, measurement: float | None, slot: float) -> None:
         """Add the reading at a slot start of the cooling phase [°C] (``None`` if lost)."""
@@ -182,5 +214,18 @@ class CoolingLog:
         self.readings.append((measurement, curve))
 
     def trough(self) -> float | None:
-        """Fitted temperature at the last recorded reading [°C] (``None`` if too few)."""
-        return fit_trough(self.readings[-self.samples :])
+        """Fitted temperature at the last recorded reading [°C] (``None`` if too few).
+
+        Call once per cooling phase: each call adds the phase's slope to the running average.
+        """
+        window = self.readings[-self.samples :]
+        free = fit_cooling(window)
+        if free is None:
+            return None
+        self.phases += 1
+        w = max(self.slope_weight, 1.0 / self.phases)
+        self.slope = free[1] if self.slope is None else self.slope + w * (free[1] - self.slope)
+        if w >= 1.0:
+            return free[0]
+        fixed = fit_cooling(window, self.slope)
+        return None if fixed is None else fixed[0]

@@ -231,7 +231,7 @@ class PIGait:
         self.sensitivity = self.trough_sensitivity
         self.boosting = False
         self.history = []
-        self.cooling.clear()
+        self.cooling.reset()
 
     def _new_cycle(self, t: float) -> None:
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient

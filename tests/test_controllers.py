@@ -200,11 +200,11 @@ def test_feedforward_alone_leaves_the_band_under_mismatch(scene, controllers) ->
     assert {"h x0.75", "h x1.25", "ambient 20 C", "P_max x0.9"} <= set(failures)
 
 
-# Known gaps (measured, see the controllers issue notes): with 0.3 K sensor noise the PI gait's
-# cold extreme jitters by about ±4 % from cycle to cycle (the hold passes noise into the state at
-# which cooling starts), which crosses the +2 % / −5 % window in 5 of 6 seeds; the cycle regulator
-# needs a fourth start-up cycle when convection is 25 % higher.  strict=True makes a fix show up.
-KNOWN_GAPS = {("pi", "noise 0.3 K"), ("cycle", "h x1.25")}
+# Known gap (measured): with 0.3 K sensor noise the PI gait's cold extreme still jitters by
+# about ±3 % from cycle to cycle — the hold passes noise into the state at which cooling starts —
+# so one cycle's maximum falls to 25.92 mm (< 26.03) with seed 0; 3 of seeds 0-5 pass, 6 of 0-11.
+# The cycle regulator passes every case (noise: 10 of seeds 0-11).  strict=True makes a fix show.
+KNOWN_GAPS = {("pi", "noise 0.3 K")}
 
 
 @pytest.mark.slow
@@ -223,6 +223,30 @@ def test_feedback_keeps_the_band(scene, controllers, name, case, request) -> Non
         f"{res.summary['max_radius_mm']:.3f} mm"
     )
     assert reaches, "every cycle reaches within 5 % of both edges"
+
+
+def test_cooling_fit_with_a_learned_slope_averages_the_noise() -> None:
+    from controllers.estimator import CoolingLog, fit_cooling
+
+    m = np.linspace(70.0, 58.0, 8)
+    truth = 1.0 + 1.2 * (m - m[-1]) + m[-1]  # offset 1 K, 20 % faster cooling than the model
+    exact = fit_cooling([(float(y), float(v)) for y, v in zip(truth, m, strict=True)])
+    assert exact is not None
+    assert exact[0] == pytest.approx(truth[-1]) and exact[1] == pytest.approx(1.2)
+    fixed = fit_cooling([(float(y), float(v)) for y, v in zip(truth, m, strict=True)], slope=1.2)
+    assert fixed is not None and fixed[0] == pytest.approx(truth[-1])
+    rng = np.random.default_rng(0)
+    log, free, held = CoolingLog(samples=4), [], []
+    for _ in range(60):
+        log.clear()
+        noisy = truth + 0.3 * rng.standard_normal(truth.size)
+        log.readings = [(float(y), float(v)) for y, v in zip(noisy, m, strict=True)]
+        free.append(fit_cooling(log.readings[-4:])[0] - truth[-1])  # type: ignore[index]
+        held.append(log.trough() - truth[-1])  # type: ignore[operator]
+    assert log.slope == pytest.approx(1.2, abs=0.05)
+    assert np.std(held[10:]) < 0.7 * np.std(free[10:])
+    log.reset()
+    assert log.slope is None and log.phases == 0
 
 
 def test_noise_sensor_model_is_reproducible_and_drops_samples() -> None:
