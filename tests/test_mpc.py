@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import plant
-from controllers.mpc import MPCController, MPCSettings, design_mpc
+from controllers.actuators import Heater
+from controllers.mpc import MPCController, MPCSettings, design_mpc, orbit_extremes
 from experiments.gait_regulation import CASES, run_case
 
 BAND = (4.2, 27.4)
@@ -31,6 +32,27 @@ def test_mpc_nominal_short_run(scene, mpc) -> None:
     assert s["min_radius_mm"] >= BAND[0] * 0.98 and s["max_radius_mm"] <= BAND[1] * 1.02
     assert all(r <= BAND[0] * 1.05 for r in s["cycle_min_radius_mm"])
     assert all(r >= BAND[1] * 0.95 for r in s["cycle_max_radius_mm"])
+
+
+def test_learning_targets_come_from_the_nominal_orbit(mpc) -> None:
+    # the hold (cold-edge proxy) covers most of the period; peak above hold; slopes positive
+    model = mpc.estimator.model
+    y, hold = orbit_extremes(model, np.asarray(mpc.gait.duty), Heater(mpc.heater.power_max), 0.5)
+    assert hold.size == len(mpc.gait.duty) and 0.3 < hold.mean() < 0.9
+    assert y[0] > y[1] and mpc.y_ref[0] == pytest.approx(y[0])
+    assert abs(mpc.y_ref[1] - y[1]) < 0.5  # cold aim moves the hold target by a fraction of 1 K
+    assert np.all(mpc.kappa_per_K > 0)
+
+
+def test_nominal_learning_stays_small(scene, mpc) -> None:
+    # on the design strip the learned offsets stay a small fraction of the curvature span
+    run_case(scene, mpc, {}, {}, cycles=2, startup_cycles=2)
+    assert len(mpc.history) == len(mpc.cycle_starts) - 1 >= 3
+    span = np.ptp(mpc.gait.kappa_ocp)
+    assert np.all(np.abs(mpc.offsets) < 0.05 * span)
+    last = mpc.history[-1]
+    assert abs(last["peak"] - last["peak_ref"]) < 0.5
+    assert abs(last["hold"] - last["hold_ref"]) < 0.2
 
 
 def test_failed_solve_falls_back_to_the_shifted_plan(scene) -> None:
@@ -64,18 +86,15 @@ def _band_ok(summary: dict) -> tuple[bool, bool]:
     return within, reaches
 
 
-# Measured (10 cycles after 3 start-up, see the closing note): the tracking MPC follows the
-# nominal optimal gait's curvature through a Kalman filter whose offset state absorbs ambient;
-# it has no integral action on the measured extremes, so under model mismatch the estimated
-# curvature is biased and the cold edge drifts: h x0.75 max 24.6 mm (< 26.0), h x1.25 4.64-28.7 mm,
-# ambient 20 C max 28.3 mm (> 27.95), ambient 30 C max 25.6 mm, P_max x0.9 4.58-28.1 mm.
+# Measured (10 cycles after 3 start-up, seed 0 for noise), with the cycle-to-cycle learning on the
+# measured peak and cold-hold heater temperatures: ambient 20/30 C and P_max x0.9 now pass
+# (4.24-27.11, 4.19-27.49, 4.30-27.42 mm).  Still failing: under h mismatch the heater temperature
+# is a biased proxy of the cold-edge curvature (same hold temperature, other radius), and with
+# 0.3 K noise the MPC's intra-cycle reaction jitters the cold hold (0 of seeds 0-5 pass).
 KNOWN_GAPS = {
-    "h x0.75": "cold edge not reached: max radius 24.6 mm < 26.03 mm",
-    "h x1.25": "radius 4.64-28.69 mm: leaves the band +2 % and misses the small edge",
-    "ambient 20 C": "max radius 28.3 mm > 27.95 mm",
-    "ambient 30 C": "cold edge not reached: max radius 25.6 mm < 26.03 mm",
-    "P_max x0.9": "radius 4.58-28.07 mm: misses the small edge, leaves the band",
-    "noise 0.3 K": "cold extreme jitters 28.4-29.0 mm > 27.95 mm",
+    "h x0.75": "max radius 28.61 mm > 27.95 mm (cold hold on target, radius too large)",
+    "h x1.25": "a cycle's min radius 4.425 mm > 4.41 mm (range 4.343-27.36 mm)",
+    "noise 0.3 K": "cold extreme 28.38-29.06 mm > 27.95 mm (intra-cycle jitter)",
 }
 
 
