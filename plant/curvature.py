@@ -22,6 +22,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from .scene import Layer
 
+# Samples per tile of the resultant products (see _weighted_rows)
+_TILE = 4096
+
 __all__ = [
     "CurvatureMap",
     "SectionProperties",
@@ -93,9 +96,11 @@ def eigenstrain(layer: Layer, temperature_c: ArrayLike, ambient: float) -> NDArr
         ε⁰ [-]: −shrink(T) + α_th (T − ambient); zero for a passive layer without expansion.
     """
     temperature = np.asarray(temperature_c, dtype=float)
-    strain = np.zeros_like(temperature)
     if layer.shrink_strain is not None:
-        strain -= layer.shrink_strain(temperature)
+        strain = np.asarray(layer.shrink_strain(temperature), dtype=float)
+        np.negative(strain, out=strain)
+    else:
+        strain = np.zeros(temperature.shape)
     if layer.thermal_expansion != 0.0:
         strain += layer.thermal_expansion * (temperature - ambient)
     return strain
@@ -177,13 +182,30 @@ class CurvatureMap:
                 f"temperature_c has {temperature.shape[-1]} values per sample, expected "
                 f"{self.z.size} (one per quadrature node)"
             )
-        strain = np.empty_like(temperature)
-        for i, layer in enumerate(self.layers):
-            sel = self.layer_of_node == i
-            if np.any(sel):
-                strain[..., sel] = eigenstrain(layer, temperature[..., sel], self.ambient)
-        weighted = strain * self.weights
-        return weighted.sum(axis=-1), weighted @ self.z
+        # work on (nodes, samples) rows: a contiguous block per layer when the caller's array is
+        # the transpose of a (nodes, samples) one, as Plant.respond passes it
+        rows = np.moveaxis(temperature, -1, 0)
+        ranges = self._layer_ranges()
+        if len(ranges) == 1:  # one active layer (the usual bimorph): no copy
+            strain = eigenstrain(self.layers[ranges[0][0]], rows, self.ambient)
+        else:
+            strain = np.empty(rows.shape)
+            for i, first, stop in ranges:
+                strain[first:stop] = eigenstrain(self.layers[i], rows[first:stop], self.ambient)
+        flat = strain.reshape(self.z.size, -1)
+        lead = temperature.shape[:-1]
+        axial, moment = _weighted_rows(np.vstack([self.weights, self.weights * self.z]), flat)
+        return axial.reshape(lead), moment.reshape(lead)
+
+    def _layer_ranges(self) -> list[tuple[int, int, int]]:
+        """(layer, first node, end node) for every layer with nodes (nodes are grouped by layer)."""
+        owner = self.layer_of_node
+        if owner.size == 0:
+            return []
+        cuts = np.flatnonzero(np.diff(owner)) + 1
+        firsts = np.concatenate([[0], cuts]).astype(int)
+        stops = np.concatenate([cuts, [owner.size]]).astype(int)
+        return [(int(owner[a]), int(a), int(b)) for a, b in zip(firsts, stops, strict=True)]
 
     def __call__(self, temperature_c: ArrayLike) -> NDArray[np.float64]:
         """Curvature [1/m] for temperatures [°C] at the nodes, shape ``(..., len(z))``."""
@@ -191,6 +213,18 @@ class CurvatureMap:
             return np.zeros(np.shape(temperature_c)[:-1])
         n, m = self.resultants(temperature_c)
         return curvature_from_resultants(n, m, self.section)
+
+
+def _weighted_rows(weights: NDArray[np.float64], rows: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``weights @ rows`` for weights (k, p) and rows (p, m), in column tiles.
+
+    The tiles keep each BLAS call small enough to run on one thread: a multi-threaded product
+    can be slowed down badly on a busy machine while it waits for a second core.
+    """
+    out = np.empty((weights.shape[0], rows.shape[1]))
+    for lo in range(0, rows.shape[1], _TILE):
+        np.matmul(weights, rows[:, lo : lo + _TILE], out=out[:, lo : lo + _TILE])
+    return out
 
 
 @lru_cache(maxsize=64)

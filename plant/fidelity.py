@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from .curvature import curvature_map
 from .model import Plant
 from .modes import ModalBasis, ThermalStack, modal_basis, steady_profile
-from .response import modal_outputs
+from .response import modal_states
 from .scene import Scene, schedule_segments
 
 __all__ = ["FidelityChoice", "choose_fidelity", "modal_error_bound"]
@@ -223,25 +223,34 @@ def _choose_quadrature(
     stack = basis.stack
     q = scene.heater.flux
     gains = basis.shapes([scene.heater_z])[0] * q
+    # the modal state and the input's left limit at the snapshots (what the static correction
+    # uses, see plant.response) are shared by every candidate: each then costs small products
+    states = modal_states(basis.rates, gains, starts, levels, snapshots)  # (25, n)
+    left = np.searchsorted(starts, snapshots, side="left") - 1
+    u_left = np.where(left >= 0, levels[np.maximum(left, 0)], 0.0)
+    dc_gain = gains / basis.rates
 
-    def kappa(points: int) -> NDArray[np.float64]:
-        cmap = curvature_map(layers, ambient, points)
-        shapes = basis.shapes(cmap.z)
-        feed = None
-        if correction:
-            feed = steady_profile(stack, scene.heater.interface, cmap.z) * q - shapes @ (
-                gains / basis.rates
-            )
-        theta = modal_outputs(basis.rates, gains, shapes, starts, levels, snapshots, feed)
-        steady = steady_profile(stack, scene.heater.interface, cmap.z) * q
-        temps = np.vstack([theta, steady[None, :]]) + ambient
-        return cmap(temps)
+    # the nodes of every candidate (and of the reference) in one evaluation of shapes and
+    # steady profile; each candidate's curvature then only needs its slice of the temperatures
+    counts = (_QUADRATURE_REFERENCE, *QUADRATURE_CANDIDATES)
+    maps = [curvature_map(layers, ambient, points) for points in counts]
+    edges = np.cumsum([0] + [cmap.z.size for cmap in maps])
+    z_all = np.concatenate([cmap.z for cmap in maps])
+    shapes = basis.shapes(z_all)
+    steady = steady_profile(stack, scene.heater.interface, z_all) * q
+    theta = states @ shapes.T
+    if correction:
+        theta += u_left[:, None] * (steady - shapes @ dc_gain)[None, :]
+    temps = np.vstack([theta, steady[None, :]]) + ambient  # snapshots, then the steady state
 
-    ref = kappa(_QUADRATURE_REFERENCE)
+    def kappa(i: int) -> NDArray[np.float64]:
+        return maps[i](temps[:, edges[i] : edges[i + 1]])
+
+    ref = kappa(0)
     scale = np.maximum(np.abs(ref), _CURVATURE_FLOOR)
     dev = 0.0
-    for points in QUADRATURE_CANDIDATES:
-        dev = float(np.max(np.abs(kappa(points) - ref) / scale))
+    for i, points in enumerate(QUADRATURE_CANDIDATES, start=1):
+        dev = float(np.max(np.abs(kappa(i) - ref) / scale))
         if dev <= radius_tol / 2:
             return points, dev
     return QUADRATURE_CANDIDATES[-1], dev

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CurvatureMap, curvature_map
 from .modes import ModalBasis, ThermalStack, modal_basis, steady_profile
-from .response import modal_outputs
+from .response import modal_response
 from .result import Result
 from .scene import Scene, Schedule, load_scene, schedule_segments
 
@@ -153,6 +153,11 @@ class Plant:
     ) -> dict[str, NDArray[np.float64]]:
         """Heater temperature [°C], profile maximum [°C] and curvature [1/m] at times ``t`` [s].
 
+        ``T_max`` is the exact maximum over the heater plane and the profile points; on uniform
+        grids a profile point is only evaluated where a bound on its modal series says it may
+        exceed the hottest point (:func:`plant.response.modal_response`), so its cost hardly
+        grows with the profile resolution.
+
         Parameters
         ----------
         starts, levels : array_like
@@ -160,16 +165,30 @@ class Plant:
         t : array_like
             Output times [s].
         """
-        temps = modal_outputs(
+        ambient = self.scene.environment.ambient
+        feed = self.feedthrough if self.static_correction else None
+        profile = slice(0, 1 + self.n_profile)  # the heater plane, then the profile points
+        dense = np.r_[0, 1 + self.n_profile : self.z_outputs.size]  # the heater, then the nodes
+        temps, peak = modal_response(
             self.basis.rates,
             self.input_gains,
-            self.output_matrix,
+            self.output_matrix[dense],
             starts,
             levels,
             t,
-            feedthrough=self.feedthrough if self.static_correction else None,
+            feedthrough=None if feed is None else feed[dense],
+            peak_matrix=self.output_matrix[profile],
+            peak_feedthrough=None if feed is None else feed[profile],
         )
-        return self._split(temps)
+        rows = temps.T  # (1 + nodes, m), each time series contiguous
+        rows += ambient
+        assert peak is not None
+        peak += ambient
+        return {
+            "T_heater": rows[0],
+            "T_max": peak,
+            "curvature": self.curvature(rows[1:].T),
+        }
 
     def steady(self, u: float = 1.0) -> dict[str, float]:
         """Steady heater temperature [°C], ``T_max`` [°C] and curvature [1/m] at constant u.
