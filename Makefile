@@ -31,6 +31,7 @@ docs: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m experiments.bench
+	$(BIN)/python -m experiments.bench_simulate
 	$(BIN)/python -m experiments.bench_control
 
 clean:
