@@ -14,8 +14,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import plant
 from controllers import (
     ClosedLoopResult,
@@ -29,6 +27,8 @@ from controllers import (
     design_pulsed_gait,
     simulate_closed_loop,
 )
+
+from .plots import plot_band_tracking
 
 __all__ = [
     "CASES",
@@ -191,34 +191,6 @@ def design_report(
     return out
 
 
-def _plot(
-    path: Path, title: str, results: dict[str, ClosedLoopResult], band: tuple[float, float]
-) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.ticker
-
-    fig, axes = plt.subplots(len(results), 1, figsize=(8.0, 2.2 * len(results)), sharex=True)
-    for ax, (name, res) in zip(np.atleast_1d(axes), results.items(), strict=True):
-        r = np.where(np.isfinite(res.radius_mm), res.radius_mm, np.nan)
-        ax.axhspan(band[0], band[1], color="tab:green", alpha=0.15)
-        ax.plot(res.t, r, lw=0.8)
-        ax.set_yscale("log")
-        ax.set_ylim(band[0] * 0.6, band[1] * 2.5)
-        ax.set_yticks([band[0], 10.0, band[1]])
-        ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.set_ylabel("radius [mm]")
-        ax.set_title(f"{name}", fontsize=9)
-    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
 def run_main_job(
     scene_source: str | Path = DEFAULT_SCENE, out: str | Path = "out/design", cycles: int = 12
 ) -> dict[str, dict[str, dict[str, float | None]]]:
@@ -250,7 +222,7 @@ def run_main_job(
                 f"{cells[4]:8.2f}{cells[5]:9.4f}{cells[6]:8.3f}{cells[7]:8.1f}"
             )
         slug = case.replace(" ", "_").replace(".", "")
-        _plot(folder / f"radius_{slug}.png", f"{scene.name}: {case}", results, band)
+        plot_band_tracking(folder / f"radius_{slug}.png", f"{scene.name}: {case}", results, band)
     print(f"\nunits: mm, s, mm/s, J/mm, °C; plots in {folder}")
     return table
 

@@ -34,6 +34,7 @@ from controllers.mpc import design_mpc
 from plant.scene import override
 
 from .gait_regulation import CASES, DEFAULT_SCENE, METRIC_KEYS, design_controllers, run_case
+from .plots import plot_band_tracking
 
 __all__ = [
     "DutyPlayback",
@@ -223,30 +224,6 @@ def _plot_duties(path: Path, gait: DutyCycleResult, paper: dict[str, Any], slot:
     plt.close(fig)
 
 
-def _plot_radius(
-    path: Path, title: str, results: dict[str, ClosedLoopResult], band: tuple[float, float]
-) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(results), 1, figsize=(8.0, 2.0 * len(results)), sharex=True)
-    for ax, (name, res) in zip(np.atleast_1d(axes), results.items(), strict=True):
-        r = np.where(np.isfinite(res.radius_mm), res.radius_mm, np.nan)
-        ax.axhspan(band[0], band[1], color="tab:green", alpha=0.15)
-        ax.plot(res.t, r, lw=0.8)
-        ax.set_yscale("log")
-        ax.set_ylim(band[0] * 0.6, band[1] * 2.5)
-        ax.set_ylabel("R [mm]")
-        ax.set_title(name, fontsize=9)
-    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
 def run_comparison(
     scene_source: str | Path = DEFAULT_SCENE,
     out: str | Path = "out/optimize",
@@ -295,7 +272,7 @@ def run_comparison(
                 f"{c['energy_per_mm_J']:8.3f}{c['peak_T_C']:8.1f}"
             )
         slug = case.replace(" ", "_").replace(".", "")
-        _plot_radius(folder / f"radius_{slug}.png", f"{sc.name}: {case}", results, band)
+        plot_band_tracking(folder / f"radius_{slug}.png", f"{sc.name}: {case}", results, band)
     print(f"\nunits: mm, s, mm/s, J/mm, °C; plots in {folder}")
     return table
 

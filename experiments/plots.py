@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from plant import Result
 
-__all__ = ["plot_results"]
+if TYPE_CHECKING:  # pragma: no cover
+    from controllers import ClosedLoopResult
+
+__all__ = ["plot_band_tracking", "plot_results"]
 
 
 def plot_results(
@@ -64,5 +68,54 @@ def plot_results(
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_band_tracking(
+    path: Path, title: str, results: dict[str, ClosedLoopResult], band: tuple[float, float]
+) -> Path:
+    """Radius [mm] versus time [s] of several closed-loop runs, one panel each, band shaded.
+
+    Parameters
+    ----------
+    path : Path
+        Output PNG (parent folders are created).
+    title : str
+        Figure title.
+    results : dict of str to ClosedLoopResult
+        Panel label → run.
+    band : (float, float)
+        Radius band [mm].
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    fig, axes = plt.subplots(len(results), 1, figsize=(8.0, 2.2 * len(results)), sharex=True)
+    for ax, (name, res) in zip(np.atleast_1d(axes), results.items(), strict=True):
+        r = np.where(np.isfinite(res.radius_mm), res.radius_mm, np.nan)
+        ax.axhspan(band[0], band[1], color="tab:green", alpha=0.15)
+        ax.plot(res.t, r, lw=0.8)
+        ax.set_yscale("log")
+        ax.set_ylim(band[0] * 0.6, band[1] * 2.5)
+        ax.set_yticks([band[0], 10.0, band[1]])
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_ylabel("radius [mm]")
+        ax.set_title(f"{name}", fontsize=9)
+    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
     plt.close(fig)
     return out
