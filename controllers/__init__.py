@@ -11,9 +11,11 @@ from typing import Any
 
 from .actuators import Heater, HeaterSensor
 from .closed_loop import (
+    BandCheck,
     ClosedLoopResult,
     Controller,
     CycleMetrics,
+    band_check,
     chord_mm,
     simulate_closed_loop,
     true_plant,
@@ -59,6 +61,7 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
+    "BandCheck",
     "ClosedLoopResult",
     "Controller",
     "CoolingLog",
@@ -84,6 +87,7 @@ __all__ = [
     "PulsedGait",
     "SolverSettings",
     "StaticPoint",
+    "band_check",
     "chord_mm",
     "cycle_outputs",
     "cycle_sensitivity",

@@ -29,9 +29,11 @@ from .actuators import Heater, HeaterSensor
 from .design_model import ModalModel
 
 __all__ = [
+    "BandCheck",
     "ClosedLoopResult",
     "Controller",
     "CycleMetrics",
+    "band_check",
     "chord_mm",
     "simulate_closed_loop",
     "true_plant",
@@ -393,3 +395,59 @@ def summarise(
         cycle_max_radius_mm=[c.max_radius_mm for c in steady],
     )
     return summary
+
+
+@dataclass(frozen=True)
+class BandCheck:
+    """Outcome of :func:`band_check`.
+
+    Attributes
+    ----------
+    within : bool
+        Every radius after start-up lies in the band widened by ``slack`` on both sides.
+    reaches : bool
+        Every evaluated cycle comes within ``reach`` of both band edges.
+    """
+
+    within: bool
+    reaches: bool
+
+    def __bool__(self) -> bool:
+        return self.within and self.reaches
+
+
+def band_check(
+    summary: Mapping[str, Any],
+    band_mm: tuple[float, float],
+    slack: float = 0.02,
+    reach: float = 0.05,
+) -> BandCheck:
+    """Does a gait keep its band? (the band-tracking criterion).
+
+    Parameters
+    ----------
+    summary : mapping
+        :attr:`ClosedLoopResult.summary` (uses ``min_radius_mm``, ``max_radius_mm``,
+        ``cycle_min_radius_mm``, ``cycle_max_radius_mm``).
+    band_mm : (float, float)
+        Radius band [mm].
+    slack : float
+        Allowed excursion outside the band, relative (0.02 = ±2 %).
+    reach : float
+        How close each cycle must come to both edges, relative (0.05 = 5 %).
+
+    Returns
+    -------
+    BandCheck
+        Truthy when both conditions hold.
+    """
+    lo, hi = band_mm
+    if "cycle_min_radius_mm" not in summary:
+        return BandCheck(False, False)
+    within = summary["min_radius_mm"] >= lo * (1 - slack) and summary["max_radius_mm"] <= hi * (
+        1 + slack
+    )
+    reaches = all(r <= lo * (1 + reach) for r in summary["cycle_min_radius_mm"]) and all(
+        r >= hi * (1 - reach) for r in summary["cycle_max_radius_mm"]
+    )
+    return BandCheck(bool(within), bool(reaches))

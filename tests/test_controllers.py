@@ -18,6 +18,7 @@ from controllers import (
     ModalModel,
     OpenLoopGait,
     PISpec,
+    band_check,
     chord_mm,
     design_pi,
     design_pulsed_gait,
@@ -181,12 +182,9 @@ def test_energy_and_speed_bookkeeping(scene, controllers) -> None:
 
 
 def _band_ok(summary: dict) -> tuple[bool, bool]:
-    lo, hi = BAND
-    within = summary["min_radius_mm"] >= lo * 0.98 and summary["max_radius_mm"] <= hi * 1.02
-    reaches = all(r <= lo * 1.05 for r in summary["cycle_min_radius_mm"]) and all(
-        r >= hi * 0.95 for r in summary["cycle_max_radius_mm"]
-    )
-    return within, reaches
+    # ±2 % band, each cycle within 5 % of both edges: the acceptance criterion
+    check = band_check(summary, BAND, slack=0.02, reach=0.05)
+    return check.within, check.reaches
 
 
 def test_feedforward_alone_leaves_the_band_under_mismatch(scene, controllers) -> None:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import plant
+from controllers import band_check
 from controllers.actuators import Heater
 from controllers.mpc import MPCController, MPCSettings, design_mpc, orbit_extremes
 from experiments.gait_regulation import CASES, run_case
@@ -78,12 +79,9 @@ def _failing(solver):
 
 
 def _band_ok(summary: dict) -> tuple[bool, bool]:
-    lo, hi = BAND
-    within = summary["min_radius_mm"] >= lo * 0.98 and summary["max_radius_mm"] <= hi * 1.02
-    reaches = all(r <= lo * 1.05 for r in summary["cycle_min_radius_mm"]) and all(
-        r >= hi * 0.95 for r in summary["cycle_max_radius_mm"]
-    )
-    return within, reaches
+    # ±2 % band, each cycle within 5 % of both edges: the acceptance criterion
+    check = band_check(summary, BAND, slack=0.02, reach=0.05)
+    return check.within, check.reaches
 
 
 # Measured (10 cycles after 3 start-up, seed 0 for noise), with the cycle-to-cycle learning on the
