@@ -26,13 +26,16 @@ from .scene import Layer
 _TILE = 4096
 
 __all__ = [
+    "CURVATURE_FLOOR",
     "CurvatureMap",
     "SectionProperties",
     "curvature_from_resultants",
     "curvature_map",
+    "curvature_sensitivity",
     "eigenstrain",
     "radius_mm",
     "section_properties",
+    "temperature_budget",
 ]
 
 
@@ -289,3 +292,45 @@ def curvature_map(
         points_per_layer=tuple(used),
         section=section_properties(layers),
     )
+
+
+#: Curvature [1/m] below which relative radius errors are not scored (R > 1 m is "flat").
+CURVATURE_FLOOR = 1.0
+
+
+def curvature_sensitivity(cmap: CurvatureMap) -> float:
+    """Bound on |dκ/dT| for a temperature error spread over the nodes [1/(m K)].
+
+    Σ over the quadrature nodes of |weight| × the steepest eigenstrain slope of the node's layer
+    (shrink table or thermal expansion) × the lever arm |z − z_b|, over the bending stiffness.
+    The value barely depends on the number of Gauss points.
+    """
+    total = 0.0
+    for i, layer in enumerate(cmap.layers):
+        sel = cmap.layer_of_node == i
+        if not np.any(sel):
+            continue
+        slope = abs(layer.thermal_expansion)
+        if layer.shrink_strain is not None:
+            temps = np.asarray(layer.shrink_strain.temperature)
+            strains = np.asarray(layer.shrink_strain.strain)
+            if temps.size > 1:
+                slope += float(np.max(np.abs(np.diff(strains) / np.diff(temps))))
+        arm = np.abs(cmap.z[sel] - cmap.section.neutral_axis)
+        total += slope * float(np.sum(np.abs(cmap.weights[sel]) * arm))
+    return total / cmap.section.bending
+
+
+def temperature_budget(
+    layers: Sequence[Layer], ambient: float, temperature_tol: float, radius_tol: float
+) -> float:
+    """Temperature error [K] that keeps both parts of a scene's tolerance.
+
+    The smaller of ``temperature_tol`` and the temperature error whose effect on the curvature
+    (:func:`curvature_sensitivity`) stays within ``radius_tol`` (relative) at
+    :data:`CURVATURE_FLOOR`, where relative radius errors are largest.
+    """
+    sensitivity = curvature_sensitivity(curvature_map(layers, ambient, 4))
+    if sensitivity <= 0:
+        return float(temperature_tol)
+    return float(min(temperature_tol, radius_tol * CURVATURE_FLOOR / sensitivity))

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .curvature import curvature_map
+from .curvature import CURVATURE_FLOOR, curvature_map, curvature_sensitivity
 from .model import Plant
 from .modes import ModalBasis, ThermalStack, modal_basis, steady_profile
 from .response import modal_states
@@ -35,7 +35,7 @@ __all__ = ["FidelityChoice", "choose_fidelity", "modal_error_bound"]
 MAX_MODES = 256
 QUADRATURE_CANDIDATES = (1, 2, 3, 4, 6, 8, 12, 16)
 _QUADRATURE_REFERENCE = 32
-_CURVATURE_FLOOR = 1.0  # [1/m]: relative radius errors are measured where R ≤ 1 m
+_CURVATURE_FLOOR = CURVATURE_FLOOR  # [1/m]: relative radius errors are measured where R ≤ 1 m
 
 
 @dataclass(frozen=True)
@@ -109,21 +109,7 @@ def modal_error_bound(
 
 def _strain_sensitivity(plant: Plant) -> float:
     """Bound on |dκ/dT| for a uniform temperature error [1/(m K)] (largest shrink slope)."""
-    cmap = plant.curvature
-    total = 0.0
-    for i, layer in enumerate(cmap.layers):
-        sel = cmap.layer_of_node == i
-        if not np.any(sel):
-            continue
-        slope = abs(layer.thermal_expansion)
-        if layer.shrink_strain is not None:
-            temps = np.asarray(layer.shrink_strain.temperature)
-            strains = np.asarray(layer.shrink_strain.strain)
-            if temps.size > 1:
-                slope += float(np.max(np.abs(np.diff(strains) / np.diff(temps))))
-        arm = np.abs(cmap.z[sel] - cmap.section.neutral_axis)
-        total += slope * float(np.sum(np.abs(cmap.weights[sel]) * arm))
-    return total / cmap.section.bending
+    return curvature_sensitivity(plant.curvature)
 
 
 def choose_fidelity(

@@ -29,8 +29,16 @@ uniform with Δz ≤ B √d.  Every layer has at least 4 cells, except quasi-sta
 (d² / α ≤ t₁ / 100, e.g. a metal film), which get at least 1.  The mapping is smooth and does
 not change with N, so the scheme stays second-order accurate under refinement.
 
-Measured on the paper's pulsed scene (tol 0.01 K): 7 + 4 cells (50 ms output) or 11 + 4 cells
-(1 ms output), heater error 1.1e-3 K against an 8× finer mesh, falling 4.0× per halving.
+The ``tol`` of the rule is the scene's temperature tolerance, or the smaller temperature error
+that keeps the curvature within the scene's *radius* tolerance at a curvature of 1 1/m (through
+the steepest shrink slope, :func:`plant.curvature.temperature_budget`): near the shrink onset,
+where the curvature is small, relative radius errors are far more sensitive to temperature than
+the temperature tolerance alone suggests.  It is reported as ``info["temperature_budget_K"]``.
+
+Measured on the paper's pulsed scene with the temperature tolerance alone (0.01 K): 7 + 4 cells
+(50 ms output) or 11 + 4 cells (1 ms output), heater error 1.1e-3 K against an 8× finer mesh,
+falling 4.0× per halving; the relative radius error was then 1.8e-3, above the 1e-3 radius
+tolerance, which is why the radius part now enters the rule.
 """
 
 from __future__ import annotations
@@ -46,7 +54,12 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from .curvature import curvature_from_resultants, eigenstrain, section_properties
+from .curvature import (
+    curvature_from_resultants,
+    eigenstrain,
+    section_properties,
+    temperature_budget,
+)
 from .result import Result
 from .scene import Layer, Scene, schedule_segments
 
@@ -166,6 +179,14 @@ def _first_output_gap(times: NDArray[np.float64], starts: NDArray[np.float64]) -
     return float(gaps.min()) if gaps.size else math.inf
 
 
+def _budget(scene: Scene) -> float:
+    """Temperature accuracy [K] the solver aims at: the scene's temperature tolerance, or less
+    where the radius tolerance needs it (:func:`plant.curvature.temperature_budget`)."""
+    tol = scene.simulation.tolerance
+    ambient = scene.environment.ambient
+    return temperature_budget(scene.layers, ambient, tol.temperature, tol.radius)
+
+
 def _layer_counts(scene: Scene, t_first: float, tolerance: float) -> tuple[list[int], list[float]]:
     """Default cells per layer and grading parameters w (module docstring).
 
@@ -246,7 +267,7 @@ def reference_mesh(
     horizon = float(t_out[-1]) if t_out.size and t_out[-1] > 0 else scene.simulation.duration
     starts, _ = schedule_segments(scene.heater.schedule, horizon)
     t_first = _first_output_gap(t_out, starts)
-    auto_counts, grading = _layer_counts(scene, t_first, scene.simulation.tolerance.temperature)
+    auto_counts, grading = _layer_counts(scene, t_first, _budget(scene))
     n_layers = len(scene.layers)
     if cells is None:
         counts = auto_counts
@@ -461,11 +482,13 @@ def reference_simulate(
         raise ValueError("times must be a non-empty 1-D array of output times [s]")
     if not np.all(np.isfinite(t_out)) or t_out[0] < 0.0 or np.any(np.diff(t_out) < 0.0):
         raise ValueError("times must be finite, >= 0 and non-decreasing")
-    tol = scene.simulation.tolerance.temperature
+    tol = _budget(scene)
     atol_v = float(_TIME_SHARE * tol if atol is None else atol)
     if rtol is None:
         scale = max(_steady_rise(scene), 1.0)
-        rtol_v = float(min(max(atol_v / scale, 1e-10), 1e-4))
+        # floored at 1e-7: tighter relative tolerances stall Radau's Newton iteration on meshes
+        # with very small cells, for a time error of at most 1e-7 of the rise anyway
+        rtol_v = float(min(max(atol_v / scale, 1e-7), 1e-4))
     else:
         rtol_v = float(rtol)
 
@@ -547,6 +570,7 @@ def reference_simulate(
         "nodes": mesh.nodes,
         "smallest_cell_m": float(np.diff(mesh.z).min()),
         "t_first": mesh.t_first,
+        "temperature_budget_K": tol,
         "rtol": rtol_v,
         "atol": atol_v,
         "segments": int(starts.size),

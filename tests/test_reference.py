@@ -111,7 +111,10 @@ def test_api_outputs_and_validation() -> None:
     assert info["nodes"] == sum(info["cells_per_layer"]) + 1
     for key in ("method", "rtol", "atol", "wall_time_s", "nfev", "njev", "nlu"):
         assert key in info
-    assert info["atol"] == pytest.approx(scene.simulation.tolerance.temperature / 100)
+    # the temperature budget is the scene's temperature tolerance or, here, the tighter value
+    # the radius tolerance needs near the shrink onset (see the mesh rule)
+    assert info["temperature_budget_K"] <= scene.simulation.tolerance.temperature
+    assert info["atol"] == pytest.approx(info["temperature_budget_K"] / 100)
     with pytest.raises(ValueError, match="non-decreasing"):
         reference_simulate(scene, times=[0.0, 2.0, 1.0])
     with pytest.raises(ValueError, match="cells"):
@@ -120,22 +123,41 @@ def test_api_outputs_and_validation() -> None:
         reference_simulate(scene, method="RK45")
 
 
-def test_cells_follow_the_tolerance() -> None:
-    scene = load_scene("paper-printed-pulsed")
-    loose = reference_mesh(scene).cells_per_layer
-    tight_scene = load_scene(
+def _with_tolerance(temperature: float, radius: float) -> Scene:
+    return load_scene(
         {
             **_scene_dict("paper-printed-pulsed"),
             "simulation": {
                 "duration": 75.0,
                 "dt": 0.05,
-                "tolerance": {"temperature": 1e-4, "radius": 1e-3},
+                "tolerance": {"temperature": temperature, "radius": radius},
             },
         }
     )
-    tight = reference_mesh(tight_scene).cells_per_layer
+
+
+def test_cells_follow_the_tolerance() -> None:
+    # a loose radius tolerance leaves the temperature tolerance in charge
+    loose = reference_mesh(_with_tolerance(1e-2, 1.0)).cells_per_layer
+    tight = reference_mesh(_with_tolerance(1e-4, 1.0)).cells_per_layer
     # second order: 100x tighter tolerance -> about 10x the cells where the rule is active
     assert 8 <= tight[0] / loose[0] <= 12
+
+
+def test_radius_tolerance_tightens_the_mesh_near_the_shrink_onset() -> None:
+    temperature_only = reference_mesh(_with_tolerance(1e-2, 1.0)).cells_per_layer
+    with_radius = reference_mesh(_with_tolerance(1e-2, 1e-3)).cells_per_layer
+    assert with_radius[0] > 3 * temperature_only[0]
+    # and it pays: against a much finer run the default mesh now meets the radius tolerance
+    scene = _with_tolerance(1e-2, 1e-3)
+    t = scene.simulation.times
+    ref = reference_simulate(scene)
+    fine = reference_simulate(
+        scene, cells=[4 * c for c in ref.info["cells_per_layer"]], rtol=1e-9, atol=1e-8, times=t
+    )
+    bent = np.abs(fine.curvature) >= 1.0
+    rel = np.abs(ref.curvature[bent] - fine.curvature[bent]) / np.abs(fine.curvature[bent])
+    assert np.max(rel) <= 1e-3
 
 
 def _scene_dict(name: str) -> dict[str, Any]:
