@@ -126,7 +126,8 @@ class CycleRegulator:
     peak: float = float("nan")
     inverse_sensitivity: NDArray[np.float64] = field(default_factory=lambda: np.eye(2))
     history: list[dict[str, float]] = field(default_factory=list)
-    cooling: CoolingLog = field(default_factory=CoolingLog)
+    # six readings: the trough's noise, not its lag, limits the cold edge under 0.3 K noise
+    cooling: CoolingLog = field(default_factory=lambda: CoolingLog(samples=6))
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     _startup: NDArray[np.float64] | None = field(default=None, repr=False)
     _errors: list[tuple[float, NDArray[np.float64]]] = field(default_factory=list, repr=False)

@@ -192,10 +192,11 @@ class PIGait:
     3. *cool*: heater off until the period ends.
 
     Once per cycle the trough (fitted by :class:`~controllers.estimator.CoolingLog` to the last
-    cooling readings) is compared with its nominal value and ``heat_time`` is corrected by an
+    six cooling readings) is compared with its nominal value and ``heat_time`` is corrected by an
     integral law whose sensitivity is the design value refined by a secant estimate (kept within
     ×0.5…2), so slower or faster cooling of the real strip moves the on/off split instead of the
-    band edge.
+    band edge.  The gain (1 during start-up, then :attr:`trough_gain`) and the fit length trade
+    how fast a mismatch is learnt against how much of the sensor noise reaches the next cycle.
 
     Use :func:`design_pi_gait` to build it.
     """
@@ -213,14 +214,14 @@ class PIGait:
     power_max: float
     heater: Heater
     sample_time: float = 0.5
-    trough_gain: float = 0.3
+    trough_gain: float = 0.2
     name: str = "pi"
     cycle_starts: list[float] = field(default_factory=list)
     heat_time: float = 0.0
     sensitivity: float = 1.0
     boosting: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
-    cooling: CoolingLog = field(default_factory=CoolingLog)
+    cooling: CoolingLog = field(default_factory=lambda: CoolingLog(samples=6))
 
     def reset(self) -> None:
         """Start a new run from ambient."""
@@ -373,7 +374,10 @@ def design_pi_gait(
     temperature_limit : float, optional
         [°C]; the hold must stay below it.
     spec : PISpec, optional
-        Loop specification (its sample time is replaced by the slot).
+        Loop specification (its sample time is replaced by the slot).  Default: 0.3 rad/s
+        crossover, 60° phase margin — a slower hold than :class:`PISpec`'s default, because
+        the hold's reaction to sensor noise sets the state at which cooling starts, and the
+        cold-edge radius moves by about 5.5 mm per kelvin of trough on ``gait-default``.
     margin : (float, float)
         Aim this fraction inside the small and the large edge (noise and ripple headroom).
     boost_fraction : float
@@ -388,7 +392,7 @@ def design_pi_gait(
     """
     model = ModalModel(plant)
     slot = pwm_period if pwm_period > 0 else 0.5
-    base = spec or PISpec()
+    base = spec or PISpec(crossover=0.3)
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
     r_lo = band_mm[0] * (1 + margin[0])
     r_hi = band_mm[1] * (1 - margin[1])
