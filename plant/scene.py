@@ -12,6 +12,7 @@ Units are SI except temperatures (°C) and the radius band (mm).
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -649,6 +650,8 @@ def load_scene(source: str | Path | Mapping[str, Any] | Scene) -> Scene:
         range; the message names the key path and the value.
     FileNotFoundError
         If ``source`` is neither an existing file nor a bundled scene name.
+    TypeError
+        If ``source`` is none of the accepted types (e.g. ``None``).
 
     Examples
     --------
@@ -660,6 +663,11 @@ def load_scene(source: str | Path | Mapping[str, Any] | Scene) -> Scene:
         return source
     if isinstance(source, Mapping):
         return _scene_from_dict(source)
+    if not isinstance(source, str | os.PathLike):
+        raise TypeError(
+            f"scene: expected a Scene, a mapping, a file path or a bundled scene name, "
+            f"got {type(source).__name__} {source!r}"
+        )
     path = Path(source)
     if path.is_file():
         text = path.read_text(encoding="utf-8")

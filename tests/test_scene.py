@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import plant
 from plant import SceneError, Schedule, bundled_scenes, load_scene, schedule_segments
 
 
@@ -54,6 +55,14 @@ def test_scene_is_frozen() -> None:
     scene = load_scene(base())
     with pytest.raises(AttributeError):
         scene.name = "x"  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("source", [None, 3.5, ["paper-printed-pulsed"]])
+def test_a_source_of_the_wrong_type_is_named(source) -> None:
+    with pytest.raises(TypeError, match=type(source).__name__):
+        plant.load_scene(source)
+    with pytest.raises(TypeError, match="scene: expected"):
+        plant.simulate(source)
 
 
 def test_unknown_source_lists_bundled_names() -> None:
