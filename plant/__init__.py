@@ -53,6 +53,7 @@ from .scene import (
     scene_to_dict,
     schedule_segments,
 )
+from .sweep import batched_outputs, simulate_sweep
 
 __all__ = [
     "CalibrationReport",
@@ -77,6 +78,7 @@ __all__ = [
     "SingularPlantError",
     "ThermalStack",
     "Tolerance",
+    "batched_outputs",
     "bundled_scenes",
     "calibrate",
     "choose_fidelity",
@@ -101,5 +103,6 @@ __all__ = [
     "section_properties",
     "segment_start_states",
     "simulate",
+    "simulate_sweep",
     "steady_profile",
 ]
