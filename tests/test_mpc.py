@@ -8,7 +8,7 @@ import pytest
 import plant
 from controllers import band_check
 from controllers.actuators import Heater
-from controllers.mpc import MPCController, MPCSettings, design_mpc, orbit_extremes
+from controllers.mpc import MPCController, MPCSettings, design_mpc, hold_core, orbit_extremes
 from experiments.gait_regulation import CASES, run_case
 
 BAND = (4.2, 27.4)
@@ -43,17 +43,81 @@ def test_learning_targets_come_from_the_nominal_orbit(mpc) -> None:
     assert y[0] > y[1] and mpc.y_ref[0] == pytest.approx(y[0])
     assert abs(mpc.y_ref[1] - y[1]) < 0.5  # cold aim moves the hold target by a fraction of 1 K
     assert np.all(mpc.kappa_per_K > 0)
+    # the level is measured on the hold's core, the shape learned on the hold and the cooling's end
+    assert np.array_equal(mpc.hold_slots, hold)
+    assert np.all(hold[mpc.core_slots]) and 10 < mpc.core_slots.sum() < hold.sum()
+    lead = mpc.ilc_slots & ~hold
+    assert lead.sum() == mpc.settings.ilc_lead
+    assert not mpc.ilc_slots[mpc.learn_phase] and mpc.ilc_slots[mpc.learn_phase - 1]
+    assert np.all(np.isfinite(mpc.hold_T[mpc.ilc_slots]))
+    assert np.all(np.isnan(mpc.hold_T[~mpc.ilc_slots]))
 
 
 def test_nominal_learning_stays_small(scene, mpc) -> None:
-    # on the design strip the learned offsets stay a small fraction of the curvature span
+    # on the design strip the learned offsets and hold bias stay small
     run_case(scene, mpc, {}, {}, cycles=2, startup_cycles=2)
     assert len(mpc.history) == len(mpc.cycle_starts) - 1 >= 3
     span = np.ptp(mpc.gait.kappa_ocp)
     assert np.all(np.abs(mpc.offsets) < 0.05 * span)
+    assert np.all(mpc.ilc < 0.1)  # [K]
     last = mpc.history[-1]
     assert abs(last["peak"] - last["peak_ref"]) < 0.5
     assert abs(last["hold"] - last["hold_ref"]) < 0.2
+
+
+def test_hold_core_trims_the_cyclic_hold() -> None:
+    hold = np.array([1, 1, 1, 0, 0, 0, 1, 1, 1, 1], dtype=bool)  # 6..9 and 0..2: one block
+    core = hold_core(hold, (2, 1))
+    assert np.flatnonzero(core).tolist() == [0, 1, 8, 9]
+    # a trim that would leave fewer than three slots returns the hold whole
+    assert np.array_equal(hold_core(hold, (6, 2)), hold)
+
+
+def test_shape_learning_is_one_sided(mpc) -> None:
+    # synthetic hold: level on target, one slot 0.5 K too cold and one 0.5 K too warm
+    mpc.reset()
+    slots = np.flatnonzero(mpc.core_slots)
+    cold, warm = int(slots[3]), int(slots[-4])
+    readings = np.where(mpc.ilc_slots, mpc.hold_T, np.nan)
+    readings[cold] -= 0.5
+    readings[warm] += 0.5
+    mpc._readings = readings.copy()
+    mpc._duties = np.full(readings.size, 0.3)
+    mpc._learn_shape(1.0)
+    assert mpc.ilc[cold] > 0.1  # the cold slot (and its neighbours, smoothed) is learned
+    assert np.all(mpc.ilc >= 0.0) and mpc.ilc[warm] == 0.0
+    assert np.all(mpc.ilc[~mpc.ilc_slots] == 0.0)
+    # a reading after a heated slot (heating begun early) is not a hold reading
+    mpc.reset()
+    mpc._readings = np.where(mpc.ilc_slots, mpc.hold_T, np.nan)
+    last = mpc.learn_phase - 1
+    mpc._readings[last] -= 2.0
+    mpc._duties = np.full(readings.size, 0.3)
+    mpc._duties[last - 1] = 1.0
+    mpc._learn_shape(1.0)
+    assert np.all(mpc.ilc == 0.0)
+    mpc.reset()
+
+
+def test_peak_reach_row_is_imposed_inside_the_horizon(scene) -> None:
+    # while the reference's peak lies within the horizon, its sample is a reach constraint
+    ctl = design_mpc(scene, settings=MPCSettings(horizon=12))
+    seen: list[dict] = []
+    original = ctl.ocp.parameters
+
+    def spy(**kwargs):
+        seen.append(kwargs)
+        return original(**kwargs)
+
+    ctl.ocp.parameters = spy
+    peak_slot = int(np.argmax(ctl.gait.kappa_ocp)) // 2
+    assert peak_slot >= 14
+    for k in range(peak_slot - 14, peak_slot - 8):
+        ctl.step(0.5 * k, 25.0)
+    rows = [kw.get("small_rows") for kw in seen]
+    assert rows[:3] == [None, None, None]  # peak beyond the 12-slot (24-sample) horizon
+    assert rows[3:] == [[22], [20], [18]]  # 2 * (peak_slot - k): its switch-off sample
+    assert seen[-1]["small_targets"][0] == pytest.approx(seen[-1]["kappa_ref"][18])
 
 
 def test_failed_solve_falls_back_to_the_shifted_plan(scene) -> None:
@@ -84,24 +148,29 @@ def _band_ok(summary: dict) -> tuple[bool, bool]:
     return check.within, check.reaches
 
 
-# Measured (10 cycles after 3 start-up, seed 0 for noise), with the cycle-to-cycle learning on the
-# measured peak and cold-hold heater temperatures: ambient 20/30 C and P_max x0.9 now pass
-# (4.24-27.11, 4.19-27.49, 4.30-27.42 mm).  Still failing: under h mismatch the heater temperature
-# is a biased proxy of the cold-edge curvature (same hold temperature, other radius), and with
-# 0.3 K noise the MPC's intra-cycle reaction jitters the cold hold (0 of seeds 0-5 pass).
-KNOWN_GAPS = {
-    "h x0.75": "max radius 28.61 mm > 27.95 mm (cold hold on target, radius too large)",
-    "h x1.25": "a cycle's min radius 4.425 mm > 4.41 mm (range 4.343-27.36 mm)",
-    "noise 0.3 K": "cold extreme 28.38-29.06 mm > 27.95 mm (intra-cycle jitter)",
-}
+# Measured (10 cycles after 3 start-up) with the low-gain filter, the learned hold level, the
+# per-slot learned hold bias and the peak reach constraint, min-max radius [mm]: nominal
+# 4.220-26.48, h x0.75 4.210-26.60, h x1.25 4.228-27.21, ambient 20 C 4.219-26.49, ambient 30 C
+# 4.219-26.52, P_max x0.9 4.236-26.66; 0.3 K noise seeds 0-5 4.222-27.59, 4.191-27.21,
+# 4.213-27.50, 4.186-27.59, 4.191-27.39, 4.196-27.60 (held-out seeds 6-15 pass as well, max
+# 27.79 mm).  Band with slack: 4.116-27.95 mm; reach: every cycle <= 4.41 and >= 26.03 mm.
+KNOWN_GAPS: dict[str, str] = {}
+
+NOISE_SEEDS = {"noise 0.3 K seed 1": 1, "noise 0.3 K seed 2": 2}
+
+
+def _case(case: str) -> tuple[dict, dict]:
+    if case in NOISE_SEEDS:
+        return {}, {"noise": 0.3, "seed": NOISE_SEEDS[case]}
+    return CASES[case]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("case", [*CASES, *NOISE_SEEDS])
 def test_mpc_keeps_the_band(scene, mpc, case, request) -> None:
     if case in KNOWN_GAPS:
         request.applymarker(pytest.mark.xfail(strict=True, reason=KNOWN_GAPS[case]))
-    overrides, sensor = CASES[case]
+    overrides, sensor = _case(case)
     res = run_case(scene, mpc, overrides, sensor, cycles=10)
     within, reaches = _band_ok(res.summary)
     assert res.summary["cycles_evaluated"] >= 10
@@ -109,3 +178,4 @@ def test_mpc_keeps_the_band(scene, mpc, case, request) -> None:
     assert within, f"{res.summary['min_radius_mm']:.3f}-{res.summary['max_radius_mm']:.3f} mm"
     assert reaches
     assert np.isfinite(res.summary["energy_per_mm_J"])
+    assert mpc.info["failures"] <= 2  # IPOPT failures fall back to the shifted plan
