@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 import plant
 
@@ -50,8 +51,14 @@ def main() -> None:
     scenes = family()
     for dt in (None, 0.01):
         times = None if dt is None else np.linspace(0.0, 75.0, round(75.0 / dt) + 1)
-        loop = best(lambda times=times: [plant.simulate(s, times=times) for s in scenes])
-        sweep = best(lambda times=times: plant.simulate_sweep(scenes, times=times))
+
+        def loop_run(times: NDArray[np.float64] | None = times) -> object:
+            return [plant.simulate(s, times=times) for s in scenes]
+
+        def sweep_run(times: NDArray[np.float64] | None = times) -> object:
+            return plant.simulate_sweep(scenes, times=times)
+
+        loop, sweep = best(loop_run), best(sweep_run)
         res = plant.simulate_sweep(scenes, times=times)
         worst = max(
             float(

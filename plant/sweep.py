@@ -35,6 +35,8 @@ __all__ = ["batched_outputs", "simulate_sweep"]
 
 # Bound on the (samples × modes × scenes) work array, in elements (memory stays flat).
 _CHUNK_ELEMENTS = 1 << 21
+# Modes of the shared basis: the fidelity choice's first candidate pool
+_SHARED_POOL = 32
 
 
 def batched_outputs(
@@ -218,7 +220,10 @@ def simulate_sweep(
     for g, members in enumerate(groups.values()):
         start = time.perf_counter()
         t = grids[members[0]]
-        choices = [choose_fidelity(loaded[i], t) for i in members]
+        key = _thermal_key(loaded[members[0]])
+        if key not in bases:  # the candidate pool every member's choice starts from
+            bases[key] = modal_basis(ThermalStack.from_scene(loaded[members[0]]), _SHARED_POOL)
+        choices = [choose_fidelity(loaded[i], t, basis=bases[key]) for i in members]
         # the static correction is on unless forced, so a group normally has one setting
         by_correction: dict[bool, list[int]] = {}
         for i, ch in zip(members, choices, strict=True):
@@ -227,8 +232,7 @@ def simulate_sweep(
         for correction, idx in by_correction.items():
             n = max(int(info_of[i]["n_modes"]) for i in idx)
             q = max(int(info_of[i]["quadrature_points"]) for i in idx)
-            key = _thermal_key(loaded[idx[0]])
-            if key not in bases or bases[key].n_modes < n:
+            if bases[key].n_modes < n:
                 bases[key] = modal_basis(ThermalStack.from_scene(loaded[idx[0]]), n)
             _simulate_group(
                 [loaded[i] for i in idx], t, bases[key], n, correction, q, idx, info_of, g, results

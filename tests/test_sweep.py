@@ -85,3 +85,17 @@ def test_sweep_members_meet_their_tolerance_against_the_reference(family) -> Non
 def test_sweep_rejects_an_empty_list() -> None:
     with pytest.raises(ValueError, match="empty"):
         simulate_sweep([])
+
+
+def test_a_shared_basis_gives_the_same_fidelity_choice() -> None:
+    scene = plant.load_scene("paper-calibrated-pulsed")
+    pool = plant.modal_basis(plant.ThermalStack.from_scene(scene), 32)
+    own = plant.choose_fidelity(scene)
+    shared = plant.choose_fidelity(scene, basis=pool)
+    for key in ("n_modes", "quadrature_points", "static_correction"):
+        assert shared.info[key] == own.info[key]
+    for key, value in own.info["estimated_error"].items():
+        assert shared.info["estimated_error"][key] == pytest.approx(value, rel=1e-9, nan_ok=True)
+    other = plant.override(scene, {"h_top": 30.0})
+    with pytest.raises(ValueError, match="another stack"):
+        plant.choose_fidelity(other, basis=pool)
