@@ -2,7 +2,8 @@
 
 Run ``PYTHONPATH=. python experiments/bench_simulate.py [--no-ref]``.  For each bundled pulsed
 scene and output spacing (1 ms and the scene's default grid) it prints the best of 7 wall times
-of ``simulate``, of a bare ``scipy.signal.lfilter`` recursion of the same retained modes that
+of ``simulate`` (and of its two parts: the fidelity choice, and the chosen model's run,
+``simulate_choice``), of a bare ``scipy.signal.lfilter`` recursion of the same retained modes that
 produces only T_heater (the "floor"), and of ``reference_simulate`` (best of 3), measured side
 by side in one run.
 """
@@ -56,13 +57,17 @@ def case(name: str, dt: float, with_ref: bool) -> None:
     r = plant.simulate(sc, times=t)
     n, q = r.info["n_modes"], r.info["quadrature_points"]
     tm = best(lambda: plant.simulate(sc, times=t))
+    choice = plant.choose_fidelity(sc, t)
+    tc = best(lambda: plant.choose_fidelity(sc, t))
+    tp = best(lambda: plant.simulate_choice(choice, t))
     tf = bare_floor(sc, t, n, q)
     tr = best(lambda: plant.reference_simulate(sc, times=t), 3) if with_ref else np.nan
     print(
         f"{name:24s} dt={dt:g}s samples={t.size:6d} modes={n} gauss={q} "
-        f"profile={r.info['profile_points']}: simulate {tm * 1e3:7.2f} ms  "
-        f"floor {tf * 1e3:6.2f} ms  ratio {tm / tf:6.2f}  reference {tr * 1e3:7.1f} ms  "
-        f"ref/modal {tr / tm:6.1f}"
+        f"profile={r.info['profile_points']}: simulate {tm * 1e3:7.2f} ms "
+        f"(choice {tc * 1e3:5.2f}, model {tp * 1e3:6.2f})  floor {tf * 1e3:6.2f} ms  "
+        f"ratio {tm / tf:6.2f} (model {tp / tf:5.2f})  reference {tr * 1e3:7.1f} ms  "
+        f"ref/modal {tr / tm:6.1f} (model {tr / tp:6.1f})"
     )
 
 

@@ -24,7 +24,7 @@ from .curvature import (
     section_properties,
 )
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
-from .model import Plant, response_time, simulate
+from .model import Plant, response_time, simulate, simulate_choice
 from .modes import (
     ModalBasis,
     SingularPlantError,
@@ -103,6 +103,7 @@ __all__ = [
     "section_properties",
     "segment_start_states",
     "simulate",
+    "simulate_choice",
     "simulate_sweep",
     "steady_profile",
 ]

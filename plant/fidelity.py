@@ -504,7 +504,7 @@ def radius_error_bound(
     # decaying exponentials), so a segment's unevaluated samples are bounded by its next one:
     # evaluate 1, 2, 4, … samples from the start of each segment whose bound still exceeds
     # the largest value found.
-    ts = np.sort(t)
+    ts = _sorted(t)
     lo = np.searchsorted(ts, s, side="right")
     hi = np.append(lo[1:], ts.size)
     live = lo < hi
@@ -698,6 +698,11 @@ def choose_fidelity(
     return FidelityChoice(plant, info)
 
 
+def _sorted(t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``t`` in increasing order (output grids usually are: no copy then)."""
+    return t if t.size < 2 or bool(np.all(t[1:] >= t[:-1])) else np.sort(t)
+
+
 def _same_stack(a: ThermalStack, b: ThermalStack) -> bool:
     """Whether two stacks pose the same eigenproblem."""
     return (
@@ -825,7 +830,7 @@ class _QuadratureCheck:
         )
         self.gains = basis.shapes([scene.heater_z])[0] * scene.heater.flux
         self.dc_gain = self.gains / basis.rates
-        self.sorted_t = np.sort(t)
+        self.sorted_t = _sorted(t)
         self._nodes: dict[int, _Nodes] = {}
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
