@@ -9,25 +9,13 @@ same heater temperatures at the fidelity the sweep used.
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import numpy as np
 from numpy.typing import NDArray
 
 import plant
+from experiments.bench_simulate import best
 
 SIDE = 6
-
-
-def best(f: Callable[[], object], n: int = 3) -> float:
-    """Best wall time of ``n`` calls [s]."""
-    b = np.inf
-    for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        b = min(b, time.perf_counter() - t0)
-    return float(b)
 
 
 def family() -> list[plant.Scene]:
@@ -58,7 +46,7 @@ def main() -> None:
         def sweep_run(times: NDArray[np.float64] | None = times) -> object:
             return plant.simulate_sweep(scenes, times=times)
 
-        loop, sweep = best(loop_run), best(sweep_run)
+        loop, sweep = best(loop_run, 3), best(sweep_run, 3)
         res = plant.simulate_sweep(scenes, times=times)
         worst = max(
             float(

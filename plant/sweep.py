@@ -8,9 +8,14 @@ an (n, K) array advanced by the same decay factors, and every output sample is o
 product for all scenes at once (:func:`batched_outputs`).  The static curvature map is applied
 per scene afterwards.
 
-Each scene keeps its own fidelity choice (:func:`~plant.fidelity.choose_fidelity`); a group is
-simulated with the largest mode count and quadrature any member chose, which is at least as
-accurate for every member, and ``Result.info["sweep"]`` says what was chosen and what was used.
+Each scene keeps its own fidelity choice (:func:`~plant.fidelity.choose_fidelity`, started from
+the group's shared basis); a batch is simulated with the largest mode count and quadrature any
+member chose, which is at least as accurate for every member, and ``Result.info["sweep"]`` says
+what was chosen and what was used.  Grids longer than 4096 samples run scene by scene (with the
+shared basis): there the single-scene path's tiled decay tables win.  Measured
+(``experiments/bench_sweep.py``, 42 scenes): 1.3–1.4× faster than a loop of
+:func:`~plant.simulate` on the 50 ms grid; the per-scene fidelity choice, with its honest error
+estimate, is most of what is left.
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ __all__ = ["batched_outputs", "simulate_sweep"]
 _CHUNK_ELEMENTS = 1 << 21
 # Modes of the shared basis: the fidelity choice's first candidate pool
 _SHARED_POOL = 32
+# Longest grid simulated as one batch [samples]; longer grids run scene by scene
+_BATCH_MAX_SAMPLES = 4096
 
 
 def batched_outputs(
@@ -196,7 +203,8 @@ def simulate_sweep(
     list of Result
         In the order of ``scenes``.  ``info`` holds the scene's own fidelity choice and
         ``info["sweep"]``: ``group`` (index), ``group_size``, ``chosen_n_modes`` and
-        ``chosen_quadrature_points`` (the scene's own choice); ``n_modes`` and
+        ``chosen_quadrature_points`` (the scene's own choice), ``batched`` (whether it ran in
+        a batch or, on a grid of more than 4096 samples, alone); ``n_modes`` and
         ``quadrature_points`` are what was used (the group's largest), ``wall_time_s`` the
         group's time divided by its size.
 
@@ -234,14 +242,37 @@ def simulate_sweep(
             q = max(int(info_of[i]["quadrature_points"]) for i in idx)
             if bases[key].n_modes < n:
                 bases[key] = modal_basis(ThermalStack.from_scene(loaded[idx[0]]), n)
+            if t.size > _BATCH_MAX_SAMPLES:
+                # long grids: the single-scene path's tiled decay tables and T_max bound beat
+                # one dense batch (measured 0.8× on 42 scenes at 7501 samples); keep the basis
+                for i in idx:
+                    chosen = info_of[i]
+                    own = Plant.build(
+                        loaded[i],
+                        int(chosen["n_modes"]),
+                        correction,
+                        int(chosen["quadrature_points"]),
+                        basis=bases[key],
+                    )
+                    res = own.simulate(times=t)
+                    res.info.update(chosen)
+                    res.info["sweep"] = {
+                        "group": g,
+                        "group_size": len(idx),
+                        "chosen_n_modes": int(chosen["n_modes"]),
+                        "chosen_quadrature_points": int(chosen["quadrature_points"]),
+                        "batched": False,
+                    }
+                    results[i] = res
+                continue
             _simulate_group(
                 [loaded[i] for i in idx], t, bases[key], n, correction, q, idx, info_of, g, results
             )
         elapsed = time.perf_counter() - start
         for i in members:
-            res = results[i]
-            assert res is not None
-            res.info["wall_time_s"] = elapsed / len(members)
+            done = results[i]
+            assert done is not None
+            done.info["wall_time_s"] = elapsed / len(members)
         if progress is not None:
             progress(f"group {g + 1}/{len(groups)}: {len(members)} scene(s), {elapsed:.3g} s")
     return [r for r in results if r is not None]
@@ -309,6 +340,7 @@ def _simulate_group(
             "group_size": len(scenes),
             "chosen_n_modes": int(chosen["n_modes"]),
             "chosen_quadrature_points": int(chosen["quadrature_points"]),
+            "batched": True,
         }
         res.info["n_modes"] = n_modes
         res.info["quadrature_points"] = points

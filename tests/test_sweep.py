@@ -99,3 +99,14 @@ def test_a_shared_basis_gives_the_same_fidelity_choice() -> None:
     other = plant.override(scene, {"h_top": 30.0})
     with pytest.raises(ValueError, match="another stack"):
         plant.choose_fidelity(other, basis=pool)
+
+
+def test_long_grids_run_scene_by_scene_with_their_own_choice(family) -> None:
+    t = np.linspace(0.0, 30.0, 6001)
+    results = simulate_sweep(family[2:4], times=t)
+    for res, sc in zip(results, family[2:4], strict=True):
+        assert res.info["sweep"]["batched"] is False
+        assert res.info["n_modes"] == res.info["sweep"]["chosen_n_modes"]
+        single = plant.simulate(sc, times=t)
+        np.testing.assert_allclose(res.curvature, single.curvature, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(res.T_max, single.T_max, rtol=0, atol=1e-10)
