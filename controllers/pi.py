@@ -192,11 +192,12 @@ class PIGait:
     3. *cool*: heater off until the period ends.
 
     Once per cycle the trough (fitted by :class:`~controllers.estimator.CoolingLog` to the last
-    six cooling readings) is compared with its nominal value and ``heat_time`` is corrected by an
-    integral law whose sensitivity is the design value refined by a secant estimate (kept within
-    ×0.5…2), so slower or faster cooling of the real strip moves the on/off split instead of the
-    band edge.  The gain (1 during start-up, then :attr:`trough_gain`) and the fit length trade
-    how fast a mismatch is learnt against how much of the sensor noise reaches the next cycle.
+    ``cooling.samples`` cooling readings, default 6) is compared with its nominal value and
+    ``heat_time`` is corrected by an integral law whose sensitivity is the design value refined
+    by a secant estimate (kept within ×0.5…2), so slower or faster cooling of the real strip
+    moves the on/off split instead of the band edge.  The gain (1 during start-up, then
+    :attr:`trough_gain`) and the fit length trade how fast a mismatch is learnt against how much
+    of the sensor noise reaches the next cycle.
 
     Use :func:`design_pi_gait` to build it.
     """
@@ -377,7 +378,9 @@ def design_pi_gait(
         Loop specification (its sample time is replaced by the slot).  Default: 0.3 rad/s
         crossover, 60° phase margin — a slower hold than :class:`PISpec`'s default, because
         the hold's reaction to sensor noise sets the state at which cooling starts, and the
-        cold-edge radius moves by about 5.5 mm per kelvin of trough on ``gait-default``.
+        cold-edge radius moves by about 5.5 mm per kelvin of trough on ``gait-default``
+        (measured by moving the trough target by ±0.2 K: the cycles' largest radius went from
+        28.03 to 25.90 mm).
     margin : (float, float)
         Aim this fraction inside the small and the large edge (noise and ripple headroom).
     boost_fraction : float

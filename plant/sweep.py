@@ -205,13 +205,16 @@ def simulate_sweep(
         ``info["sweep"]``: ``group`` (index), ``group_size``, ``chosen_n_modes`` and
         ``chosen_quadrature_points`` (the scene's own choice), ``batched`` (whether it ran in
         a batch or, on a grid of more than 4096 samples, alone); ``n_modes`` and
-        ``quadrature_points`` are what was used (the group's largest), ``wall_time_s`` the
-        group's time divided by its size.
+        ``quadrature_points`` are what was used (in a batch the group's largest, alone the
+        scene's own choice), ``segments`` in a batch counts the union of the members'
+        switching instants, ``wall_time_s`` is the group's time divided by its size.
 
     Raises
     ------
     ValueError
-        If ``scenes`` is empty.
+        If ``scenes`` is empty, or ``times`` is not a non-empty 1-D array.
+    SceneError, FileNotFoundError, TypeError
+        From :func:`~plant.scene.load_scene` for a member that is not a valid scene.
     """
     loaded = [load_scene(sc) for sc in scenes]
     if not loaded:
@@ -232,39 +235,39 @@ def simulate_sweep(
         if key not in bases:  # the candidate pool every member's choice starts from
             bases[key] = modal_basis(ThermalStack.from_scene(loaded[members[0]]), _SHARED_POOL)
         choices = [choose_fidelity(loaded[i], t, basis=bases[key]) for i in members]
-        # the static correction is on unless forced, so a group normally has one setting
-        by_correction: dict[bool, list[int]] = {}
-        for i, ch in zip(members, choices, strict=True):
-            by_correction.setdefault(bool(ch.info["static_correction"]), []).append(i)
         info_of = {i: ch.info for i, ch in zip(members, choices, strict=True)}
-        for correction, idx in by_correction.items():
-            n = max(int(info_of[i]["n_modes"]) for i in idx)
-            q = max(int(info_of[i]["quadrature_points"]) for i in idx)
-            if bases[key].n_modes < n:
-                bases[key] = modal_basis(ThermalStack.from_scene(loaded[idx[0]]), n)
-            if t.size > _BATCH_MAX_SAMPLES:
-                # long grids: the single-scene path's tiled decay tables and T_max bound beat
-                # one dense batch (measured 0.8× on 42 scenes at 7501 samples); keep the basis
-                for i in idx:
-                    chosen = info_of[i]
-                    own = Plant.build(
-                        loaded[i],
-                        int(chosen["n_modes"]),
-                        correction,
-                        int(chosen["quadrature_points"]),
-                        basis=bases[key],
-                    )
-                    res = own.simulate(times=t)
-                    res.info.update(chosen)
-                    res.info["sweep"] = {
-                        "group": g,
-                        "group_size": len(idx),
-                        "chosen_n_modes": int(chosen["n_modes"]),
-                        "chosen_quadrature_points": int(chosen["quadrature_points"]),
-                        "batched": False,
-                    }
-                    results[i] = res
-                continue
+        # scenes cannot switch the static correction off (only a forced choice does), so every
+        # member has it on and the group is one batch
+        correction = True
+        assert all(bool(ch.info["static_correction"]) for ch in choices)
+        idx = members
+        n = max(int(info_of[i]["n_modes"]) for i in idx)
+        q = max(int(info_of[i]["quadrature_points"]) for i in idx)
+        if bases[key].n_modes < n:
+            bases[key] = modal_basis(ThermalStack.from_scene(loaded[idx[0]]), n)
+        if t.size > _BATCH_MAX_SAMPLES:
+            # long grids: the single-scene path's tiled decay tables and T_max bound beat
+            # one dense batch (measured 0.8× on 42 scenes at 7501 samples); keep the basis
+            for i in idx:
+                chosen = info_of[i]
+                own = Plant.build(
+                    loaded[i],
+                    int(chosen["n_modes"]),
+                    correction,
+                    int(chosen["quadrature_points"]),
+                    basis=bases[key],
+                )
+                res = own.simulate(times=t)
+                res.info.update(chosen)
+                res.info["sweep"] = {
+                    "group": g,
+                    "group_size": len(idx),
+                    "chosen_n_modes": int(chosen["n_modes"]),
+                    "chosen_quadrature_points": int(chosen["quadrature_points"]),
+                    "batched": False,
+                }
+                results[i] = res
+        else:
             _simulate_group(
                 [loaded[i] for i in idx], t, bases[key], n, correction, q, idx, info_of, g, results
             )

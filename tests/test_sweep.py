@@ -103,7 +103,10 @@ def test_a_shared_basis_gives_the_same_fidelity_choice() -> None:
 
 def test_long_grids_run_scene_by_scene_with_their_own_choice(family) -> None:
     t = np.linspace(0.0, 30.0, 6001)
-    results = simulate_sweep(family[2:4], times=t)
+    messages: list[str] = []
+    results = simulate_sweep(family[2:4], times=t, progress=messages.append)
+    assert messages and messages[0].startswith("group 1/1: 2 scene(s)")
+    assert all(res.info["wall_time_s"] > 0 for res in results)
     for res, sc in zip(results, family[2:4], strict=True):
         assert res.info["sweep"]["batched"] is False
         assert res.info["n_modes"] == res.info["sweep"]["chosen_n_modes"]
