@@ -46,6 +46,8 @@ from plant.curvature import CURVATURE_FLOOR as _FLOOR
 from plant.fidelity import QUADRATURE_CANDIDATES
 from plant.scene import Scene, Schedule, load_scene, override, scene_to_dict, schedule_segments
 
+from .tradeoff import errors_against
+
 __all__ = [
     "OUTPUT_SPACINGS",
     "PRESETS",
@@ -230,41 +232,6 @@ class FamilyTruth:
     uncertainty_T_heater_K: float
     uncertainty_radius_rel: float
     time_s: float
-
-
-def errors_against(
-    truth_T: NDArray[np.float64],
-    truth_kappa: NDArray[np.float64],
-    T_heater: NDArray[np.float64],
-    kappa: NDArray[np.float64],
-) -> tuple[float, float]:
-    """(max |ΔT_heater| [K], max |R − R_true| / R_true over samples with R_true ≤ 1 m [-]).
-
-    Parameters
-    ----------
-    truth_T, T_heater : ndarray
-        True and model heater temperatures [°C].
-    truth_kappa, kappa : ndarray
-        True and model curvatures [1/m].
-
-    Returns
-    -------
-    tuple of float
-        The radius error is ``inf`` where the model is flat but the truth is not, 0 if the truth
-        never bends to R ≤ 1 m.
-    """
-    if not (truth_T.shape == T_heater.shape == truth_kappa.shape == kappa.shape):
-        raise ValueError("truth and model arrays must have the same shape")
-    err_t = float(np.max(np.abs(T_heater - truth_T), initial=0.0))
-    sel = np.abs(truth_kappa) >= CURVATURE_FLOOR
-    if not np.any(sel):
-        return err_t, 0.0
-    k_true, k_model = np.abs(truth_kappa[sel]), np.abs(kappa[sel])
-    # |R − R_true| / R_true = |κ_true / κ − 1|
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = k_true / np.where(k_model > 0, k_model, 1.0)
-        rel = np.where(k_model > 0, np.abs(ratio - 1.0), np.inf)
-    return err_t, float(np.max(rel))
 
 
 def default_truth_factors(scene: Scene) -> tuple[int, int]:

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import plant
+from plant.curvature import CURVATURE_FLOOR  # [1/m]: radius errors are scored where R ≤ 1 m
 from plant.fidelity import QUADRATURE_CANDIDATES
 from plant.scene import Scene, SceneError, load_scene, scene_to_dict
 
@@ -48,6 +49,7 @@ __all__ = [
     "REFERENCE_FACTORS",
     "TradeoffRow",
     "Truth",
+    "errors_against",
     "main",
     "pareto_front",
     "plot_tradeoff",
@@ -61,8 +63,6 @@ __all__ = [
 MODE_COUNTS: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 #: Multiples of the reference solver's default cell counts.
 REFERENCE_FACTORS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0)
-#: Curvature floor [1/m]: radius errors are measured where R ≤ 1 m.
-CURVATURE_FLOOR = 1.0
 #: Refinements (× default cells) of the two reference runs extrapolated into the truth.
 _TRUTH_FACTORS = (8, 16)
 _TRUTH_RTOL = 1e-10
@@ -175,23 +175,38 @@ def _best_time(fn: Callable[[], plant.Result], repeats: int) -> tuple[float, pla
     return best, result
 
 
-def _errors(
+def errors_against(
     truth_T: NDArray[np.float64],
     truth_kappa: NDArray[np.float64],
     T_heater: NDArray[np.float64],
     kappa: NDArray[np.float64],
 ) -> tuple[float, float]:
-    """(max |ΔT| [K], max relative radius error over R_true ≤ 1 m [-])."""
-    err_t = float(np.max(np.abs(T_heater - truth_T)))
+    """(max |ΔT_heater| [K], max |R − R_true| / R_true over samples with R_true ≤ 1 m [-]).
+
+    Parameters
+    ----------
+    truth_T, T_heater : ndarray
+        True and model heater temperatures [°C].
+    truth_kappa, kappa : ndarray
+        True and model curvatures [1/m].
+
+    Returns
+    -------
+    tuple of float
+        The radius error is ``inf`` where the model is flat but the truth is not, 0 if the truth
+        never bends to R ≤ 1 m.
+    """
+    if not (truth_T.shape == T_heater.shape == truth_kappa.shape == kappa.shape):
+        raise ValueError("truth and model arrays must have the same shape")
+    err_t = float(np.max(np.abs(T_heater - truth_T), initial=0.0))
     sel = np.abs(truth_kappa) >= CURVATURE_FLOOR
     if not np.any(sel):
         return err_t, 0.0
     k_true, k_model = np.abs(truth_kappa[sel]), np.abs(kappa[sel])
-    # |R − R_true| / R_true = |κ_true / κ − 1|; a zero model curvature is an infinite radius
+    # |R − R_true| / R_true = |κ_true / κ − 1|
     with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(
-            k_model > 0.0, np.abs(k_true / np.where(k_model > 0, k_model, 1.0) - 1.0), np.inf
-        )
+        ratio = k_true / np.where(k_model > 0, k_model, 1.0)
+        rel = np.where(k_model > 0, np.abs(ratio - 1.0), np.inf)
     return err_t, float(np.max(rel))
 
 
@@ -238,7 +253,7 @@ def truth_run(scene: Scene, times: NDArray[np.float64] | None = None) -> Truth:
     check = plant.simulate(
         scene, n_modes=400, static_correction=True, quadrature_points=64, times=t
     )
-    err_t, err_r = _errors(T_true, k_true, check.T_heater, check.curvature)
+    err_t, err_r = errors_against(T_true, k_true, check.T_heater, check.curvature)
     return Truth(
         t=t,
         T_heater=T_true,
@@ -297,7 +312,9 @@ def tradeoff_study(
     def add(
         label: str, sweep: str, method: str, seconds: float, result: plant.Result, **knobs: Any
     ) -> TradeoffRow:
-        err_t, err_r = _errors(truth.T_heater, truth.curvature, result.T_heater, result.curvature)
+        err_t, err_r = errors_against(
+            truth.T_heater, truth.curvature, result.T_heater, result.curvature
+        )
         row = TradeoffRow(
             label=label,
             sweep=sweep,

@@ -259,13 +259,7 @@ def simulate_sweep(
                 )
                 res = own.simulate(times=t)
                 res.info.update(chosen)
-                res.info["sweep"] = {
-                    "group": g,
-                    "group_size": len(idx),
-                    "chosen_n_modes": int(chosen["n_modes"]),
-                    "chosen_quadrature_points": int(chosen["quadrature_points"]),
-                    "batched": False,
-                }
+                res.info["sweep"] = _sweep_info(g, len(idx), chosen, batched=False)
                 results[i] = res
         else:
             _simulate_group(
@@ -338,17 +332,22 @@ def _simulate_group(
             )
         chosen = info_of[i]
         res.info.update(chosen)
-        res.info["sweep"] = {
-            "group": group,
-            "group_size": len(scenes),
-            "chosen_n_modes": int(chosen["n_modes"]),
-            "chosen_quadrature_points": int(chosen["quadrature_points"]),
-            "batched": True,
-        }
+        res.info["sweep"] = _sweep_info(group, len(scenes), chosen, batched=True)
         res.info["n_modes"] = n_modes
         res.info["quadrature_points"] = points
         res.info["slowest_time_constant_s"] = float(1.0 / basis.rates[0])
         results[i] = res
+
+
+def _sweep_info(group: int, size: int, chosen: dict[str, Any], batched: bool) -> dict[str, Any]:
+    """``Result.info["sweep"]`` (see :func:`simulate_sweep`)."""
+    return {
+        "group": group,
+        "group_size": size,
+        "chosen_n_modes": int(chosen["n_modes"]),
+        "chosen_quadrature_points": int(chosen["quadrature_points"]),
+        "batched": batched,
+    }
 
 
 def _with_unit_flux(scene: Scene) -> Scene:
