@@ -34,6 +34,7 @@ from .feedforward import (
     pulse_segments,
     static_inverse,
 )
+from .goal import GaitSpec
 from .open_loop import OpenLoopGait
 from .pi import PIController, PIGains, PIGait, PISpec, design_pi, design_pi_gait
 
@@ -71,6 +72,7 @@ __all__ = [
     "DutyOCP",
     "EstimatorSettings",
     "GaitCheck",
+    "GaitSpec",
     "Heater",
     "HeaterSensor",
     "Infeasible",

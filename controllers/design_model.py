@@ -1,8 +1,9 @@
 """The modal plant in the form controllers use: power in watts, exact segment stepping.
 
 :class:`ModalModel` is a thin wrapper around a :class:`plant.Plant`: the modal rates, the input
-gain per watt, the output rows (heater plane, profile points for ``T_max``, curvature quadrature
-nodes) and the static-correction feedthrough.  Everything is exact for piecewise-constant power.
+gain per watt, the output rows (in the groups of ``plant.layout``) and the static-correction
+feedthrough per watt, all taken from the plant, which computes them once.  Everything is exact
+for piecewise-constant power.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from plant import Plant, steady_profile
+from plant import Plant
 
 __all__ = ["ModalModel", "Outputs"]
 
@@ -37,25 +38,19 @@ class ModalModel:
     """
 
     def __init__(self, plant: Plant) -> None:
-        basis = plant.basis
-        scene = plant.scene
         self.plant = plant
-        self.rates: NDArray[np.float64] = basis.rates
-        self.gain_per_watt: NDArray[np.float64] = (
-            basis.shapes([scene.heater_z])[0] / scene.heater.area
-        )
+        self.rates: NDArray[np.float64] = plant.basis.rates
+        self.gain_per_watt: NDArray[np.float64] = plant.gain_per_watt
         self.c: NDArray[np.float64] = plant.output_matrix
-        exact = (
-            steady_profile(basis.stack, scene.heater.interface, plant.z_outputs) / scene.heater.area
-        )
-        self.d: NDArray[np.float64] = (
-            exact - self.c @ (self.gain_per_watt / self.rates)
-            if plant.static_correction
-            else np.zeros(self.c.shape[0])
-        )
-        self.ambient = float(scene.environment.ambient)
-        self.n_profile = plant.n_profile
+        self.d: NDArray[np.float64] = plant.feedthrough_per_watt
+        self.ambient = float(plant.scene.environment.ambient)
+        self.layout = plant.layout
         self.cmap = plant.curvature
+
+    @property
+    def n_profile(self) -> int:
+        """Profile points searched for ``T_max`` (besides the heater plane)."""
+        return self.layout.n_profile
 
     @property
     def n_states(self) -> int:
@@ -89,12 +84,8 @@ class ModalModel:
 
     def outputs(self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0) -> Outputs:
         """Heater temperature, maximum temperature and curvature for state(s) ``x``."""
-        temps = self.temperatures(x, power)
-        return Outputs(
-            T_heater=temps[:, 0],
-            T_max=temps[:, : 1 + self.n_profile].max(axis=1),
-            curvature=np.asarray(self.cmap(temps[:, 1 + self.n_profile :]), dtype=float),
-        )
+        out = self.plant.outputs(self.temperatures(x, power))
+        return Outputs(T_heater=out["T_heater"], T_max=out["T_max"], curvature=out["curvature"])
 
     def steady_state(self, power: float) -> NDArray[np.float64]:
         """Modal state at steady state under constant ``power`` [W]."""

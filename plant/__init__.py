@@ -24,6 +24,8 @@ from .curvature import (
     section_properties,
 )
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
+from .jsonable import finite_or_none, jsonable
+from .layout import OutputGroups, OutputLayout
 from .model import Plant, response_time, simulate, simulate_choice
 from .modes import (
     ModalBasis,
@@ -65,6 +67,8 @@ __all__ = [
     "Layer",
     "ModalBasis",
     "Observation",
+    "OutputGroups",
+    "OutputLayout",
     "Plant",
     "Result",
     "ScalarParameter",
@@ -86,6 +90,8 @@ __all__ = [
     "curvature_map",
     "dump_scene_toml",
     "eigenstrain",
+    "finite_or_none",
+    "jsonable",
     "lag_integral",
     "load_scene",
     "modal_basis",

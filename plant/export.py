@@ -17,7 +17,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .model import Plant
-from .modes import steady_profile
 
 if TYPE_CHECKING:  # pragma: no cover
     import control
@@ -39,35 +38,35 @@ def _reduced(plant: Plant, n_modes: int | None) -> Plant:
     )
 
 
+def _output_rows(plant: Plant) -> dict[str, int]:
+    """Row of ``plant.z_outputs`` behind each named output (from the plant's layout)."""
+    rows = {"T_heater": plant.layout.heater}
+    node_rows = range(plant.layout.size)[plant.layout.nodes]
+    for i, row in enumerate(node_rows):
+        rows[f"T_q{i}"] = row
+    return rows
+
+
 def output_points(plant: Plant) -> dict[str, float]:
     """Heights [m] of the named temperature outputs: ``T_heater`` and ``T_q0``, ``T_q1``, …
 
     The ``T_q*`` outputs are the curvature quadrature nodes, bottom to top.
     """
-    points = {"T_heater": float(plant.scene.heater_z)}
-    for i, z in enumerate(plant.curvature.z):
-        points[f"T_q{i}"] = float(z)
-    return points
+    return {name: float(plant.z_outputs[row]) for name, row in _output_rows(plant).items()}
 
 
 def _matrices(
     plant: Plant, names: Sequence[str]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    points = output_points(plant)
-    unknown = [n for n in names if n not in points]
+    rows_of = _output_rows(plant)
+    unknown = [n for n in names if n not in rows_of]
     if unknown:
-        raise ValueError(f"unknown output(s) {unknown}; available: {list(points)}")
-    z = np.array([points[n] for n in names])
-    area = plant.scene.heater.area
-    basis = plant.basis
-    a = -np.diag(basis.rates)
-    b = (basis.shapes([plant.scene.heater_z])[0] / area)[:, None]  # per watt
-    c = basis.shapes(z)
-    if plant.static_correction:
-        exact = steady_profile(basis.stack, plant.scene.heater.interface, z) / area
-        d = (exact - c @ (b[:, 0] / basis.rates))[:, None]
-    else:
-        d = np.zeros((z.size, 1))
+        raise ValueError(f"unknown output(s) {unknown}; available: {list(rows_of)}")
+    rows = [rows_of[n] for n in names]
+    a = -np.diag(plant.basis.rates)
+    b = plant.gain_per_watt[:, None]  # per watt
+    c = plant.output_matrix[rows]
+    d = plant.feedthrough_per_watt[rows][:, None]
     return a, b, c, d
 
 

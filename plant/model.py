@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CurvatureMap, curvature_map
+from .layout import OutputLayout
 from .modes import ModalBasis, ThermalStack, modal_basis, steady_profile
 from .response import modal_response
 from .result import Result
@@ -62,26 +63,29 @@ class Plant:
         Whether the dropped modes' steady response is added as a feedthrough.
     curvature : CurvatureMap
         Quadrature of the static map.
-    input_gains : ndarray, shape (n,)
-        bₙ = Zₙ(z_h) q per unit u [K/s].
+    gain_per_watt : ndarray, shape (n,)
+        Zₙ(z_h) / A: the modal input gain per watt of heater power [K/(s W)].
+    feedthrough_per_watt : ndarray, shape (p,)
+        Static correction per watt [K/W]: the exact steady profile minus the kept modes' steady
+        response (zeros if disabled).  Computed here once; every watt-based model uses it.
     z_outputs : ndarray
-        Output heights [m]: the heater plane, then the profile points for ``T_max``, then the
-        curvature quadrature nodes.
+        Output heights [m], in the groups of ``layout`` (:mod:`plant.layout`): the heater plane,
+        then the profile points for ``T_max``, then the curvature quadrature nodes.
     output_matrix : ndarray, shape (p, n)
         Zₙ at ``z_outputs``.
-    feedthrough : ndarray, shape (p,)
-        Static correction per unit u [K] (zeros if disabled).
+    layout : OutputLayout
+        Which output rows are the heater plane, the profile points and the curvature nodes.
     """
 
     scene: Scene
     basis: ModalBasis
     static_correction: bool
     curvature: CurvatureMap
-    input_gains: NDArray[np.float64]
+    gain_per_watt: NDArray[np.float64]
+    feedthrough_per_watt: NDArray[np.float64]
     z_outputs: NDArray[np.float64]
     output_matrix: NDArray[np.float64]
-    feedthrough: NDArray[np.float64]
-    n_profile: int
+    layout: OutputLayout
 
     @classmethod
     def build(
@@ -118,14 +122,30 @@ class Plant:
         z_prof = profile_points(basis)
         z_out = np.concatenate([[z_h], z_prof, cmap.z])
         shapes = basis.shapes(z_out)  # (p, n)
-        gains = basis.shapes([z_h])[0] * scene.heater.flux
+        area = scene.heater.area
+        gains = basis.shapes([z_h])[0] / area
         if static_correction:
-            exact = steady_profile(stack, scene.heater.interface, z_out) * scene.heater.flux
-            kept = shapes @ (gains / basis.rates)
-            feed = exact - kept
+            exact = steady_profile(stack, scene.heater.interface, z_out) / area
+            feed = exact - shapes @ (gains / basis.rates)
         else:
             feed = np.zeros(z_out.size)
-        return cls(scene, basis, static_correction, cmap, gains, z_out, shapes, feed, z_prof.size)
+        layout = OutputLayout(n_profile=z_prof.size, n_nodes=cmap.z.size)
+        return cls(scene, basis, static_correction, cmap, gains, feed, z_out, shapes, layout)
+
+    @property
+    def input_gains(self) -> NDArray[np.float64]:
+        """bₙ = Zₙ(z_h) q: the modal input gains per unit u (fraction of heater power) [K/s]."""
+        return self.gain_per_watt * self.scene.heater.power
+
+    @property
+    def feedthrough(self) -> NDArray[np.float64]:
+        """Static correction per unit u [K] at every output row (zeros if disabled)."""
+        return self.feedthrough_per_watt * self.scene.heater.power
+
+    @property
+    def n_profile(self) -> int:
+        """Number of profile points searched for ``T_max`` (besides the heater plane)."""
+        return self.layout.n_profile
 
     @property
     def n_modes(self) -> int:
@@ -137,15 +157,19 @@ class Plant:
         """Largest number of Gauss points used in an active layer."""
         return max(self.curvature.points_per_layer, default=0)
 
-    def _split(self, temps: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
-        ambient = self.scene.environment.ambient
-        heater = temps[:, 0] + ambient
-        prof_max = temps[:, : 1 + self.n_profile].max(axis=1) + ambient
-        nodes = temps[:, 1 + self.n_profile :] + ambient
+    def outputs(self, temps: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """``T_heater`` [°C], ``T_max`` [°C] and ``curvature`` [1/m] from output temperatures.
+
+        Parameters
+        ----------
+        temps : array_like, shape (m, p)
+            Absolute temperatures [°C] at all ``z_outputs`` rows for m samples.
+        """
+        groups = self.layout.split(np.atleast_2d(np.asarray(temps, dtype=float)))
         return {
-            "T_heater": heater,
-            "T_max": prof_max,
-            "curvature": self.curvature(nodes),
+            "T_heater": groups.heater,
+            "T_max": groups.profile.max(axis=-1),
+            "curvature": np.asarray(self.curvature(groups.nodes), dtype=float),
         }
 
     def respond(
@@ -167,8 +191,8 @@ class Plant:
         """
         ambient = self.scene.environment.ambient
         feed = self.feedthrough if self.static_correction else None
-        profile = slice(0, 1 + self.n_profile)  # the heater plane, then the profile points
-        dense = np.r_[0, 1 + self.n_profile : self.z_outputs.size]  # the heater, then the nodes
+        profile = self.layout.profile
+        dense = self.layout.dense
         temps, peak = modal_response(
             self.basis.rates,
             self.input_gains,
@@ -184,10 +208,11 @@ class Plant:
         rows += ambient
         assert peak is not None
         peak += ambient
+        heater, nodes = self.layout.split_dense(temps)
         return {
-            "T_heater": rows[0],
+            "T_heater": heater,
             "T_max": peak,
-            "curvature": self.curvature(rows[1:].T),
+            "curvature": self.curvature(nodes),
         }
 
     def steady(self, u: float = 1.0) -> dict[str, float]:
@@ -197,8 +222,8 @@ class Plant:
         """
         stack = self.basis.stack
         theta = steady_profile(stack, self.scene.heater.interface, self.z_outputs)
-        temps = (theta * self.scene.heater.flux * u)[None, :]
-        out = self._split(temps)
+        temps = theta * self.scene.heater.flux * u + self.scene.environment.ambient
+        out = self.outputs(temps[None, :])
         return {key: float(val[0]) for key, val in out.items()}
 
     def simulate(self, schedule: Schedule | None = None, times: ArrayLike | None = None) -> Result:

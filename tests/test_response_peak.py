@@ -71,7 +71,7 @@ def test_plant_outputs_match_dense_evaluation(name: str) -> None:
         t,
         plant.feedthrough,
     )
-    dense = plant._split(temps)
+    dense = plant.outputs(temps + scene.environment.ambient)
     np.testing.assert_allclose(result.T_heater, dense["T_heater"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(result.T_max, dense["T_max"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(result.curvature, dense["curvature"], rtol=1e-12, atol=1e-9)
