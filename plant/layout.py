@@ -87,7 +87,8 @@ class OutputLayout:
     @property
     def dense(self) -> NDArray[np.intp]:
         """Rows evaluated at every sample: the heater plane, then the nodes."""
-        return np.r_[self.heater, np.arange(1 + self.n_profile, self.size)]
+        rows: NDArray[np.intp] = np.r_[self.heater, np.arange(1 + self.n_profile, self.size)]
+        return rows
 
     def split(self, temps: ArrayLike) -> OutputGroups:
         """Split temperatures over all rows (last axis of length :attr:`size`) into groups."""
