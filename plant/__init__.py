@@ -26,7 +26,7 @@ from .curvature import (
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
 from .jsonable import finite_or_none, jsonable
 from .layout import OutputGroups, OutputLayout
-from .model import Plant, response_time, simulate, simulate_choice
+from .model import Plant, response_time
 from .modes import (
     ModalBasis,
     SingularPlantError,
@@ -55,6 +55,7 @@ from .scene import (
     scene_to_dict,
     schedule_segments,
 )
+from .simulation import simulate, simulate_choice
 from .sweep import batched_outputs, simulate_sweep
 
 __all__ = [

@@ -1,31 +1,29 @@
-"""The Wiener plant of a scene at a chosen fidelity, and :func:`simulate`.
+"""The Wiener plant of a scene at a chosen fidelity.
 
 :class:`Plant` bundles the truncated modal series (the linear thermal part) with the curvature map
 (the static nonlinearity).  The fidelity is three numbers: modes kept, whether the dropped modes'
 steady contribution is kept as a feedthrough (static correction), and Gauss points across each
-active layer.
+active layer.  :func:`plant.simulate` (:mod:`plant.simulation`) chooses it for a scene.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CurvatureMap, curvature_map
+from .drive import HeaterSegments, simulation_segments
 from .layout import OutputLayout
 from .modes import ModalBasis, ThermalStack, modal_basis, steady_profile
 from .response import modal_response
 from .result import Result
-from .scene import Scene, Schedule, load_scene, schedule_segments
+from .scene import Scene, Schedule, load_scene
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .fidelity import FidelityChoice
-
-__all__ = ["Plant", "profile_points", "response_time", "simulate", "simulate_choice"]
+__all__ = ["Plant", "profile_points", "response_time"]
 
 
 def profile_points(
@@ -109,13 +107,15 @@ class Plant:
         quadrature_points : int
             Gauss points across each active layer.
         basis : ModalBasis, optional
-            A precomputed basis with at least ``n_modes`` modes (it is truncated).
+            A precomputed basis of the scene's stack with at least ``n_modes`` modes (it is
+            truncated; its stack is used, so the stack is not built again).
         """
         scene = load_scene(scene)
-        stack = ThermalStack.from_scene(scene)
         if basis is None:
+            stack = ThermalStack.from_scene(scene)
             basis = modal_basis(stack, n_modes)
         else:
+            stack = basis.stack
             basis = basis.truncate(n_modes)
         cmap = curvature_map(scene.layers, scene.environment.ambient, quadrature_points)
         z_h = scene.heater_z
@@ -229,86 +229,38 @@ class Plant:
     def simulate(self, schedule: Schedule | None = None, times: ArrayLike | None = None) -> Result:
         """Simulate a schedule (default: the scene's) at ``times`` (default: the scene's grid)."""
         start = time.perf_counter()
-        sched = schedule if schedule is not None else self.scene.heater.schedule
         t = self.scene.simulation.times if times is None else np.asarray(times, dtype=float)
-        duration = max(float(t.max()) if t.size else 0.0, self.scene.simulation.duration)
-        starts, levels = schedule_segments(sched, duration)
-        out = self.respond(starts, levels, t)
+        return self.run(simulation_segments(self.scene, t, schedule), t, start)
+
+    def run(
+        self, segments: HeaterSegments, t: NDArray[np.float64], start: float | None = None
+    ) -> Result:
+        """Simulate the input ``segments`` at output times ``t`` [s] (what :meth:`simulate` runs).
+
+        Parameters
+        ----------
+        segments : HeaterSegments
+            The input (:func:`plant.drive.simulation_segments`: up to the later of the last
+            output time and the scene's duration).
+        t : ndarray
+            Output times [s].
+        start : float, optional
+            ``time.perf_counter()`` at which the call began (``info["wall_time_s"]`` counts
+            from there; default now).
+        """
+        begun = time.perf_counter() if start is None else start
+        out = self.respond(segments.starts, segments.levels, t)
         info: dict[str, Any] = {
             "model": "modal",
             "n_modes": self.n_modes,
             "static_correction": self.static_correction,
             "quadrature_points": self.quadrature_points,
             "profile_points": self.n_profile,
-            "segments": int(starts.size),
+            "segments": int(segments.starts.size),
             "slowest_time_constant_s": float(1.0 / self.basis.rates[0]),
         }
-        info["wall_time_s"] = time.perf_counter() - start
+        info["wall_time_s"] = time.perf_counter() - begun
         return Result(t, out["T_heater"], out["T_max"], out["curvature"], info)
-
-
-def simulate(
-    scene: Scene | str | dict[str, Any],
-    *,
-    n_modes: int | None = None,
-    static_correction: bool | None = None,
-    quadrature_points: int | None = None,
-    times: ArrayLike | None = None,
-) -> Result:
-    """Simulate a scene with the modal Wiener model.
-
-    Parameters
-    ----------
-    scene : Scene, str or dict
-        Anything :func:`~plant.scene.load_scene` accepts.
-    n_modes : int, optional
-        Force the number of modes; by default the smallest that meets the scene's temperature
-        tolerance is chosen (see :func:`plant.fidelity.choose_fidelity`).
-    static_correction : bool, optional
-        Force the static correction on or off (default on).
-    quadrature_points : int, optional
-        Force the Gauss points across active layers (default chosen from the radius tolerance).
-    times : array_like, optional
-        Output times [s] (default: ``scene.simulation.times``).
-
-    Returns
-    -------
-    Result
-        ``info`` reports the fidelity used, how it was chosen, the error estimates and the wall
-        time.
-    """
-    from .fidelity import choose_fidelity  # local: fidelity builds plants itself
-
-    start = time.perf_counter()
-    scene = load_scene(scene)
-    t = scene.simulation.times if times is None else np.asarray(times, dtype=float)
-    choice = choose_fidelity(
-        scene,
-        times=t,
-        n_modes=n_modes,
-        static_correction=static_correction,
-        quadrature_points=quadrature_points,
-    )
-    result = simulate_choice(choice, t)
-    result.info["wall_time_s"] = time.perf_counter() - start  # the choice included
-    return result
-
-
-def simulate_choice(choice: FidelityChoice, times: ArrayLike | None = None) -> Result:
-    """Simulate with an already chosen fidelity (what :func:`simulate` does after choosing).
-
-    Parameters
-    ----------
-    choice : FidelityChoice
-        From :func:`plant.fidelity.choose_fidelity`.
-    times : array_like, optional
-        Output times [s] (default: the scene's grid).
-    """
-    start = time.perf_counter()
-    result = choice.plant.simulate(times=times)
-    result.info.update(choice.info)
-    result.info["wall_time_s"] = time.perf_counter() - start
-    return result
 
 
 def response_time(plant: Plant, fraction: float = 0.8, u: float = 1.0) -> float | None:

@@ -1,0 +1,219 @@
+"""The curvature quadrature's error, measured on the N-mode model's profile.
+
+Quadrature.  The curvature with n Gauss points is compared with 64 points on the N-mode model's
+profile at the output samples (all of them up to 1024, else a uniform subset plus samples right
+after switches, refined at full resolution around the largest deviations), scored like the radius
+error (relative, where |κ| ≥ 1 1/m).  The 64-point reference has an error of its own (Gauss
+quadrature of a kinked integrand converges only like n⁻²); |κ₃₂ − κ₆₄|, about three times that
+error, is added to every deviation.  The smallest n within half the radius tolerance is kept.
+This part is measured, not bounded: a kink crossing the layer between evaluated samples could be
+missed (the refinement makes that unlikely).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map
+from .drive import HeaterSegments
+from .modes import ModalBasis, steady_profile
+from .response import modal_states
+from .scene import Scene
+
+__all__ = ["QUADRATURE_CANDIDATES", "QUADRATURE_REFERENCE", "QuadratureCheck"]
+
+#: Gauss counts the quadrature choice tries, in order.
+QUADRATURE_CANDIDATES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
+#: Gauss count of the reference the others are measured against.
+QUADRATURE_REFERENCE = 64
+_QUADRATURE_ALLOWANCE = 32  # |κ₃₂ − κ₆₄| is added for the reference's own error
+_QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement
+_QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
+
+# (curvature map, mode shapes at its nodes, static correction per unit u or None, steady rise)
+_Nodes = tuple[CurvatureMap, NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64]]
+
+
+def _quadrature_samples(t: NDArray[np.float64], starts: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Indices (into the time-sorted samples) the quadrature is first checked on.
+
+    All samples up to ``_QUADRATURE_SAMPLES``; otherwise a uniform subset of that size plus
+    samples at geometrically growing offsets (0, 1, 3, 7, … samples) after each switch, at most
+    as many again.
+    """
+    if t.size <= _QUADRATURE_SAMPLES:
+        return np.arange(t.size, dtype=np.int64)
+    uniform = np.linspace(0, t.size - 1, _QUADRATURE_SAMPLES).round().astype(np.int64)
+    first = np.searchsorted(t, starts[1:], side="right")
+    offsets = 2 ** np.arange(int(np.log2(t.size)) + 1) - 1
+    near = (first[:, None] + offsets[None, :]).ravel()
+    near = np.unique(near[near < t.size])
+    if near.size > _QUADRATURE_SAMPLES:
+        near = near[np.linspace(0, near.size - 1, _QUADRATURE_SAMPLES).round().astype(np.int64)]
+    return np.asarray(np.union1d(uniform, near), dtype=np.int64)
+
+
+class _Samples:
+    """Curvatures of the Gauss counts on one set of samples of the N-mode profile, on demand.
+
+    The modal states and the input's left limit (the static correction uses u(t⁻), see
+    :mod:`plant.response`) are shared; each count then costs one small product.
+    """
+
+    def __init__(self, owner: QuadratureCheck, times: NDArray[np.float64], steady: bool) -> None:
+        self.owner = owner
+        basis = owner.basis
+        self.states = modal_states(basis.rates, owner.gains, owner.starts, owner.levels, times)
+        left = np.searchsorted(owner.starts, times, side="left") - 1
+        self.u_left = np.where(left >= 0, owner.levels[np.maximum(left, 0)], 0.0)
+        self.steady = steady
+        self.cache: dict[int, NDArray[np.float64]] = {}
+        ref = self.kappa(QUADRATURE_REFERENCE)
+        self.scored = np.abs(ref) >= CURVATURE_FLOOR
+        self.scale = np.where(self.scored, np.abs(ref), 1.0)
+        self.allowance = np.abs(self.kappa(_QUADRATURE_ALLOWANCE) - ref)
+
+    def kappa(self, points: int) -> NDArray[np.float64]:
+        """Curvature [1/m] with ``points`` Gauss points at the samples (then the steady state)."""
+        if points not in self.cache:
+            cmap, shapes, feed, steady = self.owner.nodes(points)
+            theta = self.states @ shapes.T
+            if feed is not None:
+                theta += self.u_left[:, None] * feed[None, :]
+            if self.steady:
+                theta = np.vstack([theta, steady[None, :]])
+            self.cache[points] = cmap(theta + self.owner.scene.environment.ambient)
+        return self.cache[points]
+
+    def deviation(self, points: int) -> NDArray[np.float64]:
+        """Estimated relative curvature error of ``points`` at each scored sample (else 0)."""
+        ref = self.kappa(QUADRATURE_REFERENCE)
+        dev = (np.abs(self.kappa(points) - ref) + self.allowance) / self.scale
+        return np.asarray(np.where(self.scored, dev, 0.0), dtype=float)
+
+
+class QuadratureCheck:
+    """Measured quadrature error of each Gauss count on the N-mode model (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene (layers, heater, ambient).
+    pool : ModalBasis
+        At least ``n_modes`` modes of the scene's stack.
+    correction : bool
+        Whether the model has the static correction.
+    sorted_t : ndarray
+        Output times [s], increasing.
+    n_modes : int
+        N, the modes of the model whose profile is integrated.
+    segments : HeaterSegments
+        The heater input over the output times.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        pool: ModalBasis,
+        correction: bool,
+        sorted_t: NDArray[np.float64],
+        n_modes: int,
+        segments: HeaterSegments,
+    ) -> None:
+        basis = pool.truncate(n_modes)
+        self.scene = scene
+        self.basis = basis
+        self.correction = correction
+        self.active = any(layer.is_active for layer in scene.layers)
+        self.starts, self.levels = segments
+        self.gains = basis.shapes([scene.heater_z])[0] * scene.heater.flux
+        self.dc_gain = self.gains / basis.rates
+        self.sorted_t = sorted_t
+        self._nodes: dict[int, _Nodes] = {}
+        self._devs: dict[int, float] = {}
+        self._coarse: _Samples | None = None
+        self._picked = np.zeros(0, dtype=np.int64)
+
+    def nodes(self, points: int) -> _Nodes:
+        """(curvature map, mode shapes at its nodes, static correction per unit u or None,
+        steady rise per unit u [K]) for ``points`` Gauss points (cached)."""
+        if points not in self._nodes:
+            scene = self.scene
+            cmap = curvature_map(scene.layers, scene.environment.ambient, points)
+            shapes = self.basis.shapes(cmap.z)
+            steady = steady_profile(self.basis.stack, scene.heater.interface, cmap.z)
+            steady *= scene.heater.flux
+            feed = steady - shapes @ self.dc_gain if self.correction else None
+            self._nodes[points] = (cmap, shapes, feed, steady)
+        return self._nodes[points]
+
+    def deviation(self, points: int, budget: float = np.inf) -> float:
+        """Largest estimated relative curvature error of ``points`` Gauss points [-].
+
+        The neighbourhoods of the largest deviations are refined only when the first samples
+        stay within ``budget`` (otherwise the count is rejected anyway).
+        """
+        if not self.active:
+            return 0.0
+        if points in self._devs:
+            return self._devs[points]
+        ts = self.sorted_t
+        if self._coarse is None:
+            self._picked = _quadrature_samples(ts, self.starts)
+            self._coarse = _Samples(self, ts[self._picked], steady=True)
+        devs = self._coarse.deviation(points)
+        dev = float(devs.max(initial=0.0))
+        if dev > budget:
+            return dev
+        if self._picked.size < ts.size and dev > 0.0:
+            windows = _peak_windows(devs[: self._picked.size], self._picked, ts.size)
+            if windows.size:
+                fine = _Samples(self, ts[windows], steady=False)
+                dev = max(dev, float(fine.deviation(points).max(initial=0.0)))
+        self._devs[points] = dev
+        return dev
+
+    def smallest(self, budget: float, most: int | None = None) -> tuple[int, float]:
+        """(Smallest candidate count within ``budget``, its deviation); else the best tried.
+
+        Parameters
+        ----------
+        budget : float
+            Allowed relative curvature error [-].
+        most : int, optional
+            Largest count to try.
+        """
+        if not self.active:
+            return 1, 0.0
+        tried: list[tuple[float, int]] = []
+        for points in QUADRATURE_CANDIDATES:
+            if most is not None and points > most:
+                break
+            dev = self.deviation(points, budget)
+            if dev <= budget:
+                return points, dev
+            tried.append((dev, points))
+        dev, points = min(tried, key=lambda item: (item[0], item[1]))
+        return points, dev
+
+
+def _peak_windows(
+    devs: NDArray[np.float64], picked: NDArray[np.int64], n_samples: int
+) -> NDArray[np.int64]:
+    """Sorted-sample indices between the neighbours of the largest coarse deviations."""
+    ranked = np.argsort(-devs, kind="stable")
+    chosen: list[int] = []
+    for i in ranked[: 8 * _QUADRATURE_PEAKS]:
+        if devs[i] <= 0.0 or len(chosen) == _QUADRATURE_PEAKS:
+            break
+        if all(abs(int(i) - j) > 1 for j in chosen):
+            chosen.append(int(i))
+    parts = []
+    for i in chosen:
+        lo = int(picked[i - 1]) if i > 0 else 0
+        hi = int(picked[i + 1]) if i + 1 < picked.size else n_samples - 1
+        parts.append(np.arange(lo, hi + 1))
+    if not parts:
+        return np.zeros(0, dtype=np.int64)
+    return np.unique(np.concatenate(parts)).astype(np.int64)

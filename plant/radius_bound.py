@@ -1,0 +1,301 @@
+"""The radius error of the modal truncation, bounded at every output sample that can be scored.
+
+Radius.  The curvature depends on the temperatures at the Gauss nodes zᵢ inside the active
+layers, not at the heater plane, and a node's error can exceed the heater's (the terms of (1)
+change sign away from z_h).  At each output sample the node error is split as eᵢ = eᵢᴾ + ρᵢ:
+eᵢᴾ, the pool's dropped modes N+1 … P, is evaluated exactly from (1) with the signed switch
+memory Mₙ(t) = Σ_{sₖ<t} Δuₖ e^{−μₙ (t − sₖ)}, and |ρᵢ| ≤ r_P(zᵢ) S_P(t) as in (2); so
+|eᵢ| ≤ Eᵢ(t) = |eᵢᴾ| + r_P(zᵢ) S_P(t).  The curvature is linear in the eigenstrain,
+κ = Σᵢ c′ᵢ ε⁰(Tᵢ) with c′ᵢ = wᵢ (z_b − zᵢ) / D_c, and ε⁰ is piecewise linear, so
+Δε⁰ᵢ = sᵢ eᵢ with the secant slope sᵢ between the slopes lᵢ ≤ hᵢ of the pieces that
+[Tᵢ − Eᵢ, Tᵢ + Eᵢ] touches (both 0 on a flat part of the shrink curve, e.g. below its onset).
+With σᵢ = (lᵢ + hᵢ)/2 and δᵢ = (hᵢ − lᵢ)/2,
+
+    |Δκ(t)| ≤ min( Σᵢ |c′ᵢ| max(|lᵢ|, |hᵢ|) Eᵢ,
+                   |Σᵢ c′ᵢ σᵢ eᵢᴾ| + Σᵢ |c′ᵢ σᵢ| r_P(zᵢ) S_P + Σᵢ |c′ᵢ| δᵢ Eᵢ ).
+
+The second form keeps the cancellation between the nodes (the dropped modes oscillate across the
+layer: on the calibrated scene with fast PWM at 1 ms output the first form alone is 10× the
+actual error) and is exact, up to the tail beyond the pool, wherever all the intervals lie on one
+piece of the curve.  The relative radius error |R − R_true| / R_true equals |κ_true − κ| / |κ|
+with κ the model's curvature, so it is at most Δκ(t) / |κ(t)| at every sample that can be scored
+(|κ| + Δκ ≥ 1 1/m: R may be ≤ 1 m).
+
+This needs the model's node temperatures, so it is evaluated where it matters.  A cheap bound
+D(t) / (1 − D(t)), with D(t) = Σᵢ |c′ᵢ| max|slope| Σₙ aₙ(zᵢ) Sₙ(t) and the dropped modes grouped
+(each group at its slowest rate), is above the per-sample value everywhere and only decreases
+along a constant-input segment.  So 1, 2, 4, … samples are evaluated from the start of every
+segment until the cheap bound of each segment's next sample is below the largest value found:
+the result is the maximum of the per-sample bound over *all* output samples, although usually
+only the first few samples after each switch are evaluated (``radius_samples_evaluated``).  The
+estimate this replaces, max E_T · max slope / (1 1/m), gave 0.015 on the printed pulsed scene at
+1 ms output where its 4-mode model erred by 3.2e-5: it charged the largest heater error, right
+after a switch, to the steepest part of the shrink curve at the smallest scored curvature, which
+never happen together.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .curvature import CURVATURE_FLOOR, CurvatureMap
+from .modal_error import SwitchMemory, node_error_terms, sorted_times
+from .model import Plant
+from .modes import ModalBasis
+from .response import modal_outputs
+
+__all__ = ["radius_error_bound"]
+
+_RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
+
+_Tables = list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], float]]
+
+
+def _strain_tables(cmap: CurvatureMap) -> _Tables:
+    """Per active layer: (its node indices, piece bounds [°C], signed slope of each piece of
+    ε⁰(T) [1/K], thermal expansion [1/K]); the pieces include the clamped ends."""
+    out = []
+    for i, layer in enumerate(cmap.layers):
+        nodes = np.flatnonzero(cmap.layer_of_node == i)
+        if nodes.size == 0:
+            continue
+        alpha = float(layer.thermal_expansion)
+        if layer.shrink_strain is not None and len(layer.shrink_strain.temperature) > 1:
+            knots = np.asarray(layer.shrink_strain.temperature, dtype=float)
+            shrink = np.diff(np.asarray(layer.shrink_strain.strain)) / np.diff(knots)
+            bounds = np.concatenate([[-np.inf], knots, [np.inf]])
+            slopes = np.concatenate([[alpha], alpha - shrink, [alpha]])  # ε⁰ = −shrink + α ΔT
+        else:
+            bounds, slopes = np.array([-np.inf, np.inf]), np.array([alpha])
+        out.append((nodes, bounds, slopes, alpha))
+    return out
+
+
+def _slope_ranges(
+    tables: _Tables, low: NDArray[np.float64], high: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(min, max) signed dε⁰/dT [1/K] over the pieces that [low, high] touches, per (sample,
+    node): the secant slope of ε⁰ over any sub-interval lies between them."""
+    s_lo = np.zeros(low.shape)
+    s_hi = np.zeros(low.shape)
+    for nodes, bounds, slopes, _ in tables:
+        lo, hi = low[:, nodes], high[:, nodes]
+        part_lo = np.full(lo.shape, np.inf)
+        part_hi = np.full(lo.shape, -np.inf)
+        for j, s_j in enumerate(slopes):
+            touch = (bounds[j] <= hi) & (bounds[j + 1] >= lo)
+            part_lo = np.where(touch, np.minimum(part_lo, s_j), part_lo)
+            part_hi = np.where(touch, np.maximum(part_hi, s_j), part_hi)
+        s_lo[:, nodes], s_hi[:, nodes] = part_lo, part_hi
+    return s_lo, s_hi
+
+
+def _steepest_slopes(tables: _Tables, n_nodes: int) -> NDArray[np.float64]:
+    """Steepest |dε⁰/dT| of each node's layer over the whole curve [1/K]."""
+    out = np.zeros(n_nodes)
+    for nodes, _, slopes, _ in tables:
+        out[nodes] = float(np.max(np.abs(slopes)))
+    return out
+
+
+def _groups(count: int) -> list[tuple[int, int]]:
+    """Consecutive index ranges [1, 2, 4, 8, … long] covering ``range(count)``."""
+    out, lo, size = [], 0, 1
+    while lo < count:
+        out.append((lo, min(count, lo + size)))
+        lo, size = lo + size, 2 * size
+    return out
+
+
+class _NodeBound:
+    """The per-sample bound on Δκ / |κ| of one plant against a pool, and its cheap upper bound.
+
+    Parameters
+    ----------
+    plant : Plant
+        The N-mode plant (it has curvature nodes).
+    pool : ModalBasis
+        At least N modes of the same stack.
+    starts, levels : ndarray
+        Input segments.
+    memory : SwitchMemory, optional
+        Switch memory of ``pool.rates`` on these segments (built when absent).
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        pool: ModalBasis,
+        starts: NDArray[np.float64],
+        levels: NDArray[np.float64],
+        memory: SwitchMemory | None,
+    ) -> None:
+        cmap = plant.curvature
+        scene = plant.scene
+        self.plant, self.starts, self.levels = plant, starts, levels
+        self.correction = plant.static_correction
+        modes, terms = node_error_terms(
+            pool, plant.n_modes, cmap.z, scene.heater_z, scene.heater.flux
+        )
+        self.modes, self.terms = modes, terms
+        self.amp = np.abs(terms)  # (r, p): |e(zᵢ)| ≤ Σ_terms amp · S
+        self.lever = cmap.weights * (cmap.section.neutral_axis - cmap.z) / cmap.section.bending
+        self.c_abs = np.abs(self.lever)  # |c′ᵢ|
+        self.tables = _strain_tables(cmap)
+        weight = self.amp @ (self.c_abs * _steepest_slopes(self.tables, cmap.z.size))  # [1/m]
+        if self.correction:
+            self.table = memory if memory is not None else SwitchMemory(starts, levels, pool.rates)
+            self.signed = SwitchMemory(starts, levels, pool.rates[modes[:-1]], signed=True)
+        # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
+        self.u_max = float(np.max(np.abs(levels), initial=0.0))
+        # cheap bound: each group of terms at its slowest rate, the steepest slope, R = 1 m
+        groups = _groups(modes.size)
+        self.group_modes = np.array([modes[a] for a, _ in groups], dtype=np.int64)
+        self.group_weight = np.array([weight[a:b].sum() for a, b in groups])
+        nodes = plant.layout.nodes
+        self.rows = plant.output_matrix[nodes]
+        self.feed = plant.feedthrough[nodes] if self.correction else None
+
+    def memory(self, t: NDArray[np.float64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Switch memory [-] at ``t`` of pool modes ``cols`` (without the correction: max u)."""
+        if self.correction:
+            return self.table.at(t, cols)
+        return np.full((t.size, cols.size), self.u_max)
+
+    def cheap_kappa(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Cheap upper bound on |Δκ| [1/m] at ``t``."""
+        return self.memory(t, self.group_modes) @ self.group_weight
+
+    @staticmethod
+    def cheap_rel(bound: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The cheap bound D / (1 − D) on the relative radius error from |Δκ| ≤ D [-]."""
+        with np.errstate(divide="ignore"):
+            room = np.maximum(CURVATURE_FLOOR - bound, 1e-300)
+            return np.where(bound < CURVATURE_FLOOR, bound / room, np.inf)
+
+    def local(self, t_b: NDArray[np.float64]) -> float:
+        """Largest per-sample bound on Δκ / |κ| over the scored samples among ``t_b``."""
+        plant, cmap, lever, terms = self.plant, self.plant.curvature, self.lever, self.terms
+        mu, gains = plant.basis.rates, plant.input_gains
+        temps = modal_outputs(mu, gains, self.rows, self.starts, self.levels, t_b, self.feed)
+        temps = temps + plant.scene.environment.ambient
+        kappa = np.abs(cmap(temps))
+        tail = self.memory(t_b, self.modes[-1:]) * terms[-1][None, :]  # beyond the pool
+        if self.correction:
+            e_pool = self.signed.at(t_b) @ terms[:-1]  # exact error of the pool's dropped modes
+            spread = np.abs(e_pool) + tail  # Eᵢ(t) [K]
+        else:
+            e_pool = np.zeros(temps.shape)
+            spread = self.memory(t_b, self.modes) @ self.amp
+        s_lo, s_hi = _slope_ranges(self.tables, temps - spread, temps + spread)
+        # every node at its steepest admissible slope
+        plain = np.sum(np.maximum(np.abs(s_lo), np.abs(s_hi)) * self.c_abs * spread, axis=1)
+        # each node's mid slope times the exact pool error, the tail, and the slope deviations
+        mid = 0.5 * (s_lo + s_hi)
+        split = (
+            np.abs(np.sum(lever * mid * e_pool, axis=1))
+            + np.sum(np.abs(lever * mid) * tail, axis=1)
+            + np.sum(self.c_abs * 0.5 * (s_hi - s_lo) * spread, axis=1)
+        )
+        d_kappa = np.minimum(plain, split) if self.correction else plain
+        scored = kappa + d_kappa >= CURVATURE_FLOOR
+        if not np.any(scored):
+            return 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.where(kappa[scored] > 0.0, d_kappa[scored] / kappa[scored], np.inf)
+        return float(np.max(rel))
+
+
+def radius_error_bound(
+    plant: Plant,
+    pool: ModalBasis,
+    starts: ArrayLike,
+    levels: ArrayLike,
+    times: ArrayLike,
+    memory: SwitchMemory | None = None,
+) -> dict[str, float]:
+    """Bound on the largest relative radius error of the modal truncation (module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+        The N-mode plant (its quadrature nodes and static correction are used).
+    pool : ModalBasis
+        At least N modes of the same stack (more give a tighter bound).
+    starts, levels : array_like
+        Input segments (``levels[k]`` from ``starts[k]`` [s]).
+    times : array_like
+        Output times [s].
+    memory : SwitchMemory, optional
+        Switch memory table of ``pool.rates`` on these segments (built when absent).
+
+    Returns
+    -------
+    dict
+        ``radius_rel``: max over the samples that may have R ≤ 1 m of the bound on
+        |R − R_true| / R_true [-] from the modal truncation alone (same quadrature);
+        ``curvature_1_per_m``: bound on max |Δκ| over all samples [1/m] (steepest slope);
+        ``samples_evaluated``: samples at which the local bound was evaluated.
+    """
+    t = np.asarray(times, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError("times must be a non-empty 1-D array of output times [s]")
+    if pool.n_modes < plant.n_modes:
+        raise ValueError(f"pool has {pool.n_modes} modes, fewer than the plant's {plant.n_modes}")
+    s = np.asarray(starts, dtype=float)
+    u = np.asarray(levels, dtype=float)
+    none = {"radius_rel": 0.0, "curvature_1_per_m": 0.0, "samples_evaluated": 0.0}
+    if plant.curvature.z.size == 0:
+        return none
+    return _largest_bound(_NodeBound(plant, pool, s, u, memory), sorted_times(t), s, none)
+
+
+def _largest_bound(
+    bound: _NodeBound,
+    ts: NDArray[np.float64],
+    s: NDArray[np.float64],
+    none: dict[str, float],
+) -> dict[str, float]:
+    """The maximum of the per-sample bound over the sorted samples ``ts`` (module docstring).
+
+    Along a constant-input segment (s_k, s_{k+1}] the cheap bound only decreases (a sum of
+    decaying exponentials), so a segment's unevaluated samples are bounded by its next one:
+    evaluate 1, 2, 4, … samples from the start of each segment whose bound still exceeds the
+    largest value found.
+    """
+    lo = np.searchsorted(ts, s, side="right")
+    hi = np.append(lo[1:], ts.size)
+    live = lo < hi
+    if not np.any(live):
+        return none
+    peak = float(bound.cheap_kappa(ts[lo[live]]).max())
+    if peak <= 0.0:
+        return none
+    count = np.zeros(s.size, dtype=np.int64)
+    best, done, rest = 0.0, 0, 0.0
+    while True:
+        grow = np.flatnonzero(live)
+        new = np.maximum(1, 2 * count[grow])
+        stop = np.minimum(lo[grow] + new, hi[grow])
+        picks = np.concatenate(
+            [np.arange(a, b) for a, b in zip(lo[grow] + count[grow], stop, strict=True)]
+        )
+        count[grow] = stop - lo[grow]
+        done += picks.size
+        best = max(best, bound.local(ts[picks]))
+        nxt = lo + count
+        live = nxt < hi
+        if not np.any(live):
+            rest = 0.0
+            break
+        cheap = bound.cheap_rel(bound.cheap_kappa(ts[nxt[live]]))
+        live[live] = cheap > best
+        rest = float(cheap.max())
+        if not np.any(live) or done >= _RADIUS_MAX_SAMPLES:
+            break
+    return {
+        "radius_rel": max(best, rest),
+        "curvature_1_per_m": peak,
+        "samples_evaluated": float(done),
+    }
