@@ -1,9 +1,9 @@
 """Independent high-fidelity reference solver: method of lines on a graded finite-volume mesh.
 
-The layered heat-conduction problem of SPEC §2 is discretised in z by vertex-centred finite
-volumes with a node on every layer boundary (so the heater plane is a node), lumped heat capacity
-per node and a conductance k/Δz per edge.  Robin faces and the planar heater enter the node
-balances exactly.  The resulting linear ODE system
+The layered heat-conduction problem (docs/theory.md, "Thermal plant") is discretised in z by
+vertex-centred finite volumes with a node on every layer boundary (so the heater plane is a
+node), lumped heat capacity per node and a conductance k/Δz per edge.  Robin faces and the planar
+heater enter the node balances exactly.  The resulting linear ODE system
 
     C dθ/dt = −K θ + f u(t),        θ = T − T_ambient,  θ(0) = 0,
 
@@ -484,84 +484,15 @@ def reference_simulate(
         raise ValueError("times must be finite, >= 0 and non-decreasing")
     tol = _budget(scene)
     atol_v = float(_TIME_SHARE * tol if atol is None else atol)
-    if rtol is None:
-        scale = max(_steady_rise(scene), 1.0)
-        # floored at 1e-7: tighter relative tolerances stall Radau's Newton iteration on meshes
-        # with very small cells, for a time error of at most 1e-7 of the rise anyway
-        rtol_v = float(min(max(atol_v / scale, 1e-7), 1e-4))
-    else:
-        rtol_v = float(rtol)
-
+    rtol_v = _default_rtol(scene, atol_v) if rtol is None else float(rtol)
     mesh = reference_mesh(scene, cells=cells, times=t_out)
-    env = scene.environment
-    stiffness = mesh.stiffness(env.h_bottom, env.h_top)
-    inv_c = 1.0 / mesh.capacity
-    jac_csr = (-(sp.diags(inv_c) @ stiffness)).tocsr()
-    # The Jacobian is built sparse and analytically.  The integrator gets the storage that is
-    # faster for it: LAPACK dense LU beats SuperLU's per-call overhead up to about 64 nodes
-    # (paper pulsed scene, 1 ms output: 0.068 s against 0.074 s at 16 nodes), sparse LU wins
-    # above (0.22 s against 0.35 s at 151 nodes).
-    jac: Any = jac_csr.toarray() if mesh.nodes <= _DENSE_MAX_NODES else jac_csr.tocsc()
-    forcing = np.zeros(mesh.nodes)
-    forcing[mesh.heater_node] = scene.heater.flux * inv_c[mesh.heater_node]
-
     horizon = float(t_out[-1])
     if horizon > 0.0:
         starts, levels = schedule_segments(scene.heater.schedule, horizon)
     else:
         starts, levels = np.zeros(1), np.zeros(1)
-    ends = np.append(starts[1:], horizon)
-
-    quad = _quadrature(scene, mesh)
-    section = section_properties(scene.layers)
-    ambient = env.ambient
-    n_out = t_out.size
-    t_heater = np.empty(n_out)
-    t_max = np.empty(n_out)
-    kappa = np.empty(n_out)
-
-    def emit(idx: NDArray[np.int64], theta: NDArray[np.float64]) -> None:
-        """Store outputs for samples ``idx`` from θ [K] of shape (n_nodes, len(idx))."""
-        t_heater[idx] = theta[mesh.heater_node] + ambient
-        t_max[idx] = theta.max(axis=0) + ambient
-        kappa[idx] = _curvature(theta.T + ambient, quad, ambient, section)
-
-    # samples belong to the segment that contains them (the last one also owns its end)
-    seg_of = np.clip(np.searchsorted(starts, t_out, side="right") - 1, 0, starts.size - 1)
-    y = np.zeros(mesh.nodes)
-    nfev = njev = nlu = 0
-    for k, (t0, t1, u) in enumerate(zip(starts, ends, levels, strict=True)):
-        idx_all = np.nonzero(seg_of == k)[0]
-        drive = forcing * u
-        if t1 <= t0 or not (np.any(drive) or np.any(y)):  # nothing happens on this segment
-            for lo in range(0, idx_all.size, _CHUNK):
-                idx = idx_all[lo : lo + _CHUNK]
-                emit(idx, np.repeat(y[:, None], idx.size, axis=1))
-            continue
-
-        def rhs(_t: float, state: NDArray[np.float64], drive: NDArray[np.float64] = drive) -> Any:
-            return jac_csr @ state + drive
-
-        sol = solve_ivp(
-            rhs,
-            (float(t0), float(t1)),
-            y,
-            method=method,
-            jac=jac,
-            rtol=rtol_v,
-            atol=atol_v,
-            dense_output=True,
-        )
-        if not sol.success:
-            raise RuntimeError(f"reference integrator failed on [{t0}, {t1}] s: {sol.message}")
-        nfev += int(sol.nfev)
-        njev += int(sol.njev)
-        nlu += int(sol.nlu)
-        for lo in range(0, idx_all.size, _CHUNK):
-            idx = idx_all[lo : lo + _CHUNK]
-            emit(idx, np.atleast_2d(sol.sol(t_out[idx])).reshape(mesh.nodes, idx.size))
-        y = sol.y[:, -1].copy()
-
+    run = _MethodOfLines(scene, mesh, t_out)
+    counts = run.integrate(starts, levels, horizon, method, rtol_v, atol_v)
     info: dict[str, Any] = {
         "model": "reference",
         "method": f"method of lines, vertex-centred FV, scipy solve_ivp {method}",
@@ -574,11 +505,115 @@ def reference_simulate(
         "rtol": rtol_v,
         "atol": atol_v,
         "segments": int(starts.size),
-        "nfev": nfev,
-        "njev": njev,
-        "nlu": nlu,
+        **counts,
         "z_nodes": mesh.z.tolist(),
-        "T_final": (y + ambient).tolist(),
+        "T_final": (run.y + scene.environment.ambient).tolist(),
         "wall_time_s": _time.perf_counter() - wall0,
     }
-    return Result(t=t_out.copy(), T_heater=t_heater, T_max=t_max, curvature=kappa, info=info)
+    return Result(
+        t=t_out.copy(), T_heater=run.t_heater, T_max=run.t_max, curvature=run.kappa, info=info
+    )
+
+
+def _default_rtol(scene: Scene, atol: float) -> float:
+    """The integrator's default rtol [-]: atol over the steady rise, within [1e-7, 1e-4]."""
+    scale = max(_steady_rise(scene), 1.0)
+    # floored at 1e-7: tighter relative tolerances stall Radau's Newton iteration on meshes
+    # with very small cells, for a time error of at most 1e-7 of the rise anyway
+    return float(min(max(atol / scale, 1e-7), 1e-4))
+
+
+class _MethodOfLines:
+    """The reference ODE system of one scene on one mesh, integrated segment by segment.
+
+    Parameters
+    ----------
+    scene : Scene
+    mesh : ReferenceMesh
+    t_out : ndarray
+        Non-decreasing output times [s]; the outputs are stored in ``t_heater`` [°C],
+        ``t_max`` [°C] and ``kappa`` [1/m], the final state θ [K] in ``y``.
+    """
+
+    def __init__(self, scene: Scene, mesh: ReferenceMesh, t_out: NDArray[np.float64]) -> None:
+        env = scene.environment
+        stiffness = mesh.stiffness(env.h_bottom, env.h_top)
+        inv_c = 1.0 / mesh.capacity
+        self.jac_csr = (-(sp.diags(inv_c) @ stiffness)).tocsr()
+        # The Jacobian is built sparse and analytically.  The integrator gets the storage that
+        # is faster for it: LAPACK dense LU beats SuperLU's per-call overhead up to about 64
+        # nodes (paper pulsed scene, 1 ms output: 0.068 s against 0.074 s at 16 nodes), sparse
+        # LU wins above (0.22 s against 0.35 s at 151 nodes).
+        self.jac: Any = (
+            self.jac_csr.toarray() if mesh.nodes <= _DENSE_MAX_NODES else self.jac_csr.tocsc()
+        )
+        self.forcing = np.zeros(mesh.nodes)
+        self.forcing[mesh.heater_node] = scene.heater.flux * inv_c[mesh.heater_node]
+        self.mesh, self.t_out = mesh, t_out
+        self.quad = _quadrature(scene, mesh)
+        self.section = section_properties(scene.layers)
+        self.ambient = env.ambient
+        n_out = t_out.size
+        self.t_heater = np.empty(n_out)
+        self.t_max = np.empty(n_out)
+        self.kappa = np.empty(n_out)
+        self.y = np.zeros(mesh.nodes)
+
+    def emit(self, idx: NDArray[np.int64], theta: NDArray[np.float64]) -> None:
+        """Store outputs for samples ``idx`` from θ [K] of shape (n_nodes, len(idx))."""
+        ambient = self.ambient
+        self.t_heater[idx] = theta[self.mesh.heater_node] + ambient
+        self.t_max[idx] = theta.max(axis=0) + ambient
+        self.kappa[idx] = _curvature(theta.T + ambient, self.quad, ambient, self.section)
+
+    def integrate(
+        self,
+        starts: NDArray[np.float64],
+        levels: NDArray[np.float64],
+        horizon: float,
+        method: str,
+        rtol: float,
+        atol: float,
+    ) -> dict[str, int]:
+        """Integrate every segment and store the outputs; returns ``nfev``, ``njev``, ``nlu``."""
+        mesh, t_out = self.mesh, self.t_out
+        ends = np.append(starts[1:], horizon)
+        # samples belong to the segment that contains them (the last one also owns its end)
+        seg_of = np.clip(np.searchsorted(starts, t_out, side="right") - 1, 0, starts.size - 1)
+        counts = {"nfev": 0, "njev": 0, "nlu": 0}
+        for k, (t0, t1, u) in enumerate(zip(starts, ends, levels, strict=True)):
+            idx_all = np.nonzero(seg_of == k)[0]
+            drive = self.forcing * u
+            if t1 <= t0 or not (np.any(drive) or np.any(self.y)):  # nothing happens here
+                for lo in range(0, idx_all.size, _CHUNK):
+                    idx = idx_all[lo : lo + _CHUNK]
+                    self.emit(idx, np.repeat(self.y[:, None], idx.size, axis=1))
+                continue
+
+            def rhs(
+                _t: float,
+                state: NDArray[np.float64],
+                drive: NDArray[np.float64] = drive,
+                jac_csr: sp.csr_matrix = self.jac_csr,
+            ) -> Any:
+                return jac_csr @ state + drive
+
+            sol = solve_ivp(
+                rhs,
+                (float(t0), float(t1)),
+                self.y,
+                method=method,
+                jac=self.jac,
+                rtol=rtol,
+                atol=atol,
+                dense_output=True,
+            )
+            if not sol.success:
+                raise RuntimeError(f"reference integrator failed on [{t0}, {t1}] s: {sol.message}")
+            for key in counts:
+                counts[key] += int(getattr(sol, key))
+            for lo in range(0, idx_all.size, _CHUNK):
+                idx = idx_all[lo : lo + _CHUNK]
+                self.emit(idx, np.atleast_2d(sol.sol(t_out[idx])).reshape(mesh.nodes, idx.size))
+            self.y = sol.y[:, -1].copy()
+        return counts

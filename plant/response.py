@@ -16,6 +16,8 @@ bound on each output's exponential series; the result is still the exact maximum
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -58,17 +60,90 @@ def lag_integral(rates: ArrayLike, elapsed: ArrayLike) -> NDArray[np.float64]:
 
 
 def _check_segments(
-    starts: ArrayLike, levels: ArrayLike
+    starts: ArrayLike, levels: ArrayLike, columns: bool = False
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Checked segments: ``levels`` of shape (S,), or (S, K) for K input columns."""
     s = np.asarray(starts, dtype=float)
     u = np.asarray(levels, dtype=float)
-    if s.ndim != 1 or s.shape != u.shape or s.size == 0:
+    if columns and (s.ndim != 1 or s.size == 0 or u.ndim != 2 or u.shape[0] != s.size):
+        raise ValueError(f"levels must be a finite (S={s.size}, K) array, got shape {u.shape}")
+    if not columns and (s.ndim != 1 or s.shape != u.shape or s.size == 0):
         raise ValueError("starts and levels must be equal-length 1-D arrays with >= 1 entry")
     if s[0] != 0.0 or np.any(np.diff(s) <= 0):
         raise ValueError("starts must begin at 0 and increase strictly")
     if not np.all(np.isfinite(u)):
         raise ValueError("levels must be finite")
     return s, u
+
+
+class ResponseInputs(NamedTuple):
+    """The checked arrays of a modal response (:func:`checked_inputs`)."""
+
+    rates: NDArray[np.float64]
+    gains: NDArray[np.float64]
+    output_matrix: NDArray[np.float64]
+    feedthrough: NDArray[np.float64] | None
+    peak_matrix: NDArray[np.float64] | None
+    peak_feedthrough: NDArray[np.float64] | None
+    starts: NDArray[np.float64]
+    levels: NDArray[np.float64]
+    t: NDArray[np.float64]
+
+
+def checked_inputs(
+    system: tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike | None],
+    peak: tuple[ArrayLike | None, ArrayLike | None],
+    segments: tuple[ArrayLike, ArrayLike],
+    t: ArrayLike,
+    columns: bool = False,
+) -> ResponseInputs:
+    """The one set of input checks of :func:`modal_response` and :func:`plant.batched_outputs`.
+
+    Parameters
+    ----------
+    system : tuple
+        (rates μ [1/s] (> 0), gains bₙ, output matrix C (p, n), feedthrough D (p,) or None).
+    peak : tuple
+        (peak matrix P (r ≥ 1, n) or None, its feedthrough E (r,) or None).
+    segments : tuple
+        (starts [s], levels): ``starts[0] == 0``, strictly increasing; levels (S,), or (S, K)
+        with ``columns``.
+    t : array_like
+        Output times [s], finite and ≥ 0.
+    columns : bool
+        Whether ``levels`` holds K input columns.
+
+    Raises
+    ------
+    ValueError
+        Naming the first argument that is out of shape or range.
+    """
+    rates, gains, output_matrix, feedthrough = system
+    mu = np.asarray(rates, dtype=float)
+    b = np.asarray(gains, dtype=float)
+    if mu.ndim != 1 or np.any(mu <= 0):
+        raise ValueError(
+            "rates must be a 1-D array of values > 0 (a zero rate is a singular plant)"
+        )
+    if b.shape != mu.shape:
+        raise ValueError(f"gains must have one entry per rate ({mu.size}), got shape {b.shape}")
+    c = np.atleast_2d(np.asarray(output_matrix, dtype=float))
+    if c.shape[1] != mu.size:
+        raise ValueError(f"output_matrix has {c.shape[1]} columns for {mu.size} modes")
+    d = None if feedthrough is None else np.asarray(feedthrough, dtype=float)
+    if d is not None and d.shape != (c.shape[0],):
+        raise ValueError(f"feedthrough must have shape ({c.shape[0]},), got {d.shape}")
+    pk = None if peak[0] is None else np.atleast_2d(np.asarray(peak[0], dtype=float))
+    e = None if peak[1] is None else np.asarray(peak[1], dtype=float)
+    if pk is not None and (pk.shape[1] != mu.size or pk.shape[0] == 0):
+        raise ValueError(f"peak_matrix must have shape (r >= 1, {mu.size}), got {pk.shape}")
+    if e is not None and (pk is None or e.shape != (pk.shape[0],)):
+        raise ValueError("peak_feedthrough needs a peak_matrix and one entry per row of it")
+    s, u = _check_segments(*segments, columns=columns)
+    tt = np.asarray(t, dtype=float)
+    if tt.ndim != 1 or (tt.size and (not np.all(np.isfinite(tt)) or tt.min() < 0)):
+        raise ValueError("t must be a 1-D array of finite output times >= 0 [s]")
+    return ResponseInputs(mu, b, c, d, pk, e, s, u, tt)
 
 
 def segment_start_states(
@@ -240,26 +315,12 @@ def modal_response(
     plus Σ_{aₙ>0} aₙ e^{−μₙ τa} + Σ_{aₙ<0} aₙ e^{−μₙ τb}.  Only rows whose bound is positive on a
     block are evaluated there; the reference row is evaluated everywhere.
     """
-    mu = np.asarray(rates, dtype=float)
-    b = np.asarray(gains, dtype=float)
-    c = np.atleast_2d(np.asarray(output_matrix, dtype=float))
-    s, u = _check_segments(starts, levels)
-    tt = np.asarray(t, dtype=float)
-    if tt.ndim != 1:
-        raise ValueError("t must be 1-D")
-    if tt.size and (not np.all(np.isfinite(tt)) or tt.min() < 0):
-        raise ValueError("output times must be finite and >= 0")
-    if c.shape[1] != mu.size:
-        raise ValueError(f"output_matrix has {c.shape[1]} columns for {mu.size} modes")
-    if np.any(mu <= 0):
-        raise ValueError("rates must be > 0 (a zero rate is a singular plant)")
-    d = None if feedthrough is None else np.asarray(feedthrough, dtype=float)
-    pk = None if peak_matrix is None else np.atleast_2d(np.asarray(peak_matrix, dtype=float))
-    e = None if peak_feedthrough is None else np.asarray(peak_feedthrough, dtype=float)
-    if pk is not None and (pk.shape[1] != mu.size or pk.shape[0] == 0):
-        raise ValueError(f"peak_matrix must have shape (r >= 1, {mu.size}), got {pk.shape}")
-    if e is not None and (pk is None or e.shape != (pk.shape[0],)):
-        raise ValueError("peak_feedthrough needs a peak_matrix and one entry per row of it")
+    mu, b, c, d, pk, e, s, u, tt = checked_inputs(
+        (rates, gains, output_matrix, feedthrough),
+        (peak_matrix, peak_feedthrough),
+        (starts, levels),
+        t,
+    )
     x_start = segment_start_states(mu, b, s, u, x0)
     if tt.size > 2:
         steps = np.diff(tt)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -32,7 +31,7 @@ from .curvature import curvature_map
 from .fidelity import choose_fidelity
 from .model import Plant
 from .modes import ModalBasis, ThermalStack, modal_basis
-from .response import lag_integral
+from .response import checked_inputs, lag_integral
 from .result import Result
 from .scene import Scene, load_scene, schedule_segments
 
@@ -87,26 +86,13 @@ def batched_outputs(
     peak : ndarray, shape (K, m) or None
         The largest row of the second group per column and sample.
     """
-    mu = np.asarray(rates, dtype=float)
-    b = np.asarray(gains, dtype=float)
-    c = np.atleast_2d(np.asarray(output_matrix, dtype=float))
-    s = np.asarray(starts, dtype=float)
-    u = np.asarray(levels, dtype=float)
-    tt = np.asarray(t, dtype=float)
-    if mu.ndim != 1 or b.shape != mu.shape or np.any(mu <= 0):
-        raise ValueError("rates must be a 1-D array of values > 0 and gains must match it")
-    pk = None if peak_matrix is None else np.atleast_2d(np.asarray(peak_matrix, dtype=float))
-    for name, mat in (("output_matrix", c), ("peak_matrix", pk)):
-        if mat is not None and mat.shape[1] != mu.size:
-            raise ValueError(f"{name} has {mat.shape[1]} columns for {mu.size} modes")
-    if s.ndim != 1 or s.size == 0 or s[0] != 0.0 or np.any(np.diff(s) <= 0):
-        raise ValueError("starts must be a 1-D array beginning at 0 and increasing strictly")
-    if u.ndim != 2 or u.shape[0] != s.size or not np.all(np.isfinite(u)):
-        raise ValueError(f"levels must be a finite (S={s.size}, K) array, got shape {u.shape}")
-    if tt.ndim != 1 or (tt.size and (not np.all(np.isfinite(tt)) or tt.min() < 0)):
-        raise ValueError("t must be a 1-D array of finite times >= 0")
-    d = _feed(feedthrough, c.shape[0], "feedthrough")
-    e = None if pk is None else _feed(peak_feedthrough, pk.shape[0], "peak_feedthrough")
+    mu, b, c, d, pk, e, s, u, tt = checked_inputs(
+        (rates, gains, output_matrix, feedthrough),
+        (peak_matrix, peak_feedthrough),
+        (starts, levels),
+        t,
+        columns=True,
+    )
     n, k = mu.size, u.shape[1]
     # states at the segment starts, (S, n, K): one recursion for every column
     x_start = np.zeros((s.size, n, k))
@@ -156,15 +142,6 @@ def batched_outputs(
             if peak is not None:
                 peak[:, idx] = blocks[1].max(axis=1)
     return out, peak
-
-
-def _feed(values: ArrayLike | None, rows: int, name: str) -> NDArray[np.float64] | None:
-    if values is None:
-        return None
-    arr = np.asarray(values, dtype=float)
-    if arr.shape != (rows,):
-        raise ValueError(f"{name} must have shape ({rows},), got {arr.shape}")
-    return arr
 
 
 def _thermal_key(scene: Scene) -> tuple[Any, ...]:
@@ -288,20 +265,18 @@ def _simulate_group(
     results: list[Result | None],
 ) -> None:
     """Batched response of scenes sharing the basis, then each scene's own static map."""
-    # one plant per scene would rebuild the same shapes: build one, and scale it to unit flux
-    powered = [sc for sc in scenes if sc.heater.flux != 0.0]
-    unit_scene = powered[0] if powered else _with_unit_flux(scenes[0])
-    unit = Plant.build(unit_scene, n_modes, correction, points, basis=basis)
-    scale = 1.0 / unit_scene.heater.flux
-    gains = unit.input_gains * scale
-    feed = unit.feedthrough * scale if correction else None
+    # one plant per scene would rebuild the same shapes: build one, and drive it per unit flux
+    # (its per-watt matrices times its heater area), each scene's input being u·q [W/m²]
+    unit = Plant.build(scenes[0], n_modes, correction, points, basis=basis)
+    area = unit.scene.heater.area
+    gains = unit.gain_per_watt * area
+    feed = unit.feedthrough_per_watt * area if correction else None
     duration = max(float(t.max()) if t.size else 0.0, max(sc.simulation.duration for sc in scenes))
     union = np.unique(
         np.concatenate([schedule_segments(sc.heater.schedule, duration)[0] for sc in scenes])
     )
     levels = np.column_stack([_levels_on(sc, union, duration) for sc in scenes])
-    profile = slice(0, 1 + unit.n_profile)  # the heater plane, then the profile points
-    dense = np.r_[0, 1 + unit.n_profile : unit.z_outputs.size]  # the heater, then the nodes
+    profile, dense = unit.layout.profile, unit.layout.dense
     temps, peak = batched_outputs(
         basis.rates[:n_modes],
         gains,
@@ -309,14 +284,14 @@ def _simulate_group(
         union,
         levels,
         t,
-        None if feed is None else feed[dense],
+        feedthrough=None if feed is None else feed[dense],
         peak_matrix=unit.output_matrix[profile],
         peak_feedthrough=None if feed is None else feed[profile],
     )
     assert peak is not None
     for col, (i, sc) in enumerate(zip(index, scenes, strict=True)):
         ambient = sc.environment.ambient
-        rows = temps[col] + ambient
+        heater, nodes = unit.layout.split_dense((temps[col] + ambient).T)
         cmap = curvature_map(sc.layers, ambient, points)
         if not np.array_equal(cmap.z, unit.curvature.z):
             # a member with other active layers: its own plant (rare; the basis is still shared)
@@ -325,9 +300,9 @@ def _simulate_group(
         else:
             res = Result(
                 t,
-                rows[0].copy(),
+                heater.copy(),
                 peak[col] + ambient,
-                cmap(rows[1:].T),
+                cmap(nodes),
                 {"model": "modal", "profile_points": unit.n_profile, "segments": int(union.size)},
             )
         chosen = info_of[i]
@@ -348,8 +323,3 @@ def _sweep_info(group: int, size: int, chosen: dict[str, Any], batched: bool) ->
         "chosen_quadrature_points": int(chosen["quadrature_points"]),
         "batched": batched,
     }
-
-
-def _with_unit_flux(scene: Scene) -> Scene:
-    """The scene with a heater power giving 1 W/m² (for unit gains of a zero-power scene)."""
-    return replace(scene, heater=replace(scene.heater, power=scene.heater.area))

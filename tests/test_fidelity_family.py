@@ -31,9 +31,9 @@ def _node_temperatures(p: plant.Plant, t: np.ndarray) -> np.ndarray:
     """Temperatures [°C] at the plant's curvature nodes, shape (samples, nodes)."""
     sc = p.scene
     starts, levels = plant.schedule_segments(sc.heater.schedule, float(t[-1]))
-    first = 1 + p.n_profile
-    feed = p.feedthrough[first:] if p.static_correction else None
-    rows = p.output_matrix[first:]
+    nodes = p.layout.nodes
+    feed = p.feedthrough[nodes] if p.static_correction else None
+    rows = p.output_matrix[nodes]
     temps = modal_outputs(p.basis.rates, p.input_gains, rows, starts, levels, t, feed)
     return np.asarray(temps + sc.environment.ambient)
 

@@ -166,7 +166,8 @@ def _scene_dict(name: str) -> dict[str, Any]:
 
 
 def test_thin_metal_film_stack() -> None:
-    """PI / PI / Au / PI / LCE with the heater on the gold film (SPEC §1 heater build-up)."""
+    """PI / PI / Au / PI / LCE with the heater on the gold film (the seed paper's heater
+    build-up: a thin metal film between polyimide layers, docs/paper.md)."""
     shrink = {"temperature": [25.0, 40.0, 100.0], "strain": [0.0, 0.0, 0.24]}
     layers = [
         _layer("PI", 5e-5, 0.12, 7.75e-8, 2.5e9),
