@@ -21,10 +21,10 @@ Heater temperature.  At z = z_h, (2) with the samples' worst case
 Sₙ ≤ max|Δu| e^{−μₙ τ_min} / (1 − e^{−μₙ g_min}) (τ_min the shortest time from a switch to the
 next output sample, g_min the shortest constant-input segment) gives the bound E_T(N) for every
 N at once (:func:`modal_error_bound`); there the remainder is the exact steady tail
-θ_steady(z_h) − Σ_{n≤P} Zₙ(z_h) bₙ / μₙ.  N is the smallest count with E_T(N) ≤ tolerance / 2
-(``info["estimated_error"]["T_heater_K"]``).  Summing each mode with its own decay (rather than
-charging the whole tail at the slowest dropped rate) matters when outputs follow switches closely
-(fast PWM, 1 ms output).
+θ_steady(z_h) − Σ_{n≤P} Zₙ(z_h) bₙ / μₙ.  :func:`plant.choose_fidelity` takes the smallest N with
+E_T(N) ≤ tolerance / 2 (``info["estimated_error"]["T_heater_K"]``).  Summing each mode with its
+own decay (rather than charging the whole tail at the slowest dropped rate) matters when outputs
+follow switches closely (fast PWM, 1 ms output).
 """
 
 from __future__ import annotations

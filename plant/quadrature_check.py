@@ -1,11 +1,12 @@
 """The curvature quadrature's error, measured on the N-mode model's profile.
 
-Quadrature.  The curvature with n Gauss points is compared with 64 points on the N-mode model's
+The curvature with n Gauss points is compared with 64 points on the N-mode model's
 profile at the output samples (all of them up to 1024, else a uniform subset plus samples right
 after switches, refined at full resolution around the largest deviations), scored like the radius
 error (relative, where |κ| ≥ 1 1/m).  The 64-point reference has an error of its own (Gauss
 quadrature of a kinked integrand converges only like n⁻²); |κ₃₂ − κ₆₄|, about three times that
-error, is added to every deviation.  The smallest n within half the radius tolerance is kept.
+error, is added to every deviation.  :func:`plant.choose_fidelity` keeps the smallest n within half
+the radius tolerance.
 This part is measured, not bounded: a kink crossing the layer between evaluated samples could be
 missed (the refinement makes that unlikely).
 """

@@ -1,12 +1,12 @@
 """The radius error of the modal truncation, bounded at every output sample that can be scored.
 
-Radius.  The curvature depends on the temperatures at the Gauss nodes zᵢ inside the active
-layers, not at the heater plane, and a node's error can exceed the heater's (the terms of (1)
-change sign away from z_h).  At each output sample the node error is split as eᵢ = eᵢᴾ + ρᵢ:
-eᵢᴾ, the pool's dropped modes N+1 … P, is evaluated exactly from (1) with the signed switch
-memory Mₙ(t) = Σ_{sₖ<t} Δuₖ e^{−μₙ (t − sₖ)}, and |ρᵢ| ≤ r_P(zᵢ) S_P(t) as in (2); so
-|eᵢ| ≤ Eᵢ(t) = |eᵢᴾ| + r_P(zᵢ) S_P(t).  The curvature is linear in the eigenstrain,
-κ = Σᵢ c′ᵢ ε⁰(Tᵢ) with c′ᵢ = wᵢ (z_b − zᵢ) / D_c, and ε⁰ is piecewise linear, so
+The curvature depends on the temperatures at the Gauss nodes zᵢ inside the active layers, not at
+the heater plane, and a node's error can exceed the heater's (the terms of the exact error (1) of
+:mod:`plant.modal_error` change sign away from z_h).  At each output sample the node error is
+split as eᵢ = eᵢᴾ + ρᵢ: eᵢᴾ, the pool's dropped modes N+1 … P, is evaluated exactly from (1)
+with the signed switch memory Mₙ(t) = Σ_{sₖ<t} Δuₖ e^{−μₙ (t − sₖ)}, and |ρᵢ| ≤ r_P(zᵢ) S_P(t)
+as in the bound (2); so |eᵢ| ≤ Eᵢ(t) = |eᵢᴾ| + r_P(zᵢ) S_P(t).  The curvature is linear in the
+eigenstrain, κ = Σᵢ c′ᵢ ε⁰(Tᵢ) with c′ᵢ = wᵢ (z_b − zᵢ) / D_c, and ε⁰ is piecewise linear, so
 Δε⁰ᵢ = sᵢ eᵢ with the secant slope sᵢ between the slopes lᵢ ≤ hᵢ of the pieces that
 [Tᵢ − Eᵢ, Tᵢ + Eᵢ] touches (both 0 on a flat part of the shrink curve, e.g. below its onset).
 With σᵢ = (lᵢ + hᵢ)/2 and δᵢ = (hᵢ − lᵢ)/2,
