@@ -94,25 +94,8 @@ def batched_outputs(
         columns=True,
     )
     n, k = mu.size, u.shape[1]
-    # states at the segment starts, (S, n, K): one recursion for every column
-    x_start = np.zeros((s.size, n, k))
-    if s.size > 1:
-        lengths = np.diff(s)
-        decay = np.exp(-mu[None, :] * lengths[:, None])
-        lag = lag_integral(mu[None, :], lengths[:, None]) * b[None, :]
-        for j in range(1, s.size):
-            x_start[j] = x_start[j - 1] * decay[j - 1][:, None] + lag[j - 1][:, None] * u[j - 1]
-    x_eq = (b / mu)[None, :, None] * u[:, None, :]  # (S, n, K)
     groups = [(c, d)] + ([] if pk is None else [(pk, e)])
-    # inside segment j: y = C x_eq + Σₙ Cₙ (x_start − x_eq)ₙ e^{−μₙ τ}, i.e. one constant and one
-    # (K·p × n) @ (n × samples) product for all columns at once
-    const = [np.einsum("pn,snk->skp", mat, x_eq) for mat, _ in groups]  # (S, K, p)
-    # stored (S, n, K·p) so that weights[g][j].T is Fortran-ordered: BLAS is several times
-    # faster on a tall (K·p × n) operand with small n in that layout
-    weights = [
-        np.einsum("pn,snk->snkp", mat, x_start - x_eq).reshape(s.size, n, k * mat.shape[0])
-        for mat, _ in groups
-    ]
+    const, weights = _segment_coefficients(mu, b, s, u, [mat for mat, _ in groups])
     out = np.empty((k, c.shape[0], tt.size))
     peak = None if pk is None else np.empty((k, tt.size))
     ordered = bool(np.all(np.diff(tt) >= 0))
@@ -142,6 +125,38 @@ def batched_outputs(
             if peak is not None:
                 peak[:, idx] = blocks[1].max(axis=1)
     return out, peak
+
+
+def _segment_coefficients(
+    mu: NDArray[np.float64],
+    b: NDArray[np.float64],
+    s: NDArray[np.float64],
+    u: NDArray[np.float64],
+    matrices: list[NDArray[np.float64]],
+) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    """Per output group and segment: the constant (S, K, p) and the decaying weights (S, n, K·p).
+
+    Inside segment j, y = C x_eq + Σₙ Cₙ (x_start − x_eq)ₙ e^{−μₙ τ}: one constant and one
+    (K·p × n) @ (n × samples) product for all K columns at once.
+    """
+    n, k = mu.size, u.shape[1]
+    # states at the segment starts, (S, n, K): one recursion for every column
+    x_start = np.zeros((s.size, n, k))
+    if s.size > 1:
+        lengths = np.diff(s)
+        decay = np.exp(-mu[None, :] * lengths[:, None])
+        lag = lag_integral(mu[None, :], lengths[:, None]) * b[None, :]
+        for j in range(1, s.size):
+            x_start[j] = x_start[j - 1] * decay[j - 1][:, None] + lag[j - 1][:, None] * u[j - 1]
+    x_eq = (b / mu)[None, :, None] * u[:, None, :]  # (S, n, K)
+    const = [np.einsum("pn,snk->skp", mat, x_eq) for mat in matrices]  # (S, K, p)
+    # stored (S, n, K·p) so that weights[g][j].T is Fortran-ordered: BLAS is several times
+    # faster on a tall (K·p × n) operand with small n in that layout
+    weights = [
+        np.einsum("pn,snk->snkp", mat, x_start - x_eq).reshape(s.size, n, k * mat.shape[0])
+        for mat in matrices
+    ]
+    return const, weights
 
 
 def _thermal_key(scene: Scene) -> tuple[Any, ...]:
