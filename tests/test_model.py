@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 import plant
+from plant import drive, fidelity, modal_error
+from plant.drive import simulation_segments
 
 
 def scene_dict(name: str = "paper-printed-pulsed") -> dict:
@@ -149,3 +151,38 @@ def test_modal_agrees_with_the_reference_at_1ms_output() -> None:
     modal = plant.simulate(scene, times=t)
     ref = plant.reference_simulate(scene, times=t)
     assert np.max(np.abs(modal.T_heater - ref.T_heater)) <= 0.01
+
+
+@pytest.mark.parametrize("name", sorted(plant.bundled_scenes()))
+def test_segments_computed_once_serve_every_shorter_horizon(name: str) -> None:
+    """The fidelity choice's segments are the leading ones of the plant run's (plant.drive)."""
+    scene = plant.load_scene(name)
+    t = np.linspace(0.0, 1.3 * scene.simulation.duration, 101)
+    whole = simulation_segments(scene, t)
+    for horizon in (1e-300, 0.37, 25.0, 45.0, 50.0, 0.5 * t[-1], float(t[-1])):
+        want = plant.schedule_segments(scene.heater.schedule, horizon)
+        got = whole.until(horizon)
+        np.testing.assert_array_equal(got.starts, want[0])
+        np.testing.assert_array_equal(got.levels, want[1])
+
+
+def test_one_simulate_call_computes_the_segments_and_the_stack_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    calls = {"segments": 0, "stack": 0}
+    real_segments, real_stack = plant.schedule_segments, plant.ThermalStack.from_layers
+
+    def count_segments(*args: object) -> object:
+        calls["segments"] += 1
+        return real_segments(*args)
+
+    def count_stack(*args: object) -> object:
+        calls["stack"] += 1
+        return real_stack(*args)
+
+    for module in (drive, fidelity, modal_error):
+        monkeypatch.setattr(module, "schedule_segments", count_segments)
+    monkeypatch.setattr(plant.ThermalStack, "from_layers", count_stack)
+    result = plant.simulate("paper-calibrated-pulsed")
+    assert calls == {"segments": 1, "stack": 1}
+    assert result.info["segments"] == 6
