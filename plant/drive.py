@@ -9,7 +9,7 @@ horizon are exactly the leading segments over any longer horizon (those starting
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,30 +19,46 @@ from .scene import Scene, Schedule, schedule_segments
 __all__ = ["HeaterSegments", "output_horizon", "simulation_segments"]
 
 
-class HeaterSegments(NamedTuple):
+@dataclass(frozen=True)
+class HeaterSegments:
     """Piecewise-constant heater input: u = ``levels[k]`` from ``starts[k]`` [s].
 
     Attributes
     ----------
     starts : ndarray, shape (S,)
-        Segment starts [s], ``starts[0] == 0``, strictly increasing.
+        Segment starts [s], ``starts[0] == 0``, strictly increasing, all before ``horizon``.
     levels : ndarray, shape (S,)
         u on each segment (fraction of the heater power) [-].
+    horizon : float
+        The horizon [s] they were computed for (``schedule_segments(schedule, horizon)``).
     """
 
     starts: NDArray[np.float64]
     levels: NDArray[np.float64]
+    horizon: float
+
+    @classmethod
+    def of(cls, schedule: Schedule, horizon: float) -> HeaterSegments:
+        """The segments of ``schedule`` over [0, ``horizon``] [s]."""
+        return cls(*schedule_segments(schedule, horizon), horizon)
 
     def until(self, horizon: float) -> HeaterSegments:
         """The segments that start before ``horizon`` [s] (at least the first).
 
-        Equal to ``schedule_segments(schedule, horizon)`` for any positive horizon up to the
-        one these segments were computed for.
+        Equal to ``schedule_segments(schedule, horizon)`` for any positive horizon up to
+        :attr:`horizon`.
+
+        Raises
+        ------
+        ValueError
+            If ``horizon`` exceeds the one these segments were computed for.
         """
+        if horizon > self.horizon:
+            raise ValueError(
+                f"segments cover {self.horizon!r} s, not the requested horizon {horizon!r} s"
+            )
         keep = max(1, int(np.searchsorted(self.starts, horizon, side="left")))
-        if keep == self.starts.size:
-            return self
-        return HeaterSegments(self.starts[:keep], self.levels[:keep])
+        return HeaterSegments(self.starts[:keep], self.levels[:keep], horizon)
 
 
 def output_horizon(t: NDArray[np.float64]) -> float:
@@ -71,4 +87,4 @@ def simulation_segments(
     """
     sched = scene.heater.schedule if schedule is None else schedule
     horizon = max(float(t.max()) if t.size else 0.0, scene.simulation.duration)
-    return HeaterSegments(*schedule_segments(sched, horizon))
+    return HeaterSegments.of(sched, horizon)

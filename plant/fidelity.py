@@ -42,7 +42,7 @@ from .model import Plant
 from .modes import ModalBasis, ThermalStack, modal_basis
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
 from .radius_bound import radius_error_bound
-from .scene import Scene, schedule_segments
+from .scene import Scene
 
 __all__ = [
     "MAX_MODES",
@@ -160,7 +160,7 @@ class _Chooser:
         self.sorted_t = sorted_times(t)
         horizon = output_horizon(t)
         self.segments = (
-            HeaterSegments(*schedule_segments(scene.heater.schedule, horizon))
+            HeaterSegments.of(scene.heater.schedule, horizon)
             if segments is None
             else segments.until(horizon)
         )
@@ -237,9 +237,9 @@ class _Chooser:
         """The plant of ``modes`` modes and ``points`` Gauss points, and its radius bound."""
         big = self.big
         built = Plant.build(self.scene, modes, self.correction, points, basis=big)
+        starts, levels = self.segments.starts, self.segments.levels
         if big.n_modes not in self.memory:
-            self.memory[big.n_modes] = SwitchMemory(*self.segments, big.rates)
-        starts, levels = self.segments
+            self.memory[big.n_modes] = SwitchMemory(starts, levels, big.rates)
         bound = radius_error_bound(
             built, big, starts, levels, self.sorted_t, self.memory[big.n_modes]
         )

@@ -109,7 +109,8 @@ def modal_error_bound(
     if segments is None:
         starts, levels = schedule_segments(scene.heater.schedule, horizon)
     else:
-        starts, levels = segments.until(horizon)
+        own = segments.until(horizon)
+        starts, levels = own.starts, own.levels
     q = scene.heater.flux
     z_h = scene.heater_z
     z_heater = basis.shapes([z_h])[0]

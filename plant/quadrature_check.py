@@ -127,7 +127,7 @@ class QuadratureCheck:
         self.basis = basis
         self.correction = correction
         self.active = any(layer.is_active for layer in scene.layers)
-        self.starts, self.levels = segments
+        self.starts, self.levels = segments.starts, segments.levels
         self.gains = basis.shapes([scene.heater_z])[0] * scene.heater.flux
         self.dc_gain = self.gains / basis.rates
         self.sorted_t = sorted_t

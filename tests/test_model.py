@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import plant
-from plant import drive, fidelity, modal_error
+from plant import drive, modal_error
 from plant.drive import simulation_segments
 
 
@@ -164,6 +164,8 @@ def test_segments_computed_once_serve_every_shorter_horizon(name: str) -> None:
         got = whole.until(horizon)
         np.testing.assert_array_equal(got.starts, want[0])
         np.testing.assert_array_equal(got.levels, want[1])
+    with pytest.raises(ValueError, match="segments cover"):
+        whole.until(2.0 * t[-1])
 
 
 def test_one_simulate_call_computes_the_segments_and_the_stack_once(
@@ -180,7 +182,7 @@ def test_one_simulate_call_computes_the_segments_and_the_stack_once(
         calls["stack"] += 1
         return real_stack(*args)
 
-    for module in (drive, fidelity, modal_error):
+    for module in (drive, modal_error):
         monkeypatch.setattr(module, "schedule_segments", count_segments)
     monkeypatch.setattr(plant.ThermalStack, "from_layers", count_stack)
     result = plant.simulate("paper-calibrated-pulsed")
