@@ -19,7 +19,8 @@ Subcommands
 ``reproduce {fig2,fig3,fig4,all} [--out DIR]``
     The seed paper's figures: PNG + CSV + a printed table each.
 ``calibrate paper [--write DIR] [--json]`` / ``calibrate fit SCENE --data CSV --param PATH ...``
-    Least-squares calibration (see :mod:`plant.calibrate`); ``paper`` regenerates the presets.
+    Least-squares calibration (see :mod:`experiments.calibration`); ``paper`` regenerates the
+    presets; ``PATH`` is a dotted key path such as ``layers.1.diffusivity``.
 ``tradeoff SCENE [--out DIR] [--dt DT]``
     Runtime versus error of every fidelity knob, with the automatic choice marked.
 
@@ -278,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="out/paper", help="output folder")
     rep.set_defaults(func=_cmd_reproduce)
 
-    # these commands keep their own parsers (plant.calibrate.main, experiments.tradeoff.main)
+    # these commands keep their own parsers (experiments.calibration.main, .tradeoff.main)
     sub.add_parser("calibrate", help="fit scene parameters to data", add_help=False)
     sub.add_parser("tradeoff", help="runtime vs error of every fidelity knob", add_help=False)
 
@@ -332,7 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "calibrate":
-        from plant.calibrate import main as calibrate_main
+        from .calibration import main as calibrate_main
 
         return int(calibrate_main(argv[1:]))
     if argv and argv[0] == "tradeoff":

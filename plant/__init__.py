@@ -5,15 +5,9 @@ Scene in, temperatures and curvature out: the truncated modal series of layered 
 to curvature, plus an independent method-of-lines reference solver to validate it.
 """
 
-from .calibrate import (
-    CalibrationReport,
-    Observation,
-    ScalarParameter,
-    ShrinkCurveParameters,
-    calibrate,
-    dump_scene_toml,
-    read_observations_csv,
-)
+from .calibration import calibrate
+from .calibration_parameters import ScalarParameter, ShrinkCurveParameters
+from .calibration_report import CalibrationReport
 from .curvature import (
     CurvatureMap,
     SectionProperties,
@@ -35,6 +29,7 @@ from .modes import (
     modal_rates,
     steady_profile,
 )
+from .observations import Observation, read_observations_csv
 from .reference import reference_simulate
 from .response import lag_integral, modal_outputs, modal_states, segment_start_states
 from .result import Result
@@ -55,6 +50,7 @@ from .scene import (
     scene_to_dict,
     schedule_segments,
 )
+from .scene_toml import dump_scene_toml
 from .sweep import batched_outputs, simulate_sweep
 
 __all__ = [

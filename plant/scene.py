@@ -23,6 +23,9 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .key_paths import parse_key_path
+from .scene_values import SceneError, read_number, read_numbers, read_string, read_table
+
 __all__ = [
     "Control",
     "Environment",
@@ -42,22 +45,6 @@ __all__ = [
 ]
 
 ScheduleKind = Literal["constant", "pulsed", "duty", "piecewise"]
-
-
-class SceneError(ValueError):
-    """A scene value is missing, unknown, of the wrong type or out of range.
-
-    Parameters
-    ----------
-    key : str
-        Dotted key path of the offending entry, e.g. ``"layers[1].thickness"``.
-    message : str
-        What is wrong with it.
-    """
-
-    def __init__(self, key: str, message: str) -> None:
-        self.key = key
-        super().__init__(f"{key}: {message}" if key else message)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -379,62 +366,10 @@ _SCHEDULE_KEYS: dict[str, set[str]] = {
 }
 
 
-def _table(value: Any, key: str, allowed: set[str], required: set[str]) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise SceneError(key or "scene", f"expected a table, got {type(value).__name__} {value!r}")
-    for k in value:
-        if k not in allowed:
-            where = f"{key}.{k}" if key else str(k)
-            raise SceneError(
-                where, f"unknown key (value {value[k]!r}; allowed: {', '.join(sorted(allowed))})"
-            )
-    for k in sorted(required):
-        if k not in value:
-            raise SceneError(f"{key}.{k}" if key else k, "missing required key")
-    return value
-
-
-def _number(
-    value: Any,
-    key: str,
-    *,
-    positive: bool = False,
-    nonnegative: bool = False,
-    integer: bool = False,
-) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise SceneError(key, f"expected a number, got {type(value).__name__} {value!r}")
-    if integer and not isinstance(value, int):
-        raise SceneError(key, f"expected an integer, got {value!r}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise SceneError(key, f"must be finite, got {value!r}")
-    if positive and not x > 0:
-        raise SceneError(key, f"must be > 0, got {value!r}")
-    if nonnegative and x < 0:
-        raise SceneError(key, f"must be >= 0, got {value!r}")
-    return x
-
-
-def _numbers(value: Any, key: str, *, min_len: int = 1) -> tuple[float, ...]:
-    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
-        raise SceneError(key, f"expected a list of numbers, got {type(value).__name__} {value!r}")
-    out = tuple(_number(v, f"{key}[{i}]") for i, v in enumerate(value))
-    if len(out) < min_len:
-        raise SceneError(key, f"needs at least {min_len} value(s), got {len(out)}")
-    return out
-
-
-def _string(value: Any, key: str) -> str:
-    if not isinstance(value, str) or not value:
-        raise SceneError(key, f"expected a non-empty string, got {value!r}")
-    return value
-
-
 def _shrink(value: Any, key: str) -> ShrinkCurve:
-    tab = _table(value, key, {"temperature", "strain"}, {"temperature", "strain"})
-    temps = _numbers(tab["temperature"], f"{key}.temperature")
-    strains = _numbers(tab["strain"], f"{key}.strain")
+    tab = read_table(value, key, {"temperature", "strain"}, {"temperature", "strain"})
+    temps = read_numbers(tab["temperature"], f"{key}.temperature")
+    strains = read_numbers(tab["strain"], f"{key}.strain")
     if len(temps) != len(strains):
         raise SceneError(
             key,
@@ -450,7 +385,7 @@ def _shrink(value: Any, key: str) -> ShrinkCurve:
 
 
 def _layer(value: Any, key: str) -> Layer:
-    tab = _table(
+    tab = read_table(
         value,
         key,
         _LAYER_KEYS,
@@ -460,13 +395,15 @@ def _layer(value: Any, key: str) -> Layer:
         _shrink(tab["shrink_strain"], f"{key}.shrink_strain") if "shrink_strain" in tab else None
     )
     return Layer(
-        name=_string(tab["name"], f"{key}.name"),
-        thickness=_number(tab["thickness"], f"{key}.thickness", positive=True),
-        conductivity=_number(tab["conductivity"], f"{key}.conductivity", positive=True),
-        diffusivity=_number(tab["diffusivity"], f"{key}.diffusivity", positive=True),
-        modulus=_number(tab["modulus"], f"{key}.modulus", positive=True),
+        name=read_string(tab["name"], f"{key}.name"),
+        thickness=read_number(tab["thickness"], f"{key}.thickness", positive=True),
+        conductivity=read_number(tab["conductivity"], f"{key}.conductivity", positive=True),
+        diffusivity=read_number(tab["diffusivity"], f"{key}.diffusivity", positive=True),
+        modulus=read_number(tab["modulus"], f"{key}.modulus", positive=True),
         shrink_strain=shrink,
-        thermal_expansion=_number(tab.get("thermal_expansion", 0.0), f"{key}.thermal_expansion"),
+        thermal_expansion=read_number(
+            tab.get("thermal_expansion", 0.0), f"{key}.thermal_expansion"
+        ),
     )
 
 
@@ -481,18 +418,18 @@ def _schedule(value: Any, key: str) -> Schedule:
             f"{key}.kind", f"unknown schedule kind {kind!r} (allowed: {', '.join(_SCHEDULE_KEYS)})"
         )
     allowed = _SCHEDULE_KEYS[kind]
-    tab = _table(value, key, allowed, allowed - {"repeat"})
+    tab = read_table(value, key, allowed, allowed - {"repeat"})
     if kind == "constant":
         return Schedule("constant")
     if kind == "pulsed":
-        period = _number(tab["period"], f"{key}.period", positive=True)
-        on_time = _number(tab["on_time"], f"{key}.on_time", nonnegative=True)
+        period = read_number(tab["period"], f"{key}.period", positive=True)
+        on_time = read_number(tab["on_time"], f"{key}.on_time", nonnegative=True)
         if on_time > period:
             raise SceneError(f"{key}.on_time", f"{on_time!r} exceeds period {period!r}")
         return Schedule("pulsed", period=period, on_time=on_time)
     if kind == "duty":
-        period = _number(tab["period"], f"{key}.period", positive=True)
-        duty = _numbers(tab["duty"], f"{key}.duty")
+        period = read_number(tab["period"], f"{key}.period", positive=True)
+        duty = read_numbers(tab["duty"], f"{key}.duty")
         for i, d in enumerate(duty):
             if not 0.0 <= d <= 1.0:
                 raise SceneError(f"{key}.duty[{i}]", f"must lie in [0, 1], got {d!r}")
@@ -500,8 +437,8 @@ def _schedule(value: Any, key: str) -> Schedule:
         if not isinstance(repeat, bool):
             raise SceneError(f"{key}.repeat", f"expected true or false, got {repeat!r}")
         return Schedule("duty", period=period, duty=duty, repeat=repeat)
-    times = _numbers(tab["times"], f"{key}.times")
-    levels = _numbers(tab["levels"], f"{key}.levels")
+    times = read_numbers(tab["times"], f"{key}.times")
+    levels = read_numbers(tab["levels"], f"{key}.levels")
     if len(times) != len(levels):
         raise SceneError(
             key, f"times and levels have unequal lengths ({len(times)} vs {len(levels)})"
@@ -521,10 +458,10 @@ def _schedule(value: Any, key: str) -> Schedule:
 
 
 def _control(value: Any, key: str, heater_power: float, ambient: float) -> Control:
-    tab = _table(value, key, _CONTROL_KEYS, set())
+    tab = read_table(value, key, _CONTROL_KEYS, set())
     band: tuple[float, float] | None = None
     if "band_mm" in tab:
-        vals = _numbers(tab["band_mm"], f"{key}.band_mm", min_len=2)
+        vals = read_numbers(tab["band_mm"], f"{key}.band_mm", min_len=2)
         if len(vals) != 2:
             raise SceneError(f"{key}.band_mm", f"expected [low, high], got {list(vals)!r}")
         if not 0 < vals[0] < vals[1]:
@@ -532,7 +469,7 @@ def _control(value: Any, key: str, heater_power: float, ambient: float) -> Contr
         band = (vals[0], vals[1])
 
     def opt(name: str, **kw: bool) -> float | None:
-        return _number(tab[name], f"{key}.{name}", **kw) if name in tab else None
+        return read_number(tab[name], f"{key}.{name}", **kw) if name in tab else None
 
     power_max = opt("power_max", positive=True)
     if power_max is not None and heater_power > power_max * (1 + 1e-12):
@@ -557,8 +494,10 @@ def _control(value: Any, key: str, heater_power: float, ambient: float) -> Contr
 
 
 def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
-    top = _table(data, "", _SCENE_KEYS, {"name", "layers", "heater", "environment", "simulation"})
-    name = _string(top["name"], "name")
+    top = read_table(
+        data, "", _SCENE_KEYS, {"name", "layers", "heater", "environment", "simulation"}
+    )
+    name = read_string(top["name"], "name")
 
     raw_layers = top["layers"]
     if isinstance(raw_layers, str | bytes | Mapping) or not isinstance(raw_layers, Sequence):
@@ -567,11 +506,11 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
         raise SceneError("layers", "needs at least one layer")
     layers = tuple(_layer(v, f"layers[{i}]") for i, v in enumerate(raw_layers))
 
-    env_tab = _table(top["environment"], "environment", _ENV_KEYS, _ENV_KEYS)
+    env_tab = read_table(top["environment"], "environment", _ENV_KEYS, _ENV_KEYS)
     env = Environment(
-        ambient=_number(env_tab["ambient"], "environment.ambient"),
-        h_bottom=_number(env_tab["h_bottom"], "environment.h_bottom", nonnegative=True),
-        h_top=_number(env_tab["h_top"], "environment.h_top", nonnegative=True),
+        ambient=read_number(env_tab["ambient"], "environment.ambient"),
+        h_bottom=read_number(env_tab["h_bottom"], "environment.h_bottom", nonnegative=True),
+        h_top=read_number(env_tab["h_top"], "environment.h_top", nonnegative=True),
     )
     if env.h_bottom == 0.0 and env.h_top == 0.0:
         raise SceneError(
@@ -580,8 +519,8 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
             "thermal plant is singular (an integrator, no steady state). Give one face h > 0.",
         )
 
-    h_tab = _table(top["heater"], "heater", _HEATER_KEYS, _HEATER_KEYS)
-    interface = int(_number(h_tab["interface"], "heater.interface", integer=True))
+    h_tab = read_table(top["heater"], "heater", _HEATER_KEYS, _HEATER_KEYS)
+    interface = int(read_number(h_tab["interface"], "heater.interface", integer=True))
     if not 0 <= interface <= len(layers):
         raise SceneError(
             "heater.interface",
@@ -590,28 +529,28 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
         )
     heater = Heater(
         interface=interface,
-        power=_number(h_tab["power"], "heater.power", nonnegative=True),
-        area=_number(h_tab["area"], "heater.area", positive=True),
+        power=read_number(h_tab["power"], "heater.power", nonnegative=True),
+        area=read_number(h_tab["area"], "heater.area", positive=True),
         schedule=_schedule(h_tab["schedule"], "heater.schedule"),
     )
 
-    s_tab = _table(top["simulation"], "simulation", _SIM_KEYS, {"duration", "dt"})
+    s_tab = read_table(top["simulation"], "simulation", _SIM_KEYS, {"duration", "dt"})
     tol = Tolerance()
     if "tolerance" in s_tab:
-        t_tab = _table(s_tab["tolerance"], "simulation.tolerance", _TOL_KEYS, set())
+        t_tab = read_table(s_tab["tolerance"], "simulation.tolerance", _TOL_KEYS, set())
         tol = Tolerance(
-            temperature=_number(
+            temperature=read_number(
                 t_tab.get("temperature", tol.temperature),
                 "simulation.tolerance.temperature",
                 positive=True,
             ),
-            radius=_number(
+            radius=read_number(
                 t_tab.get("radius", tol.radius), "simulation.tolerance.radius", positive=True
             ),
         )
     sim = Simulation(
-        duration=_number(s_tab["duration"], "simulation.duration", positive=True),
-        dt=_number(s_tab["dt"], "simulation.dt", positive=True),
+        duration=read_number(s_tab["duration"], "simulation.duration", positive=True),
+        dt=read_number(s_tab["dt"], "simulation.dt", positive=True),
         tolerance=tol,
     )
     if sim.dt > sim.duration:
@@ -713,31 +652,16 @@ def override(scene: Scene, changes: Mapping[str, float]) -> Scene:
     control = scene.control
     layers = list(scene.layers)
     for key, raw in changes.items():
-        value = _number(raw, key)
+        value = read_number(raw, key)
         if key in ("h_top", "h_bottom", "ambient"):
             env = replace(env, **{key: value})
         elif key == "power":
             heater = replace(heater, power=value)
         elif key == "power_max":
             control = replace(control or Control(), power_max=value)
-        elif key.startswith("layers."):
-            parts = key.split(".")
-            if len(parts) != 3 or not parts[1].isdigit() or int(parts[1]) >= len(layers):
-                raise SceneError(key, f"expected layers.N.KEY with N in 0..{len(layers) - 1}")
-            i, attr = int(parts[1]), parts[2]
-            layer = layers[i]
-            if attr in _LAYER_OVERRIDES:
-                changed: dict[str, Any] = {attr: value}
-                layers[i] = replace(layer, **changed)
-            elif attr in ("shrink_shift", "shrink_scale") and layer.shrink_strain is not None:
-                curve = layer.shrink_strain
-                if attr == "shrink_shift":
-                    curve = ShrinkCurve(tuple(t + value for t in curve.temperature), curve.strain)
-                else:
-                    curve = ShrinkCurve(curve.temperature, tuple(e * value for e in curve.strain))
-                layers[i] = replace(layer, shrink_strain=curve)
-            else:
-                raise SceneError(key, f"cannot override {attr!r} of layer {i} ({layer.name})")
+        elif key.startswith(("layers.", "layers[")):
+            i, attr = _layer_override_key(key, len(layers))
+            layers[i] = _override_layer(layers[i], i, attr, value, key)
         else:
             raise SceneError(
                 key,
@@ -746,6 +670,42 @@ def override(scene: Scene, changes: Mapping[str, float]) -> Scene:
             )
     new = replace(scene, layers=tuple(layers), environment=env, heater=heater, control=control)
     return _scene_from_dict(scene_to_dict(new))
+
+
+def _layer_override_key(key: str, n_layers: int) -> tuple[int, str]:
+    """Layer index and attribute of an override key ``layers.N.KEY`` (the key-path syntax)."""
+    try:
+        parts = parse_key_path(key)
+    except ValueError as exc:
+        raise SceneError(key, str(exc)) from None
+    if (
+        len(parts) != 3
+        or parts[0] != "layers"
+        or not isinstance(parts[1], int)
+        or not 0 <= parts[1] < n_layers
+        or not isinstance(parts[2], str)
+    ):
+        raise SceneError(key, f"expected layers.N.KEY with N in 0..{n_layers - 1}")
+    return parts[1], parts[2]
+
+
+def _override_layer(layer: Layer, index: int, attr: str, value: float, key: str) -> Layer:
+    """``layer`` with one override applied (see :func:`override`)."""
+    if attr in _LAYER_OVERRIDES:
+        changed: dict[str, Any] = {attr: value}
+        return replace(layer, **changed)
+    curve = layer.shrink_strain
+    if attr == "shrink_shift" and curve is not None:
+        return replace(
+            layer,
+            shrink_strain=ShrinkCurve(tuple(t + value for t in curve.temperature), curve.strain),
+        )
+    if attr == "shrink_scale" and curve is not None:
+        return replace(
+            layer,
+            shrink_strain=ShrinkCurve(curve.temperature, tuple(e * value for e in curve.strain)),
+        )
+    raise SceneError(key, f"cannot override {attr!r} of layer {index} ({layer.name})")
 
 
 def _schedule_to_dict(schedule: Schedule) -> dict[str, Any]:

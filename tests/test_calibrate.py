@@ -1,4 +1,4 @@
-"""Tests of plant.calibrate: identification, the paper presets, CSV input, TOML round trip."""
+"""Tests of calibration: identification, the paper presets, CSV input, TOML round trip."""
 
 from __future__ import annotations
 
@@ -12,30 +12,32 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant.calibrate import (
+from experiments.calibration import (
     PAPER_ANCHORS,
-    CalibrationReport,
-    Observation,
-    ScalarParameter,
-    ShrinkCurveParameters,
-    _make_block,
-    calibrate,
-    dump_scene_toml,
-    dumps_toml,
-    get_key_path,
     paper_calibration,
     paper_observations,
     paper_start_scene,
+)
+from plant import (
+    CalibrationReport,
+    Observation,
+    Plant,
+    ScalarParameter,
+    ShrinkCurveParameters,
+    calibrate,
+    dump_scene_toml,
     read_observations_csv,
     scene_to_dict,
-    set_key_path,
+    simulate,
 )
-from plant.model import Plant, simulate
+from plant.calibration_parameters import make_block as _make_block
+from plant.key_paths import get_key_path, set_key_path
 from plant.modes import steady_profile
 from plant.response import modal_outputs
 from plant.scene import Control, Scene, Schedule, ShrinkCurve, load_scene, schedule_segments
+from plant.scene_toml import dumps_toml
 
-# Paper numbers (Cui et al. 2019, SPEC §6), typed in here, not taken from the code under test.
+# Paper numbers (Cui et al. 2019; docs/paper.md), typed in here, not taken from the code under test.
 PAPER_RADIUS_MM = {
     "steady": 3.921,
     "constant 4 s": 102.8,
@@ -43,7 +45,7 @@ PAPER_RADIUS_MM = {
     "pulsed min 70 s": 4.2,
     "pulsed max 75 s": 27.4,
 }
-PRINTED_STEADY_HEATER_C = 87.41  # SPEC §6: what the printed data give
+PRINTED_STEADY_HEATER_C = 87.41  # docs/paper.md: what the printed data give
 PULSED = Schedule("pulsed", period=25.0, on_time=20.0)
 CONSTANT = Schedule("constant")
 HIGH_FIDELITY = {"n_modes": 200, "quadrature_points": 32}  # the fit uses 30 modes, 16 points
@@ -123,7 +125,7 @@ def _fit_synthetic(obs: list[Observation]) -> CalibrationReport:
     params = [
         ShrinkCurveParameters(layer="LCE-CB", lower_temperature=25.0, initial=start_curve),
         ScalarParameter("environment.h_top", lower=1.0, upper=100.0),
-        ScalarParameter("layers[LCE-CB].diffusivity", initial=1.0e-6),
+        ScalarParameter("layers.LCE-CB.diffusivity", initial=1.0e-6),
     ]
     return calibrate(start, obs, params, absolute_sigma=True)
 
@@ -135,7 +137,7 @@ TRUE_VALUES = {
     "strain_knee1": 0.03,
     "strain_knee2": 0.17,
     "environment.h_top": TRUE_H_TOP,
-    "layers[LCE-CB].diffusivity": TRUE_ALPHA,
+    "layers.LCE-CB.diffusivity": TRUE_ALPHA,
 }
 
 
@@ -156,7 +158,7 @@ def test_synthetic_recovery_without_noise() -> None:
         assert fitted[key][0] == pytest.approx(TRUE_VALUES[key], abs=0.1), key
     for key in ("strain_knee1", "strain_knee2"):
         assert fitted[key][0] == pytest.approx(TRUE_VALUES[key], abs=5e-4), key
-    for key in ("environment.h_top", "layers[LCE-CB].diffusivity"):
+    for key in ("environment.h_top", "layers.LCE-CB.diffusivity"):
         assert fitted[key][0] == pytest.approx(TRUE_VALUES[key], rel=2e-3), key
     assert report.max_relative_error < 1e-3
     # the fitted scene is a valid Scene and its dict round-trips
@@ -471,15 +473,15 @@ def test_round_trip_of_every_optional_part(tmp_path: Path) -> None:
 
 def test_key_paths() -> None:
     data = scene_to_dict(load_scene("paper-printed-pulsed"))
-    assert get_key_path(data, "layers[1].diffusivity") == 1.27e-4
-    assert get_key_path(data, "layers[LCE-CB].modulus") == 0.5e6
-    assert get_key_path(data, "layers[1].shrink_strain.strain[2]") == 0.24
+    assert get_key_path(data, "layers.1.diffusivity") == 1.27e-4
+    assert get_key_path(data, "layers.LCE-CB.modulus") == 0.5e6
+    assert get_key_path(data, "layers.1.shrink_strain.strain.2") == 0.24
     set_key_path(data, "heater.schedule.on_time", 15.0)
     assert load_scene(data).heater.schedule.on_time == 15.0
     with pytest.raises(KeyError, match="no key 'h_side'"):
         get_key_path(data, "environment.h_side")
     with pytest.raises(KeyError, match="out of range"):
-        get_key_path(data, "layers[5].thickness")
+        get_key_path(data, "layers.5.thickness")
     with pytest.raises(ValueError, match="bad segment"):
         get_key_path(data, "layers..thickness")
 
