@@ -364,6 +364,60 @@ def _zero_curvature_warning(
         )
 
 
+def _report(
+    problem: _Problem,
+    sol: _Solution,
+    x_start: NDArray[np.float64],
+    absolute_sigma: bool,
+    flag_residual: float,
+    condition_limit: float,
+    warn: list[str],
+) -> CalibrationReport:
+    """The report at the solution (``wall_time`` left 0 for the caller); adds to ``warn``."""
+    obs = problem.observations
+    fitted = problem.scene_at(sol.x)
+    values = problem.model.values(fitted)
+    r = weighted_residuals(obs, values)
+    pen = problem.penalties(sol.x)
+    _zero_curvature_warning(obs, values, warn)
+    s2, cond = _conditioning(sol.jac, r, problem.blocks, absolute_sigma, warn)
+    if cond > condition_limit:
+        warn.append(
+            f"ill-conditioned: condition number {cond:.3g} > {condition_limit:.3g}; some "
+            "combinations of parameters are not determined by the data (see the correlations)"
+        )
+    estimates, cov_p, corr = _estimates(problem, sol, x_start, s2, warn)
+    fits = _datum_fits(obs, values, r, flag_residual, warn)
+    return CalibrationReport(
+        scene=fitted,
+        scene_dict=scene_to_dict(fitted),
+        parameters=tuple(estimates),
+        covariance=cov_p,
+        correlation=corr,
+        condition_number=cond,
+        data=tuple(fits),
+        success=sol.success,
+        status=sol.status,
+        message=sol.message,
+        cost=0.5 * float(r @ r) + 0.5 * float(pen @ pen),
+        nfev=sol.nfev,
+        wall_time=0.0,
+        warnings=warn,
+        info={
+            "n_modes": problem.model.n_modes,
+            "static_correction": True,
+            "quadrature_points": problem.model.quadrature_points,
+            "absolute_sigma": absolute_sigma,
+            "thermal_builds": problem.model.thermal_builds,
+            "data_cost": 0.5 * float(r @ r),
+            "penalty_cost": 0.5 * float(pen @ pen),
+            "internal_names": internal_names(problem.blocks),
+            "internal_x": sol.x.tolist(),
+            "internal_start": x_start.tolist(),
+        },
+    )
+
+
 def calibrate(
     scene: Scene | str | Path | Mapping[str, Any],
     observations: Iterable[Observation],
@@ -423,7 +477,6 @@ def calibrate(
     """
     start_clock = time.perf_counter()
     problem = _problem(scene, observations, parameters, n_modes, quadrature_points)
-    obs = problem.observations
     x_start = np.clip(problem.stacked("x0"), problem.stacked("lower"), problem.stacked("upper"))
     options = {"loss": loss, "ftol": ftol, "xtol": xtol, "gtol": gtol}
     sol = _solve(problem, x_start, {**options, "diff_step": diff_step, "max_nfev": max_nfev})
@@ -435,44 +488,6 @@ def calibrate(
             f"{len(problem.rejected)} trial point(s) gave an invalid scene (penalised), "
             f"e.g. {problem.rejected[0]}"
         )
-    fitted = problem.scene_at(sol.x)
-    values = problem.model.values(fitted)
-    r = weighted_residuals(obs, values)
-    pen = problem.penalties(sol.x)
-    _zero_curvature_warning(obs, values, warn)
-    s2, cond = _conditioning(sol.jac, r, problem.blocks, absolute_sigma, warn)
-    if cond > condition_limit:
-        warn.append(
-            f"ill-conditioned: condition number {cond:.3g} > {condition_limit:.3g}; some "
-            "combinations of parameters are not determined by the data (see the correlations)"
-        )
-    estimates, cov_p, corr = _estimates(problem, sol, x_start, s2, warn)
-    fits = _datum_fits(obs, values, r, flag_residual, warn)
-    return CalibrationReport(
-        scene=fitted,
-        scene_dict=scene_to_dict(fitted),
-        parameters=tuple(estimates),
-        covariance=cov_p,
-        correlation=corr,
-        condition_number=cond,
-        data=tuple(fits),
-        success=sol.success,
-        status=sol.status,
-        message=sol.message,
-        cost=0.5 * float(r @ r) + 0.5 * float(pen @ pen),
-        nfev=sol.nfev,
-        wall_time=time.perf_counter() - start_clock,
-        warnings=warn,
-        info={
-            "n_modes": n_modes,
-            "static_correction": True,
-            "quadrature_points": quadrature_points,
-            "absolute_sigma": absolute_sigma,
-            "thermal_builds": problem.model.thermal_builds,
-            "data_cost": 0.5 * float(r @ r),
-            "penalty_cost": 0.5 * float(pen @ pen),
-            "internal_names": internal_names(problem.blocks),
-            "internal_x": sol.x.tolist(),
-            "internal_start": x_start.tolist(),
-        },
-    )
+    report = _report(problem, sol, x_start, absolute_sigma, flag_residual, condition_limit, warn)
+    report.wall_time = time.perf_counter() - start_clock
+    return report

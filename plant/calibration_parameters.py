@@ -190,7 +190,15 @@ def central_jacobian(
 
 
 class ParameterBlock:
-    """One parameter mapped to a slice of the internal vector x (abstract base)."""
+    """One parameter mapped to a slice of the internal vector x (abstract base).
+
+    Attributes
+    ----------
+    names, units : list of str
+        Name and unit of every physical value the block holds.
+    x0, lower, upper, scale : ndarray
+        Start, bounds and typical scale of the block's internal coordinates.
+    """
 
     names: list[str]
     units: list[str]
@@ -198,10 +206,6 @@ class ParameterBlock:
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
     scale: NDArray[np.float64]
-
-    @property
-    def size(self) -> int:
-        return int(self.x0.size)
 
     def apply(self, data: dict[str, Any], x: NDArray[np.float64]) -> None:  # pragma: no cover
         raise NotImplementedError
@@ -220,6 +224,11 @@ class ParameterBlock:
     def jacobian(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """d physical / d x by central differences kept inside the bounds."""
         return central_jacobian(self.physical, x, self.lower, self.upper, rel_step=1e-7)
+
+    @property
+    def size(self) -> int:
+        """Number of internal coordinates."""
+        return int(self.x0.size)
 
 
 class _ScalarBlock(ParameterBlock):
@@ -392,6 +401,11 @@ def _shrink_layer_index(spec: ShrinkCurveParameters, layers: Sequence[Mapping[st
     return idx[0]
 
 
+def _last(values: Sequence[float]) -> float | None:
+    """The last value, or None for an empty sequence."""
+    return float(values[-1]) if values else None
+
+
 def _end_knot(
     spec: ShrinkCurveParameters,
     index: int,
@@ -400,8 +414,8 @@ def _end_knot(
     cur_s: Sequence[float],
 ) -> tuple[float, float]:
     """The end knot (T_end [°C], s_end [-]): given, or the current curve's last knot."""
-    t_end = spec.end_temperature if spec.end_temperature is not None else (cur_t or [None])[-1]
-    s_end = spec.end_strain if spec.end_strain is not None else (cur_s or [None])[-1]
+    t_end = spec.end_temperature if spec.end_temperature is not None else _last(cur_t)
+    s_end = spec.end_strain if spec.end_strain is not None else _last(cur_s)
     if t_end is None or s_end is None:
         raise ValueError(
             f"ShrinkCurveParameters: layers.{index} has no shrink curve; give "

@@ -36,7 +36,7 @@ class DatumFit:
     relative_error : float
         ``model / measured − 1`` [-] (nan when the measured value is 0).
     flagged : bool
-        |residual| exceeds the report's ``flag_residual``.
+        The magnitude of ``residual`` exceeds the report's ``flag_residual``.
     """
 
     observation: Observation

@@ -26,10 +26,12 @@ _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+$")
 
 
 def _toml_key(key: str) -> str:
+    """A bare TOML key when allowed, else a quoted one."""
     return key if _BARE_KEY.match(key) else json.dumps(key, ensure_ascii=False)
 
 
 def _toml_value(value: Any, where: str) -> str:
+    """One TOML value (inline tables and arrays for nested data); ``where`` names it in errors."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int | np.integer):
@@ -63,6 +65,7 @@ def _toml_float(x: float) -> str:
 
 
 def _is_table_array(value: Any) -> bool:
+    """A non-empty list of mappings (written as ``[[array]]`` entries)."""
     return (
         isinstance(value, list | tuple)
         and len(value) > 0
@@ -83,11 +86,12 @@ def dumps_toml(data: Mapping[str, Any], header_comment: str = "") -> str:
         Keys str; values bool, int, float, str, lists and mappings of those.  ``None`` is not
         representable in TOML and raises :class:`TypeError`.
     header_comment : str
-        Written first, every line prefixed by ``# ``.
+        Written first, every line prefixed by ``#`` and a space.
 
     Returns
     -------
     str
+        The TOML text, ending in a newline.
     """
     lines: list[str] = []
     for text in header_comment.splitlines():
