@@ -225,3 +225,22 @@ def test_simulation_times_include_the_end() -> None:
     np.testing.assert_allclose(t, [0.0, 0.3, 0.6, 0.9, 1.0])
     data["simulation"]["dt"] = 0.25
     assert load_scene(data).simulation.times.size == 5
+
+
+def test_one_key_path_syntax_for_override_and_calibration() -> None:
+    from plant import Observation, calibrate, override
+    from plant.key_paths import parse_key_path
+
+    assert parse_key_path("layers.1.shrink_strain.strain.2") == (
+        "layers",
+        1,
+        "shrink_strain",
+        "strain",
+        2,
+    )
+    scene = load_scene("paper-printed-pulsed")
+    assert override(scene, {"layers.1.diffusivity": 1.5e-6}).layers[1].diffusivity == 1.5e-6
+    with pytest.raises(ValueError, match=r"write 'layers\.1\.diffusivity'"):
+        override(scene, {"layers[1].diffusivity": 1.5e-6})
+    with pytest.raises(ValueError, match=r"write 'layers\.1\.diffusivity'"):
+        calibrate(scene, [Observation("T_heater", "steady", 80.0)], ["layers[1].diffusivity"])
