@@ -232,6 +232,8 @@ class ParameterBlock:
 
 
 class _ScalarBlock(ParameterBlock):
+    """A :class:`ScalarParameter`: one internal coordinate, the value or its logarithm."""
+
     def __init__(self, spec: ScalarParameter, data: Mapping[str, Any]) -> None:
         try:
             current = get_key_path(data, spec.path)
