@@ -11,24 +11,13 @@ by side in one run.
 from __future__ import annotations
 
 import sys
-import time
-from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import lfilter
 
 import plant
-
-
-def best(f: Callable[[], object], n: int = 7) -> float:
-    """Best wall time of ``n`` calls [s]."""
-    b = np.inf
-    for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        b = min(b, time.perf_counter() - t0)
-    return float(b)
+from experiments.timing import best_time
 
 
 def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, points: int) -> float:
@@ -47,7 +36,7 @@ def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, points: in
             y += c[i] * lfilter([0.0, bb[i]], [1.0, -a[i]], u)
         return y
 
-    return best(floor)
+    return best_time(floor, 7)[0]
 
 
 def case(name: str, dt: float, with_ref: bool) -> None:
@@ -56,12 +45,12 @@ def case(name: str, dt: float, with_ref: bool) -> None:
     t = np.linspace(0.0, sc.simulation.duration, round(sc.simulation.duration / dt) + 1)
     r = plant.simulate(sc, times=t)
     n, q = r.info["n_modes"], r.info["quadrature_points"]
-    tm = best(lambda: plant.simulate(sc, times=t))
+    tm = best_time(lambda: plant.simulate(sc, times=t), 7)[0]
     choice = plant.choose_fidelity(sc, t)
-    tc = best(lambda: plant.choose_fidelity(sc, t))
-    tp = best(lambda: plant.simulate_choice(choice, t))
+    tc = best_time(lambda: plant.choose_fidelity(sc, t), 7)[0]
+    tp = best_time(lambda: plant.simulate_choice(choice, t), 7)[0]
     tf = bare_floor(sc, t, n, q)
-    tr = best(lambda: plant.reference_simulate(sc, times=t), 3) if with_ref else np.nan
+    tr = best_time(lambda: plant.reference_simulate(sc, times=t), 3)[0] if with_ref else np.nan
     print(
         f"{name:24s} dt={dt:g}s samples={t.size:6d} modes={n} gauss={q} "
         f"profile={r.info['profile_points']}: simulate {tm * 1e3:7.2f} ms "

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import plant
-from experiments.bench_simulate import best
+from experiments.timing import best_time
 
 SIDE = 6
 
@@ -46,7 +46,7 @@ def main() -> None:
         def sweep_run(times: NDArray[np.float64] | None = times) -> object:
             return plant.simulate_sweep(scenes, times=times)
 
-        loop, sweep = best(loop_run, 3), best(sweep_run, 3)
+        loop, sweep = best_time(loop_run, 3)[0], best_time(sweep_run, 3)[0]
         res = plant.simulate_sweep(scenes, times=times)
         worst = max(
             float(

@@ -34,18 +34,17 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from typing import Any
-
-import numpy as np
-from numpy.typing import NDArray
 
 import plant
 from plant.curvature import CURVATURE_FLOOR as _FLOOR
 from plant.fidelity import QUADRATURE_CANDIDATES
 from plant.scene import Scene, Schedule, load_scene, override, scene_to_dict, schedule_segments
+from plant.truth import ReferenceTruth, reference_truth
 
+from .timing import best_time, progress
 from .tradeoff import errors_against
 
 __all__ = [
@@ -82,10 +81,6 @@ _HEATING = 20.0
 _TRUTH_RTOL = 1e-8
 _TRUTH_ATOL = 1e-8  # [K]
 _MAX_SCAN_MODES = 256
-
-
-def _progress(message: str) -> None:
-    print(f"[family] {message}", file=sys.stderr, flush=True)
 
 
 @dataclass(frozen=True)
@@ -206,32 +201,8 @@ def family_scenes(
     return out
 
 
-@dataclass(frozen=True)
-class FamilyTruth:
-    """Richardson-extrapolated reference run and its uncertainty.
-
-    Attributes
-    ----------
-    T_heater : ndarray
-        Heater temperature [°C] at the scene's output times.
-    curvature : ndarray
-        Curvature [1/m].
-    cells : tuple of int
-        Cells per layer of the finer of the two reference runs.
-    uncertainty_T_heater_K : float
-        max |T_2F − T_F| / 3 [K].
-    uncertainty_radius_rel : float
-        max over R ≤ 1 m of |κ_2F − κ_F| / (3 |κ|) [-].
-    time_s : float
-        Wall time of both runs [s].
-    """
-
-    T_heater: NDArray[np.float64]
-    curvature: NDArray[np.float64]
-    cells: tuple[int, ...]
-    uncertainty_T_heater_K: float
-    uncertainty_radius_rel: float
-    time_s: float
+#: The truth of a family scene (the shared reference truth; ``cells`` holds both runs' meshes).
+FamilyTruth = ReferenceTruth
 
 
 def default_truth_factors(scene: Scene) -> tuple[int, int]:
@@ -263,40 +234,20 @@ def truth_run(scene: Scene, factors: tuple[int, int] | None = None) -> FamilyTru
     if not (1 <= f1 < f2):
         raise ValueError(f"factors must be increasing positive integers, got {factors!r}")
     start = time.perf_counter()
-    t = scene.simulation.times
-    base = [int(c) for c in plant.reference_simulate(scene, times=t[:2]).info["cells_per_layer"]]
-
-    def run(factor: int) -> plant.Result:
-        cells = [factor * c for c in base]
-        return plant.reference_simulate(scene, cells=cells, rtol=_TRUTH_RTOL, atol=_TRUTH_ATOL)
-
     try:
-        coarse, fine = run(f1), run(f2)
+        truth = reference_truth(scene, refinements=(f1, f2), rtol=_TRUTH_RTOL, atol=_TRUTH_ATOL)
     except RuntimeError:
         if f1 < 2 or f1 % 2 or f2 % 2:
             raise
-        _progress(f"{scene.name}: reference failed on {f2}x cells; using {f1 // 2}x and {f2 // 2}x")
-        f1, f2 = f1 // 2, f2 // 2
-        coarse, fine = run(f1), run(f2)
-    ratio = (f2 / f1) ** 2 - 1.0  # second order: error of the finer run ≈ difference / ratio
-    T_true = fine.T_heater + (fine.T_heater - coarse.T_heater) / ratio
-    k_true = fine.curvature + (fine.curvature - coarse.curvature) / ratio
-    unc_t = float(np.max(np.abs(fine.T_heater - coarse.T_heater))) / ratio
-    sel = np.abs(k_true) >= CURVATURE_FLOOR
-    unc_r = (
-        float(np.max(np.abs(fine.curvature[sel] - coarse.curvature[sel]) / np.abs(k_true[sel])))
-        / ratio
-        if np.any(sel)
-        else 0.0
-    )
-    return FamilyTruth(
-        T_heater=T_true,
-        curvature=k_true,
-        cells=tuple(f2 * c for c in base),
-        uncertainty_T_heater_K=unc_t,
-        uncertainty_radius_rel=unc_r,
-        time_s=time.perf_counter() - start,
-    )
+        progress(
+            "family",
+            f"{scene.name}: reference failed on {f2}x cells; using {f1 // 2}x and {f2 // 2}x",
+        )
+        truth = reference_truth(
+            scene, refinements=(f1 // 2, f2 // 2), rtol=_TRUTH_RTOL, atol=_TRUTH_ATOL
+        )
+    # the wall time counts the failed attempt too, as it did before the shared builder
+    return replace(truth, time_s=time.perf_counter() - start)
 
 
 @dataclass(frozen=True)
@@ -377,20 +328,7 @@ class FamilyRow:
         out = asdict(self)
         out["meets_tolerance"] = self.meets_tolerance
         out["honest"] = self.honest
-        for key, value in out.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                out[key] = None
-        return out
-
-
-def _best_time(fn: Callable[[], plant.Result], repeats: int) -> tuple[float, plant.Result]:
-    best, result = math.inf, None
-    for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    assert result is not None
-    return best, result
+        return dict(plant.jsonable(out))
 
 
 def evaluate_scene(
@@ -428,7 +366,7 @@ def evaluate_scene(
     tol = scene.simulation.tolerance
     if truth is None:
         truth = truth_run(scene, truth_factors)
-    seconds, auto = _best_time(lambda: plant.simulate(scene), repeats)
+    seconds, auto = best_time(lambda: plant.simulate(scene), repeats)
     t_ref = math.nan
     if time_reference:
         start = time.perf_counter()
@@ -515,7 +453,9 @@ def family_study(
     rows: list[FamilyRow] = []
     start = time.perf_counter()
     for i, member in enumerate(scenes, start=1):
-        _progress(f"{i}/{len(scenes)} {member.label} ({time.perf_counter() - start:.0f} s)")
+        progress(
+            "family", f"{i}/{len(scenes)} {member.label} ({time.perf_counter() - start:.0f} s)"
+        )
         rows.append(evaluate_scene(member, truth_factors=truth_factors, scan=scan, repeats=repeats))
     return rows
 

@@ -8,7 +8,6 @@ are computed on the calibrated preset, the only one that reproduces the transien
 from __future__ import annotations
 
 import csv
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -19,6 +18,8 @@ from numpy.typing import NDArray
 
 import plant
 from plant import Plant, Scene, load_scene, radius_mm, response_time
+
+from .timing import progress_count
 
 __all__ = [
     "ANCHORS",
@@ -43,10 +44,6 @@ ANCHORS: dict[str, float] = {
 }
 
 _FIDELITY: dict[str, Any] = {"n_modes": 40, "quadrature_points": 16}
-
-
-def _progress(label: str, i: int, n: int) -> None:
-    print(f"\r[{label}] {i}/{n}", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
 
 def with_layer(scene: Scene, index: int, **changes: Any) -> Scene:
@@ -129,7 +126,7 @@ def fig2(out: Path) -> list[dict[str, Any]]:
         for kind, scene in (("constant", _constant(base)), ("pulsed", _pulsed(base))):
             res = plant.simulate(scene, times=t, **_FIDELITY)
             series[f"{name}/{kind}"] = {"T": res.T_heater, "R": res.radius_mm}
-        _progress("fig2", i + 1, len(presets))
+        progress_count("fig2", i + 1, len(presets))
     rows = [
         [float(ti), *[float(series[k][q][j]) for k in series for q in ("T", "R")]]
         for j, ti in enumerate(t)
@@ -182,7 +179,7 @@ def fig3(out: Path) -> list[dict[str, Any]]:
     radii: dict[str, NDArray[np.float64]] = {}
     for i, (label, scene) in enumerate(cases):
         radii[label] = plant.simulate(scene, times=t, **_FIDELITY).radius_mm
-        _progress("fig3", i + 1, len(cases))
+        progress_count("fig3", i + 1, len(cases))
     _write_csv(
         out / "fig3.csv",
         ["t_s", *radii],
@@ -223,7 +220,7 @@ def response_time_sweep(
     out: list[float | None] = []
     for i, v in enumerate(values):
         out.append(response_time(Plant.build(make(base, v), **_FIDELITY)))
-        _progress(label, i + 1, len(values))
+        progress_count(label, i + 1, len(values))
     return out
 
 

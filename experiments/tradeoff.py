@@ -29,8 +29,7 @@ import csv
 import json
 import math
 import sys
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
@@ -43,6 +42,9 @@ import plant
 from plant.curvature import CURVATURE_FLOOR  # [1/m]: radius errors are scored where R ≤ 1 m
 from plant.fidelity import QUADRATURE_CANDIDATES
 from plant.scene import Scene, SceneError, load_scene, scene_to_dict
+from plant.truth import ReferenceTruth, reference_truth
+
+from .timing import best_time, progress
 
 __all__ = [
     "MODE_COUNTS",
@@ -120,59 +122,52 @@ class TradeoffRow:
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON form (``cells`` as a list, infinities as ``None``)."""
         out = asdict(self)
-        out["cells"] = None if self.cells is None else list(self.cells)
         out["meets_tolerance"] = self.meets_tolerance
-        for key, value in out.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                out[key] = None
-        return out
+        return dict(plant.jsonable(out))
 
 
 @dataclass(frozen=True)
 class Truth:
-    """The truth the rows are scored against.
+    """The truth the rows are scored against: a reference truth plus a modal cross-check.
 
     Attributes
     ----------
-    t : ndarray
-        Output times [s].
-    T_heater : ndarray
-        Heater temperature [°C].
-    curvature : ndarray
-        Curvature [1/m].
-    cells : tuple of tuple of int
-        Cells per layer of the two extrapolated reference runs.
-    time_s : float
-        Wall time of building the truth [s].
+    reference : ReferenceTruth
+        The Richardson-extrapolated reference runs (:func:`plant.truth.reference_truth`).
     crosscheck_T_heater_K : float
         max |ΔT_heater| between the truth and the 400-mode, 64-point modal run [K].
     crosscheck_radius_rel : float
         The same for the relative radius (R ≤ 1 m) [-].
     """
 
-    t: NDArray[np.float64]
-    T_heater: NDArray[np.float64]
-    curvature: NDArray[np.float64]
-    cells: tuple[tuple[int, ...], ...]
-    time_s: float
+    reference: ReferenceTruth
     crosscheck_T_heater_K: float
     crosscheck_radius_rel: float
 
+    @property
+    def t(self) -> NDArray[np.float64]:
+        """Output times [s]."""
+        return self.reference.t
 
-def _progress(message: str) -> None:
-    print(f"[tradeoff] {message}", file=sys.stderr, flush=True)
+    @property
+    def T_heater(self) -> NDArray[np.float64]:
+        """Heater temperature [°C]."""
+        return self.reference.T_heater
 
+    @property
+    def curvature(self) -> NDArray[np.float64]:
+        """Curvature [1/m]."""
+        return self.reference.curvature
 
-def _best_time(fn: Callable[[], plant.Result], repeats: int) -> tuple[float, plant.Result]:
-    """Minimum wall time [s] over ``repeats`` calls, and the last result."""
-    best = math.inf
-    result: plant.Result | None = None
-    for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    assert result is not None
-    return best, result
+    @property
+    def cells(self) -> tuple[tuple[int, ...], ...]:
+        """Cells per layer of the two extrapolated reference runs."""
+        return self.reference.cells
+
+    @property
+    def time_s(self) -> float:
+        """Wall time of building the reference truth [s] (the cross-check not included)."""
+        return self.reference.time_s
 
 
 def errors_against(
@@ -234,35 +229,15 @@ def truth_run(scene: Scene, times: NDArray[np.float64] | None = None) -> Truth:
         T_heater [°C] and curvature [1/m] as (4 y₁₆ − y₈) / 3 of the reference runs on 8× and
         16× the default cells (rtol 1e-10, atol 1e-8 K).
     """
-    start = time.perf_counter()
     t = scene.simulation.times if times is None else np.asarray(times, dtype=float)
-    default = plant.reference_simulate(scene, times=t[:2])
-    base = [int(c) for c in default.info["cells_per_layer"]]
-    runs = []
-    for factor in _TRUTH_FACTORS:
-        cells = [factor * c for c in base]
-        runs.append(
-            plant.reference_simulate(
-                scene, cells=cells, rtol=_TRUTH_RTOL, atol=_TRUTH_ATOL, times=t
-            )
-        )
-    coarse, fine = runs
-    T_true = fine.T_heater + (fine.T_heater - coarse.T_heater) / 3.0
-    k_true = fine.curvature + (fine.curvature - coarse.curvature) / 3.0
-    elapsed = time.perf_counter() - start
+    reference = reference_truth(scene, t, _TRUTH_FACTORS, rtol=_TRUTH_RTOL, atol=_TRUTH_ATOL)
     check = plant.simulate(
         scene, n_modes=400, static_correction=True, quadrature_points=64, times=t
     )
-    err_t, err_r = errors_against(T_true, k_true, check.T_heater, check.curvature)
-    return Truth(
-        t=t,
-        T_heater=T_true,
-        curvature=k_true,
-        cells=tuple(tuple(factor * c for c in base) for factor in _TRUTH_FACTORS),
-        time_s=elapsed,
-        crosscheck_T_heater_K=err_t,
-        crosscheck_radius_rel=err_r,
+    err_t, err_r = errors_against(
+        reference.T_heater, reference.curvature, check.T_heater, check.curvature
     )
+    return Truth(reference=reference, crosscheck_T_heater_K=err_t, crosscheck_radius_rel=err_r)
 
 
 def tradeoff_study(
@@ -305,7 +280,10 @@ def tradeoff_study(
     t = sc.simulation.times
     tol = sc.simulation.tolerance
     if truth is None:
-        _progress(f"{sc.name}: truth (Richardson-extrapolated fine reference) on {t.size} samples")
+        progress(
+            "tradeoff",
+            f"{sc.name}: truth (Richardson-extrapolated fine reference) on {t.size} samples",
+        )
         truth = truth_run(sc, t)
     rows: list[TradeoffRow] = []
 
@@ -331,8 +309,25 @@ def tradeoff_study(
         rows.append(row)
         return row
 
-    _progress(f"{sc.name}: automatic choice")
-    seconds, auto = _best_time(lambda: plant.simulate(sc), repeats)
+    def modal(sweep: str, n: int, corr: bool, q: int) -> None:
+        seconds, res = best_time(
+            partial(plant.simulate, sc, n_modes=n, static_correction=corr, quadrature_points=q),
+            repeats,
+        )
+        label = f"modal N={n}{' +sc' if corr else ''} q={q}"
+        add(
+            label,
+            sweep,
+            "modal",
+            seconds,
+            res,
+            n_modes=n,
+            static_correction=corr,
+            quadrature_points=q,
+        )
+
+    progress("tradeoff", f"{sc.name}: automatic choice")
+    seconds, auto = best_time(lambda: plant.simulate(sc), repeats)
     n_auto = int(auto.info["n_modes"])
     q_auto = int(auto.info["quadrature_points"])
     sc_auto = bool(auto.info["static_correction"])
@@ -348,49 +343,22 @@ def tradeoff_study(
     )
 
     for i, n in enumerate(mode_counts):
-        _progress(f"{sc.name}: modes {n} ({i + 1}/{len(mode_counts)})")
+        progress("tradeoff", f"{sc.name}: modes {n} ({i + 1}/{len(mode_counts)})")
         for corr in (True, False):
-            seconds, res = _best_time(
-                partial(
-                    plant.simulate, sc, n_modes=n, static_correction=corr, quadrature_points=q_auto
-                ),
-                repeats,
-            )
-            add(
-                f"modal N={n}{' +sc' if corr else ''} q={q_auto}",
-                "modes",
-                "modal",
-                seconds,
-                res,
-                n_modes=n,
-                static_correction=corr,
-                quadrature_points=q_auto,
-            )
+            modal("modes", n, corr, q_auto)
 
-    _progress(f"{sc.name}: quadrature {list(quadrature_counts)}")
+    progress("tradeoff", f"{sc.name}: quadrature {list(quadrature_counts)}")
     for q in quadrature_counts:
-        seconds, res = _best_time(
-            partial(
-                plant.simulate, sc, n_modes=n_auto, static_correction=sc_auto, quadrature_points=q
-            ),
-            repeats,
-        )
-        add(
-            f"modal N={n_auto}{' +sc' if sc_auto else ''} q={q}",
-            "quadrature",
-            "modal",
-            seconds,
-            res,
-            n_modes=n_auto,
-            static_correction=sc_auto,
-            quadrature_points=q,
-        )
+        modal("quadrature", n_auto, sc_auto, q)
 
     base = [int(c) for c in plant.reference_simulate(sc, times=t[:2]).info["cells_per_layer"]]
     for i, factor in enumerate(reference_factors):
         cells = tuple(max(1, round(factor * c)) for c in base)
-        _progress(f"{sc.name}: reference cells {list(cells)} ({i + 1}/{len(reference_factors)})")
-        seconds, res = _best_time(
+        progress(
+            "tradeoff",
+            f"{sc.name}: reference cells {list(cells)} ({i + 1}/{len(reference_factors)})",
+        )
+        seconds, res = best_time(
             partial(plant.reference_simulate, sc, cells=list(cells)),
             max(2, repeats // 2),
         )

@@ -26,7 +26,7 @@ def test_calibrated_anchors_within_one_percent() -> None:
     values = anchor_values(plant.load_scene("paper-calibrated-pulsed"))
     for key, paper in ANCHORS.items():
         if "T_heater" in key:
-            # fixed by the printed data: 87.41 °C vs the paper's 86.8 °C (SPEC §6)
+            # fixed by the printed data: 87.41 °C vs the paper's 86.8 °C (docs/paper.md)
             assert abs(values[key] - paper) <= 0.7
         else:
             assert values[key] == pytest.approx(paper, rel=0.01), key
