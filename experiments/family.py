@@ -15,7 +15,7 @@ For every scene of the family (``python -m experiments.family`` prints the table
 The truth is the reference solver on F and 2F times its default cells per layer (F = 4, or 2 for
 schedules with more than 100 switches; rtol 1e-8, atol 1e-8 K: tighter tolerances stall its
 Newton iteration on fine meshes, see plant.reference), Richardson-extrapolated (the scheme is
-second order).  ``|y_2F − y_F| / 3``, the asymptotic error
+second order) by :func:`plant.truth.reference_truth`.  ``|y_2F − y_F| / 3``, the asymptotic error
 of the finer run, is reported as the truth's uncertainty: an estimate is *honest* when
 ``actual ≤ estimate + uncertainty``.
 

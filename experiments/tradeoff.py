@@ -11,7 +11,8 @@ For one scene the study times and scores
 * the automatic choice :func:`plant.simulate` (its ``info`` gives the fidelity it picked).
 
 Errors are measured against a *truth*: the reference solver on 8× and 16× its default cell counts
-with tight integrator tolerances, Richardson-extrapolated (the scheme is second order), and
+with tight integrator tolerances, Richardson-extrapolated (the scheme is second order) by
+:func:`plant.truth.reference_truth`, and
 cross-checked against a 400-mode modal run with 64 Gauss points; the two must agree far below the
 scene's tolerance for the table to mean anything, and their discrepancy is reported.
 
