@@ -2,12 +2,10 @@
 
 Everything is designed on the nominal :class:`plant.Plant` and evaluated with
 :func:`simulate_closed_loop` against a true plant that may differ from it.  python-control is
-imported where a design uses it; the CasADi-based optimal duty cycles and MPC
-(:mod:`controllers.duty_cycle`, :mod:`controllers.mpc`) load on first use, so
-``import controllers`` does not import CasADi.
+imported where a design uses it, and CasADi only inside the functions that build and solve the
+optimal duty cycles and the MPC (:mod:`controllers.ocp`, :mod:`controllers.duty_cycle`,
+:mod:`controllers.mpc`), so ``import controllers`` does not import CasADi.
 """
-
-from typing import Any
 
 from .actuators import Heater, HeaterSensor
 from .closed_loop import (
@@ -22,6 +20,7 @@ from .closed_loop import (
 )
 from .cycle import CycleRegulator, cycle_outputs, cycle_sensitivity, design_cycle_regulator
 from .design_model import ModalModel
+from .duty_cycle import DutyCycleResult, optimal_periodic_gait
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
 from .feedforward import (
     Infeasible,
@@ -35,31 +34,11 @@ from .feedforward import (
     static_inverse,
 )
 from .goal import GaitSpec
+from .mpc import MPCController, MPCDesign, MPCSettings, MPCState, design_mpc
+from .ocp import DutyOCP, OCPModel, SolverSettings
 from .open_loop import OpenLoopGait
+from .orbit import GaitCheck, verify_periodic_duties
 from .pi import PIController, PIGains, PIGait, PISpec, design_pi, design_pi_gait
-
-_LAZY = {
-    "DutyCycleResult": "duty_cycle",
-    "DutyOCP": "duty_cycle",
-    "GaitCheck": "duty_cycle",
-    "OCPModel": "duty_cycle",
-    "SolverSettings": "duty_cycle",
-    "optimal_periodic_gait": "duty_cycle",
-    "verify_periodic_duties": "duty_cycle",
-    "MPCController": "mpc",
-    "MPCSettings": "mpc",
-    "design_mpc": "mpc",
-}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        import importlib
-
-        module = importlib.import_module(f".{_LAZY[name]}", __name__)
-        return getattr(module, name)
-    raise AttributeError(f"module 'controllers' has no attribute {name!r}")
-
 
 __all__ = [
     "BandCheck",
@@ -77,7 +56,9 @@ __all__ = [
     "HeaterSensor",
     "Infeasible",
     "MPCController",
+    "MPCDesign",
     "MPCSettings",
+    "MPCState",
     "ModalKalmanFilter",
     "ModalModel",
     "OCPModel",

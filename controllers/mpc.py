@@ -5,7 +5,7 @@ Every slot the controller
 1. corrects its Kalman filter (:class:`~controllers.estimator.ModalKalmanFilter`, stationary gain
    from python-control on the 12-mode design model, with an offset state for ambient/bias) with
    the heater-plane reading;
-2. re-solves the duty OCP of :mod:`controllers.duty_cycle` over ``horizon`` slots from the
+2. re-solves the duty OCP of :mod:`controllers.ocp` over ``horizon`` slots from the
    estimated state (the slow modes of the design model; the reduced OCP model has the same modal
    basis), with per-step parameters: the estimated ambient offset less the learned bias of the
    current phase, the measured heater capability and the phase-locked reference — the curvature
@@ -24,10 +24,10 @@ learned from the readings (the integral action on what is measured):
 
 * **peak** (end of every period): the reading at the start of the hottest slot (chosen by the
   filter) plus the model's rise over its on-part, against its value on the nominal optimal orbit
-  (:func:`orbit_profile`) — the hot offset of the reference and band;
+  (:func:`~controllers.orbit.orbit_profile`) — the hot offset of the reference and band;
 * **hold level** (end of every hold, just before the heating): the mean reading over the core of
-  the cold hold (:func:`hold_core`: without its first slots, where a strip that cools slower than
-  the design is still cooling, and its last ones) — the cold offset;
+  the cold hold (:func:`~controllers.orbit.hold_core`: without its first slots, where a strip
+  that cools slower than the design is still cooling, and its last ones) — the cold offset;
 * **hold shape** (same instant, iterative learning control): the reading at each slot of the
   hold and of the end of the cooling that leads into it, against the nominal orbit, smoothed over
   neighbouring slots and less the level error, is integrated (with a small leakage) into a
@@ -36,17 +36,21 @@ learned from the readings (the integral action on what is measured):
   is too cold (a large radius: the band) is corrected, one that is too warm only unwinds it.
 
 The temperature errors become curvature through the orbit's local d(curvature)/d(T)
-(:func:`kappa_per_kelvin`).  The first updates use gain 1 (the first period and the first hold,
-which follow the heating from ambient, are skipped), ``learning_gain``/``ilc_gain`` after.
+(:func:`~controllers.orbit.kappa_per_kelvin`).  The first updates use gain 1 (the first period
+and the first hold, which follow the heating from ambient, are skipped), ``learning_gain`` /
+``ilc_gain`` after.
 
 The OCP tracks the reference curvature, with a small energy weight and the band (and the
 temperature limit) as soft constraints after start-up.  IPOPT is warm-started from the previous
 solution shifted one slot (primal and dual).  When a solve fails (``stats()['success']`` False)
-the previous plan, shifted, is applied instead and the failure is counted in :attr:`info`.
+the previous plan, shifted, is applied instead and the failure is counted in ``info``.  The
+design (:class:`MPCDesign`, fixed) and what is learned while running (:class:`MPCState`) are
+kept apart.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -59,28 +63,16 @@ from plant import Plant, Scene
 
 from .actuators import Heater
 from .design_model import ModalModel
-from .duty_cycle import (
-    DutyCycleResult,
-    DutyOCP,
-    OCPModel,
-    OCPSolution,
-    SolverSettings,
-    optimal_periodic_gait,
-)
+from .duty_cycle import DutyCycleResult, optimal_periodic_gait, resolve_gait_spec
 from .estimator import EstimatorSettings, ModalKalmanFilter
+from .goal import GaitSpec
+from .ocp import DutyOCP, OCPModel, OCPSolution, SolverSettings
+from .orbit import hold_core, kappa_per_kelvin, orbit_hold, orbit_profile
 
-__all__ = [
-    "MPCController",
-    "MPCSettings",
-    "design_mpc",
-    "hold_core",
-    "kappa_per_kelvin",
-    "orbit_extremes",
-    "orbit_hold",
-    "orbit_profile",
-]
+__all__ = ["MPCController", "MPCDesign", "MPCSettings", "MPCState", "design_mpc"]
 
 Array = NDArray[np.float64]
+Mask = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -167,244 +159,240 @@ class MPCSettings:
     reach_peak: bool = True
 
 
-def hold_core(hold: NDArray[np.bool_], trim: tuple[int, int]) -> NDArray[np.bool_]:
-    """The hold slots at least ``trim[0]`` slots after and ``trim[1]`` before its edges.
-
-    ``hold`` is cyclic (phase within the period).  A hold that would vanish is returned whole.
-    """
-    n = hold.size
-    core = hold.copy()
-    for i in np.flatnonzero(hold):
-        before = [hold[(i - j) % n] for j in range(1, trim[0] + 1)]
-        after = [hold[(i + j) % n] for j in range(1, trim[1] + 1)]
-        core[i] = all(before) and all(after)
-    return core if core.sum() >= 3 else hold.copy()
-
-
-def orbit_profile(
-    model: ModalModel, duty: Array, heater: Heater, slot: float
-) -> tuple[Array, Array, float]:
-    """Heater temperature [°C] and curvature [1/m] at the slot starts of the periodic orbit.
-
-    Also returns the peak: the highest heater temperature at a switch-off instant (end of the
-    on-part of a slot with duty > 0) [°C].  The orbit is the one of ``duty`` (quantised by
-    ``heater``) on ``model``.
-    """
-    duty = np.asarray([heater.quantise(float(d)) for d in duty])
-    segments = [seg for d in duty for seg in heater.segments(float(d), slot)]
-    x = model.periodic_start(segments)
-    peak = -math.inf
-    t_start, k_start = [], []
-    for d in duty:
-        out = model.outputs(x, 0.0)
-        t_start.append(float(out.T_heater[0]))
-        k_start.append(float(out.curvature[0]))
-        segs = heater.segments(float(d), slot)
-        if d > 0.0 and segs:
-            x_on = model.run(x, segs[:1])
-            peak = max(peak, float(model.temperatures(x_on, segs[0][1])[0, 0]))
-        x = model.run(x, segs)
-    return np.array(t_start), np.array(k_start), peak
-
-
-def orbit_hold(kappa: Array, hold_fraction: float = 0.05) -> NDArray[np.bool_]:
-    """Slots whose curvature lies within ``hold_fraction`` of the span above the minimum."""
-    return np.asarray(kappa <= kappa.min() + hold_fraction * (kappa.max() - kappa.min()))
-
-
-def orbit_extremes(
-    model: ModalModel,
-    duty: Array,
-    heater: Heater,
-    slot: float,
-    hold_fraction: float = 0.05,
-    trim: tuple[int, int] = (0, 0),
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """What the MPC measures each period, on the periodic orbit of ``duty`` (nominal model).
-
-    Returns ``(y, hold)``: ``y`` = (peak, hold) heater temperature [°C] and ``hold`` the slots
-    (phase within the period) of the cold hold.  Peak: the highest heater temperature at a
-    switch-off instant (end of the on-part of a slot with duty > 0).  Hold: the mean heater
-    temperature at the starts of the slots whose curvature lies within ``hold_fraction`` of the
-    orbit's span above its minimum — on the optimal gait the cold edge is *held* at a constant
-    heater temperature for most of the period, so this mean is the measurable proxy of the
-    large-radius extreme (and averages the sensor noise over many readings) — without the
-    ``trim`` slots at the hold's edges (:func:`hold_core`).
-    """
-    t_start, k_start, peak = orbit_profile(model, duty, heater, slot)
-    hold = hold_core(orbit_hold(k_start, hold_fraction), trim)
-    return np.array([peak, float(np.mean(t_start[hold]))]), hold
-
-
-def kappa_per_kelvin(model: ModalModel, duty: Array, heater: Heater, slot: float) -> Array:
-    """Secant d(curvature)/d(heater T) [1/m/K] near the hot and the cold extreme of the orbit.
-
-    The profile above ambient is scaled by ±2 % at the orbit's states of largest and smallest
-    curvature; returns (hot, cold).
-    """
-    duty = np.asarray([heater.quantise(float(d)) for d in duty])
-    segments = [seg for d in duty for seg in heater.segments(float(d), slot)]
-    x = model.periodic_start(segments)
-    temps = []
-    for d in duty:
-        segs = heater.segments(float(d), slot)
-        for length, power in segs:
-            x = model.advance(x, length, power)
-            temps.append(model.temperatures(x, power)[0])
-    arr = np.array(temps)
-    kap = np.asarray(model.cmap(arr[:, 1 + model.n_profile :]), dtype=float)
-    out = []
-    for i in (int(np.argmax(kap)), int(np.argmin(kap))):
-        rise = arr[i] - model.ambient
-        hi = model.ambient + rise * 1.02
-        lo = model.ambient + rise * 0.98
-        dk = float(model.cmap(hi[None, 1 + model.n_profile :])[0]) - float(
-            model.cmap(lo[None, 1 + model.n_profile :])[0]
-        )
-        out.append(dk / (0.04 * rise[0]))
-    return np.array(out)
-
-
-@dataclass
-class MPCController:
-    """MPC that keeps the strip on an optimal periodic gait (the Controller protocol).
-
-    Build it with :func:`design_mpc`.
+@dataclass(frozen=True)
+class MPCDesign:
+    """Everything the MPC decides before it runs (built by :func:`design_mpc`, never changed).
 
     Attributes
     ----------
+    settings : MPCSettings
+        The controller's settings.
     gait : DutyCycleResult
         The reference (optimal periodic gait, designed on the nominal model).
     ocp : DutyOCP
         The horizon problem (built once).
-    estimator : ModalKalmanFilter
     heater : controllers.actuators.Heater
-        The controller's view of the heater (``power_max`` updated by :meth:`set_power_max`).
+        The controller's view of the heater at the nominal capability (PWM or continuous).
     kappa_band : (float, float)
         Band in the OCP model's curvature [1/m] (model bias included).
     t_limit : float
-        [°C].
-    settings : MPCSettings
-    info : dict
-        ``solves``, ``failures`` (IPOPT not successful: previous plan used), ``fallbacks``,
-        ``step_times_s`` (wall time of each step), ``max_slack``.
+        Temperature limit of the OCP [°C] (margin and model bias included; ``inf``: none).
+    sample_time : float
+        Decision slot [s].
     y_ref : ndarray (2,)
         (peak, hold level) heater temperature on the nominal optimal orbit, the hold target
         moved by the cold aim [°C].
     kappa_per_K : ndarray (2,)
         d(curvature)/d(heater T) at the (hot, cold) extreme [1/m/K], to turn the temperature
         errors into curvature offsets.
-    offsets : ndarray (2,)
-        Learned (cold, hot) curvature offsets [1/m] added to the reference and the band.
     hold_slots, core_slots, ilc_slots : ndarray of bool (slots per period,)
         Phases of the nominal cold hold, of its core (the hold level) and of the per-slot
         learning (the hold but its last slot, and the ``ilc_lead`` cooling slots before it).
     hold_T : ndarray (slots per period,)
         Nominal-orbit heater temperature at the start of each learned slot, moved by the cold
         aim (NaN elsewhere) [°C].
-    ilc : ndarray (slots per period,)
-        Learned estimate bias of each phase (≥ 0: the strip is that much colder than the
-        filter says) [K].
     learn_phase : int
         Phase (slot within the period) at which a hold is complete and learned from.
-    history : list of dict
-        Per completed cycle: measured peak and last hold level, their targets, the offsets.
     """
 
+    settings: MPCSettings
     gait: DutyCycleResult
     ocp: DutyOCP
-    estimator: ModalKalmanFilter
     heater: Heater
     kappa_band: tuple[float, float]
     t_limit: float
-    settings: MPCSettings
-    sample_time: float = 0.5
-    name: str = "mpc"
-    cycle_starts: list[float] = field(default_factory=list)
-    info: dict[str, Any] = field(default_factory=dict)
-    _power_max: float = 0.0
-    _warm: OCPSolution | None = field(default=None, repr=False)
-    _plan: Array | None = field(default=None, repr=False)
-    _last_duty: float = 0.0
-    y_ref: Array = field(default_factory=lambda: np.full(2, np.nan))
-    kappa_per_K: Array = field(default_factory=lambda: np.ones(2))
-    offsets: Array = field(default_factory=lambda: np.zeros(2))
-    history: list[dict[str, float]] = field(default_factory=list)
-    hold_slots: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
-    core_slots: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
-    ilc_slots: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
-    hold_T: Array = field(default_factory=lambda: np.zeros(0))
-    ilc: Array = field(default_factory=lambda: np.zeros(0))
-    _readings: Array = field(default_factory=lambda: np.zeros(0), repr=False)
-    _duties: Array = field(default_factory=lambda: np.zeros(0), repr=False)
-    learn_phase: int = 0
-    _peak: float = -math.inf
-    _peak_pred: float = -math.inf
-    _last_hold: float = math.nan
+    sample_time: float
+    y_ref: Array
+    kappa_per_K: Array
+    hold_slots: Mask
+    core_slots: Mask
+    ilc_slots: Mask
+    hold_T: Array
+    learn_phase: int
 
-    def reset(self) -> None:
-        """Start from ambient, forget warm starts, learned offsets and counters."""
-        self.estimator.reset()
-        self.offsets = np.zeros(2)
-        self.ilc = np.zeros(self.hold_slots.size)
-        self._readings = np.full(self.hold_slots.size, np.nan)
-        self._duties = np.full(self.hold_slots.size, np.nan)
-        self.history = []
-        self._peak = -math.inf
-        self._peak_pred = -math.inf
-        self._last_hold = math.nan
-        self.cycle_starts = []
-        self._power_max = self.heater.power_max
-        self._warm = None
-        self._plan = None
-        self._last_duty = 0.0
-        self.info = {
-            "solves": 0,
-            "failures": 0,
-            "fallbacks": 0,
-            "step_times_s": [],
-            "max_slack": 0.0,
-        }
-
-    def set_power_max(self, power_max: float) -> None:
-        """Update the measured heater capability [W] used from the next step on."""
-        if not (math.isfinite(power_max) and power_max > 0):
-            raise ValueError(f"power_max must be > 0 W, got {power_max!r}")
-        self._power_max = float(power_max)
+    def __post_init__(self) -> None:
+        for name in ("y_ref", "kappa_per_K", "hold_slots", "core_slots", "ilc_slots", "hold_T"):
+            getattr(self, name).setflags(write=False)
 
     @property
     def period(self) -> float:
         """Gait period of the reference [s]."""
         return self.gait.period_s
 
-    def _reference(self, k0: int) -> tuple[Array, Array]:
+    @property
+    def offset_bound(self) -> float:
+        """Bound on each learned curvature offset [1/m]."""
         ref = np.asarray(self.gait.kappa_ocp, dtype=float)
-        duty = np.asarray(self.gait.duty, dtype=float)
-        H = self.ocp.n_slots
+        return self.settings.max_offset * float(ref.max() - ref.min())
+
+
+@dataclass
+class MPCState:
+    """What the MPC learns and remembers while it runs (:meth:`MPCController.reset` renews it).
+
+    Attributes
+    ----------
+    power_max : float
+        Measured heater capability [W] (:meth:`MPCController.set_power_max`).
+    offsets : ndarray (2,)
+        Learned (cold, hot) curvature offsets [1/m] added to the reference and the band.
+    ilc : ndarray (slots per period,)
+        Learned estimate bias of each phase (≥ 0: the strip is that much colder than the
+        filter says) [K].
+    readings, duties : ndarray (slots per period,)
+        This period's reading [°C] and applied duty [-] at each phase (NaN: none yet).
+    history : list of dict
+        Per completed cycle: measured peak and last hold level, their targets, the offsets.
+    cycle_starts : list of float
+        Times at which gait cycles began [s].
+    peak, peak_pred : float
+        Measured and predicted heater temperature at this period's hottest switch-off [°C].
+    last_hold : float
+        Last measured hold level [°C].
+    warm : OCPSolution or None
+        The last solution shifted one slot (the next warm start).
+    plan : ndarray or None
+        The last plan's duties (the fallback when a solve fails).
+    last_duty : float
+        Duty applied in the previous slot [-].
+    info : dict
+        ``solves``, ``failures`` (IPOPT not successful: previous plan used), ``fallbacks``,
+        ``step_times_s`` (wall time of each step), ``max_slack``.
+    """
+
+    power_max: float
+    offsets: Array
+    ilc: Array
+    readings: Array
+    duties: Array
+    history: list[dict[str, float]] = field(default_factory=list)
+    cycle_starts: list[float] = field(default_factory=list)
+    peak: float = -math.inf
+    peak_pred: float = -math.inf
+    last_hold: float = math.nan
+    warm: OCPSolution | None = field(default=None, repr=False)
+    plan: Array | None = field(default=None, repr=False)
+    last_duty: float = 0.0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def start(cls, design: MPCDesign) -> MPCState:
+        """The state at the start of a run: ambient, nothing learned, no warm start."""
+        n = design.hold_slots.size
+        return cls(
+            power_max=design.heater.power_max,
+            offsets=np.zeros(2),
+            ilc=np.zeros(n),
+            readings=np.full(n, np.nan),
+            duties=np.full(n, np.nan),
+            info={"solves": 0, "failures": 0, "fallbacks": 0, "step_times_s": [], "max_slack": 0.0},
+        )
+
+
+class MPCController:
+    """MPC that keeps the strip on an optimal periodic gait (the Controller protocol).
+
+    Build it with :func:`design_mpc`.  The design (:class:`MPCDesign`) is fixed; the filter's
+    state and everything learned (:class:`MPCState`) start afresh at :meth:`reset`.
+
+    Parameters
+    ----------
+    design : MPCDesign
+        The fixed part.
+    estimator : ModalKalmanFilter
+        The state estimator (its gain is designed; its estimate is run-time state).
+    name : str
+        Label in reports.
+    """
+
+    def __init__(self, design: MPCDesign, estimator: ModalKalmanFilter, name: str = "mpc") -> None:
+        self.design = design
+        self.estimator = estimator
+        self.name = name
+        self.sample_time = design.sample_time
+        self.state = MPCState.start(design)
+
+    @property
+    def gait(self) -> DutyCycleResult:
+        """The reference gait (``design.gait``)."""
+        return self.design.gait
+
+    @property
+    def settings(self) -> MPCSettings:
+        """The controller's settings (``design.settings``)."""
+        return self.design.settings
+
+    @property
+    def ocp(self) -> DutyOCP:
+        """The horizon problem (``design.ocp``)."""
+        return self.design.ocp
+
+    @property
+    def heater(self) -> Heater:
+        """The heater at the nominal capability (``design.heater``)."""
+        return self.design.heater
+
+    @property
+    def info(self) -> dict[str, Any]:
+        """Solver counters and step times of the run (``state.info``)."""
+        return self.state.info
+
+    @property
+    def cycle_starts(self) -> list[float]:
+        """Times at which gait cycles began [s] (the Controller protocol)."""
+        return self.state.cycle_starts
+
+    @cycle_starts.setter
+    def cycle_starts(self, value: list[float]) -> None:
+        self.state.cycle_starts = value
+
+    @property
+    def period(self) -> float:
+        """Gait period of the reference [s]."""
+        return self.design.period
+
+    def reset(self) -> None:
+        """Start from ambient, forget warm starts, learned offsets and counters."""
+        self.estimator.reset()
+        self.state = MPCState.start(self.design)
+
+    def set_power_max(self, power_max: float) -> None:
+        """Update the measured heater capability [W] used from the next step on."""
+        if not (math.isfinite(power_max) and power_max > 0):
+            raise ValueError(f"power_max must be > 0 W, got {power_max!r}")
+        self.state.power_max = float(power_max)
+
+    def _reference(self, k0: int) -> tuple[Array, Array]:
+        """Curvature reference [1/m] at the horizon's 2H samples and the gait's duties from k0."""
+        d, s = self.design, self.state
+        ref = np.asarray(d.gait.kappa_ocp, dtype=float)
+        duty = np.asarray(d.gait.duty, dtype=float)
+        H = d.ocp.n_slots
         samples = (2 * k0 + np.arange(2 * H)) % ref.size
         slots = (k0 + np.arange(H)) % duty.size
         # learned offsets: cold at the reference's minimum, hot at its maximum, linear between
         span = max(float(ref.max() - ref.min()), 1e-9)
         u = (ref[samples] - ref.min()) / span
-        shifted = ref[samples] + self.offsets[0] * (1.0 - u) + self.offsets[1] * u
-        if self.ilc.size == duty.size:
+        shifted = ref[samples] + s.offsets[0] * (1.0 - u) + s.offsets[1] * u
+        if s.ilc.size == duty.size:
             # learned hold bias ahead, relative to the current one (which enters as an offset):
             # the reading at slot j is the end of slot j - 1 (sample 2j - 1); the bias also
             # applies to the switch-off of slot j (sample 2j)
             phase = ((samples + 1) // 2) % duty.size
-            ahead = np.where(self.ilc_slots[phase], self.ilc[phase] - self._ilc_at(k0), 0.0)
-            shifted = shifted + self.kappa_per_K[1] * ahead
+            ahead = np.where(d.ilc_slots[phase], s.ilc[phase] - self._ilc_at(k0), 0.0)
+            shifted = shifted + d.kappa_per_K[1] * ahead
         return shifted, duty[slots]
 
     def _ilc_at(self, k0: int) -> float:
         """Learned estimate bias at the phase of slot ``k0`` [K] (0 outside the hold)."""
-        return float(self.ilc[k0 % self.ilc.size]) if self.ilc.size else 0.0
+        ilc = self.state.ilc
+        return float(ilc[k0 % ilc.size]) if ilc.size else 0.0
 
     def _observe(self, k0: int, measurement: float | None) -> None:
         """Keep the reading of this slot (its phase within the period)."""
-        n = self._readings.size
-        if n and measurement is not None and math.isfinite(measurement):
-            self._readings[k0 % n] = float(measurement)
+        readings = self.state.readings
+        if readings.size and measurement is not None and math.isfinite(measurement):
+            readings[k0 % readings.size] = float(measurement)
 
     def _smooth(self, err: Array) -> Array:
         """Moving average of ``err`` over ``ilc_width`` neighbouring learned slots [K].
@@ -412,14 +400,15 @@ class MPCController:
         NaN-aware and cyclic (the hold wraps the period end); the window stops at the edges of
         the learned slots.
         """
-        n, r = err.size, self.settings.ilc_width // 2
+        learned = self.design.ilc_slots
+        n, r = err.size, self.design.settings.ilc_width // 2
         out = np.full(n, np.nan)
-        for j in np.flatnonzero(self.ilc_slots):
+        for j in np.flatnonzero(learned):
             vals = [err[j]]
             for sign in (-1, 1):
                 for i in range(1, r + 1):
                     m = (j + sign * i) % n
-                    if not self.ilc_slots[m]:
+                    if not learned[m]:
                         break
                     vals.append(err[m])
             finite = [v for v in vals if math.isfinite(v)]
@@ -430,30 +419,31 @@ class MPCController:
     def _learn_shape(self, g: float) -> None:
         """Per-slot learning of the hold's shape (iterative learning control, gain ``g``).
 
-        The reading at each learned slot (:attr:`ilc_slots`) is compared with the nominal
-        orbit's heater temperature there (:attr:`hold_T`); the errors, smoothed over
+        The reading at each learned slot (``design.ilc_slots``) is compared with the nominal
+        orbit's heater temperature there (``design.hold_T``); the errors, smoothed over
         neighbouring slots and less their mean over the hold's core (the level is the cold
-        offset's job), are integrated into the estimate bias :attr:`ilc` of the slots that are
-        too cold.  The bias is one-sided (never below zero): a slot that is too warm only unwinds
-        an earlier correction — a warm hold costs energy, not the band, and a strip that cools
-        slower than the design cannot be cooled faster than with the heater off.  Readings right
-        after a heated slot (the heating began earlier than on the nominal orbit) are not hold
-        readings and are left out.
+        offset's job), are integrated into the estimate bias ``state.ilc`` of the slots that
+        are too cold.  The bias is one-sided (never below zero): a slot that is too warm only
+        unwinds an earlier correction — a warm hold costs energy, not the band, and a strip that
+        cools slower than the design cannot be cooled faster than with the heater off.  Readings
+        right after a heated slot (the heating began earlier than on the nominal orbit) are not
+        hold readings and are left out.
         """
-        prev = np.roll(self._duties, 1)
-        held = prev[self.ilc_slots & np.isfinite(prev)]
+        d, s = self.design, self.state
+        prev = np.roll(s.duties, 1)
+        held = prev[d.ilc_slots & np.isfinite(prev)]
         if held.size == 0:
             return
         heated = prev > 1.2 * float(np.median(held))
-        err = self._smooth(np.where(self.ilc_slots & ~heated, self._readings - self.hold_T, np.nan))
-        core = self.core_slots & np.isfinite(err)
+        err = self._smooth(np.where(d.ilc_slots & ~heated, s.readings - d.hold_T, np.nan))
+        core = d.core_slots & np.isfinite(err)
         if core.sum() < 3:
             return
         shape = err - float(np.mean(err[core]))
-        use = self.ilc_slots & np.isfinite(shape)
+        use = d.ilc_slots & np.isfinite(shape)
         step = np.where(use, g * np.nan_to_num(shape), 0.0)
-        keep = 1.0 - self.settings.ilc_leak
-        self.ilc = np.clip(keep * self.ilc - step, 0.0, self.settings.ilc_max_K)
+        keep = 1.0 - d.settings.ilc_leak
+        s.ilc = np.clip(keep * s.ilc - step, 0.0, d.settings.ilc_max_K)
 
     def _learn_cold(self, holds: int) -> None:
         """End of a hold: integral law on its level, per-slot learning of its shape.
@@ -461,131 +451,153 @@ class MPCController:
         ``holds`` counts the holds completed (the first follows the first heating from
         ambient).  The level is the mean reading over the hold's core.
         """
-        core = self._readings[self.core_slots]
+        d, s = self.design, self.state
+        cfg = d.settings
+        core = s.readings[d.core_slots]
         core = core[np.isfinite(core)]
-        self._last_hold = float(np.mean(core)) if core.size >= 3 else math.nan
-        first = self.settings.cold_first
-        if holds >= first and math.isfinite(self._last_hold):
-            deadbeat = holds < first + self.settings.learning_startup
-            g = 1.0 if deadbeat else self.settings.learning_gain
-            bound = self._offset_bound()
-            step = g * self.kappa_per_K[1] * (self._last_hold - self.y_ref[1])
-            self.offsets[0] = float(np.clip(self.offsets[0] - step, -bound, bound))
-            self._learn_shape(
-                self.settings.ilc_startup_gain if deadbeat else self.settings.ilc_gain
-            )
-        self._readings[:] = np.nan
+        s.last_hold = float(np.mean(core)) if core.size >= 3 else math.nan
+        if holds >= cfg.cold_first and math.isfinite(s.last_hold):
+            deadbeat = holds < cfg.cold_first + cfg.learning_startup
+            g = 1.0 if deadbeat else cfg.learning_gain
+            bound = d.offset_bound
+            step = g * d.kappa_per_K[1] * (s.last_hold - d.y_ref[1])
+            s.offsets[0] = float(np.clip(s.offsets[0] - step, -bound, bound))
+            self._learn_shape(cfg.ilc_startup_gain if deadbeat else cfg.ilc_gain)
+        s.readings[:] = np.nan
 
     def _learn_hot(self, cycles: int) -> None:
         """End of a gait period: integral law on the measured peak (``cycles`` completed)."""
-        if cycles >= 2 and math.isfinite(self._peak):
-            g = 1.0 if cycles < 2 + self.settings.learning_startup else self.settings.learning_gain
-            bound = self._offset_bound()
-            step = g * self.kappa_per_K[0] * (self._peak - self.y_ref[0])
-            self.offsets[1] = float(np.clip(self.offsets[1] - step, -bound, bound))
-        self.history.append(
+        d, s = self.design, self.state
+        if cycles >= 2 and math.isfinite(s.peak):
+            startup = cycles < 2 + d.settings.learning_startup
+            g = 1.0 if startup else d.settings.learning_gain
+            bound = d.offset_bound
+            step = g * d.kappa_per_K[0] * (s.peak - d.y_ref[0])
+            s.offsets[1] = float(np.clip(s.offsets[1] - step, -bound, bound))
+        s.history.append(
             {
                 "cycle": float(cycles),
-                "peak": float(self._peak),
-                "hold": float(self._last_hold),
-                "peak_ref": float(self.y_ref[0]),
-                "hold_ref": float(self.y_ref[1]),
-                "offset_cold": float(self.offsets[0]),
-                "offset_hot": float(self.offsets[1]),
+                "peak": float(s.peak),
+                "hold": float(s.last_hold),
+                "peak_ref": float(d.y_ref[0]),
+                "hold_ref": float(d.y_ref[1]),
+                "offset_cold": float(s.offsets[0]),
+                "offset_hot": float(s.offsets[1]),
             }
         )
-        self._peak = -math.inf
-        self._peak_pred = -math.inf
+        s.peak = -math.inf
+        s.peak_pred = -math.inf
 
-    def _offset_bound(self) -> float:
-        """Bound on each learned curvature offset [1/m]."""
-        ref = np.asarray(self.gait.kappa_ocp, dtype=float)
-        return self.settings.max_offset * float(ref.max() - ref.min())
-
-    def step(self, t: float, measurement: float | None) -> float:
-        """Duty for the slot starting at ``t`` [s]."""
-        t_wall = time.perf_counter()
-        self.estimator.correct(measurement)
-        slot = self.sample_time
-        k0 = round(t / slot)
-        if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
-            if self.cycle_starts:
-                self._learn_hot(len(self.cycle_starts))
-            self.cycle_starts.append(t)
-        if self._readings.size and k0 % self._readings.size == self.learn_phase and k0 > 0:
-            self._learn_cold(len(self.cycle_starts) - 1)
+    def _learn(self, t: float, k0: int, measurement: float | None) -> None:
+        """Cycle bookkeeping and the learning laws due at the slot starting at ``t`` [s]."""
+        s = self.state
+        if not s.cycle_starts or t >= s.cycle_starts[-1] + self.period - 1e-9:
+            if s.cycle_starts:
+                self._learn_hot(len(s.cycle_starts))
+            s.cycle_starts.append(t)
+        if s.readings.size and k0 % s.readings.size == self.design.learn_phase and k0 > 0:
+            self._learn_cold(len(s.cycle_starts) - 1)
         self._observe(k0, measurement)
-        kappa_ref, duty_ref = self._reference(k0)
-        H = self.ocp.n_slots
-        startup = self.settings.startup_s if self.settings.startup_s is not None else self.period
+
+    def _parameters(self, t: float, k0: int, kappa_ref: Array) -> Array:
+        """The OCP's parameter vector for the horizon from slot ``k0`` (starting at ``t`` [s])."""
+        d, s = self.design, self.state
+        cfg = d.settings
+        H, slot = d.ocp.n_slots, d.sample_time
+        startup = cfg.startup_s if cfg.startup_s is not None else self.period
         sample_t = t + slot * (np.arange(2 * H) // 2 + 1.0)
         mask = (sample_t >= startup).astype(float)
-        n = self.ocp.om.n
-        band = (self.kappa_band[0] + self.offsets[0], self.kappa_band[1] + self.offsets[1])
+        band = (d.kappa_band[0] + s.offsets[0], d.kappa_band[1] + s.offsets[1])
         reach: dict[str, list[Any]] = {}
-        if self.settings.reach_peak:
-            ref_all = np.asarray(self.gait.kappa_ocp)
+        if cfg.reach_peak:
+            ref_all = np.asarray(d.gait.kappa_ocp)
             row = (int(np.argmax(ref_all)) - 2 * k0) % ref_all.size
             if row < 2 * H:
                 # the model's curvature at the reference's peak must reach it (learned offset
                 # included): the plan heats as long as needed instead of trading the peak off
                 reach = {"small_rows": [row], "small_targets": [float(kappa_ref[row])]}
-        params = self.ocp.parameters(
+        return d.ocp.parameters(
             **reach,
-            p_max=self._power_max,
+            p_max=s.power_max,
             kappa_band=band,
-            t_limit=self.t_limit,
-            x0=self.estimator.x[:n],
+            t_limit=d.t_limit,
+            x0=self.estimator.x[: d.ocp.om.n],
             offset=self.estimator.offset - self._ilc_at(k0),
             mask=mask,
             kappa_ref=kappa_ref,
-            w_track=self.settings.w_track,
-            w_energy=self.settings.w_energy,
-            d_prev=self._last_duty,
+            w_track=cfg.w_track,
+            w_energy=cfg.w_energy,
+            d_prev=s.last_duty,
         )
-        if self._warm is None:
-            guess = self.ocp.initial_guess(duty_ref, self.estimator.x[:n], self._power_max)
-            sol = self.ocp.solve(params, guess)
+
+    def _plan_duty(self, params: Array, duty_ref: Array) -> float:
+        """Solve the horizon OCP (warm-started) and return the first duty [-].
+
+        A failed solve applies the previous plan shifted one slot (the reference gait's duties
+        when there is none) and is counted in ``info``.
+        """
+        ocp, s = self.design.ocp, self.state
+        if s.warm is None:
+            guess = ocp.initial_guess(duty_ref, self.estimator.x[: ocp.om.n], s.power_max)
+            sol = ocp.solve(params, guess)
         else:
-            sol = self.ocp.solve(params, None, self._warm)
-        self.info["solves"] += 1
-        ok = sol.success and np.all(np.isfinite(sol.duty))
-        if ok:
-            self._warm = self.ocp.shifted(sol)
-            self._plan = sol.duty.copy()
-            self.info["max_slack"] = max(self.info["max_slack"], max(sol.slacks.values()))
-            duty = float(sol.duty[0])
+            sol = ocp.solve(params, None, s.warm)
+        s.info["solves"] += 1
+        if sol.success and np.all(np.isfinite(sol.duty)):
+            s.warm = ocp.shifted(sol)
+            s.plan = sol.duty.copy()
+            s.info["max_slack"] = max(s.info["max_slack"], max(sol.slacks.values()))
+            return float(sol.duty[0])
+        s.info["failures"] += 1
+        if s.plan is not None and s.plan.size > 1:
+            # the previous plan, shifted: its second duty is this slot's
+            s.plan = np.append(s.plan[1:], s.plan[-1])
+            s.info["fallbacks"] += 1
         else:
-            self.info["failures"] += 1
-            if self._plan is not None and self._plan.size > 1:
-                # the previous plan, shifted: its second duty is this slot's
-                self._plan = np.append(self._plan[1:], self._plan[-1])
-                self.info["fallbacks"] += 1
+            s.plan = duty_ref.copy()
+        s.warm = None
+        return float(s.plan[0])
+
+    def _track_peak(self, duty: float, segments: list[tuple[float, float]], reading: Any) -> None:
+        """Heater temperature at this slot's switch-off [°C], if it is the period's hottest.
+
+        The filter picks the hottest slot; the reading at its start plus the model's rise over
+        the on-part measures it.
+        """
+        s = self.state
+        if not (duty > 0.0 and segments):
+            return
+        model = self.estimator.model
+        x_on = model.run(self.estimator.x[: self.estimator.n], segments[:1])
+        heater_T = model.layout.split(model.temperatures(x_on, segments[0][1])).heater[0]
+        t_on = float(heater_T) + self.estimator.offset
+        if t_on > s.peak_pred:
+            s.peak_pred = t_on
+            rise = t_on - self.estimator.T_heater
+            if reading is not None and math.isfinite(reading):
+                s.peak = float(reading) + rise
             else:
-                self._plan = duty_ref.copy()
-            duty = float(self._plan[0])
-            self._warm = None
-        duty = self.heater.quantise(duty)
-        self._last_duty = duty
-        if self._duties.size:
-            self._duties[k0 % self._duties.size] = duty
-        segments = Heater(self._power_max, slot).segments(duty, slot)
-        if duty > 0.0 and segments:
-            # heater temperature at this slot's switch-off: the filter picks the hottest slot,
-            # the reading at its start plus the model's rise over the on-part measures it
-            model = self.estimator.model
-            x_now = self.estimator.x[: self.estimator.n]
-            x_on = model.run(x_now, segments[:1])
-            t_on = float(model.temperatures(x_on, segments[0][1])[0, 0]) + self.estimator.offset
-            if t_on > self._peak_pred:
-                self._peak_pred = t_on
-                rise = t_on - self.estimator.T_heater
-                if measurement is not None and math.isfinite(measurement):
-                    self._peak = float(measurement) + rise
-                else:
-                    self._peak = t_on
+                s.peak = t_on
+
+    def step(self, t: float, measurement: float | None) -> float:
+        """Duty for the slot starting at ``t`` [s] from the heater reading [°C] (None: lost)."""
+        t_wall = time.perf_counter()
+        s = self.state
+        self.estimator.correct(measurement)
+        slot = self.design.sample_time
+        k0 = round(t / slot)
+        self._learn(t, k0, measurement)
+        kappa_ref, duty_ref = self._reference(k0)
+        duty = self._plan_duty(self._parameters(t, k0, kappa_ref), duty_ref)
+        duty = self.design.heater.quantise(duty)
+        s.last_duty = duty
+        if s.duties.size:
+            s.duties[k0 % s.duties.size] = duty
+        heater = dataclasses.replace(self.design.heater, power_max=s.power_max)
+        segments = heater.segments(duty, slot)
+        self._track_peak(duty, segments, measurement)
         self.estimator.predict(segments)
-        self.info["step_times_s"].append(time.perf_counter() - t_wall)
+        s.info["step_times_s"].append(time.perf_counter() - t_wall)
         return duty
 
 
@@ -598,6 +610,7 @@ def design_mpc(
     power_max: float | None = None,
     temperature_limit: float | None = None,
     pwm_period: float | None = None,
+    spec: GaitSpec | None = None,
 ) -> MPCController:
     """Design the MPC on the nominal plant (12 modes for the filter, reduced model for the OCP).
 
@@ -606,15 +619,20 @@ def design_mpc(
     plant_or_scene : Plant, Scene or str
         Nominal design plant or scene (then 12 modes, 8 Gauss points).
     gait : DutyCycleResult, optional
-        Reference gait (default: :func:`optimal_periodic_gait` with the energy objective).
+        Reference gait (default: :func:`optimal_periodic_gait` with the energy objective, for
+        the same goal); its slot must be the goal's.
     settings : MPCSettings, optional
+        Horizon, weights, learning laws and solver settings.
     band_mm, power_max, temperature_limit, pwm_period : optional
-        Override the scene's ``[control]`` values ([mm], [W], [°C], [s]).
+        Override the goal's values ([mm], [W], [°C], [s]; ``pwm_period = 0``: continuous power).
+    spec : GaitSpec, optional
+        The control goal (default: ``GaitSpec.from_scene`` of the plant's scene).
 
     Raises
     ------
-    Infeasible-like ValueError
-        If the reference gait could not be designed (its report is in the message).
+    ValueError
+        If the reference gait could not be designed (its report is in the message), its slot is
+        not the goal's, or a goal field is out of range.
     """
     settings = settings or MPCSettings()
     if isinstance(plant_or_scene, Plant):
@@ -623,32 +641,55 @@ def design_mpc(
         from plant import load_scene
 
         design = Plant.build(load_scene(plant_or_scene), n_modes=12, quadrature_points=8)
-    scene = design.scene
-    ctrl = scene.control
+    spec = resolve_gait_spec(
+        design.scene, spec, band_mm=band_mm, power_max=power_max,
+        temperature_limit=temperature_limit, pwm_period=pwm_period,
+    )  # fmt: skip
+    band, slot, p_max = spec.require_band(), spec.slot, spec.power_max
     model = ModalModel(design)
-    band = band_mm or (ctrl.band_mm if ctrl else None)
-    p_max = power_max or (ctrl.power_max if ctrl and ctrl.power_max else scene.heater.power)
-    t_lim = temperature_limit
-    if t_lim is None:
-        t_lim = ctrl.temperature_limit if ctrl and ctrl.temperature_limit is not None else 1e4
-    slot = pwm_period or (ctrl.pwm_period if ctrl and ctrl.pwm_period else 0.5)
     if gait is None:
-        gait = optimal_periodic_gait(
-            model, band, power_max=p_max, temperature_limit=t_lim, slot=slot
-        )
+        gait = optimal_periodic_gait(model, spec=spec)
     if not gait.success:
         raise ValueError(f"no reference gait for the MPC: {gait.reason}")
-    assert band is not None
+    if not math.isclose(gait.slot_s, slot):
+        raise ValueError(f"gait.slot_s {gait.slot_s:g} s differs from the goal's slot {slot:g} s")
     sset = settings.solver
-    reduced = ModalModel(
-        Plant.build(scene, n_modes=sset.n_modes, quadrature_points=sset.quadrature_points)
-    )
-    om = OCPModel.from_modal(reduced)
-    ocp = DutyOCP(om, settings.horizon, slot, periodic=False, settings=sset, power_scale=p_max)
+    om = OCPModel.from_plant(sset.reduced_plant(design.scene))
+    heater = spec.heater()
+    ocp = DutyOCP(
+        om, settings.horizon, slot, periodic=False, settings=sset, power_scale=p_max,
+        continuous=heater.pwm_period == 0.0,
+    )  # fmt: skip
     bias = gait.model_bias
-    kappa_band = (1e3 / band[1] + bias.get("cold", 0.0), 1e3 / band[0] + bias.get("hot", 0.0))
-    kf = ModalKalmanFilter(model, slot, p_max, settings.estimator)
-    heater = Heater(p_max, slot)
+    targets = _orbit_targets(model, gait, heater, slot, band, settings)
+    mpc_design = MPCDesign(
+        settings=settings,
+        gait=gait,
+        ocp=ocp,
+        heater=heater,
+        kappa_band=(1e3 / band[1] + bias.get("cold", 0.0), 1e3 / band[0] + bias.get("hot", 0.0)),
+        t_limit=spec.temperature_limit - 0.2 - bias.get("T", 0.0),
+        sample_time=slot,
+        **targets,
+    )
+    return MPCController(mpc_design, ModalKalmanFilter(model, slot, p_max, settings.estimator))
+
+
+def _orbit_targets(
+    model: ModalModel,
+    gait: DutyCycleResult,
+    heater: Heater,
+    slot: float,
+    band: tuple[float, float],
+    settings: MPCSettings,
+) -> dict[str, Any]:
+    """The learning targets of :class:`MPCDesign`, from the gait's nominal orbit.
+
+    The hold target (and the hold temperatures) move so that the cold extreme aims
+    ``settings.cold_aim`` inside the band's large-radius edge ``band[1]`` [mm].  Learned slots:
+    the hold but its last slot (the heating may start early), and the end of the cooling that
+    leads into it (a strip that cools faster than the design undershoots there).
+    """
     duty = np.asarray(gait.duty, dtype=float)
     t_start, k_start, peak = orbit_profile(model, duty, heater, slot)
     hold = orbit_hold(k_start, settings.hold_fraction)
@@ -661,30 +702,17 @@ def design_mpc(
             shift = (1e3 / aim - 1e3 / gait.check.max_radius_mm) / per_k[1]
             y_ref[1] += shift
             t_start = t_start + shift
-    # learned slots: the hold but its last slot (the heating may start early), and the end of the
-    # cooling that leads into it (a strip that cools faster than the design undershoots there)
     ilc = hold_core(hold, (0, 1))
-    starts = np.flatnonzero(hold & ~np.roll(hold, 1))
-    for j in starts:
+    for j in np.flatnonzero(hold & ~np.roll(hold, 1)):
         for i in range(1, settings.ilc_lead + 1):
             ilc[(j - i) % hold.size] = True
     after = np.flatnonzero(np.roll(ilc, 1) & ~ilc)
-    ctl = MPCController(
-        gait=gait,
-        ocp=ocp,
-        estimator=kf,
-        heater=heater,
-        kappa_band=kappa_band,
-        t_limit=float(t_lim) - 0.2 - bias.get("T", 0.0),
-        settings=settings,
-        sample_time=slot,
-        y_ref=y_ref,
-        hold_slots=hold,
-        core_slots=core,
-        ilc_slots=ilc,
-        learn_phase=int(after[0]) if after.size else 0,
-        hold_T=np.where(ilc, t_start, np.nan),
-        kappa_per_K=per_k,
-    )
-    ctl.reset()
-    return ctl
+    return {
+        "y_ref": y_ref,
+        "kappa_per_K": per_k,
+        "hold_slots": hold,
+        "core_slots": core,
+        "ilc_slots": ilc,
+        "hold_T": np.where(ilc, t_start, np.nan),
+        "learn_phase": int(after[0]) if after.size else 0,
+    }

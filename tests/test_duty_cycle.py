@@ -3,18 +3,24 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 import plant
-from controllers import ModalModel, chord_mm, design_pulsed_gait, simulate_closed_loop
-from controllers.duty_cycle import (
-    DutyCycleResult,
-    OCPModel,
-    optimal_periodic_gait,
-    smooth_curvature,
+from controllers import (
+    GaitSpec,
+    Heater,
+    ModalModel,
+    chord_mm,
+    design_pulsed_gait,
+    simulate_closed_loop,
 )
+from controllers.duty_cycle import DutyCycleResult, optimal_periodic_gait
+from controllers.ocp import DutyOCP, OCPModel, smooth_curvature
+from controllers.orbit import verify_periodic_duties
 from experiments.optimize import DutyPlayback
 
 BAND = (4.2, 27.4)
@@ -108,3 +114,49 @@ def test_rate_objective_gives_a_shorter_feasible_period(model, gait) -> None:
     assert fast.check is not None and gait.check is not None
     assert fast.check.speed_mm_s > gait.check.speed_mm_s
     assert fast.check.min_radius_mm >= BAND[0] and fast.check.max_radius_mm <= BAND[1]
+
+
+def test_import_controllers_does_not_import_casadi() -> None:
+    code = "import controllers, sys; assert 'casadi' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_ocp_model_rows_come_from_the_plant_layout(model) -> None:
+    om = OCPModel.from_modal(model)
+    groups = model.layout.split(model.c.T)  # columns = output rows
+    np.testing.assert_array_equal(om.c_heater, groups.heater)
+    np.testing.assert_array_equal(om.c_profile, groups.profile.T)
+    np.testing.assert_array_equal(om.c_nodes, groups.nodes.T)
+    assert om.d_heater == model.layout.split(model.d).heater
+
+
+def test_continuous_heater_is_continuous_in_the_optimiser(model) -> None:
+    # pwm_period = 0: the exact check realises every duty as one constant-power segment
+    spec = GaitSpec.from_scene(model.plant.scene, pwm_period=0.0)
+    res = optimal_periodic_gait(model, spec=spec)
+    assert res.slot_s == spec.slot == 0.5
+    continuous = verify_periodic_duties(model, np.asarray(res.duty), 0.5, Heater(0.4, 0.0), 17e-3)
+    pwm = verify_periodic_duties(model, np.asarray(res.duty), 0.5, Heater(0.4, 0.5), 17e-3)
+    assert res.check == continuous
+    assert res.check.peak_T_C < pwm.peak_T_C  # PWM at full power heats the plane hotter
+    assert res.success, res.reason
+
+
+def test_no_temperature_limit_is_an_infinite_bound(model, monkeypatch) -> None:
+    seen: list[float] = []
+    original = DutyOCP.parameters
+
+    def spy(self, **kwargs):
+        seen.append(kwargs["t_limit"])
+        return original(self, **kwargs)
+
+    monkeypatch.setattr(DutyOCP, "parameters", spy)
+    res = optimal_periodic_gait(model, BAND, temperature_limit=math.inf)
+    assert seen and all(math.isinf(t) for t in seen)  # no stand-in such as 1e4
+    assert res.success, res.reason
+    assert math.isinf(res.temperature_limit) and res.slacks["T_max"] <= 1e-5
+
+
+def test_zero_power_max_is_rejected(model) -> None:
+    with pytest.raises(ValueError, match="power_max"):
+        optimal_periodic_gait(model, BAND, power_max=0.0)

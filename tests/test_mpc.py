@@ -8,7 +8,8 @@ import pytest
 import plant
 from controllers import band_check
 from controllers.actuators import Heater
-from controllers.mpc import MPCController, MPCSettings, design_mpc, hold_core, orbit_extremes
+from controllers.mpc import MPCController, MPCSettings, design_mpc
+from controllers.orbit import hold_core, orbit_peak_and_hold
 from experiments.gait_regulation import CASES, run_case
 
 BAND = (4.2, 27.4)
@@ -37,32 +38,46 @@ def test_mpc_nominal_short_run(scene, mpc) -> None:
 
 def test_learning_targets_come_from_the_nominal_orbit(mpc) -> None:
     # the hold (cold-edge proxy) covers most of the period; peak above hold; slopes positive
-    model = mpc.estimator.model
-    y, hold = orbit_extremes(model, np.asarray(mpc.gait.duty), Heater(mpc.heater.power_max), 0.5)
+    model, design = mpc.estimator.model, mpc.design
+    y, hold = orbit_peak_and_hold(
+        model, np.asarray(mpc.gait.duty), Heater(mpc.heater.power_max), 0.5
+    )
     assert hold.size == len(mpc.gait.duty) and 0.3 < hold.mean() < 0.9
-    assert y[0] > y[1] and mpc.y_ref[0] == pytest.approx(y[0])
-    assert abs(mpc.y_ref[1] - y[1]) < 0.5  # cold aim moves the hold target by a fraction of 1 K
-    assert np.all(mpc.kappa_per_K > 0)
+    assert y[0] > y[1] and design.y_ref[0] == pytest.approx(y[0])
+    assert abs(design.y_ref[1] - y[1]) < 0.5  # cold aim moves the hold target by a fraction of 1 K
+    assert np.all(design.kappa_per_K > 0)
     # the level is measured on the hold's core, the shape learned on the hold and the cooling's end
-    assert np.array_equal(mpc.hold_slots, hold)
-    assert np.all(hold[mpc.core_slots]) and 10 < mpc.core_slots.sum() < hold.sum()
-    lead = mpc.ilc_slots & ~hold
+    assert np.array_equal(design.hold_slots, hold)
+    assert np.all(hold[design.core_slots]) and 10 < design.core_slots.sum() < hold.sum()
+    lead = design.ilc_slots & ~hold
     assert lead.sum() == mpc.settings.ilc_lead
-    assert not mpc.ilc_slots[mpc.learn_phase] and mpc.ilc_slots[mpc.learn_phase - 1]
-    assert np.all(np.isfinite(mpc.hold_T[mpc.ilc_slots]))
-    assert np.all(np.isnan(mpc.hold_T[~mpc.ilc_slots]))
+    assert not design.ilc_slots[design.learn_phase] and design.ilc_slots[design.learn_phase - 1]
+    assert np.all(np.isfinite(design.hold_T[design.ilc_slots]))
+    assert np.all(np.isnan(design.hold_T[~design.ilc_slots]))
 
 
 def test_nominal_learning_stays_small(scene, mpc) -> None:
     # on the design strip the learned offsets and hold bias stay small
     run_case(scene, mpc, {}, {}, cycles=2, startup_cycles=2)
-    assert len(mpc.history) == len(mpc.cycle_starts) - 1 >= 3
+    assert len(mpc.state.history) == len(mpc.cycle_starts) - 1 >= 3
     span = np.ptp(mpc.gait.kappa_ocp)
-    assert np.all(np.abs(mpc.offsets) < 0.05 * span)
-    assert np.all(mpc.ilc < 0.1)  # [K]
-    last = mpc.history[-1]
+    assert np.all(np.abs(mpc.state.offsets) < 0.05 * span)
+    assert np.all(mpc.state.ilc < 0.1)  # [K]
+    last = mpc.state.history[-1]
     assert abs(last["peak"] - last["peak_ref"]) < 0.5
     assert abs(last["hold"] - last["hold_ref"]) < 0.2
+
+
+def test_mpc_goal_bugs_fixed(scene) -> None:
+    # power_max 0 is an error naming it, not "missing"
+    with pytest.raises(ValueError, match="power_max"):
+        design_mpc(scene, power_max=0.0)
+    # pwm_period = 0: continuous power in the OCP and in the segments the filter predicts
+    ctl = design_mpc(scene, pwm_period=0.0, settings=MPCSettings(horizon=12))
+    assert ctl.heater.pwm_period == 0.0 and ctl.ocp.continuous and ctl.sample_time == 0.5
+    assert ctl.heater.segments(0.5, ctl.sample_time) == [(0.5, 0.2)]
+    assert 0.0 <= ctl.step(0.0, 25.0) <= 1.0
+    assert ctl.info["failures"] == 0
 
 
 def test_hold_core_trims_the_cyclic_hold() -> None:
@@ -76,26 +91,26 @@ def test_hold_core_trims_the_cyclic_hold() -> None:
 def test_shape_learning_is_one_sided(mpc) -> None:
     # synthetic hold: level on target, one slot 0.5 K too cold and one 0.5 K too warm
     mpc.reset()
-    slots = np.flatnonzero(mpc.core_slots)
+    slots = np.flatnonzero(mpc.design.core_slots)
     cold, warm = int(slots[3]), int(slots[-4])
-    readings = np.where(mpc.ilc_slots, mpc.hold_T, np.nan)
+    readings = np.where(mpc.design.ilc_slots, mpc.design.hold_T, np.nan)
     readings[cold] -= 0.5
     readings[warm] += 0.5
-    mpc._readings = readings.copy()
-    mpc._duties = np.full(readings.size, 0.3)
+    mpc.state.readings = readings.copy()
+    mpc.state.duties = np.full(readings.size, 0.3)
     mpc._learn_shape(1.0)
-    assert mpc.ilc[cold] > 0.1  # the cold slot (and its neighbours, smoothed) is learned
-    assert np.all(mpc.ilc >= 0.0) and mpc.ilc[warm] == 0.0
-    assert np.all(mpc.ilc[~mpc.ilc_slots] == 0.0)
+    assert mpc.state.ilc[cold] > 0.1  # the cold slot (and its neighbours, smoothed) is learned
+    assert np.all(mpc.state.ilc >= 0.0) and mpc.state.ilc[warm] == 0.0
+    assert np.all(mpc.state.ilc[~mpc.design.ilc_slots] == 0.0)
     # a reading after a heated slot (heating begun early) is not a hold reading
     mpc.reset()
-    mpc._readings = np.where(mpc.ilc_slots, mpc.hold_T, np.nan)
-    last = mpc.learn_phase - 1
-    mpc._readings[last] -= 2.0
-    mpc._duties = np.full(readings.size, 0.3)
-    mpc._duties[last - 1] = 1.0
+    mpc.state.readings = np.where(mpc.design.ilc_slots, mpc.design.hold_T, np.nan)
+    last = mpc.design.learn_phase - 1
+    mpc.state.readings[last] -= 2.0
+    mpc.state.duties = np.full(readings.size, 0.3)
+    mpc.state.duties[last - 1] = 1.0
     mpc._learn_shape(1.0)
-    assert np.all(mpc.ilc == 0.0)
+    assert np.all(mpc.state.ilc == 0.0)
     mpc.reset()
 
 
@@ -124,7 +139,7 @@ def test_failed_solve_falls_back_to_the_shifted_plan(scene) -> None:
     # a solver that reports failure: the step must apply the previous plan shifted, and count it
     ctl = design_mpc(scene, settings=MPCSettings(horizon=12))
     ctl.step(0.0, 25.0)
-    plan = ctl._plan.copy()
+    plan = ctl.state.plan.copy()
     ctl.ocp._solvers = {flag: _failing(ctl.ocp._solver(flag)) for flag in (False, True)}
     duty = ctl.step(0.5, 25.0)
     assert ctl.info["failures"] == 1 and ctl.info["fallbacks"] == 1

@@ -1,0 +1,746 @@
+"""The duty-cycle optimal control problem (CasADi/IPOPT), shared by the gait design and the MPC.
+
+Decision: one duty d_k ∈ [0, 1] per control slot of length T_s.  A PWM heater is fully on for
+d_k·T_s at the start of the slot, then off (see :class:`~controllers.actuators.Heater`).  For the
+diagonal modal model every mode is a first-order lag, so one slot is *exactly*
+
+    x_on  = x_eq + (x_k − x_eq)·e^{−μ d_k T_s},      x_eq = b·P_max / μ
+    x_k+1 = x_on·e^{−μ (1 − d_k) T_s}
+
+written as CasADi expressions (no Euler step).  The outputs are sampled twice per slot: at the
+switch-off instant (the hottest moment of the slot) and at the slot end (the coldest).  A
+continuous heater (``pwm_period = 0``) delivers d_k·P_max for the whole slot,
+x_k+1 = d_k x_eq + (x_k − d_k x_eq)·e^{−μ T_s}; its samples are the slot's middle and its end.
+
+The shrink curve is piecewise linear; with its kinks left sharp IPOPT stalls whenever the
+optimum sits on a kink (measured, docs/optimal.md).  Inside the OCP every kink is rounded: with
+the curve written as s(T) = s₀ + Σⱼ Δⱼ·max(0, T − Tⱼ) (Δⱼ the slope change at knot Tⱼ), each
+max(0, z) becomes ½(z + √(z² + w²)), w = :attr:`SolverSettings.smoothing_K`.  The rounded term
+exceeds the exact one by at most w/2, so the strain error is at most (w/2)·Σⱼ|Δⱼ| and the
+curvature error at most Σᵢ|aᵢ|·(w/2)·Σⱼ|Δⱼ| (aᵢ the curvature weight of quadrature node i):
+:meth:`OCPModel.smoothing_error_bound`.
+
+All constraints are soft with non-negative slacks (an exact L1 penalty), so an unreachable band
+still gives a solution; the slacks say which constraint cannot be met.  CasADi is imported only
+inside the functions that build and solve the problem.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from plant import Plant
+
+from .design_model import ModalModel
+
+__all__ = [
+    "SLACK_NAMES",
+    "DutyOCP",
+    "OCPModel",
+    "OCPSolution",
+    "SolverSettings",
+    "smooth_curvature",
+]
+
+#: Order of the slack variables of :class:`DutyOCP` (all ≥ 0).
+SLACK_NAMES = ("band_small_radius", "band_large_radius", "reach_small", "reach_large", "T_max")
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Settings of the CasADi/IPOPT duty-cycle problem.
+
+    Attributes
+    ----------
+    smoothing_K : float
+        Width w of the kink rounding ½(z + √(z² + w²)) of the shrink curve [K]; 0 keeps the kinks
+        sharp (not recommended: IPOPT stalls on them).
+    n_modes, quadrature_points : int
+        Modes (static correction always on) and Gauss points across the LCE of the reduced OCP
+        model [-].
+    max_iter : int
+        IPOPT iteration limit [-].
+    tol, acceptable_tol : float
+        IPOPT convergence and "acceptable" tolerances (on the scaled problem) [-].
+    slack_weight : float
+        L1 penalty per unit of normalised slack (curvature / κ_scale, temperature / 10 K) [-];
+        large enough to be an exact penalty.
+    move_weight : float
+        Weight of the duty-move regulariser Σ(d_k − d_{k−1})² [-] (small; picks one optimum out of
+        a flat family).
+    warm_start : bool
+        Start IPOPT from the previous primal/dual solution (when given one).
+    slack_tolerance : float
+        A normalised slack above this counts as a violated constraint [-].
+    print_level : int
+        IPOPT verbosity (0 silent).
+    linear_solver : str
+        IPOPT linear solver.
+    """
+
+    smoothing_K: float = 1.0
+    n_modes: int = 4
+    quadrature_points: int = 4
+    max_iter: int = 500
+    tol: float = 1e-8
+    acceptable_tol: float = 1e-6
+    slack_weight: float = 1e3
+    move_weight: float = 1e-4
+    warm_start: bool = True
+    slack_tolerance: float = 1e-5
+    print_level: int = 0
+    linear_solver: str = "mumps"
+
+    def ipopt_options(self, warm: bool) -> dict[str, Any]:
+        """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options)."""
+        opts: dict[str, Any] = {
+            "ipopt.print_level": self.print_level,
+            "ipopt.max_iter": self.max_iter,
+            "ipopt.tol": self.tol,
+            "ipopt.acceptable_tol": self.acceptable_tol,
+            "ipopt.linear_solver": self.linear_solver,
+            "ipopt.sb": "yes",
+            "print_time": False,
+        }
+        if warm:
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                    "ipopt.mu_init": 1e-4,
+                }
+            )
+        return opts
+
+    def reduced_plant(self, scene: Any) -> Plant:
+        """The reduced plant of the OCP model (:attr:`n_modes`, :attr:`quadrature_points`)."""
+        return Plant.build(scene, n_modes=self.n_modes, quadrature_points=self.quadrature_points)
+
+
+# ----------------------------------------------------------------------------------------------
+# the model in OCP form
+
+
+#: Per layer with nodes: (node indices, s₀, knots Tⱼ [°C], slope changes Δⱼ [1/K], α [1/K]).
+ShrinkGroup = tuple[NDArray[np.int64], float, Array, Array, float]
+
+
+@dataclass(frozen=True)
+class OCPModel:
+    """The numbers of a plant's modal model in watts that the OCP needs.
+
+    All rows come from the plant's :class:`~plant.layout.OutputLayout` and its matrices per watt
+    (``Plant.output_matrix``, ``Plant.gain_per_watt``, ``Plant.feedthrough_per_watt``).
+
+    Attributes
+    ----------
+    rates : ndarray (n,)
+        Modal decay rates μ [1/s].
+    gain : ndarray (n,)
+        Input gain per watt [state units/(s W)].
+    c_heater, d_heater : ndarray (n,), float
+        Heater-plane row: temperature rise per state [K] and static-correction feedthrough [K/W].
+    c_profile, d_profile : ndarray (m, n), (m,)
+        The same for the heater plane and the profile points (the layout's ``profile`` group).
+    c_nodes, d_nodes : ndarray (q, n), (q,)
+        The same for the curvature quadrature nodes (the layout's ``nodes`` group).
+    ambient : float
+        Design ambient [°C].
+    kappa_weight : ndarray (q,)
+        aᵢ = Eᵢ wᵢ (z_b − zᵢ) / D [1/m per unit eigenstrain]: κ = Σ aᵢ ε⁰ᵢ.
+    groups : tuple
+        Per layer with nodes: (node indices, s₀, knots Tⱼ [°C], slope changes Δⱼ [1/K],
+        thermal expansion [1/K]); ε⁰ = −s(T) + α (T − ambient).
+    """
+
+    rates: Array
+    gain: Array
+    c_heater: Array
+    d_heater: float
+    c_profile: Array
+    d_profile: Array
+    c_nodes: Array
+    d_nodes: Array
+    ambient: float
+    kappa_weight: Array
+    groups: tuple[ShrinkGroup, ...]
+
+    @classmethod
+    def from_plant(cls, plant: Plant) -> OCPModel:
+        """Extract the OCP data from a plant (its layout and matrices per watt)."""
+        layout = plant.layout
+        c = np.asarray(plant.output_matrix, dtype=float)
+        d = np.asarray(plant.feedthrough_per_watt, dtype=float)
+        cmap = plant.curvature
+        sec = cmap.section
+        return cls(
+            rates=np.asarray(plant.basis.rates, dtype=float),
+            gain=np.asarray(plant.gain_per_watt, dtype=float),
+            c_heater=c[layout.heater],
+            d_heater=float(d[layout.heater]),
+            c_profile=c[layout.profile],
+            d_profile=d[layout.profile],
+            c_nodes=c[layout.nodes],
+            d_nodes=d[layout.nodes],
+            ambient=float(plant.scene.environment.ambient),
+            kappa_weight=np.asarray(
+                cmap.weights * (sec.neutral_axis - cmap.z) / sec.bending, dtype=float
+            ),
+            groups=_shrink_groups(cmap),
+        )
+
+    @classmethod
+    def from_modal(cls, model: ModalModel) -> OCPModel:
+        """Extract the OCP data from a modal model (that is, from its plant)."""
+        return cls.from_plant(model.plant)
+
+    @property
+    def n(self) -> int:
+        """Number of modal states."""
+        return int(self.rates.size)
+
+    def smoothing_error_bound(self, width: float) -> float:
+        """Upper bound of |κ_smooth − κ_exact| [1/m] for kink width ``width`` [K]."""
+        bound = 0.0
+        for idx, _s0, _knots, deltas, _alpha in self.groups:
+            bound += (
+                float(np.sum(np.abs(self.kappa_weight[idx])))
+                * 0.5
+                * width
+                * float(np.sum(np.abs(deltas)))
+            )
+        return bound
+
+
+def _shrink_groups(cmap: Any) -> tuple[ShrinkGroup, ...]:
+    """Each layer's shrink curve as s₀ + Σⱼ Δⱼ·max(0, T − Tⱼ) (see :class:`OCPModel`)."""
+    groups = []
+    for i, layer in enumerate(cmap.layers):
+        idx = np.flatnonzero(cmap.layer_of_node == i)
+        if idx.size == 0:
+            continue
+        if layer.shrink_strain is not None:
+            temps = np.asarray(layer.shrink_strain.temperature, dtype=float)
+            strain = np.asarray(layer.shrink_strain.strain, dtype=float)
+            slopes = np.diff(strain) / np.diff(temps)
+            padded = np.concatenate([[0.0], slopes, [0.0]])
+            deltas = np.diff(padded)
+            s0 = float(strain[0])
+        else:
+            temps, deltas, s0 = np.zeros(0), np.zeros(0), 0.0
+        groups.append((idx, s0, temps, deltas, float(layer.thermal_expansion)))
+    return tuple(groups)
+
+
+def _curvature(om: OCPModel, temps: Any, width: float, sqrt: Callable[[Any], Any]) -> Any:
+    """κ [1/m] from node temperatures [°C] (numpy arrays or CasADi expressions, via ``sqrt``)."""
+    kappa: Any = 0.0
+    for idx, s0, knots, deltas, alpha in om.groups:
+        for i in idx:
+            t = temps[int(i)]
+            shrink: Any = s0
+            for tj, dj in zip(knots, deltas, strict=True):
+                if dj == 0.0:
+                    continue
+                z = t - float(tj)
+                shrink = shrink + float(dj) * 0.5 * (z + sqrt(z * z + width * width))
+            strain = -shrink
+            if alpha != 0.0:
+                strain = strain + alpha * (t - om.ambient)
+            kappa = kappa + float(om.kappa_weight[int(i)]) * strain
+    return kappa
+
+
+def smooth_curvature(model: ModalModel, temperatures: Array, width: float) -> Array:
+    """The OCP's smoothed curvature [1/m] for node temperatures [°C], shape (..., q).
+
+    Used to measure the smoothing error against ``model.cmap`` on a trajectory; ``width`` is the
+    kink width w [K] (0: the exact piecewise-linear curve).
+    """
+    om = OCPModel.from_modal(model)
+    temps = np.moveaxis(np.asarray(temperatures, dtype=float), -1, 0)
+    return np.asarray(_curvature(om, temps, width, np.sqrt), dtype=float)
+
+
+def slot_samples(
+    x: Any, duty: Any, eq: Any, rates: Any, slot: float, exp: Callable[[Any], Any], *,
+    continuous: bool,
+) -> tuple[tuple[Any, Any], tuple[Any, Any], Any]:  # fmt: skip
+    """One slot of the exact modal map (numpy arrays or CasADi expressions, via ``exp``).
+
+    Parameters
+    ----------
+    x : state at the slot start; duty : d_k [-]; eq : equilibrium state at full power x_eq.
+    rates : μ [1/s]; slot : T_s [s]; continuous : a continuous heater (else PWM).
+
+    Returns
+    -------
+    hot, end : (state, power factor)
+        The slot's two output samples with the power's left limit as a fraction of P_max: the
+        switch-off instant and the slot end (PWM), or the slot's middle and its end
+        (continuous).  The first is where the heater plane is hottest for PWM, the second for
+        continuous power.
+    x_end : state at the slot end.
+    """
+    if continuous:
+        eq_d = eq * duty
+        x_mid = eq_d + (x - eq_d) * exp(-rates * 0.5 * slot)
+        x_end = eq_d + (x - eq_d) * exp(-rates * slot)
+        return (x_mid, duty), (x_end, duty), x_end
+    x_on = eq + (x - eq) * exp(-rates * duty * slot)
+    x_end = x_on * exp(-rates * (1 - duty) * slot)
+    return (x_on, 1.0), (x_end, 0.0), x_end
+
+
+# ----------------------------------------------------------------------------------------------
+# the OCP
+
+
+@dataclass
+class OCPSolution:
+    """Raw result of one :meth:`DutyOCP.solve`.
+
+    Attributes
+    ----------
+    duty : ndarray (N,)
+        Optimal duties [-].
+    slacks : dict
+        Normalised slack of each soft constraint (see :data:`SLACK_NAMES`) [-].
+    objective : float
+        Optimal cost [-].
+    success : bool
+        ``stats()['success']`` of IPOPT.
+    status : str
+        IPOPT return status.
+    iterations : int
+    solve_time_s : float
+        Wall time of the solve [s].
+    kappa : ndarray (2N,)
+        Predicted (smoothed-model) curvature at the samples [1/m].
+    T_max : ndarray (N,)
+        Predicted heater-plane temperature at the hot sample of each slot [°C].
+    x0 : ndarray (n,)
+        Initial state used (the periodic one for a periodic problem).
+    stats : dict
+        Selected IPOPT statistics.
+    lam_x, lam_g, w : ndarray, optional
+        Multipliers and primal vector (for a warm start).
+    """
+
+    duty: Array
+    slacks: dict[str, float]
+    objective: float
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    kappa: Array
+    T_max: Array
+    x0: Array
+    stats: dict[str, Any] = field(default_factory=dict)
+    lam_x: Array | None = None
+    lam_g: Array | None = None
+    w: Array | None = None
+
+
+def _parameter_slices(sizes: dict[str, int]) -> tuple[dict[str, slice], int]:
+    """Consecutive slices of the parameter vector for the named blocks, and its length."""
+    slices: dict[str, slice] = {}
+    start = 0
+    for key, size in sizes.items():
+        slices[key] = slice(start, start + size)
+        start += size
+    return slices, start
+
+
+class DutyOCP:
+    """The duty-cycle optimal control problem over ``n_slots`` slots, built once with CasADi.
+
+    Multiple shooting: the modal state at every slot boundary is a (scaled) decision variable
+    tied to the exact slot map by equality constraints, so the Jacobian and Hessian are sparse.
+    Everything that changes between solves is a parameter (see :meth:`parameters`): initial
+    state, heater capability, ambient offset, curvature band, sample mask of the band
+    constraints, the samples that must reach each edge, temperature limit, tracking reference and
+    weights.  The MPC builds one instance and re-solves it every slot with a shifted warm start.
+
+    Samples are interleaved: index 2k is the hot sample of slot k (PWM: the switch-off instant,
+    heater power at ``p_max`` as the feedthrough's left limit; continuous: the slot's middle),
+    2k + 1 the end of slot k.  The temperature limit is imposed on the heater plane (the hottest
+    point while heating) at the slot's hottest sample; the exact check covers the whole profile.
+
+    Parameters
+    ----------
+    om : OCPModel
+        The reduced model.
+    n_slots : int
+        Horizon in slots N [-].
+    slot : float
+        Slot length T_s [s].
+    periodic : bool
+        If True the initial state is free and x_N = x₀ (a limit cycle); otherwise x₀ is the
+        parameter ``x0``.
+    n_small, n_large : int
+        Number of "reach the small-radius / large-radius edge" constraints (one per period).
+    settings : SolverSettings
+        IPOPT settings and the kink width.
+    power_scale : float
+        Power [W] that sets the state scaling (the nominal capability).
+    continuous : bool
+        The heater delivers d·P_max over the whole slot (``pwm_period = 0``) instead of PWM.
+    """
+
+    def __init__(
+        self,
+        om: OCPModel,
+        n_slots: int,
+        slot: float,
+        *,
+        periodic: bool,
+        n_small: int = 1,
+        n_large: int = 1,
+        settings: SolverSettings | None = None,
+        power_scale: float = 0.4,
+        continuous: bool = False,
+    ) -> None:
+        self.om = om
+        self.n_slots = int(n_slots)
+        self.slot = float(slot)
+        self.periodic = periodic
+        self.n_small = int(n_small)
+        self.n_large = int(n_large)
+        self.continuous = bool(continuous)
+        self.settings = settings or SolverSettings()
+        self.x_scale = np.maximum(np.abs(om.gain / om.rates) * power_scale, 1e-3)
+        S = 2 * self.n_slots
+        self._slices, self.n_params = _parameter_slices(
+            {
+                "x0": om.n,
+                "p_max": 1,
+                "offset": 1,
+                "kappa_lo": 1,
+                "kappa_hi": 1,
+                "t_limit": 1,
+                "mask": S,
+                "e_small": self.n_small * S,
+                "target_small": self.n_small,
+                "e_large": self.n_large * S,
+                "target_large": self.n_large,
+                "kappa_ref": S,
+                "w_track": 1,
+                "w_energy": 1,
+                "d_prev": 1,
+                "kappa_scale": 1,
+            }
+        )
+        self._build()
+
+    def _build(self) -> None:
+        """Build the NLP (decision vector, cost, constraints) and its bounds."""
+        import casadi as ca
+
+        om, N = self.om, self.n_slots
+        n, S = om.n, 2 * N
+        P = ca.SX.sym("p", self.n_params)
+
+        def par(key: str) -> Any:
+            return P[self._slices[key]]
+
+        d = ca.SX.sym("d", N)
+        s = ca.SX.sym("s", len(SLACK_NAMES))
+        Xs = ca.SX.sym("X", n, N + 1)
+        dyn, kappa, t_heat = self._shooting(Xs, d, par("p_max"), par("offset"))
+        if self.periodic:
+            first = Xs[:, N] - Xs[:, 0]
+        else:
+            first = Xs[:, 0] - par("x0") / ca.DM(self.x_scale)
+        ks = par("kappa_scale")
+        mask = par("mask")
+        e_small = ca.reshape(par("e_small"), S, self.n_small).T
+        e_large = ca.reshape(par("e_large"), S, self.n_large).T
+        g_eq = ca.vertcat(*dyn, first)
+        g_in = ca.vertcat(
+            mask * (kappa - par("kappa_hi")) / ks - s[0],
+            mask * (par("kappa_lo") - kappa) / ks - s[1],
+            (par("target_small") - e_small @ kappa) / ks - s[2],
+            (e_large @ kappa - par("target_large")) / ks - s[3],
+            (t_heat - par("t_limit")) / 10.0 - s[4],
+        )
+        energy = ca.sum1(d) / N
+        track = ca.sumsqr((kappa - par("kappa_ref")) / ks) / S
+        moves = ca.sumsqr(ca.diff(ca.vertcat(par("d_prev"), d)))
+        cost = (
+            par("w_energy") * energy
+            + par("w_track") * track
+            + self.settings.move_weight * moves
+            + self.settings.slack_weight * ca.sum1(s)
+        )
+        w = ca.vertcat(d, s, ca.vec(Xs))
+        g = ca.vertcat(g_eq, g_in)
+        self.n_w = int(w.shape[0])
+        self.n_eq = int(g_eq.shape[0])
+        self.n_g = int(g.shape[0])
+        self._nlp = {"x": w, "p": P, "f": cost, "g": g}
+        self._solvers: dict[bool, Any] = {}
+        x_start = Xs[:, 0] * ca.DM(self.x_scale)
+        self._eval = ca.Function("duty_eval", [w, P], [kappa, t_heat, x_start])
+        nsl = len(SLACK_NAMES)
+        self.lbw = np.concatenate([np.zeros(N), np.zeros(nsl), np.full(n * (N + 1), -np.inf)])
+        self.ubw = np.concatenate([np.ones(N), np.full(nsl, np.inf), np.full(n * (N + 1), np.inf)])
+        self.lbg = np.concatenate([np.zeros(self.n_eq), np.full(self.n_g - self.n_eq, -np.inf)])
+        self.ubg = np.zeros(self.n_g)
+        # no temperature limit: the limit rows get an infinite upper bound (see solve)
+        self._ubg_unlimited = self.ubg.copy()
+        self._ubg_unlimited[self.n_g - N :] = np.inf
+
+    def _shooting(self, Xs: Any, d: Any, p_max: Any, offset: Any) -> tuple[Any, Any, Any]:
+        """Slot-map defects, curvature at the 2N samples and heater-plane T at the hot ones."""
+        import casadi as ca
+
+        om = self.om
+        xsc = ca.DM(self.x_scale)
+        rates = ca.DM(om.rates)
+        eq = ca.DM(om.gain / om.rates) * p_max
+        c_nodes, d_nodes = ca.DM(om.c_nodes), ca.DM(om.d_nodes)
+        c_heat, d_heat = ca.DM(om.c_heater).T, om.d_heater
+        amb = om.ambient + offset
+        width = self.settings.smoothing_K
+        dyn, kappas, theat = [], [], []
+        for k in range(self.n_slots):
+            x = Xs[:, k] * xsc
+            first, last, x_end = slot_samples(
+                x, d[k], eq, rates, self.slot, ca.exp, continuous=self.continuous
+            )
+            dyn.append(x_end / xsc - Xs[:, k + 1])
+            for xx, fraction in (first, last):
+                temps = c_nodes @ xx + d_nodes * (fraction * p_max) + amb
+                kappas.append(_curvature(om, temps, width, ca.sqrt))
+            xh, fh = last if self.continuous else first
+            theat.append(c_heat @ xh + d_heat * (fh * p_max) + amb)
+        return dyn, ca.vertcat(*kappas), ca.vertcat(*theat)
+
+    def _solver(self, warm: bool) -> Any:
+        """The IPOPT solver (cold or warm-start options), built on first use."""
+        if warm not in self._solvers:
+            import casadi as ca
+
+            self._solvers[warm] = ca.nlpsol(
+                f"duty_ocp_{'warm' if warm else 'cold'}",
+                "ipopt",
+                self._nlp,
+                self.settings.ipopt_options(warm),
+            )
+        return self._solvers[warm]
+
+    def initial_guess(self, duty: Array, x0: Array | None, p_max: float) -> Array:
+        """Primal guess: ``duty`` and the states it gives from ``x0`` (periodic if None)."""
+        om, N = self.om, self.n_slots
+        duty = np.clip(np.asarray(duty, dtype=float), 0.0, 1.0)
+        eq = om.gain / om.rates * p_max
+
+        def run(x: Array) -> list[Array]:
+            xs = [x]
+            for dk in duty:
+                x = slot_samples(
+                    x, dk, eq, om.rates, self.slot, np.exp, continuous=self.continuous
+                )[2]
+                xs.append(x)
+            return xs
+
+        if x0 is None:
+            forced = run(np.zeros(om.n))[-1]
+            x0 = forced / -np.expm1(-om.rates * self.slot * N)
+        states = np.array(run(np.asarray(x0, dtype=float))) / self.x_scale
+        return np.concatenate([duty, np.zeros(len(SLACK_NAMES)), states.ravel()])
+
+    def parameters(
+        self,
+        *,
+        p_max: float,
+        kappa_band: tuple[float, float],
+        t_limit: float,
+        x0: Array | None = None,
+        offset: float = 0.0,
+        mask: Array | None = None,
+        small_rows: list[int] | None = None,
+        small_targets: list[float] | None = None,
+        large_rows: list[int] | None = None,
+        large_targets: list[float] | None = None,
+        kappa_ref: Array | None = None,
+        w_track: float = 0.0,
+        w_energy: float = 1.0,
+        d_prev: float = 0.0,
+    ) -> Array:
+        """Assemble the parameter vector.
+
+        Parameters
+        ----------
+        p_max : float
+            Heater capability [W].
+        kappa_band : (float, float)
+            Curvature band (low, high) [1/m] that every masked sample must respect.
+        t_limit : float
+            Never-exceed heater-plane temperature [°C]; ``inf`` for none (:meth:`solve` then
+            drops the limit rows' upper bound).
+        x0 : ndarray, optional
+            Initial modal state (ignored for a periodic problem).
+        offset : float
+            Ambient offset from the design ambient [K].
+        mask : ndarray (2N,), optional
+            1 where the band constraint applies (default everywhere).
+        small_rows, small_targets : list, optional
+            Sample index and curvature [1/m] each small-radius reach must *exceed*.
+        large_rows, large_targets : list, optional
+            Sample index and curvature [1/m] each large-radius reach must stay *below*.
+        kappa_ref : ndarray (2N,), optional
+            Tracking reference [1/m].
+        w_track, w_energy : float
+            Weights of tracking and normalised energy [-].
+        d_prev : float
+            Duty applied before the horizon (for the move regulariser).
+        """
+        n, S = self.om.n, 2 * self.n_slots
+        p = np.zeros(self.n_params)
+
+        def put(key: str, value: Any) -> None:
+            p[self._slices[key]] = value
+
+        put("x0", np.zeros(n) if x0 is None else np.asarray(x0, dtype=float))
+        put("p_max", p_max)
+        put("offset", offset)
+        put("kappa_lo", kappa_band[0])
+        put("kappa_hi", kappa_band[1])
+        put("t_limit", t_limit)
+        put("mask", np.ones(S) if mask is None else mask)
+        kscale = kappa_band[1]
+        for key, rows, targets, count, default in (
+            ("small", small_rows, small_targets, self.n_small, -1e3 * kscale),
+            ("large", large_rows, large_targets, self.n_large, 1e3 * kscale),
+        ):
+            e = np.zeros((count, S))
+            tgt = np.full(count, default)
+            for j, (row, value) in enumerate(zip(rows or [], targets or [], strict=True)):
+                e[j, row] = 1.0
+                tgt[j] = value
+            put(f"e_{key}", e.ravel())  # row-major (count, S) = CasADi column-major (S, count)
+            put(f"target_{key}", tgt)
+        put("kappa_ref", np.zeros(S) if kappa_ref is None else kappa_ref)
+        put("w_track", w_track)
+        put("w_energy", w_energy)
+        put("d_prev", d_prev)
+        put("kappa_scale", kscale)
+        return p
+
+    def solve(
+        self,
+        params: Array,
+        guess: Array | None = None,
+        warm: OCPSolution | None = None,
+    ) -> OCPSolution:
+        """Solve for the parameter vector ``params`` (from :meth:`parameters`).
+
+        ``guess`` is a primal guess (from :meth:`initial_guess`; default: a periodic 0.5-duty
+        orbit); ``warm`` a previous solution whose multipliers seed IPOPT (its primal values are
+        used when ``guess`` is None).  The caller shifts both when the horizon moves.  An
+        infinite ``t_limit`` parameter means no temperature limit: IPOPT gets a finite placeholder
+        and an infinite upper bound on those rows.
+        """
+        N = self.n_slots
+        p_max = float(params[self._slices["p_max"]][0])
+        ubg = self.ubg
+        if not math.isfinite(float(params[self._slices["t_limit"]][0])):
+            params = params.copy()
+            params[self._slices["t_limit"]] = 0.0
+            ubg = self._ubg_unlimited
+        x0 = None if self.periodic else params[self._slices["x0"]]
+        use_warm = bool(warm is not None and self.settings.warm_start and warm.lam_g is not None)
+        if guess is None:
+            guess = (
+                warm.w
+                if warm is not None and warm.w is not None
+                else self.initial_guess(np.full(N, 0.5), x0, p_max)
+            )
+        args: dict[str, Any] = {
+            "x0": guess,
+            "p": params,
+            "lbx": self.lbw,
+            "ubx": self.ubw,
+            "lbg": self.lbg,
+            "ubg": ubg,
+        }
+        if use_warm and warm is not None:
+            args["lam_x0"] = warm.lam_x
+            args["lam_g0"] = warm.lam_g
+        solver = self._solver(use_warm)
+        t0 = time.perf_counter()
+        sol = solver(**args)
+        elapsed = time.perf_counter() - t0
+        stats = solver.stats()
+        w = np.asarray(sol["x"], dtype=float).ravel()
+        kappa, t_heat, x_start = self._eval(w, params)
+        nsl = len(SLACK_NAMES)
+        slack = w[N : N + nsl]
+        success = bool(stats.get("success", False))
+        status = str(stats.get("return_status", "unknown"))
+        return OCPSolution(
+            duty=np.clip(w[:N], 0.0, 1.0),
+            slacks={name: float(v) for name, v in zip(SLACK_NAMES, slack, strict=True)},
+            objective=float(sol["f"]),
+            success=success,
+            status=status,
+            iterations=int(stats.get("iter_count", -1)),
+            solve_time_s=elapsed,
+            kappa=np.asarray(kappa, dtype=float).ravel(),
+            T_max=np.asarray(t_heat, dtype=float).ravel(),
+            x0=np.asarray(x_start, dtype=float).ravel(),
+            stats={
+                "success": success,
+                "return_status": status,
+                "iter_count": int(stats.get("iter_count", -1)),
+                "t_wall_total": float(stats.get("t_wall_total", elapsed)),
+            },
+            lam_x=np.asarray(sol["lam_x"], dtype=float).ravel(),
+            lam_g=np.asarray(sol["lam_g"], dtype=float).ravel(),
+            w=w,
+        )
+
+    def shifted(self, sol: OCPSolution, steps: int = 1) -> OCPSolution:
+        """``sol`` moved ``steps`` slots forward (last duty/state repeated): an MPC warm start."""
+        N, n = self.n_slots, self.om.n
+        nsl = len(SLACK_NAMES)
+        assert sol.w is not None and sol.lam_x is not None and sol.lam_g is not None
+
+        def shift_blocks(v: Array, head: int, width: int, count: int) -> Array:
+            out = v.copy()
+            block = v[head : head + width * count].reshape(count, width)
+            moved = np.concatenate([block[steps:], np.repeat(block[-1:], steps, axis=0)])
+            out[head : head + width * count] = moved.ravel()
+            return out
+
+        w = shift_blocks(shift_blocks(sol.w, 0, 1, N), N + nsl, n, N + 1)
+        lam_x = shift_blocks(shift_blocks(sol.lam_x, 0, 1, N), N + nsl, n, N + 1)
+        lam_g = shift_blocks(sol.lam_g, 0, n, N)
+        return OCPSolution(
+            duty=w[:N].copy(),
+            slacks=dict(sol.slacks),
+            objective=sol.objective,
+            success=sol.success,
+            status=sol.status,
+            iterations=sol.iterations,
+            solve_time_s=0.0,
+            kappa=np.concatenate([sol.kappa[2 * steps :], np.repeat(sol.kappa[-2:], steps)]),
+            T_max=np.concatenate([sol.T_max[steps:], np.repeat(sol.T_max[-1:], steps)]),
+            x0=sol.x0,
+            lam_x=lam_x,
+            lam_g=lam_g,
+            w=w,
+        )
