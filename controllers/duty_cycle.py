@@ -428,8 +428,10 @@ def optimal_periodic_gait(
     ----------
     model_or_scene : ModalModel, Plant, Scene, str or dict
         The exact verification model, or a scene (then 12 modes, 8 Gauss points).
-    band_mm : (float, float), optional
-        Radius band [mm].
+    band_mm, period, power_max, temperature_limit, strip_length : optional
+        Override the goal's band [mm], period [s] (for ``"energy"``, a whole number of slots;
+        the upper end of the search for ``"rate"``/``"mix"``), heater capability [W],
+        temperature limit [°C] (``inf``: none) and strip length [m].
     objective : {"energy", "rate", "mix"}
         Minimum energy per cycle at the given period; the shortest whole number of slots that
         still spans the band (ties broken by energy); or the minimum of
@@ -437,19 +439,9 @@ def optimal_periodic_gait(
     slot : float, optional
         A PWM heater with this period [s], which is also the decision slot (sets the goal's
         ``pwm_period``; default: the goal's slot, :attr:`GaitSpec.slot`).
-    period : float, optional
-        Gait period [s] for ``"energy"``, a whole number of slots; the upper end of the search
-        for ``"rate"``/``"mix"``.
-    power_max : float, optional
-        Heater capability [W].
-    temperature_limit : float, optional
-        [°C] (``inf``: none).
-    strip_length : float, optional
-        [m].
-    edge_tolerance : float
-        Each period must reach within this fraction of both edges [-].
-    edge_target : float
-        The OCP asks each edge to be reached within this fraction [-] (< ``edge_tolerance``).
+    edge_tolerance, edge_target : float
+        Each period must reach within ``edge_tolerance`` of both edges [-]; the OCP asks for
+        ``edge_target`` (smaller) [-].
     inner_margin : float
         Back-off of the band constraints inside the OCP [-] (relative, in radius).
     rate_weight : float
@@ -493,9 +485,17 @@ def optimal_periodic_gait(
         om, model, spec, spec.heater(), band, edge_tolerance, edge_target, inner_margin,
         settings, max_backoff,
     )  # fmt: skip
+    return _design(search, objective, n_slots, rate_weight)
+
+
+def _design(
+    search: _GaitSearch, objective: str, n_slots: int, rate_weight: float
+) -> DutyCycleResult:
+    """Run the search (``n_slots`` per period at most) and report the best design."""
+    spec, settings = search.spec, search.settings
     sol, chk, n_best = search.best_period(objective, n_slots, rate_weight)
     ok, binding, reason, reachable = _diagnose(
-        model, spec, sol, chk, n_best, search.feasible(sol, chk), settings
+        search.model, spec, sol, chk, n_best, search.feasible(sol, chk), settings
     )
     return DutyCycleResult(
         success=ok,
@@ -503,13 +503,13 @@ def optimal_periodic_gait(
         duty=[float(v) for v in sol.duty],
         slot_s=float(spec.slot),
         period_s=float(n_best * spec.slot),
-        band_mm=band,
+        band_mm=search.band,
         check=chk,
         binding=binding,
         reason=reason,
         reachable_band_mm=reachable,
         slacks=dict(sol.slacks),
-        smoothing_error_bound=om.smoothing_error_bound(settings.smoothing_K),
+        smoothing_error_bound=search.om.smoothing_error_bound(settings.smoothing_K),
         solve_time_s=float(search.solve_time_s),
         solves=int(search.solves),
         ipopt=dict(sol.stats),

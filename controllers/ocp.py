@@ -580,7 +580,10 @@ class DutyOCP:
         w_energy: float = 1.0,
         d_prev: float = 0.0,
     ) -> Array:
-        """Assemble the parameter vector.
+        """Assemble the parameter vector of one solve.
+
+        Every argument is a number that may change from solve to solve (the MPC's state estimate,
+        learned offsets and measured capability); the problem itself stays built.
 
         Parameters
         ----------

@@ -102,6 +102,10 @@ def verify_periodic_duties(
 ) -> GaitCheck:
     """Periodic orbit of ``duty`` repeated, realised by ``heater.segments`` on ``model``.
 
+    The orbit starts at its periodic state (:meth:`ModalModel.periodic_start`) and is sampled
+    ``samples`` times per heater segment; the extremes, the peak over the whole profile and the
+    smoothing error are taken over these samples.
+
     Parameters
     ----------
     model : ModalModel

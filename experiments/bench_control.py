@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 
 import plant
-from controllers import ModalModel
-from controllers.duty_cycle import DutyOCP, OCPModel, SolverSettings, optimal_periodic_gait
+from controllers import GaitSpec
+from controllers.duty_cycle import optimal_periodic_gait
 from controllers.mpc import design_mpc
+from controllers.ocp import DutyOCP, OCPModel, SolverSettings
 from experiments.gait_regulation import CASES, run_case
 
 __all__ = ["bench_mpc", "bench_ocp", "main"]
@@ -29,39 +30,34 @@ __all__ = ["bench_mpc", "bench_ocp", "main"]
 def bench_ocp(scene_name: str = "gait-default", periods: int = 3) -> dict[str, Any]:
     """Solve time [s] of the ``periods``-period OCP from ambient (cold and warm start)."""
     scene = plant.load_scene(scene_name)
-    ctrl = scene.control
-    assert ctrl is not None and ctrl.band_mm and ctrl.period and ctrl.power_max
+    spec = GaitSpec.from_scene(scene)
     settings = SolverSettings()
-    slot = ctrl.pwm_period or 0.5
-    n_per = round(ctrl.period / slot)
+    slot, p_max = spec.slot, spec.power_max
+    n_per = round(spec.period / slot)
     N = periods * n_per
-    reduced = ModalModel(
-        plant.Plant.build(
-            scene, n_modes=settings.n_modes, quadrature_points=settings.quadrature_points
-        )
-    )
+    om = OCPModel.from_plant(settings.reduced_plant(scene))
     t0 = time.perf_counter()
     ocp = DutyOCP(
-        OCPModel.from_modal(reduced), N, slot, periodic=False, n_small=periods,
-        n_large=periods, settings=settings, power_scale=ctrl.power_max,
+        om, N, slot, periodic=False, n_small=periods, n_large=periods, settings=settings,
+        power_scale=p_max, continuous=spec.pwm_period == 0.0,
     )  # fmt: skip
     build = time.perf_counter() - t0
-    lo, hi = ctrl.band_mm
+    lo, hi = spec.require_band()
     mask = (np.arange(2 * N) >= 2 * n_per).astype(float)
     # small edge about 40 % into each period, large edge at each period end
     small = [2 * (p * n_per + int(0.4 * n_per)) for p in range(periods)]
     large = [2 * (p + 1) * n_per - 1 for p in range(periods)]
     params = ocp.parameters(
-        p_max=ctrl.power_max,
+        p_max=p_max,
         kappa_band=(1e3 / hi, 1e3 / lo),
-        t_limit=(ctrl.temperature_limit or 1e4) - 0.2,
+        t_limit=spec.temperature_limit - 0.2,
         mask=mask,
         small_rows=small,
         small_targets=[1e3 / (lo * 1.004)] * periods,
         large_rows=large,
         large_targets=[1e3 / (hi * 0.996)] * periods,
     )
-    guess = ocp.initial_guess(np.full(N, 0.4), np.zeros(ocp.om.n), ctrl.power_max)
+    guess = ocp.initial_guess(np.full(N, 0.4), np.zeros(ocp.om.n), p_max)
     cold = ocp.solve(params, guess)
     warm = ocp.solve(params, None, cold)
     return {
