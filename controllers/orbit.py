@@ -93,7 +93,7 @@ class GaitCheck:
 
 def verify_periodic_duties(
     model: ModalModel,
-    duty: Array,
+    duty: Sequence[float] | Array,
     slot: float,
     heater: Heater,
     strip_length: float,
@@ -110,7 +110,7 @@ def verify_periodic_duties(
     ----------
     model : ModalModel
         The exact verification model (e.g. 12 modes, 8 Gauss points).
-    duty : ndarray
+    duty : sequence of float or ndarray
         One period's duties [-], one per slot of ``slot`` [s].
     slot : float
         Slot length [s].
