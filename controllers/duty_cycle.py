@@ -30,7 +30,7 @@ from plant import Plant, Scene, finite_or_none, load_scene, radius_mm
 from .actuators import Heater
 from .design_model import ModalModel
 from .feedforward import power_limit
-from .goal import GaitSpec
+from .goal import DEFAULT_PWM_PERIOD, GaitSpec
 from .ocp import SLACK_NAMES, DutyOCP, OCPModel, OCPSolution, SolverSettings, smooth_curvature
 from .orbit import GaitCheck, verify_periodic_duties
 
@@ -124,6 +124,8 @@ class DutyCycleResult:
         IPOPT statistics of the final solve.
     power_max, temperature_limit : float
         Limits used [W], [°C].
+    pwm_period : float
+        PWM period of the heater the duties are for [s] (0: continuous power).
     kappa_ocp : list of float
         The OCP model's curvature at the 2N samples of the period [1/m] (a reference for MPC).
     model_bias : dict
@@ -148,6 +150,7 @@ class DutyCycleResult:
     ipopt: dict[str, Any]
     power_max: float = 0.0
     temperature_limit: float = math.inf
+    pwm_period: float = DEFAULT_PWM_PERIOD
     kappa_ocp: list[float] = field(default_factory=list)
     model_bias: dict[str, float] = field(default_factory=dict)
 
@@ -515,6 +518,7 @@ def _design(
         ipopt=dict(sol.stats),
         power_max=float(spec.power_max),
         temperature_limit=float(spec.temperature_limit),
+        pwm_period=float(spec.pwm_period),
         kappa_ocp=[float(v) for v in sol.kappa],
         model_bias=dict(search.biases.get(n_best, {})),
     )

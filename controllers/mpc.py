@@ -620,7 +620,7 @@ def design_mpc(
         Nominal design plant or scene (then 12 modes, 8 Gauss points).
     gait : DutyCycleResult, optional
         Reference gait (default: :func:`optimal_periodic_gait` with the energy objective, for
-        the same goal); its slot must be the goal's.
+        the same goal); its slot and PWM period must be the goal's.
     settings : MPCSettings, optional
         Horizon, weights, learning laws and solver settings.
     band_mm, power_max, temperature_limit, pwm_period : optional
@@ -631,8 +631,8 @@ def design_mpc(
     Raises
     ------
     ValueError
-        If the reference gait could not be designed (its report is in the message), its slot is
-        not the goal's, or a goal field is out of range.
+        If the reference gait could not be designed (its report is in the message), its slot or
+        PWM period is not the goal's, or a goal field is out of range.
     """
     settings = settings or MPCSettings()
     if isinstance(plant_or_scene, Plant):
@@ -651,11 +651,14 @@ def design_mpc(
         gait = optimal_periodic_gait(model, spec=spec)
     if not gait.success:
         raise ValueError(f"no reference gait for the MPC: {gait.reason}")
-    if not math.isclose(gait.slot_s, slot):
-        raise ValueError(f"gait.slot_s {gait.slot_s:g} s differs from the goal's slot {slot:g} s")
+    heater = spec.heater()
+    if not math.isclose(gait.slot_s, slot) or gait.pwm_period != heater.pwm_period:
+        raise ValueError(
+            f"the gait's slot {gait.slot_s:g} s / pwm_period {gait.pwm_period:g} s differ from "
+            f"the goal's {slot:g} s / {heater.pwm_period:g} s"
+        )
     sset = settings.solver
     om = OCPModel.from_plant(sset.reduced_plant(design.scene))
-    heater = spec.heater()
     ocp = DutyOCP(
         om, settings.horizon, slot, periodic=False, settings=sset, power_scale=p_max,
         continuous=heater.pwm_period == 0.0,

@@ -78,6 +78,10 @@ def test_mpc_goal_bugs_fixed(scene) -> None:
     assert ctl.heater.segments(0.5, ctl.sample_time) == [(0.5, 0.2)]
     assert 0.0 <= ctl.step(0.0, 25.0) <= 1.0
     assert ctl.info["failures"] == 0
+    # a continuous-power gait cannot be the reference of a PWM MPC
+    assert ctl.gait.pwm_period == 0.0
+    with pytest.raises(ValueError, match="pwm_period"):
+        design_mpc(scene, ctl.gait)
 
 
 def test_hold_core_trims_the_cyclic_hold() -> None:
