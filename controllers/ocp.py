@@ -46,6 +46,7 @@ __all__ = [
     "OCPModel",
     "OCPSolution",
     "SolverSettings",
+    "slot_samples",
     "smooth_curvature",
 ]
 
@@ -280,17 +281,28 @@ def slot_samples(
 
     Parameters
     ----------
-    x : state at the slot start; duty : d_k [-]; eq : equilibrium state at full power x_eq.
-    rates : μ [1/s]; slot : T_s [s]; continuous : a continuous heater (else PWM).
+    x, eq : array or expression (n,)
+        Modal state at the slot start, and the equilibrium state x_eq at full power.
+    duty : float or expression
+        Duty d_k [-].
+    rates : array (n,)
+        Decay rates μ [1/s].
+    slot : float
+        Slot length T_s [s].
+    exp : callable
+        ``numpy.exp`` or ``casadi.exp``.
+    continuous : bool
+        A continuous heater (d_k·P_max over the slot) instead of PWM.
 
     Returns
     -------
     hot, end : (state, power factor)
         The slot's two output samples with the power's left limit as a fraction of P_max: the
         switch-off instant and the slot end (PWM), or the slot's middle and its end
-        (continuous).  The first is where the heater plane is hottest for PWM, the second for
+        (continuous).  The heater plane is hottest at the first for PWM, at the second for
         continuous power.
-    x_end : state at the slot end.
+    x_end : array or expression (n,)
+        State at the slot end.
     """
     if continuous:
         eq_d = eq * duty
