@@ -6,9 +6,11 @@ advances in control slots; within a slot the heater's power is piecewise constan
 a continuous level), so the plant is stepped exactly with the modal solution — no ODE solver, no
 time-step error.
 
-Gait metrics follow SPEC §4: for a strip of length L bent to radius R the end-to-end chord is
-2R·sin(L/2R); the stride per cycle is the chord difference between the cycle's extremes; speed is
-stride per period; energy per unit distance is the cycle's heater energy over its stride.
+Gait metrics (docs/theory.md, "Gait metrics"): for a strip of length L bent to radius R the
+end-to-end chord is 2R·sin(L/2R); the stride per cycle is the chord difference between the
+cycle's extremes; speed is stride per period; energy per unit distance is the cycle's heater
+energy over its stride.  The control goal (band, strip length, heater, temperature limit) comes
+from one :class:`~controllers.goal.GaitSpec`.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from plant.scene import override
 
 from .actuators import Heater, HeaterSensor
 from .design_model import ModalModel
+from .goal import GaitSpec
 
 __all__ = [
     "BandCheck",
@@ -151,19 +154,25 @@ class ClosedLoopResult:
 
 
 def true_plant(
-    scene: Scene, overrides: Mapping[str, float] | None = None, n_modes: int = 24
+    scene: Scene,
+    overrides: Mapping[str, float] | None = None,
+    n_modes: int = 24,
+    *,
+    spec: GaitSpec | None = None,
 ) -> tuple[Plant, float]:
     """The simulated "real" plant and its heater capability [W] after ``overrides``.
 
     ``n_modes`` modes with the static correction: at 24 the heater-temperature error of the
-    paper stack is below 1e-3 K for delays of 10 ms after a switch.
+    paper stack is below 1e-3 K for delays of 10 ms after a switch.  The capability is
+    ``overrides["power_max"]`` if given, else ``spec.power_max``; without a ``spec`` it is the
+    overridden scene's (:meth:`GaitSpec.from_scene`).
     """
-    true_scene = override(scene, dict(overrides or {}))
-    if true_scene.control is None or true_scene.control.power_max is None:
-        power_max = true_scene.heater.power
-    else:
-        power_max = true_scene.control.power_max
-    return Plant.build(true_scene, n_modes=n_modes, quadrature_points=8), power_max
+    changes = dict(overrides or {})
+    true_scene = override(scene, changes)
+    plant = Plant.build(true_scene, n_modes=n_modes, quadrature_points=8)
+    if spec is None:
+        return plant, GaitSpec.from_scene(true_scene).power_max
+    return plant, float(changes.get("power_max", spec.power_max))
 
 
 class _ExactStepper:
@@ -176,13 +185,93 @@ class _ExactStepper:
 
     def outputs(self) -> tuple[float, float, NDArray[np.float64]]:
         # left limit of the power: temperature is continuous across a switch
-        m = self.model
-        temps = m.temperatures(self.x, self.last_power)[0]
-        return float(temps[0]), float(temps[: 1 + m.n_profile].max()), temps[1 + m.n_profile :]
+        groups = self.model.layout.split(self.model.temperatures(self.x, self.last_power)[0])
+        return float(groups.heater), float(groups.profile.max()), groups.nodes
 
     def advance(self, duration: float, power: float) -> None:
         self.x = self.model.advance(self.x, duration, power)
         self.last_power = power
+
+
+@dataclass
+class _Trace:
+    """What a run records: the true outputs at every slot start and switching instant, and the
+    sensor readings and duties per slot."""
+
+    n_slots: int
+    times: list[float] = field(default_factory=list)
+    T_heater: list[float] = field(default_factory=list)
+    T_max: list[float] = field(default_factory=list)
+    nodes: list[NDArray[np.float64]] = field(default_factory=list)
+    power: list[float] = field(default_factory=list)
+    t_measured: NDArray[np.float64] = field(init=False)
+    measured: NDArray[np.float64] = field(init=False)
+    duty: NDArray[np.float64] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.t_measured = np.empty(self.n_slots)
+        self.measured = np.empty(self.n_slots)
+        self.duty = np.empty(self.n_slots)
+
+    def sample(
+        self, t: float, outputs: tuple[float, float, NDArray[np.float64]], power: float
+    ) -> None:
+        """Record the true (T_heater, T_max, node temperatures) at ``t`` [s] and the power
+        [W] that follows."""
+        self.times.append(t)
+        self.T_heater.append(outputs[0])
+        self.T_max.append(outputs[1])
+        self.nodes.append(outputs[2])
+        self.power.append(power)
+
+
+def _run_slots(
+    stepper: _ExactStepper,
+    controller: Controller,
+    heater: Heater,
+    sensor: HeaterSensor,
+    n_slots: int,
+) -> _Trace:
+    """Step the controller and the true plant slot by slot (exact within each slot)."""
+    slot = float(controller.sample_time)
+    trace = _Trace(n_slots)
+    for k in range(n_slots):
+        t = k * slot
+        outputs = stepper.outputs()
+        reading = sensor.read(outputs[0])
+        trace.t_measured[k] = t
+        trace.measured[k] = np.nan if reading is None else reading
+        duty = float(controller.step(t, reading))
+        trace.duty[k] = duty
+        elapsed = 0.0
+        for length, power in heater.segments(duty, slot):
+            if elapsed > 0.0:
+                outputs = stepper.outputs()
+            trace.sample(t + elapsed, outputs, power)
+            stepper.advance(length, power)
+            elapsed += length
+    trace.sample(n_slots * slot, stepper.outputs(), stepper.last_power)
+    return trace
+
+
+def _complete_cycle_starts(starts: Sequence[float], t_end: float) -> list[float]:
+    """``starts`` closed by the run's end ``t_end`` [s] if the last cycle has had a full typical
+    period (the median of the others)."""
+    out = list(starts)
+    if len(out) >= 2:
+        typical = float(np.median(np.diff(out)))
+        if t_end - out[-1] >= typical * (1 - 1e-6):
+            out.append(float(t_end))
+    return out
+
+
+def _duration(spec: GaitSpec, scene: Scene, duration: float | None, cycles: int | None) -> float:
+    """Simulated time [s]: ``duration``, else ``cycles`` gait periods, else the scene's."""
+    if duration is None:
+        duration = float(cycles * spec.period) if cycles is not None else scene.simulation.duration
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration!r}")
+    return duration
 
 
 def simulate_closed_loop(
@@ -195,14 +284,14 @@ def simulate_closed_loop(
     cycles: int | None = None,
     startup_cycles: int = 3,
     n_modes: int = 24,
+    spec: GaitSpec | None = None,
 ) -> ClosedLoopResult:
     """Run ``controller`` against the (possibly mismatched) true plant.
 
     Parameters
     ----------
     scene : Scene, str or dict
-        The design scene; its ``[control]`` table supplies ``power_max``, ``pwm_period``,
-        ``band_mm``, ``strip_length``.
+        The design scene; the true plant is this scene after ``plant_overrides``.
     controller : Controller
         Designed on the nominal model.
     plant_overrides : mapping, optional
@@ -211,93 +300,54 @@ def simulate_closed_loop(
     sensor : HeaterSensor, optional
         Measurement model (default: ideal).
     duration : float, optional
-        Simulated time [s]; default ``cycles`` × the scene's gait period, or the scene duration.
+        Simulated time [s]; default ``cycles`` × the gait period, or the scene duration.
     cycles : int, optional
         Number of gait periods to simulate (used when ``duration`` is not given).
     startup_cycles : int
         Cycles excluded from the summary metrics.
     n_modes : int
         Modes of the true plant.
+    spec : GaitSpec, optional
+        The control goal: gait period, heater capability and PWM period, band, strip length and
+        temperature limit (default: the scene's, :meth:`GaitSpec.from_scene`; then the scene
+        needs a ``[control]`` table).
 
     Returns
     -------
     ClosedLoopResult
     """
     scene = load_scene(scene)
-    ctrl = scene.control
-    if ctrl is None:
-        raise ValueError("scene has no [control] table: band_mm, power_max, ... are needed")
-    if duration is None:
-        period = ctrl.period or scene.heater.schedule.period or scene.simulation.duration
-        duration = float(cycles * period) if cycles is not None else scene.simulation.duration
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0 s, got {duration!r}")
-    plant, power_max = true_plant(scene, plant_overrides, n_modes)
-    heater = Heater(power_max, ctrl.pwm_period if ctrl.pwm_period is not None else 0.5)
-    sensor = sensor if sensor is not None else HeaterSensor()
-    stepper = _ExactStepper(ModalModel(plant))
+    if spec is None:
+        if scene.control is None:
+            raise ValueError("scene has no [control] table: band_mm, power_max, ... are needed")
+        spec = GaitSpec.from_scene(scene)
+    duration = _duration(spec, scene, duration, cycles)
+    plant, power_max = true_plant(scene, plant_overrides, n_modes, spec=spec)
     controller.reset()
     slot = float(controller.sample_time)
-    n_slots = math.ceil(duration / slot - 1e-9)
-
-    times: list[float] = []
-    t_heater: list[float] = []
-    t_max: list[float] = []
-    nodes: list[NDArray[np.float64]] = []
-    powers: list[float] = []
-    meas_t = np.empty(n_slots)
-    meas = np.empty(n_slots)
-    duties = np.empty(n_slots)
-    t = 0.0
-    for k in range(n_slots):
-        t = k * slot
-        th, tm, tn = stepper.outputs()
-        reading = sensor.read(th)
-        meas_t[k] = t
-        meas[k] = np.nan if reading is None else reading
-        duty = float(controller.step(t, reading))
-        duties[k] = duty
-        elapsed = 0.0
-        for length, power in heater.segments(duty, slot):
-            if elapsed > 0.0:
-                th, tm, tn = stepper.outputs()
-            times.append(t + elapsed)
-            t_heater.append(th)
-            t_max.append(tm)
-            nodes.append(tn)
-            powers.append(power)
-            stepper.advance(length, power)
-            elapsed += length
-    th, tm, tn = stepper.outputs()
-    times.append(n_slots * slot)
-    t_heater.append(th)
-    t_max.append(tm)
-    nodes.append(tn)
-    powers.append(stepper.last_power)
-
-    t_arr = np.asarray(times)
-    kappa = plant.curvature(np.asarray(nodes))
+    trace = _run_slots(
+        _ExactStepper(ModalModel(plant)),
+        controller,
+        spec.heater(power_max),
+        sensor if sensor is not None else HeaterSensor(),
+        math.ceil(duration / slot - 1e-9),
+    )
+    t_arr = np.asarray(trace.times)
     result = ClosedLoopResult(
         t=t_arr,
-        T_heater=np.asarray(t_heater),
-        T_max=np.asarray(t_max),
-        curvature=np.asarray(kappa, dtype=float),
-        power=np.asarray(powers),
-        t_measured=meas_t,
-        measured=meas,
-        duty=duties,
+        T_heater=np.asarray(trace.T_heater),
+        T_max=np.asarray(trace.T_max),
+        curvature=np.asarray(plant.curvature(np.asarray(trace.nodes)), dtype=float),
+        power=np.asarray(trace.power),
+        t_measured=trace.t_measured,
+        measured=trace.measured,
+        duty=trace.duty,
         cycles=[],
     )
-    band = ctrl.band_mm
-    length = ctrl.strip_length or 17e-3
-    starts = list(controller.cycle_starts)
-    if len(starts) >= 2:
-        # the run's end closes the last cycle if that cycle has had a full typical period
-        typical = float(np.median(np.diff(starts)))
-        if t_arr[-1] - starts[-1] >= typical * (1 - 1e-6):
-            starts.append(float(t_arr[-1]))
-    result.cycles = cycle_metrics(result, starts, band, length)
-    result.summary = summarise(result, band, startup_cycles, ctrl.temperature_limit)
+    starts = _complete_cycle_starts(controller.cycle_starts, float(t_arr[-1]))
+    result.cycles = cycle_metrics(result, starts, spec.band_mm, spec.strip_length)
+    limit = spec.temperature_limit if spec.has_temperature_limit else None
+    result.summary = summarise(result, spec.band_mm, startup_cycles, limit)
     result.summary["controller"] = controller.name
     result.summary["overrides"] = dict(plant_overrides or {})
     return result

@@ -24,6 +24,7 @@ No intra-cycle feedback is used: each cycle itself is open loop.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +34,14 @@ from plant import Plant
 from .actuators import Heater
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter
-from .feedforward import PulsedGait, design_pulsed_gait, pulse_duties, pulse_segments
+from .feedforward import (
+    PulsedGait,
+    design_pulsed_gait,
+    gait_spec,
+    pulse_duties,
+    pulse_segments,
+)
+from .goal import GaitSpec
 
 __all__ = [
     "CycleRegulator",
@@ -65,8 +73,8 @@ def cycle_outputs(
     heat = _segments_until(segments, on_time)
     x_peak = model.run(x0, heat)
     p_left = heat[-1][1] if heat else 0.0
-    t_peak = float(model.temperatures(x_peak, p_left)[0, 0])
-    t_trough = float(model.temperatures(x0, segments[-1][1])[0, 0])
+    t_peak = float(model.heater_temperature(x_peak, p_left)[0])
+    t_trough = float(model.heater_temperature(x0, segments[-1][1])[0])
     return np.array([t_peak, t_trough])
 
 
@@ -175,8 +183,8 @@ class CycleRegulator:
         offset = self.estimator.offset if offset is None else offset
         return np.array(
             [
-                float(model.temperatures(x_peak, p_left)[0, 0]) + offset,
-                float(model.temperatures(x_end, segments[-1][1])[0, 0]) + offset,
+                float(model.heater_temperature(x_peak, p_left)[0]) + offset,
+                float(model.heater_temperature(x_end, segments[-1][1])[0]) + offset,
             ]
         )
 
@@ -306,7 +314,7 @@ class CycleRegulator:
             x_end = self.estimator.model.run(x, part)
             p_left = part[-1][1] if part else self.estimator.last_power
             self.peak = float(
-                self.estimator.model.temperatures(x_end, p_left)[0, 0] + self.estimator.offset
+                self.estimator.model.heater_temperature(x_end, p_left)[0] + self.estimator.offset
             )
         self.estimator.predict(segments)
         return duty
@@ -330,15 +338,13 @@ def learning_noise_gain(gain: float) -> float:
 
 def design_cycle_regulator(
     plant: Plant,
-    band_mm: tuple[float, float],
+    band_mm: tuple[float, float] | None = None,
     *,
-    period: float,
-    power_max: float,
-    pwm_period: float = 0.5,
-    temperature_limit: float | None = None,
+    spec: GaitSpec | None = None,
     margin: tuple[float, float] = (0.01, 0.015),
     learning_gain: float = 0.3,
     estimator: EstimatorSettings | None = None,
+    **goal: Any,
 ) -> CycleRegulator:
     """Design the cycle-to-cycle regulator on the nominal plant.
 
@@ -346,44 +352,38 @@ def design_cycle_regulator(
     ----------
     plant : Plant
         Nominal plant.
-    band_mm : (float, float)
-        Radius band [mm].
-    period : float
-        Gait period [s] (a whole number of PWM slots).
-    power_max : float
-        Nominal heater capability [W].
-    pwm_period : float
-        PWM period and control slot [s].
-    temperature_limit : float, optional
-        [°C].
+    band_mm : (float, float), optional
+        Radius band [mm] (default: the goal's).
+    spec : GaitSpec, optional
+        The control goal: band, gait period [s] (a whole number of PWM slots), heater
+        capability [W], PWM period and control slot [s], temperature limit [°C] (default: the
+        plant's scene, :meth:`GaitSpec.from_scene`).
     margin : (float, float)
         Aim this fraction inside the small and the large edge.
     learning_gain : float
         g of the integral law after start-up, in (0, 1]: the loop pole is 1 − g and white noise
         on the measured extremes is passed to d̂ with RMS gain :func:`learning_noise_gain`.
     estimator : EstimatorSettings, optional
+    **goal
+        Fields of the goal to override (``period``, ``power_max``, ``pwm_period``,
+        ``temperature_limit``; see :func:`~controllers.feedforward.gait_spec`).
 
     Raises
     ------
     Infeasible
         From the feedforward design if the band cannot be spanned.
     ValueError
-        If the cycle map's sensitivity is singular at the nominal orbit.
+        If the cycle map's sensitivity is singular at the nominal orbit, or the goal has no band.
     """
     if not 0.0 < learning_gain <= 1.0:
         raise ValueError(f"learning_gain must lie in (0, 1], got {learning_gain!r}")
+    resolved = gait_spec(plant.scene, spec, band_mm=band_mm, **goal)
+    band = resolved.require_band()
+    period, power_max, slot = resolved.period, resolved.power_max, resolved.slot
     model = ModalModel(plant)
-    slot = pwm_period if pwm_period > 0 else 0.5
-    heater = Heater(power_max, pwm_period)
-    target = (band_mm[0] * (1 + margin[0]), band_mm[1] * (1 - margin[1]))
-    gait = design_pulsed_gait(
-        model,
-        target,
-        power_max=power_max,
-        period=period,
-        temperature_limit=temperature_limit,
-        pwm_period=pwm_period,
-    )
+    heater = resolved.heater()
+    target = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
+    gait = design_pulsed_gait(model, target, spec=resolved)
     y_ref = cycle_outputs(model, gait.power, gait.on_time, period, heater)
     sens = cycle_sensitivity(model, gait.power, gait.on_time, period, heater)
     if abs(np.linalg.det(sens)) < 1e-12 * np.linalg.norm(sens) ** 2:

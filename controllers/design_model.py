@@ -57,9 +57,19 @@ class ModalModel:
         """Number of modal states."""
         return int(self.rates.size)
 
+    def decay(self, duration: float) -> NDArray[np.float64]:
+        """Diagonal of the state transition over ``duration`` [s]: e^(−μ·duration) per mode."""
+        return np.exp(-self.rates * duration)
+
+    @property
+    def heater_output(self) -> tuple[NDArray[np.float64], float]:
+        """The heater plane's row of the output matrix [K per state] and feedthrough [K/W]."""
+        row = self.layout.heater
+        return self.c[row], float(self.d[row])
+
     def advance(self, x: NDArray[np.float64], duration: float, power: float) -> NDArray[np.float64]:
         """State after ``duration`` [s] at constant ``power`` [W] (exact)."""
-        decay = np.exp(-self.rates * duration)
+        decay = self.decay(duration)
         equilibrium = self.gain_per_watt * power / self.rates
         return equilibrium + (x - equilibrium) * decay
 
@@ -81,6 +91,15 @@ class ModalModel:
         xs = np.atleast_2d(x)
         p = np.broadcast_to(np.asarray(power, dtype=float), xs.shape[:1])
         return xs @ self.c.T + p[:, None] * self.d[None, :] + self.ambient
+
+    def heater_temperature(
+        self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0
+    ) -> NDArray[np.float64]:
+        """Heater-plane temperature [°C] for state(s) ``x`` (..., n), shape (m,).
+
+        ``power`` [W] is the input's left limit, as in :meth:`temperatures`.
+        """
+        return self.layout.split(self.temperatures(x, power)).heater
 
     def outputs(self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0) -> Outputs:
         """Heater temperature, maximum temperature and curvature for state(s) ``x``."""

@@ -17,7 +17,14 @@ from numpy.typing import NDArray
 
 from .design_model import ModalModel
 
-__all__ = ["CoolingLog", "EstimatorSettings", "ModalKalmanFilter", "fit_cooling", "fit_trough"]
+__all__ = [
+    "CoolingLog",
+    "EstimatorSettings",
+    "ModalKalmanFilter",
+    "fit_cooling",
+    "fit_trough",
+    "offset_augmented",
+]
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,27 @@ class EstimatorSettings:
     measurement_noise: float = 0.3
     model_error: float = 0.1
     offset_drift: float = 0.02
+
+
+def offset_augmented(
+    model: ModalModel, sample_time: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-slot (A, C) of the modal state augmented with a constant temperature offset.
+
+    A = diag(e^(−μ·Ts), 1) advances the modes over one slot of ``sample_time`` [s] with the heater
+    off (the input enters the filter as the exact step of the power actually applied, not
+    through A); C [K per state] reads the heater plane: its row of the output matrix, plus the
+    offset.
+
+    Returns
+    -------
+    a : ndarray, shape (n + 1, n + 1)
+    c : ndarray, shape (1, n + 1)
+    """
+    row, _ = model.heater_output
+    a = np.diag(np.append(model.decay(sample_time), 1.0))
+    c = np.append(row, 1.0)[None, :]
+    return a, c
 
 
 class ModalKalmanFilter:
@@ -66,12 +94,7 @@ class ModalKalmanFilter:
         self.model = model
         self.settings = settings or EstimatorSettings()
         n = model.n_states
-        a = np.zeros((n + 1, n + 1))
-        a[:n, :n] = np.diag(np.exp(-model.rates * sample_time))
-        a[n, n] = 1.0
-        c = np.zeros((1, n + 1))
-        c[0, :n] = model.c[0]
-        c[0, n] = 1.0
+        a, c = offset_augmented(model, sample_time)
         scale = np.abs(model.steady_state(power_max))
         q = np.diag(
             np.append((self.settings.model_error * scale) ** 2, self.settings.offset_drift**2)
@@ -116,15 +139,19 @@ class ModalKalmanFilter:
     def T_heater(self) -> float:
         """Estimated heater-plane temperature [°C] (offset included)."""
         m = self.model
+        feedthrough = m.heater_output[1]
         return float(
-            self.c[: self.n] @ self.x[: self.n] + m.d[0] * self.last_power + m.ambient + self.x[-1]
+            self.c[: self.n] @ self.x[: self.n]
+            + feedthrough * self.last_power
+            + m.ambient
+            + self.x[-1]
         )
 
     def curvature(self) -> float:
         """Estimated curvature [1/m], treating the offset as an ambient shift of every layer."""
         m = self.model
         temps = m.temperatures(self.x[: self.n], self.last_power)[0] + self.x[-1]
-        return float(m.cmap(temps[1 + m.n_profile :]))
+        return float(m.cmap(m.layout.split(temps).nodes))
 
 
 def fit_trough(
@@ -210,7 +237,7 @@ class CoolingLog:
             self._state = estimator.x[:-1].copy()
         else:
             self._state = model.advance(self._state, slot, 0.0)
-        curve = float(model.temperatures(self._state, 0.0)[0, 0])
+        curve = float(model.heater_temperature(self._state, 0.0)[0])
         self.readings.append((measurement, curve))
 
     def trough(self) -> float | None:

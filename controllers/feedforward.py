@@ -9,22 +9,26 @@ conditions R(t_on) = R_lo and R(T) = R_hi fix two of (P, t_on, T).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq, least_squares
 
-from plant import radius_mm
+from plant import Scene, radius_mm
 
 from .actuators import Heater
 from .design_model import ModalModel
+from .goal import GaitSpec
 
 __all__ = [
     "Infeasible",
     "PulsedGait",
     "StaticPoint",
     "design_pulsed_gait",
+    "gait_spec",
     "orbit_extremes",
     "power_limit",
     "pulse_duties",
@@ -95,6 +99,35 @@ class PulsedGait:
     def energy_per_cycle_J(self) -> float:
         """Heater energy per period [J]."""
         return self.power * self.on_time
+
+
+def gait_spec(scene: Scene, spec: GaitSpec | None = None, **overrides: Any) -> GaitSpec:
+    """The control goal a designer works to: ``spec`` (default: the scene's) after ``overrides``.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene (its ``[control]`` table, :meth:`GaitSpec.from_scene`).
+    spec : GaitSpec, optional
+        An already resolved goal; ``overrides`` then replace its fields.
+    **overrides
+        ``band_mm`` [mm], ``period`` [s], ``power_max`` [W], ``temperature_limit`` [°C] (``inf``:
+        none), ``pwm_period`` [s] (0: continuous), ``strip_length`` [m]; ``None`` keeps the value.
+
+    Raises
+    ------
+    ValueError
+        An unknown field name or a value out of range (the message names it).
+    """
+    if spec is None:
+        return GaitSpec.from_scene(scene, **overrides)
+    changes = {name: value for name, value in overrides.items() if value is not None}
+    unknown = sorted(set(changes) - set(GaitSpec.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"unknown GaitSpec field(s) {unknown}")
+    if "band_mm" in changes:
+        changes["band_mm"] = (float(changes["band_mm"][0]), float(changes["band_mm"][1]))
+    return dataclasses.replace(spec, **changes)
 
 
 def pulse_duties(
@@ -244,32 +277,38 @@ def _reachable_band(
 
 def design_pulsed_gait(
     model: ModalModel,
-    band_mm: tuple[float, float],
+    band_mm: tuple[float, float] | None = None,
     *,
-    power_max: float,
+    spec: GaitSpec | None = None,
+    power_max: float | None = None,
     period: float | None = None,
     power: float | None = None,
     temperature_limit: float | None = None,
-    pwm_period: float = 0.0,
+    pwm_period: float | None = None,
 ) -> PulsedGait:
-    """The pulsed schedule whose periodic steady state spans ``band_mm`` exactly.
+    """The pulsed schedule whose periodic steady state spans the band exactly.
 
-    Give exactly one of ``period`` (then power and on-time are solved) or ``power`` (then on-time
-    and period are solved).
+    With ``power`` given, the on-time and the period are solved; otherwise the period is the
+    goal's and the power and the on-time are solved.
 
     Parameters
     ----------
     model : ModalModel
         Nominal design model.
-    band_mm : (float, float)
+    band_mm : (float, float), optional
         Target radius band (low, high) [mm].
-    power_max : float
+    spec : GaitSpec, optional
+        The control goal (default: the model's scene, :func:`gait_spec`); ``band_mm``,
+        ``power_max``, ``period``, ``temperature_limit`` and ``pwm_period`` override its fields.
+    power_max : float, optional
         Heater capability [W].
-    period, power : float, optional
-        The fixed quantity [s] or [W].
+    period : float, optional
+        Fixed gait period [s] (not with ``power``).
+    power : float, optional
+        Fixed power during the on-time [W].
     temperature_limit : float, optional
         Never-exceed temperature anywhere [°C].
-    pwm_period : float
+    pwm_period : float, optional
         PWM period of the heater [s] (0: continuous power); the orbit is solved as the PWM
         heater realises it, ripple included.
 
@@ -282,13 +321,32 @@ def design_pulsed_gait(
     Infeasible
         With the reachable band when the heater, the temperature limit or the period cannot
         produce the band.
+    ValueError
+        If both ``period`` and ``power`` are given, or the goal has no band.
     """
-    if (period is None) == (power is None):
+    if period is not None and power is not None:
         raise ValueError("give exactly one of period or power")
+    goal = gait_spec(
+        model.plant.scene,
+        spec,
+        band_mm=band_mm,
+        power_max=power_max,
+        period=period,
+        temperature_limit=temperature_limit,
+        pwm_period=pwm_period,
+    )
+    return _solve_pulsed_gait(model, goal, None if power is not None else goal.period, power)
+
+
+def _solve_pulsed_gait(
+    model: ModalModel, goal: GaitSpec, period: float | None, power: float | None
+) -> PulsedGait:
+    """:func:`design_pulsed_gait` for a resolved goal and one fixed quantity."""
+    band_mm = goal.require_band()
     r_lo, r_hi = band_mm
-    heater = Heater(power_max, pwm_period) if pwm_period > 0 else None
-    if not 0 < r_lo < r_hi:
-        raise ValueError(f"band_mm needs 0 < low < high, got {band_mm!r}")
+    power_max = goal.power_max
+    temperature_limit = goal.temperature_limit if goal.has_temperature_limit else None
+    heater = goal.heater() if goal.pwm_period > 0 else None
     p_lim = power_limit(model, power_max, temperature_limit)
     if power is not None and power > p_lim * (1 + 1e-12):
         raise Infeasible(

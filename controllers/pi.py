@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -27,16 +28,19 @@ from plant.export import to_statespace
 from .actuators import Heater
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
-from .feedforward import Infeasible, power_limit, static_inverse
+from .feedforward import Infeasible, gait_spec, power_limit, static_inverse
+from .goal import GaitSpec
 
 __all__ = [
     "PIController",
     "PIGains",
     "PIGait",
+    "PIGaitTargets",
     "PISpec",
     "design_pi",
     "design_pi_gait",
     "fit_trough",
+    "pi_gait_targets",
 ]
 
 
@@ -176,19 +180,48 @@ class PIController:
         return u
 
 
+@dataclass(frozen=True)
+class PIGaitTargets:
+    """The nominal orbit a :class:`PIGait` is designed on (fixed at design time).
+
+    Attributes
+    ----------
+    T_hot : float
+        Hold setpoint: the sampled heater temperature whose PWM ripple dips to the small-radius
+        target [°C].
+    power_hot : float
+        Hold power, the PI's feedforward [W].
+    T_boost : float
+        Heater temperature at which the full-power boost ends [°C].
+    T_trough : float
+        Nominal heater temperature at the end of cooling [°C].
+    trough_sensitivity : float
+        d(trough temperature)/d(heat time) on the nominal orbit [K/s].
+    heat_time : float
+        Nominal heating time per cycle [s].
+    """
+
+    T_hot: float
+    power_hot: float
+    T_boost: float
+    T_trough: float
+    trough_sensitivity: float
+    heat_time: float
+
+
 @dataclass
 class PIGait:
     """Gait controller: boost, PI hold at the hot edge, heater off to the period end.
 
     Every cycle of fixed ``period`` has three phases:
 
-    1. *boost*: full power until the heater temperature reaches :attr:`T_boost`, the value at
+    1. *boost*: full power until the heater temperature reaches ``targets.T_boost``, the value at
        which, on the nominal orbit, the slowest mode is 95 % of the way to its hold value (the
        fast, local part of the heater temperature hardly depends on h or ambient, so the
        threshold carries over to a mismatched strip; the model predicts the rise within a slot,
        so the boost can end inside one);
     2. *hold*: the PI, with the hold power as feedforward, keeps the measured heater temperature
-       at :attr:`T_hot` until ``heat_time``;
+       at ``targets.T_hot`` until ``heat_time``;
     3. *cool*: heater off until the period ends.
 
     Once per cycle the trough (fitted by :class:`~controllers.estimator.CoolingLog` to the last
@@ -205,12 +238,7 @@ class PIGait:
     pi: PIController
     estimator: ModalKalmanFilter
     model: ModalModel
-    T_hot: float
-    power_hot: float
-    T_boost: float
-    T_trough: float
-    trough_sensitivity: float
-    heat_time_nominal: float
+    targets: PIGaitTargets
     period: float
     power_max: float
     heater: Heater
@@ -229,8 +257,8 @@ class PIGait:
         self.estimator.reset()
         self.pi.reset()
         self.cycle_starts = []
-        self.heat_time = self.heat_time_nominal
-        self.sensitivity = self.trough_sensitivity
+        self.heat_time = self.targets.heat_time
+        self.sensitivity = self.targets.trough_sensitivity
         self.boosting = False
         self.history = []
         self.cooling.reset()
@@ -239,11 +267,11 @@ class PIGait:
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
         trough = self.cooling.trough()
         if k >= 2 and trough is not None:
-            error = trough - self.T_trough
+            error = trough - self.targets.T_trough
             last = self.history[-1] if self.history else None
             if last is not None and abs(self.heat_time - last["heat_time_before"]) > 0.05:
                 secant = (trough - last["trough"]) / (self.heat_time - last["heat_time_before"])
-                nominal = self.trough_sensitivity
+                nominal = self.targets.trough_sensitivity
                 self.sensitivity = float(np.clip(secant, 0.5 * nominal, 2.0 * nominal))
             # full steps while the start-up error dominates, then a gain that averages noise
             gain = 1.0 if k <= 3 else self.trough_gain
@@ -271,20 +299,21 @@ class PIGait:
         reading = measurement if measurement is not None else self.estimator.T_heater
         if self.boosting and t >= heat_end:
             self.boosting = False  # never boost past the heating phase, whatever the estimate
+        hold = self.targets
         if self.boosting:
             m = self.model
             x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
-            rise = float(m.temperatures(x_full, self.power_max)[0, 0]) - self.estimator.T_heater
-            if rise > 0 and reading + rise > self.T_boost:
-                frac = min(1.0, max(0.0, (self.T_boost - reading) / rise))
-                duty = frac + (1.0 - frac) * self.power_hot / self.power_max
+            rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
+            if rise > 0 and reading + rise > hold.T_boost:
+                frac = min(1.0, max(0.0, (hold.T_boost - reading) / rise))
+                duty = frac + (1.0 - frac) * hold.power_hot / self.power_max
                 self.boosting = False
             else:
                 duty = 1.0
         elif t < heat_end:
             # the hold regulates the sensor itself (integral action averages its noise); the
             # model-based estimate only stands in for a lost sample
-            power = self.pi.update(self.T_hot, reading, self.power_hot)
+            power = self.pi.update(hold.T_hot, reading, hold.power_hot)
             duty = power / self.power_max * min(1.0, (heat_end - t) / slot)
         else:
             duty = 0.0
@@ -345,18 +374,76 @@ def _cooling_to_radius(
     return float(model.outputs(x_sw, 0.0).T_heater[0]), float(t_cool)
 
 
+def _boost_threshold(
+    model: ModalModel, x_trough: np.ndarray, power_hot: float, power_max: float, fraction: float
+) -> float:
+    """Heater temperature [°C] when the slowest mode, rising from ``x_trough`` at full power
+    [W], has covered ``fraction`` of its way to its value at the hold power [W]."""
+    mu, b = float(model.rates[0]), float(model.gain_per_watt[0])
+    full = b * power_max / mu
+    target = float(x_trough[0]) + fraction * (b * power_hot / mu - float(x_trough[0]))
+    t_boost = math.log((full - float(x_trough[0])) / (full - target)) / mu
+    x_boost = model.advance(x_trough, t_boost, power_max)
+    return float(model.heater_temperature(x_boost, power_max)[0])
+
+
+def pi_gait_targets(
+    model: ModalModel,
+    goal: GaitSpec,
+    radii: tuple[float, float],
+    boost_fraction: float = 0.95,
+) -> PIGaitTargets:
+    """The nominal orbit of the PI gait whose extremes sit on ``radii`` (small, large) [mm].
+
+    Raises
+    ------
+    Infeasible
+        If the hold needs more than the usable power, or cooling cannot fit the period.
+    """
+    r_lo, r_hi = radii
+    slot, power_max, period = goal.slot, goal.power_max, goal.period
+    limit = goal.temperature_limit if goal.has_temperature_limit else None
+    p_lim = power_limit(model, power_max, limit)
+    hot = static_inverse(model, 1e3 / r_lo)
+    if hot.power_W > p_lim:
+        steady = float(radius_mm(model.outputs(model.steady_state(p_lim), p_lim).curvature)[0])
+        raise Infeasible(
+            f"holding {r_lo:.4g} mm needs {hot.power_W:.4g} W, above the usable {p_lim:.4g} W",
+            (steady, math.inf),
+        )
+    power_hot, t_hot = _hold_point(model, goal.heater(), slot, r_lo, hot.power_W)
+    x_hot = model.steady_state(power_hot)
+    t_trough, t_cool = _cooling_to_radius(model, x_hot, power_max, r_hi)
+    if period - t_cool <= 2 * slot:
+        raise Infeasible(
+            f"cooling from {r_lo:.4g} to {r_hi:.4g} mm takes {t_cool:.3g} s, leaving no time to "
+            f"heat within the {period:g} s period",
+            (r_lo, r_hi),
+        )
+    # d(trough temperature)/d(heat time) = − cooling rate at the trough [K/s]
+    delta = 1e-3
+    earlier = float(model.outputs(model.advance(x_hot, t_cool - delta, 0.0), 0.0).T_heater[0])
+    x_trough = model.advance(x_hot, t_cool, 0.0)
+    return PIGaitTargets(
+        T_hot=t_hot,
+        power_hot=power_hot,
+        T_boost=_boost_threshold(model, x_trough, power_hot, power_max, boost_fraction),
+        T_trough=t_trough,
+        trough_sensitivity=(earlier - t_trough) / delta,
+        heat_time=period - t_cool,
+    )
+
+
 def design_pi_gait(
     plant: Plant,
-    band_mm: tuple[float, float],
+    band_mm: tuple[float, float] | None = None,
     *,
-    period: float,
-    power_max: float,
-    pwm_period: float = 0.5,
-    temperature_limit: float | None = None,
-    spec: PISpec | None = None,
+    spec: GaitSpec | PISpec | None = None,
+    loop: PISpec | None = None,
     margin: tuple[float, float] = (0.01, 0.015),
     boost_fraction: float = 0.95,
     estimator: EstimatorSettings | None = None,
+    **goal: Any,
 ) -> PIGait:
     """Design the PI gait on the nominal plant.
 
@@ -364,17 +451,14 @@ def design_pi_gait(
     ----------
     plant : Plant
         Nominal design plant.
-    band_mm : (float, float)
-        Radius band [mm].
-    period : float
-        Gait period [s].
-    power_max : float
-        Nominal heater capability [W].
-    pwm_period : float
-        Control slot and PWM period [s].
-    temperature_limit : float, optional
-        [°C]; the hold must stay below it.
-    spec : PISpec, optional
+    band_mm : (float, float), optional
+        Radius band [mm] (default: the goal's).
+    spec : GaitSpec, optional
+        The control goal: band, gait period [s], heater capability [W], PWM period and control
+        slot [s], temperature limit [°C] that the hold must stay below (default: the plant's
+        scene, :meth:`GaitSpec.from_scene`).  A :class:`PISpec` here is taken as ``loop`` (this
+        keyword's former meaning).
+    loop : PISpec, optional
         Loop specification (its sample time is replaced by the slot).  Default: 0.3 rad/s
         crossover, 60° phase margin — a slower hold than :class:`PISpec`'s default, because
         the hold's reaction to sensor noise sets the state at which cooling starts, and the
@@ -387,64 +471,35 @@ def design_pi_gait(
         How far the full-power boost takes the slowest mode towards its hold value (below 1,
         so a strip that heats faster than designed does not overshoot the small-radius edge).
     estimator : EstimatorSettings, optional
+    **goal
+        Fields of the goal to override (``period``, ``power_max``, ``pwm_period``,
+        ``temperature_limit``; see :func:`~controllers.feedforward.gait_spec`).
 
     Raises
     ------
     Infeasible
         If the hold needs more than the usable power, or cooling cannot fit the period.
+    ValueError
+        If the goal has no band.
     """
+    if isinstance(spec, PISpec):
+        loop, spec = spec, None
+    resolved = gait_spec(plant.scene, spec, band_mm=band_mm, **goal)
+    band = resolved.require_band()
     model = ModalModel(plant)
-    slot = pwm_period if pwm_period > 0 else 0.5
-    base = spec or PISpec(crossover=0.3)
+    slot, power_max = resolved.slot, resolved.power_max
+    base = loop or PISpec(crossover=0.3)
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
-    r_lo = band_mm[0] * (1 + margin[0])
-    r_hi = band_mm[1] * (1 - margin[1])
-    p_lim = power_limit(model, power_max, temperature_limit)
-    heater = Heater(power_max, pwm_period)
-    hot = static_inverse(model, 1e3 / r_lo)
-    if hot.power_W > p_lim:
-        steady = float(radius_mm(model.outputs(model.steady_state(p_lim), p_lim).curvature)[0])
-        raise Infeasible(
-            f"holding {r_lo:.4g} mm needs {hot.power_W:.4g} W, above the usable {p_lim:.4g} W",
-            (steady, math.inf),
-        )
-    power_hot, t_hot = _hold_point(model, heater, slot, r_lo, hot.power_W)
-    x_hot = model.steady_state(power_hot)
-    t_trough, t_cool = _cooling_to_radius(model, x_hot, power_max, r_hi)
-    heat_time = period - t_cool
-    if heat_time <= 2 * slot:
-        raise Infeasible(
-            f"cooling from {r_lo:.4g} to {r_hi:.4g} mm takes {t_cool:.3g} s, leaving no time to "
-            f"heat within the {period:g} s period",
-            (r_lo, r_hi),
-        )
-    # d(trough temperature)/d(heat time) = − cooling rate at the trough [K/s]
-    delta = 1e-3
-    earlier = float(model.outputs(model.advance(x_hot, t_cool - delta, 0.0), 0.0).T_heater[0])
-    sensitivity = (earlier - t_trough) / delta
-    # boost threshold: heater temperature when the slowest mode, rising from the trough at full
-    # power, has covered `boost_fraction` of its way to the hold value
-    x_trough = model.advance(x_hot, t_cool, 0.0)
-    mu, b = float(model.rates[0]), float(model.gain_per_watt[0])
-    full = b * power_max / mu
-    target = float(x_trough[0]) + boost_fraction * (b * power_hot / mu - float(x_trough[0]))
-    t_boost = math.log((full - float(x_trough[0])) / (full - target)) / mu
-    x_boost = model.advance(x_trough, t_boost, power_max)
-    threshold = float(model.temperatures(x_boost, power_max)[0, 0])
+    radii = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
+    targets = pi_gait_targets(model, resolved, radii, boost_fraction)
     settings = estimator or EstimatorSettings()
-    kf = ModalKalmanFilter(model, slot, power_max, settings)
     return PIGait(
         pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),
-        estimator=kf,
+        estimator=ModalKalmanFilter(model, slot, power_max, settings),
         model=model,
-        T_hot=t_hot,
-        power_hot=power_hot,
-        T_boost=threshold,
-        T_trough=t_trough,
-        trough_sensitivity=sensitivity,
-        heat_time_nominal=heat_time,
-        period=period,
+        targets=targets,
+        period=resolved.period,
         power_max=power_max,
-        heater=heater,
+        heater=resolved.heater(),
         sample_time=slot,
     )

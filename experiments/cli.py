@@ -37,23 +37,7 @@ from typing import Any
 
 import numpy as np
 
-
-def _finite_or_none(values: np.ndarray) -> list[float | None]:
-    return [float(v) if math.isfinite(v) else None for v in np.asarray(values, dtype=float)]
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+from plant import finite_or_none, jsonable
 
 
 def simulation_report(
@@ -97,7 +81,7 @@ def simulation_report(
     if reference:
         result = plant.reference_simulate(scene)
     else:
-        from plant.model import simulate_choice
+        from plant import simulate_choice
 
         result = simulate_choice(choice)
     steady = choice.plant.steady(1.0)
@@ -106,13 +90,13 @@ def simulation_report(
         "T_heater": result.T_heater.tolist(),
         "T_max": result.T_max.tolist(),
         "curvature": result.curvature.tolist(),
-        "radius_mm": _finite_or_none(result.radius_mm),
+        "radius_mm": jsonable(np.asarray(result.radius_mm, dtype=float)),
         "steady": {
             "T_heater": steady["T_heater"],
-            "radius_mm": _finite_or_none(plant.radius_mm(np.array([steady["curvature"]])))[0],
+            "radius_mm": finite_or_none(plant.radius_mm(np.array([steady["curvature"]]))[0]),
         },
         "response_time": plant.response_time(choice.plant),
-        "info": _jsonable(result.info),
+        "info": jsonable(result.info),
     }
     return report, result
 
@@ -208,10 +192,10 @@ def _cmd_design(args: argparse.Namespace) -> int:
     if args.json or overrides or sensor:
         report = design_report(args.scene, overrides, sensor, args.cycles)
         if args.json:
-            json.dump(_jsonable(report), sys.stdout, allow_nan=False)
+            json.dump(jsonable(report), sys.stdout, allow_nan=False)
             sys.stdout.write("\n")
         else:
-            print(json.dumps(_jsonable(report), indent=2, allow_nan=False))
+            print(json.dumps(jsonable(report), indent=2, allow_nan=False))
         return 0 if report["feasible"] else 3
     run_main_job(args.scene, args.out, args.cycles)
     return 0
@@ -223,7 +207,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     overrides = _key_values(args.plant, "--plant")
     report = optimize_report(args.scene, args.objective, overrides)
     if args.json:
-        json.dump(_jsonable(report), sys.stdout, allow_nan=False)
+        json.dump(jsonable(report), sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
     else:
         keys = (
@@ -238,7 +222,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
             "paper_schedule",
         )
         for key in keys:
-            print(f"{key:18s} {_jsonable(report.get(key))}")
+            print(f"{key:18s} {jsonable(report.get(key))}")
         if not report["success"]:
             print(f"{'reason':18s} {report.get('reason')}")
     if args.compare:

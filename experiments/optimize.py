@@ -21,8 +21,8 @@ import numpy as np
 
 import plant
 from controllers import (
-    ClosedLoopResult,
     Controller,
+    GaitSpec,
     Infeasible,
     ModalModel,
     chord_mm,
@@ -33,8 +33,17 @@ from controllers.duty_cycle import DutyCycleResult, optimal_periodic_gait
 from controllers.mpc import design_mpc
 from plant.scene import override
 
-from .gait_regulation import CASES, DEFAULT_SCENE, METRIC_KEYS, design_controllers, run_case
-from .plots import plot_band_tracking
+from .cases import (
+    CASES,
+    DEFAULT_SCENE,
+    METRIC_KEYS,
+    Metrics,
+    design_controllers,
+    design_model,
+    metrics,
+    run_case,
+    run_cases,
+)
 
 __all__ = [
     "DutyPlayback",
@@ -45,35 +54,20 @@ __all__ = [
 ]
 
 
-def _fin(value: float | None) -> float | None:
-    return None if value is None or not math.isfinite(value) else float(value)
-
-
-def _design_model(scene: plant.Scene) -> ModalModel:
-    return ModalModel(plant.Plant.build(scene, n_modes=12, quadrature_points=8))
-
-
 def paper_schedule_report(
     scene: plant.Scene, model: ModalModel | None = None, power_max: float | None = None
 ) -> dict[str, Any]:
     """The paper-style pulsed schedule (fixed period, PWM heater) at the scene's band.
 
-    Energy per mm is the energy per cycle over the chord stride (chord = 2R sin(L/2R)); the radii
-    are the periodic orbit's extremes on the exact 12-mode model with the PWM ripple.
+    Energy per mm is the energy per cycle over the chord stride (chord = 2R sin(L/2R),
+    docs/theory.md); the radii are the periodic orbit's extremes on the exact 12-mode model with
+    the PWM ripple.  ``power_max`` [W] replaces the scene's heater capability.
     """
-    ctrl = scene.control
-    if ctrl is None or ctrl.band_mm is None or ctrl.period is None or ctrl.power_max is None:
-        raise ValueError("control: the scene needs band_mm, period and power_max")
-    model = model or _design_model(scene)
+    spec = GaitSpec.from_scene(scene, power_max=power_max)
+    spec.require_band()
+    model = model or design_model(scene)
     try:
-        gait = design_pulsed_gait(
-            model,
-            ctrl.band_mm,
-            power_max=power_max or ctrl.power_max,
-            period=ctrl.period,
-            temperature_limit=ctrl.temperature_limit,
-            pwm_period=ctrl.pwm_period if ctrl.pwm_period is not None else 0.5,
-        )
+        gait = design_pulsed_gait(model, spec=spec)
     except Infeasible as exc:
         return {
             "success": False,
@@ -82,7 +76,7 @@ def paper_schedule_report(
             "min_radius_mm": None,
             "max_radius_mm": None,
         }
-    length = ctrl.strip_length or 17e-3
+    length = spec.strip_length
     stride = float(abs(chord_mm(gait.max_radius_mm, length) - chord_mm(gait.min_radius_mm, length)))
     return {
         "success": True,
@@ -131,14 +125,11 @@ def optimize_report(
     p_max = changes.pop("power_max", None)
     if changes:
         sc = override(sc, changes)
-    model = _design_model(sc)
+    model = design_model(sc)
     result = optimal_periodic_gait(model, objective=objective, power_max=p_max)
     out = result.as_dict()
     paper = paper_schedule_report(sc, model, p_max)
-    out["paper_schedule"] = {
-        key: _fin(paper.get(key)) if isinstance(paper.get(key), float) else paper.get(key)
-        for key in paper
-    }
+    out["paper_schedule"] = plant.jsonable(paper)
     if result.success and paper.get("energy_per_mm_J"):
         out["energy_saving_vs_paper"] = 1.0 - out["energy_per_mm_J"] / paper["energy_per_mm_J"]
     return out
@@ -174,10 +165,6 @@ class DutyPlayback:
         return float(self.duty[k])
 
 
-def _metrics(result: ClosedLoopResult) -> dict[str, float | None]:
-    return {key: _fin(float(result.summary.get(key, math.nan))) for key in METRIC_KEYS}
-
-
 def mpc_metrics(
     scene: str | Path | Mapping[str, Any] | plant.Scene = DEFAULT_SCENE,
     plant_overrides: Mapping[str, Any] | None = None,
@@ -192,7 +179,7 @@ def mpc_metrics(
     sc = plant.load_scene(scene)
     ctl = design_mpc(sc)
     res = run_case(sc, ctl, dict(plant_overrides or {}), dict(sensor or {}), cycles)
-    out: dict[str, Any] = dict(_metrics(res))
+    out: dict[str, Any] = dict(metrics(res))
     times = np.asarray(ctl.info["step_times_s"])
     out["info"] = {
         "solver_failures": int(ctl.info["failures"]),
@@ -229,18 +216,17 @@ def run_comparison(
     out: str | Path = "out/optimize",
     cycles: int = 10,
     cases: list[str] | None = None,
-) -> dict[str, dict[str, dict[str, float | None]]]:
+) -> dict[str, dict[str, Metrics]]:
     """Optimal gait (open loop) and MPC vs feedforward (paper schedule), PI and cycle regulators.
 
     Prints one table per case (band violation, radii, period, speed, energy per mm) and saves
     ``duty.png`` and ``radius_<case>.png`` in ``out``.
     """
     sc = plant.load_scene(scene_source)
-    assert sc.control is not None and sc.control.band_mm is not None
-    band = sc.control.band_mm
+    lo, hi = GaitSpec.from_scene(sc).require_band()
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    model = _design_model(sc)
+    model = design_model(sc)
     gait = optimal_periodic_gait(model)
     paper = paper_schedule_report(sc, model)
     _plot_duties(folder / "duty.png", gait, paper, gait.slot_s)
@@ -252,29 +238,16 @@ def run_comparison(
     controllers: dict[str, Controller] = dict(design_controllers(sc))
     controllers["optimal"] = DutyPlayback(gait.duty, gait.slot_s)
     controllers["mpc"] = design_mpc(sc, gait)
-    table: dict[str, dict[str, dict[str, float | None]]] = {}
-    for case in cases or list(CASES):
-        overrides, sensor = CASES[case]
-        results = {
-            name: run_case(sc, c, overrides, sensor, cycles) for name, c in controllers.items()
-        }
-        table[case] = {name: _metrics(r) for name, r in results.items()}
-        print(f"\n{case}  (band {band[0]:g}-{band[1]:g} mm)")
-        print(
-            f"{'controller':12s}{'violation':>10s}{'R min':>8s}{'R max':>8s}{'period':>8s}"
-            f"{'speed':>9s}{'E/mm':>8s}{'peak T':>8s}"
-        )
-        for name, m in table[case].items():
-            c = {k: (m[k] if m[k] is not None else math.nan) for k in METRIC_KEYS}
-            print(
-                f"{name:12s}{c['band_violation_mm']:10.3f}{c['min_radius_mm']:8.3f}"
-                f"{c['max_radius_mm']:8.2f}{c['period_s']:8.2f}{c['speed_mm_s']:9.4f}"
-                f"{c['energy_per_mm_J']:8.3f}{c['peak_T_C']:8.1f}"
-            )
-        slug = case.replace(" ", "_").replace(".", "")
-        plot_band_tracking(folder / f"radius_{slug}.png", f"{sc.name}: {case}", results, band)
-    print(f"\nunits: mm, s, mm/s, J/mm, °C; plots in {folder}")
-    return table
+    columns = [key for key in METRIC_KEYS if key != "stroke_mm"]
+    return run_cases(
+        sc,
+        controllers,
+        cases or list(CASES),
+        cycles,
+        folder,
+        lambda _, case: f"{case}  (band {lo:g}-{hi:g} mm)",
+        columns,
+    )
 
 
 if __name__ == "__main__":  # pragma: no cover

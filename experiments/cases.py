@@ -1,0 +1,235 @@
+"""What the gait experiments share: the mismatch cases, the design, one run, its metrics, the table.
+
+:mod:`experiments.gait_regulation` (``lcegait design`` / ``demo``) and :mod:`experiments.optimize`
+(``lcegait optimize --compare``) both build on this module, which imports neither.  The control
+goal of a scene (band, period, heater, PWM, temperature limit) is resolved once, by
+:class:`controllers.GaitSpec`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import plant
+from controllers import (
+    ClosedLoopResult,
+    Controller,
+    GaitSpec,
+    HeaterSensor,
+    ModalModel,
+    OpenLoopGait,
+    design_cycle_regulator,
+    design_pi_gait,
+    design_pulsed_gait,
+    simulate_closed_loop,
+)
+
+from .plots import plot_band_tracking
+
+__all__ = [
+    "CASES",
+    "DEFAULT_SCENE",
+    "METRIC_KEYS",
+    "Metrics",
+    "design_controllers",
+    "design_model",
+    "design_plant",
+    "metrics",
+    "print_table",
+    "run_case",
+    "run_cases",
+]
+
+DEFAULT_SCENE = "gait-default"
+#: The metrics of one run in the JSON of ``lcegait design`` (docs/cli.md), in table order.
+METRIC_KEYS = (
+    "band_violation_mm",
+    "min_radius_mm",
+    "max_radius_mm",
+    "period_s",
+    "stroke_mm",
+    "speed_mm_s",
+    "energy_per_mm_J",
+    "peak_T_C",
+)
+
+# the band-tracking mismatch cases: (plant overrides as factors or values, sensor settings)
+CASES: dict[str, tuple[dict[str, Any], dict[str, float]]] = {
+    "nominal": ({}, {}),
+    "h x0.75": ({"h_scale": 0.75}, {}),
+    "h x1.25": ({"h_scale": 1.25}, {}),
+    "ambient 20 C": ({"ambient": 20.0}, {}),
+    "ambient 30 C": ({"ambient": 30.0}, {}),
+    "P_max x0.9": ({"power_max_scale": 0.9}, {}),
+    "noise 0.3 K": ({}, {"noise": 0.3}),
+}
+
+#: One run's :data:`METRIC_KEYS`, ``None`` where not finite (JSON null).
+Metrics = dict[str, float | None]
+
+
+def design_plant(scene: plant.Scene) -> plant.Plant:
+    """The nominal design plant of the experiments."""
+    # 12 modes with static correction and 8 Gauss points: well inside the PWM-slot dynamics
+    return plant.Plant.build(scene, n_modes=12, quadrature_points=8)
+
+
+def design_model(scene: plant.Scene) -> ModalModel:
+    """:func:`design_plant` as a :class:`controllers.ModalModel` (power in watts)."""
+    return ModalModel(design_plant(scene))
+
+
+def design_controllers(scene: plant.Scene) -> dict[str, Controller]:
+    """Feedforward, PI and cycle-to-cycle controllers designed on the nominal scene.
+
+    Raises
+    ------
+    Infeasible
+        If the band cannot be reached with the scene's heater, temperature limit and period.
+    ValueError
+        If the scene's ``[control]`` table states no band.
+    """
+    spec = GaitSpec.from_scene(scene)
+    spec.require_band()
+    p = design_plant(scene)
+    gait = design_pulsed_gait(ModalModel(p), spec=spec)
+    return {
+        "feedforward": OpenLoopGait(gait, spec.power_max, spec.slot),
+        "pi": design_pi_gait(p, spec=spec),
+        "cycle": design_cycle_regulator(p, spec=spec),
+    }
+
+
+def _true_overrides(scene: plant.Scene, overrides: Mapping[str, Any]) -> dict[str, float]:
+    """Turn the case shorthands (h_scale, power_max_scale) into override keys."""
+    out: dict[str, float] = {}
+    env = scene.environment
+    for key, value in overrides.items():
+        if key == "h_scale":
+            out["h_top"] = env.h_top * value
+            out["h_bottom"] = env.h_bottom * value
+        elif key == "power_max_scale":
+            out["power_max"] = GaitSpec.from_scene(scene).power_max * value
+        else:
+            out[key] = float(value)
+    return out
+
+
+def run_case(
+    scene: plant.Scene,
+    controller: Controller,
+    overrides: Mapping[str, Any],
+    sensor: Mapping[str, float],
+    cycles: int = 12,
+    startup_cycles: int = 3,
+) -> ClosedLoopResult:
+    """Simulate one controller on one (possibly mismatched) strip for start-up + ``cycles``.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene.
+    controller : Controller
+        Designed on ``scene``.
+    overrides : mapping
+        True-plant changes (:func:`plant.scene.override` keys, or the shorthands ``h_scale``,
+        ``power_max_scale`` [-] of :data:`CASES`).
+    sensor : mapping
+        :class:`controllers.HeaterSensor` settings (``noise`` [K], ``bias`` [K], ``dropout``,
+        ``seed``).
+    cycles, startup_cycles : int
+        Evaluated cycles and the start-up cycles before them.
+    """
+    settings = {k: float(v) for k, v in sensor.items() if k != "seed"}
+    seed = int(sensor.get("seed", 0))
+    return simulate_closed_loop(
+        scene,
+        controller,
+        plant_overrides=_true_overrides(scene, overrides),
+        sensor=HeaterSensor(**settings, seed=seed),
+        cycles=cycles + startup_cycles,
+        startup_cycles=startup_cycles,
+    )
+
+
+def metrics(result: ClosedLoopResult) -> Metrics:
+    """The :data:`METRIC_KEYS` of a run's summary (``None`` where missing or not finite)."""
+    return {key: plant.finite_or_none(result.summary.get(key, math.nan)) for key in METRIC_KEYS}
+
+
+# column title, width and decimals of each metric in the printed tables
+_COLUMNS = {
+    "band_violation_mm": ("violation", 10, 3),
+    "min_radius_mm": ("R min", 8, 3),
+    "max_radius_mm": ("R max", 8, 2),
+    "period_s": ("period", 8, 2),
+    "stroke_mm": ("stroke", 8, 2),
+    "speed_mm_s": ("speed", 9, 4),
+    "energy_per_mm_J": ("E/mm", 8, 3),
+    "peak_T_C": ("peak T", 8, 1),
+}
+
+
+def print_table(title: str, rows: Mapping[str, Metrics], keys: Sequence[str] = METRIC_KEYS) -> None:
+    """Print one case's table: a title line, a header, one row per controller (NaN for None)."""
+    print(f"\n{title}")
+    print(f"{'controller':12s}" + "".join(f"{_COLUMNS[k][0]:>{_COLUMNS[k][1]}s}" for k in keys))
+    for name, row in rows.items():
+        cells = []
+        for key in keys:
+            _, width, decimals = _COLUMNS[key]
+            value = row[key]
+            cells.append(f"{value if value is not None else math.nan:{width}.{decimals}f}")
+        print(f"{name:12s}" + "".join(cells))
+
+
+def run_cases(
+    scene: plant.Scene,
+    controllers: Mapping[str, Controller],
+    cases: Sequence[str],
+    cycles: int,
+    folder: Path,
+    title: Callable[[int, str], str],
+    keys: Sequence[str] = METRIC_KEYS,
+) -> dict[str, dict[str, Metrics]]:
+    """Run every controller on every case; print a table and save a radius plot per case.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene (its band is shaded in the plots).
+    controllers : mapping of str to Controller
+        Designed on ``scene``.
+    cases : sequence of str
+        Names in :data:`CASES`.
+    cycles : int
+        Evaluated cycles after the 3 start-up cycles.
+    folder : Path
+        Where ``radius_<case>.png`` go.
+    title : callable
+        (case index, case name) → the table's title line.
+    keys : sequence of str
+        Table columns (a subset of :data:`METRIC_KEYS`).
+
+    Returns
+    -------
+    dict
+        case → controller → :data:`METRIC_KEYS`.
+    """
+    band = GaitSpec.from_scene(scene).require_band()
+    table: dict[str, dict[str, Metrics]] = {}
+    for i, case in enumerate(cases):
+        overrides, sensor = CASES[case]
+        results = {
+            name: run_case(scene, ctl, overrides, sensor, cycles)
+            for name, ctl in controllers.items()
+        }
+        table[case] = {name: metrics(res) for name, res in results.items()}
+        print_table(title(i, case), table[case], keys)
+        slug = case.replace(" ", "_").replace(".", "")
+        plot_band_tracking(folder / f"radius_{slug}.png", f"{scene.name}: {case}", results, band)
+    print(f"\nunits: mm, s, mm/s, J/mm, °C; plots in {folder}")
+    return table
