@@ -195,8 +195,7 @@ class _ExactStepper:
 
 @dataclass
 class _Trace:
-    """What a run records: the true outputs at every slot start and switching instant, and the
-    sensor readings and duties per slot."""
+    """What a run records (true outputs at slot starts and switches; readings, duties per slot)."""
 
     n_slots: int
     times: list[float] = field(default_factory=list)
@@ -216,8 +215,7 @@ class _Trace:
     def sample(
         self, t: float, outputs: tuple[float, float, NDArray[np.float64]], power: float
     ) -> None:
-        """Record the true (T_heater, T_max, node temperatures) at ``t`` [s] and the power
-        [W] that follows."""
+        """Record the true (T_heater, T_max, nodes) at ``t`` [s] and the power [W] after it."""
         self.times.append(t)
         self.T_heater.append(outputs[0])
         self.T_max.append(outputs[1])
@@ -255,8 +253,10 @@ def _run_slots(
 
 
 def _complete_cycle_starts(starts: Sequence[float], t_end: float) -> list[float]:
-    """``starts`` closed by the run's end ``t_end`` [s] if the last cycle has had a full typical
-    period (the median of the others)."""
+    """``starts``, closed by the run's end ``t_end`` [s] after a full last cycle.
+
+    The last cycle is complete when it has lasted a typical period (the median of the others).
+    """
     out = list(starts)
     if len(out) >= 2:
         typical = float(np.median(np.diff(out)))

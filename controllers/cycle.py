@@ -348,22 +348,27 @@ def design_cycle_regulator(
 ) -> CycleRegulator:
     """Design the cycle-to-cycle regulator on the nominal plant.
 
+    The pulsed gait aimed ``margin`` inside the band (:func:`design_pulsed_gait`) gives the
+    first knobs and the target (peak, trough); the sensitivity of the exact periodic orbit at
+    it gives the integral law's S⁻¹.
+
     Parameters
     ----------
     plant : Plant
-        Nominal plant.
+        Nominal plant: the exact cycle map, its sensitivity and the Kalman filter use it.
     band_mm : (float, float), optional
-        Radius band [mm] (default: the goal's).
+        Radius band [mm] whose edges the cycle's peak and trough aim at (default: the goal's).
     spec : GaitSpec, optional
         The control goal: band, gait period [s] (a whole number of PWM slots), heater
         capability [W], PWM period and control slot [s], temperature limit [°C] (default: the
         plant's scene, :meth:`GaitSpec.from_scene`).
     margin : (float, float)
-        Aim this fraction inside the small and the large edge.
+        Aim the orbit's extremes this fraction inside the small and the large edge.
     learning_gain : float
         g of the integral law after start-up, in (0, 1]: the loop pole is 1 − g and white noise
         on the measured extremes is passed to d̂ with RMS gain :func:`learning_noise_gain`.
     estimator : EstimatorSettings, optional
+        Noise model of the Kalman filter whose state the start-up re-plans start from.
     **goal
         Fields of the goal to override (``period``, ``power_max``, ``pwm_period``,
         ``temperature_limit``; see :func:`~controllers.feedforward.gait_spec`).

@@ -122,9 +122,10 @@ def gait_spec(scene: Scene, spec: GaitSpec | None = None, **overrides: Any) -> G
     if spec is None:
         return GaitSpec.from_scene(scene, **overrides)
     changes = {name: value for name, value in overrides.items() if value is not None}
-    unknown = sorted(set(changes) - set(GaitSpec.__dataclass_fields__))
+    known = set(GaitSpec.__dataclass_fields__)
+    unknown = sorted(set(changes) - known)
     if unknown:
-        raise ValueError(f"unknown GaitSpec field(s) {unknown}")
+        raise ValueError(f"unknown GaitSpec field(s) {unknown}; known: {sorted(known)}")
     if "band_mm" in changes:
         changes["band_mm"] = (float(changes["band_mm"][0]), float(changes["band_mm"][1]))
     return dataclasses.replace(spec, **changes)

@@ -377,8 +377,11 @@ def _cooling_to_radius(
 def _boost_threshold(
     model: ModalModel, x_trough: np.ndarray, power_hot: float, power_max: float, fraction: float
 ) -> float:
-    """Heater temperature [°C] when the slowest mode, rising from ``x_trough`` at full power
-    [W], has covered ``fraction`` of its way to its value at the hold power [W]."""
+    """Heater temperature [°C] at which the full-power boost from ``x_trough`` ends.
+
+    That is when the slowest mode, rising at ``power_max`` [W], has covered ``fraction`` of its
+    way to its value at the hold power ``power_hot`` [W].
+    """
     mu, b = float(model.rates[0]), float(model.gain_per_watt[0])
     full = b * power_max / mu
     target = float(x_trough[0]) + fraction * (b * power_hot / mu - float(x_trough[0]))
@@ -447,12 +450,16 @@ def design_pi_gait(
 ) -> PIGait:
     """Design the PI gait on the nominal plant.
 
+    The loop is designed for the slot (:func:`design_pi`), the nominal orbit aimed ``margin``
+    inside the band (:func:`pi_gait_targets`), and the Kalman filter on the same model.
+
     Parameters
     ----------
     plant : Plant
-        Nominal design plant.
+        Nominal design plant: the loop, the hold point and the cooling length are designed on it.
     band_mm : (float, float), optional
-        Radius band [mm] (default: the goal's).
+        Radius band [mm] whose small edge the hold and whose large edge the cooling aim at
+        (default: the goal's).
     spec : GaitSpec, optional
         The control goal: band, gait period [s], heater capability [W], PWM period and control
         slot [s], temperature limit [°C] that the hold must stay below (default: the plant's
@@ -471,9 +478,11 @@ def design_pi_gait(
         How far the full-power boost takes the slowest mode towards its hold value (below 1,
         so a strip that heats faster than designed does not overshoot the small-radius edge).
     estimator : EstimatorSettings, optional
+        Noise model of the Kalman filter (it predicts the boost's end and stands in for lost
+        samples).
     **goal
-        Fields of the goal to override (``period``, ``power_max``, ``pwm_period``,
-        ``temperature_limit``; see :func:`~controllers.feedforward.gait_spec`).
+        ``period``, ``power_max``, ``pwm_period`` or ``temperature_limit`` in place of the
+        goal's (:func:`~controllers.feedforward.gait_spec`).
 
     Raises
     ------

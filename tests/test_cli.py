@@ -113,16 +113,11 @@ def test_design_json_contract(capsys) -> None:
     data = json.loads(capsys.readouterr().out)
     assert data["feasible"] is True
     assert set(data["controllers"]) == {"feedforward", "pi", "cycle", "mpc"}
-    keys = {
-        "band_violation_mm",
-        "min_radius_mm",
-        "max_radius_mm",
-        "period_s",
-        "stroke_mm",
-        "speed_mm_s",
-        "energy_per_mm_J",
-        "peak_T_C",
-    }
+    # the documented contract (docs/cli.md), restated here rather than taken from the code
+    keys = set(
+        "band_violation_mm min_radius_mm max_radius_mm period_s stroke_mm speed_mm_s"
+        " energy_per_mm_J peak_T_C".split()
+    )
     for metrics in data["controllers"].values():
         assert set(metrics) == keys
         assert 0 < metrics["min_radius_mm"] < metrics["max_radius_mm"]

@@ -25,6 +25,7 @@ from controllers import (
     simulate_closed_loop,
     static_inverse,
 )
+from experiments.cases import design_plant
 from experiments.gait_regulation import CASES, design_controllers, run_case
 from plant.export import to_nlsys, to_statespace
 
@@ -38,7 +39,7 @@ def scene() -> plant.Scene:
 
 @pytest.fixture(scope="module")
 def nominal(scene) -> plant.Plant:
-    return plant.Plant.build(scene, n_modes=12, quadrature_points=8)
+    return design_plant(scene)  # the experiments' design plant: 12 modes, 8 Gauss points
 
 
 @pytest.fixture(scope="module")
