@@ -197,37 +197,39 @@ class CycleRegulator:
         """
         x0 = np.zeros(self.estimator.model.n_states)
         theta = np.array([self.gait.power, self.gait.on_time])
-        lo = np.array([self.power_bounds[0], self.on_time_bounds[0]])
-        hi = np.array([self.power_bounds[1], self.on_time_bounds[1]])
-        steps = np.array([1e-3 * self.heater.power_max, 1e-2])
-        for _ in range(8):
-            base = self.predict(x0, theta, offset=0.0)
-            residual = base - self.y_ref
-            jac = np.column_stack(
-                [
-                    (self.predict(x0, theta + np.eye(2)[j] * steps[j], offset=0.0) - base)
-                    / steps[j]
-                    for j in (0, 1)
-                ]
-            )
-            delta = np.linalg.solve(jac, residual)
-            theta = np.clip(theta - delta, lo, hi)
-            if np.all(np.abs(delta) < 1e-7 * np.maximum(np.abs(theta), 1.0)):
-                break
-        return theta
+        return self._solve_knobs(x0, theta, np.zeros(2), offset=0.0, iterations=8)
 
     def _plan(self, x0: NDArray[np.float64], model_error: NDArray[np.float64]) -> None:
         """Knobs whose model prediction from ``x0``, plus ``model_error``, hits the targets."""
-        theta = self.theta.copy()
+        self.theta = self._solve_knobs(x0, self.theta.copy(), model_error, None, iterations=6)
+
+    def _knob_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Lower and upper limits of (power [W], on-time [s])."""
         lo = np.array([self.power_bounds[0], self.on_time_bounds[0]])
         hi = np.array([self.power_bounds[1], self.on_time_bounds[1]])
+        return lo, hi
+
+    def _solve_knobs(
+        self,
+        x0: NDArray[np.float64],
+        theta: NDArray[np.float64],
+        model_error: NDArray[np.float64],
+        offset: float | None,
+        iterations: int,
+    ) -> NDArray[np.float64]:
+        """Newton steps on the knobs, within their bounds, until the prediction hits the targets.
+
+        The prediction is :meth:`predict` from ``x0`` with ``offset`` [K], plus ``model_error``
+        [K]; the Jacobian is a forward difference of it.
+        """
+        lo, hi = self._knob_bounds()
         steps = np.array([1e-3 * self.heater.power_max, 1e-2])
-        for _ in range(6):
-            base = self.predict(x0, theta)
+        for _ in range(iterations):
+            base = self.predict(x0, theta, offset)
             residual = base + model_error - self.y_ref
             jac = np.column_stack(
                 [
-                    (self.predict(x0, theta + np.eye(2)[j] * steps[j]) - base) / steps[j]
+                    (self.predict(x0, theta + np.eye(2)[j] * steps[j], offset) - base) / steps[j]
                     for j in (0, 1)
                 ]
             )
@@ -238,7 +240,7 @@ class CycleRegulator:
             theta = np.clip(theta - delta, lo, hi)
             if np.all(np.abs(delta) < 1e-7 * np.maximum(np.abs(theta), 1.0)):
                 break
-        self.theta = theta
+        return theta
 
     def _startup_error(self, error: NDArray[np.float64]) -> NDArray[np.float64]:
         """Expected prediction error of the coming start-up cycle [K].
@@ -269,8 +271,7 @@ class CycleRegulator:
                 self._plan(x_now, self._startup_error(y - self.predicted))
             else:
                 # periodic regime: integral law on the cycle errors, pole 1 − g
-                lo = np.array([self.power_bounds[0], self.on_time_bounds[0]])
-                hi = np.array([self.power_bounds[1], self.on_time_bounds[1]])
+                lo, hi = self._knob_bounds()
                 step = self.learning_gain * self.inverse_sensitivity @ (y - self.y_ref)
                 self.theta = np.clip(self.theta - step, lo, hi)
             self.history.append(
