@@ -37,7 +37,6 @@ from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter
 from .feedforward import (
     PulsedGait,
     design_pulsed_gait,
-    gait_spec,
     pulse_duties,
     pulse_segments,
 )
@@ -372,7 +371,7 @@ def design_cycle_regulator(
         Noise model of the Kalman filter whose state the start-up re-plans start from.
     **goal
         Fields of the goal to override (``period``, ``power_max``, ``pwm_period``,
-        ``temperature_limit``; see :func:`~controllers.feedforward.gait_spec`).
+        ``temperature_limit``; see :meth:`~controllers.GaitSpec.resolve`).
 
     Raises
     ------
@@ -383,7 +382,7 @@ def design_cycle_regulator(
     """
     if not 0.0 < learning_gain <= 1.0:
         raise ValueError(f"learning_gain must lie in (0, 1], got {learning_gain!r}")
-    resolved = gait_spec(plant.scene, spec, band_mm=band_mm, **goal)
+    resolved = GaitSpec.resolve(plant.scene, spec, band_mm=band_mm, **goal)
     band = resolved.require_band()
     period, power_max, slot = resolved.period, resolved.power_max, resolved.slot
     model = ModalModel(plant)

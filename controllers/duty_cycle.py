@@ -16,7 +16,6 @@ which constraint cannot be met, and the result names it.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -43,7 +42,6 @@ __all__ = [
     "OCPSolution",
     "SolverSettings",
     "optimal_periodic_gait",
-    "resolve_gait_spec",
     "smooth_curvature",
     "verify_periodic_duties",
 ]
@@ -52,36 +50,6 @@ __all__ = [
 # from here (the module paths docs/api.md has named).
 
 Array = NDArray[np.float64]
-
-
-def resolve_gait_spec(scene: Scene, spec: GaitSpec | None = None, **overrides: Any) -> GaitSpec:
-    """The control goal: ``spec`` (default: the scene's), with the non-None ``overrides`` applied.
-
-    Parameters
-    ----------
-    scene : Scene
-        Gives the goal when ``spec`` is None (:meth:`GaitSpec.from_scene`).
-    spec : GaitSpec, optional
-        An already resolved goal.
-    **overrides
-        :class:`GaitSpec` fields (``band_mm`` [mm], ``period`` [s], ``power_max`` [W],
-        ``temperature_limit`` [°C], ``pwm_period`` [s], ``strip_length`` [m]); ``None`` keeps
-        the goal's value.
-
-    Raises
-    ------
-    ValueError
-        A value out of range or an unknown field (the message names it).
-    """
-    given = {key: value for key, value in overrides.items() if value is not None}
-    if spec is None:
-        return GaitSpec.from_scene(scene, **given)
-    unknown = sorted(set(given) - {f.name for f in dataclasses.fields(GaitSpec)})
-    if unknown:
-        raise ValueError(f"unknown GaitSpec field(s) {unknown}")
-    if "band_mm" in given:
-        given["band_mm"] = (float(given["band_mm"][0]), float(given["band_mm"][1]))
-    return dataclasses.replace(spec, **given) if given else spec
 
 
 # ----------------------------------------------------------------------------------------------
@@ -473,7 +441,7 @@ def optimal_periodic_gait(
         raise ValueError(f"objective must be 'energy', 'rate' or 'mix', got {objective!r}")
     settings = settings or SolverSettings()
     scene, model = _scene_and_model(model_or_scene)
-    spec = resolve_gait_spec(
+    spec = GaitSpec.resolve(
         scene, spec, band_mm=band_mm, period=period, power_max=power_max,
         temperature_limit=temperature_limit, strip_length=strip_length, pwm_period=slot,
     )  # fmt: skip

@@ -9,15 +9,13 @@ conditions R(t_on) = R_lo and R(T) = R_hi fix two of (P, t_on, T).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq, least_squares
 
-from plant import Scene, radius_mm
+from plant import radius_mm
 
 from .actuators import Heater
 from .design_model import ModalModel
@@ -28,7 +26,6 @@ __all__ = [
     "PulsedGait",
     "StaticPoint",
     "design_pulsed_gait",
-    "gait_spec",
     "orbit_extremes",
     "power_limit",
     "pulse_duties",
@@ -99,36 +96,6 @@ class PulsedGait:
     def energy_per_cycle_J(self) -> float:
         """Heater energy per period [J]."""
         return self.power * self.on_time
-
-
-def gait_spec(scene: Scene, spec: GaitSpec | None = None, **overrides: Any) -> GaitSpec:
-    """The control goal a designer works to: ``spec`` (default: the scene's) after ``overrides``.
-
-    Parameters
-    ----------
-    scene : Scene
-        The design scene (its ``[control]`` table, :meth:`GaitSpec.from_scene`).
-    spec : GaitSpec, optional
-        An already resolved goal; ``overrides`` then replace its fields.
-    **overrides
-        ``band_mm`` [mm], ``period`` [s], ``power_max`` [W], ``temperature_limit`` [°C] (``inf``:
-        none), ``pwm_period`` [s] (0: continuous), ``strip_length`` [m]; ``None`` keeps the value.
-
-    Raises
-    ------
-    ValueError
-        An unknown field name or a value out of range (the message names it).
-    """
-    if spec is None:
-        return GaitSpec.from_scene(scene, **overrides)
-    changes = {name: value for name, value in overrides.items() if value is not None}
-    known = set(GaitSpec.__dataclass_fields__)
-    unknown = sorted(set(changes) - known)
-    if unknown:
-        raise ValueError(f"unknown GaitSpec field(s) {unknown}; known: {sorted(known)}")
-    if "band_mm" in changes:
-        changes["band_mm"] = (float(changes["band_mm"][0]), float(changes["band_mm"][1]))
-    return dataclasses.replace(spec, **changes)
 
 
 def pulse_duties(
@@ -227,7 +194,10 @@ def static_inverse(model: ModalModel, curvature: float) -> StaticPoint:
         t for layer in cmap.layers if layer.shrink_strain for t in layer.shrink_strain.temperature
     ]
     t_top = max([*temps, ambient + 1.0])
-    uniform = lambda temp: float(cmap(np.full(nodes, temp))) - curvature  # noqa: E731
+
+    def uniform(temp: float) -> float:
+        return float(cmap(np.full(nodes, temp))) - curvature
+
     if nodes == 0 or uniform(t_top) < 0 or curvature <= 0:
         reach = float(cmap(np.full(nodes, t_top))) if nodes else 0.0
         raise Infeasible(
@@ -299,7 +269,7 @@ def design_pulsed_gait(
     band_mm : (float, float), optional
         Target radius band (low, high) [mm].
     spec : GaitSpec, optional
-        The control goal (default: the model's scene, :func:`gait_spec`); ``band_mm``,
+        The control goal (default: the model's scene, :meth:`GaitSpec.resolve`); ``band_mm``,
         ``power_max``, ``period``, ``temperature_limit`` and ``pwm_period`` override its fields.
     power_max : float, optional
         Heater capability [W].
@@ -327,7 +297,7 @@ def design_pulsed_gait(
     """
     if period is not None and power is not None:
         raise ValueError("give exactly one of period or power")
-    goal = gait_spec(
+    goal = GaitSpec.resolve(
         model.plant.scene,
         spec,
         band_mm=band_mm,

@@ -26,6 +26,7 @@ and the MPC alike).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -135,6 +136,48 @@ class GaitSpec:
             pwm_period=float(pick("pwm_period", DEFAULT_PWM_PERIOD)),
             strip_length=float(pick("strip_length", DEFAULT_STRIP_LENGTH)),
         )
+
+    @classmethod
+    def resolve(
+        cls,
+        scene: Scene | str | Mapping[str, Any],
+        spec: GaitSpec | None = None,
+        **overrides: Any,
+    ) -> GaitSpec:
+        """The goal a designer works to: ``spec`` (default: the scene's) after ``overrides``.
+
+        Every designer, the optimiser, the MPC and the harness call this with their
+        ``spec=`` argument and their explicit keyword arguments.
+
+        Parameters
+        ----------
+        scene : Scene, str or dict
+            Gives the goal when ``spec`` is None (:meth:`from_scene`).
+        spec : GaitSpec, optional
+            An already resolved goal; ``overrides`` then replace its fields.
+        **overrides
+            ``band_mm`` [mm], ``period`` [s], ``power_max`` [W], ``temperature_limit`` [°C]
+            (``inf``: none), ``pwm_period`` [s] (0: continuous), ``strip_length`` [m];
+            ``None`` keeps the value.
+
+        Raises
+        ------
+        ValueError
+            An unknown field name or a value out of range (the message names it).
+        """
+        if spec is None:
+            return cls.from_scene(scene, **overrides)
+        return spec.replace(**overrides)
+
+    def replace(self, **changes: Any) -> GaitSpec:
+        """A copy with the non-None ``changes`` applied (validated like the constructor)."""
+        given = {name: value for name, value in changes.items() if value is not None}
+        unknown = sorted(set(given) - _FIELDS)
+        if unknown:
+            raise ValueError(f"unknown GaitSpec field(s) {unknown}; known: {sorted(_FIELDS)}")
+        if "band_mm" in given:
+            given["band_mm"] = (float(given["band_mm"][0]), float(given["band_mm"][1]))
+        return dataclasses.replace(self, **given) if given else self
 
     @property
     def slot(self) -> float:

@@ -63,7 +63,7 @@ from plant import Plant, Scene
 
 from .actuators import Heater
 from .design_model import ModalModel
-from .duty_cycle import DutyCycleResult, optimal_periodic_gait, resolve_gait_spec
+from .duty_cycle import DutyCycleResult, optimal_periodic_gait
 from .estimator import EstimatorSettings, ModalKalmanFilter
 from .goal import GaitSpec
 from .ocp import DutyOCP, OCPModel, OCPSolution, SolverSettings
@@ -641,7 +641,7 @@ def design_mpc(
         from plant import load_scene
 
         design = Plant.build(load_scene(plant_or_scene), n_modes=12, quadrature_points=8)
-    spec = resolve_gait_spec(
+    spec = GaitSpec.resolve(
         design.scene, spec, band_mm=band_mm, power_max=power_max,
         temperature_limit=temperature_limit, pwm_period=pwm_period,
     )  # fmt: skip

@@ -28,7 +28,7 @@ from plant.export import to_statespace
 from .actuators import Heater
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
-from .feedforward import Infeasible, gait_spec, power_limit, static_inverse
+from .feedforward import Infeasible, power_limit, static_inverse
 from .goal import GaitSpec
 
 __all__ = [
@@ -482,7 +482,7 @@ def design_pi_gait(
         samples).
     **goal
         ``period``, ``power_max``, ``pwm_period`` or ``temperature_limit`` in place of the
-        goal's (:func:`~controllers.feedforward.gait_spec`).
+        goal's (:meth:`~controllers.GaitSpec.resolve`).
 
     Raises
     ------
@@ -493,7 +493,7 @@ def design_pi_gait(
     """
     if isinstance(spec, PISpec):
         loop, spec = spec, None
-    resolved = gait_spec(plant.scene, spec, band_mm=band_mm, **goal)
+    resolved = GaitSpec.resolve(plant.scene, spec, band_mm=band_mm, **goal)
     band = resolved.require_band()
     model = ModalModel(plant)
     slot, power_max = resolved.slot, resolved.power_max

@@ -39,9 +39,10 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import plant
+from plant import schedule_segments
 from plant.curvature import CURVATURE_FLOOR as _FLOOR
 from plant.fidelity import QUADRATURE_CANDIDATES
-from plant.scene import Scene, Schedule, load_scene, override, scene_to_dict, schedule_segments
+from plant.scene import Scene, Schedule, load_scene, override, scene_to_dict
 from plant.truth import ReferenceTruth, reference_truth
 
 from .timing import best_time, progress
@@ -206,9 +207,11 @@ FamilyTruth = ReferenceTruth
 
 
 def default_truth_factors(scene: Scene) -> tuple[int, int]:
-    """(F, 2F) of the truth: (4, 8) × the default cells, (2, 4) for schedules with more than
-    100 switches (fast PWM: the reference restarts at every switch, so it costs seconds per 100
-    switches on fine meshes)."""
+    """Refinements (F, 2F) of the truth: (4, 8) × the default cells, or (2, 4).
+
+    (2, 4) for schedules with more than 100 switches (fast PWM: the reference restarts at every
+    switch, so it costs seconds per 100 switches on fine meshes).
+    """
     horizon = float(scene.simulation.times[-1])
     starts, _ = schedule_segments(scene.heater.schedule, max(horizon, 1e-300))
     return (2, 4) if starts.size > 100 else (4, 8)

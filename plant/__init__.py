@@ -17,6 +17,7 @@ from .curvature import (
     radius_mm,
     section_properties,
 )
+from .drive import schedule_segments
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
 from .jsonable import finite_or_none, jsonable
 from .layout import OutputGroups, OutputLayout
@@ -48,7 +49,6 @@ from .scene import (
     load_scene,
     override,
     scene_to_dict,
-    schedule_segments,
 )
 from .scene_toml import dump_scene_toml
 from .simulation import simulate, simulate_choice

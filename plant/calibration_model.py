@@ -21,11 +21,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .curvature import CurvatureMap, curvature_map
+from .drive import schedule_segments
 from .model import Plant
 from .modes import steady_profile
 from .observations import Observation
 from .response import modal_outputs
-from .scene import Scene, Schedule, ShrinkCurve, schedule_segments
+from .scene import Scene, Schedule, ShrinkCurve
 
 __all__ = [
     "KAPPA_FLOOR",

@@ -161,7 +161,7 @@ def central_jacobian(
     upper: NDArray[np.float64],
     rel_step: float = 6e-6,
 ) -> NDArray[np.float64]:
-    """d fun / d x by central differences, one-sided where a bound is closer than the step.
+    """D fun / d x by central differences, one-sided where a bound is closer than the step.
 
     Parameters
     ----------
@@ -208,9 +208,11 @@ class ParameterBlock:
     scale: NDArray[np.float64]
 
     def apply(self, data: dict[str, Any], x: NDArray[np.float64]) -> None:  # pragma: no cover
+        """Write the block's internal values ``x`` into the scene dict ``data``."""
         raise NotImplementedError
 
     def physical(self, x: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
+        """The block's physical parameter values for internal values ``x``."""
         raise NotImplementedError
 
     def physical_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -222,7 +224,7 @@ class ParameterBlock:
         return np.zeros(0)
 
     def jacobian(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """d physical / d x by central differences kept inside the bounds."""
+        """D physical / d x by central differences kept inside the bounds."""
         return central_jacobian(self.physical, x, self.lower, self.upper, rel_step=1e-7)
 
     @property

@@ -130,7 +130,8 @@ def curvature_from_resultants(
     """
     n = np.asarray(axial_force, dtype=float)
     m = np.asarray(moment, dtype=float)
-    return (section.neutral_axis * n - m) / section.bending
+    kappa: NDArray[np.float64] = (section.neutral_axis * n - m) / section.bending
+    return kappa
 
 
 def radius_mm(curvature: ArrayLike) -> NDArray[np.float64]:

@@ -9,14 +9,81 @@ horizon are exactly the leading segments over any longer horizon (those starting
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .scene import Scene, Schedule, schedule_segments
+from .scene import Scene, Schedule
 
-__all__ = ["HeaterSegments", "output_horizon", "simulation_segments"]
+__all__ = ["HeaterSegments", "output_horizon", "schedule_segments", "simulation_segments"]
+
+
+def schedule_segments(
+    schedule: Schedule, duration: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Piecewise-constant form of a schedule on [0, duration].
+
+    Parameters
+    ----------
+    schedule : Schedule
+        The heater schedule.
+    duration : float
+        Horizon [s].
+
+    Returns
+    -------
+    starts : ndarray
+        Segment start times [s], strictly increasing, ``starts[0] == 0`` and all ``< duration``.
+    levels : ndarray
+        u on each segment [-]; u(t) = ``levels[k]`` for ``starts[k] <= t < starts[k+1]`` and the
+        last level holds to the end.  Adjacent equal levels are merged.
+    """
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be a positive finite number of seconds, got {duration!r}")
+    times: list[float] = []
+    values: list[float] = []
+    if schedule.kind == "constant":
+        times, values = [0.0], [1.0]
+    elif schedule.kind == "pulsed":
+        period, on_time = float(schedule.period or 0.0), float(schedule.on_time or 0.0)
+        n_periods = math.ceil(duration / period)
+        for k in range(n_periods):
+            times += [k * period, k * period + on_time]
+            values += [1.0, 0.0]
+    elif schedule.kind == "duty":
+        period = float(schedule.period or 0.0)
+        n_list = len(schedule.duty)
+        n_periods = math.ceil(duration / period) if schedule.repeat else n_list
+        for k in range(n_periods):
+            d = schedule.duty[k % n_list]
+            times += [k * period, (k + d) * period]
+            values += [1.0, 0.0]
+        if not times:
+            times, values = [0.0], [0.0]
+    elif schedule.kind == "piecewise":
+        times, values = list(schedule.times), list(schedule.levels)
+        if times[0] > 0.0:
+            times, values = [0.0, *times], [0.0, *values]
+    else:  # pragma: no cover - validated at load time
+        raise ValueError(f"unknown schedule kind {schedule.kind!r}")
+
+    starts_out: list[float] = []
+    levels_out: list[float] = []
+    for t, v in zip(times, values, strict=True):
+        if t >= duration:
+            break
+        if starts_out and t <= starts_out[-1]:
+            # zero-length segment (e.g. duty 0 or 1): the later value wins at that instant
+            levels_out[-1] = v
+        else:
+            starts_out.append(t)
+            levels_out.append(v)
+        if len(levels_out) >= 2 and levels_out[-1] == levels_out[-2]:
+            starts_out.pop()
+            levels_out.pop()
+    return np.asarray(starts_out, dtype=float), np.asarray(levels_out, dtype=float)
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,7 @@ def _output_rows(plant: Plant) -> dict[str, int]:
 
 
 def output_points(plant: Plant) -> dict[str, float]:
-    """Heights [m] of the named temperature outputs: ``T_heater`` and ``T_q0``, ``T_q1``, …
+    """Heights [m] of the named temperature outputs: ``T_heater`` and ``T_q0``, ``T_q1``, ….
 
     The ``T_q*`` outputs are the curvature quadrature nodes, bottom to top.
     """

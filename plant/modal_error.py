@@ -32,9 +32,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .drive import HeaterSegments, output_horizon
+from .drive import HeaterSegments, output_horizon, schedule_segments
 from .modes import ModalBasis, ThermalStack, steady_profile
-from .scene import Scene, schedule_segments
+from .scene import Scene
 
 __all__ = [
     "SwitchMemory",
@@ -194,8 +194,10 @@ def node_error_terms(
 
 
 def _decay(exponent: NDArray[np.float64]) -> NDArray[np.float64]:
-    """e^{−x} with x clipped at 600 (e^{−600} ≈ 3e-261 stands for 0): subnormal results, which
-    are slow to compute, cannot occur."""
+    """Exponential e^{−x} with x clipped at 600 (e^{−600} ≈ 3e-261 stands for 0).
+
+    Subnormal results, which are slow to compute, cannot occur.
+    """
     return np.asarray(np.exp(-np.minimum(exponent, _EXPONENT_CAP)), dtype=float)
 
 

@@ -105,7 +105,7 @@ class ThermalStack:
 
     @property
     def boundaries(self) -> NDArray[np.float64]:
-        """z of the layer boundaries, bottom face first [m]."""
+        """Z of the layer boundaries, bottom face first [m]."""
         return np.concatenate([[0.0], np.cumsum(self.thickness)])
 
     @property
@@ -167,7 +167,8 @@ def _oscillation_angle(stack: ThermalStack, root_rate: NDArray[np.float64]) -> N
         chi = chi + s * d[i] / np.sqrt(a[i])
         if i < stack.n_layers - 1:
             chi = _co_remap(chi, float(ratios[i]))
-    return chi - np.arctan2(stack.h_top, k[-1] * s / np.sqrt(a[-1]))
+    angle: NDArray[np.float64] = chi - np.arctan2(stack.h_top, k[-1] * s / np.sqrt(a[-1]))
+    return angle
 
 
 def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
@@ -391,8 +392,9 @@ def steady_profile(stack: ThermalStack, heater_interface: int, z: ArrayLike) -> 
     flux_down = g_bottom * theta_heater
     flux_up = g_top * theta_heater
     below = r_of_z <= r_heater
-    return np.where(
+    profile: NDArray[np.float64] = np.where(
         below,
         theta_heater - flux_down * (r_heater - r_of_z),
         theta_heater - flux_up * (r_of_z - r_heater),
     )
+    return profile

@@ -137,8 +137,11 @@ class QuadratureCheck:
         self._picked = np.zeros(0, dtype=np.int64)
 
     def nodes(self, points: int) -> _Nodes:
-        """(curvature map, mode shapes at its nodes, static correction per unit u or None,
-        steady rise per unit u [K]) for ``points`` Gauss points (cached)."""
+        """Curvature map and node data for ``points`` Gauss points (cached).
+
+        Returns (curvature map, mode shapes at its nodes, static correction per unit u or None,
+        steady rise per unit u [K]).
+        """
         if points not in self._nodes:
             scene = self.scene
             cmap = curvature_map(scene.layers, scene.environment.ambient, points)

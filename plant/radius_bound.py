@@ -53,8 +53,11 @@ _Tables = list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]
 
 
 def _strain_tables(cmap: CurvatureMap) -> _Tables:
-    """Per active layer: (its node indices, piece bounds [°C], signed slope of each piece of
-    ε⁰(T) [1/K], thermal expansion [1/K]); the pieces include the clamped ends."""
+    """Pieces of the eigenstrain curve of every active layer.
+
+    Per active layer: (its node indices, piece bounds [°C], signed slope of each piece of
+    ε⁰(T) [1/K], thermal expansion [1/K]); the pieces include the clamped ends.
+    """
     out = []
     for i, layer in enumerate(cmap.layers):
         nodes = np.flatnonzero(cmap.layer_of_node == i)
@@ -75,8 +78,10 @@ def _strain_tables(cmap: CurvatureMap) -> _Tables:
 def _slope_ranges(
     tables: _Tables, low: NDArray[np.float64], high: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(min, max) signed dε⁰/dT [1/K] over the pieces that [low, high] touches, per (sample,
-    node): the secant slope of ε⁰ over any sub-interval lies between them."""
+    """Bounds (min, max) on the signed dε⁰/dT [1/K] over the pieces that [low, high] touches.
+
+    Per (sample, node): the secant slope of ε⁰ over any sub-interval lies between them.
+    """
     s_lo = np.zeros(low.shape)
     s_hi = np.zeros(low.shape)
     for nodes, bounds, slopes, _ in tables:
@@ -152,7 +157,7 @@ class _NodeBound:
         # cheap bound: each group of terms at its slowest rate, the steepest slope, R = 1 m
         groups = _groups(modes.size)
         self.group_modes = np.array([modes[a] for a, _ in groups], dtype=np.int64)
-        self.group_weight = np.array([weight[a:b].sum() for a, b in groups])
+        self.group_weight: NDArray[np.float64] = np.array([weight[a:b].sum() for a, b in groups])
         nodes = plant.layout.nodes
         self.rows = plant.output_matrix[nodes]
         self.feed = plant.feedthrough[nodes] if self.correction else None

@@ -60,8 +60,9 @@ from .curvature import (
     section_properties,
     temperature_budget,
 )
+from .drive import schedule_segments
 from .result import Result
-from .scene import Layer, Scene, schedule_segments
+from .scene import Layer, Scene
 
 __all__ = ["ReferenceMesh", "reference_mesh", "reference_simulate"]
 
@@ -150,7 +151,7 @@ def _sides(scene: Scene) -> tuple[list[int], list[int]]:
 
 
 def _heater_step_coefficient(scene: Scene, t1: float) -> float:
-    """a in θ₁(t) = a √t, the heater response at t ≈ t1 to a unit step of u [K/√s].
+    """A in θ₁(t) = a √t, the heater response at t ≈ t1 to a unit step of u [K/√s].
 
     On each side, the effusivity e = k / √α is that of the layer holding the diffusion front
     √(α t1) (found by accumulating the diffusion time-roots d / √α outward from the heater), so a
@@ -180,8 +181,11 @@ def _first_output_gap(times: NDArray[np.float64], starts: NDArray[np.float64]) -
 
 
 def _budget(scene: Scene) -> float:
-    """Temperature accuracy [K] the solver aims at: the scene's temperature tolerance, or less
-    where the radius tolerance needs it (:func:`plant.curvature.temperature_budget`)."""
+    """Temperature accuracy [K] the solver aims at.
+
+    The scene's temperature tolerance, or less where the radius tolerance needs it
+    (:func:`plant.curvature.temperature_budget`).
+    """
     tol = scene.simulation.tolerance
     ambient = scene.environment.ambient
     return temperature_budget(scene.layers, ambient, tol.temperature, tol.radius)
@@ -469,7 +473,7 @@ def reference_simulate(
 
     Notes
     -----
-    The input u(t) is piecewise constant (:func:`plant.scene.schedule_segments`); the integrator
+    The input u(t) is piecewise constant (:func:`plant.schedule_segments`); the integrator
     is restarted at every switching instant with the previous segment's final state, so no step
     straddles a discontinuity.  Output values come from the integrator's continuous extension,
     evaluated in chunks to bound memory.

@@ -390,8 +390,9 @@ def _uniform_outputs(
     pk: NDArray[np.float64] | None = None,
     e: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """Outputs (p, m) on a uniform grid t₀ + j·Δ, and the peak of the rows ``pk`` (see
-    :func:`modal_response`).
+    """Outputs (p, m) on a uniform grid t₀ + j·Δ, and the peak of the rows ``pk``.
+
+    See :func:`modal_response`.
 
     Inside segment k the samples sit at τ = τ₀ + j·Δ after its start, so
     y_j = (C x_eq + D u_k) + (C · diag((x_k − x_eq) e^{−μτ₀})) e^{−μ j Δ}.  The grid is cut into
@@ -460,7 +461,7 @@ def _uniform_outputs(
 def _decayed(
     mu: NDArray[np.float64], amplitude: NDArray[np.float64], tau: float
 ) -> NDArray[np.float64]:
-    """amplitude · e^{−μτ}, with factors below ``_TINY`` flushed to 0 (τ ≥ 0 [s])."""
+    """Amplitude · e^{−μτ}, with factors below ``_TINY`` flushed to 0 (τ ≥ 0 [s])."""
     exponent = mu * tau
     live = exponent < _TINY_EXPONENT
     return np.where(live, amplitude, 0.0) * np.exp(-np.where(live, exponent, 0.0))

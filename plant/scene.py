@@ -41,7 +41,6 @@ __all__ = [
     "load_scene",
     "override",
     "scene_to_dict",
-    "schedule_segments",
 ]
 
 ScheduleKind = Literal["constant", "pulsed", "duty", "piecewise"]
@@ -248,7 +247,7 @@ class Scene:
 
     @property
     def boundaries(self) -> NDArray[np.float64]:
-        """z of the layer boundaries, bottom face first (length ``len(layers) + 1``) [m]."""
+        """Z of the layer boundaries, bottom face first (length ``len(layers) + 1``) [m]."""
         return np.concatenate([[0.0], np.cumsum([layer.thickness for layer in self.layers])])
 
     @property
@@ -259,77 +258,6 @@ class Scene:
     def with_schedule(self, schedule: Schedule) -> Scene:
         """A copy of the scene with another heater schedule."""
         return replace(self, heater=replace(self.heater, schedule=schedule))
-
-
-# ---------------------------------------------------------------------------------------------
-# Schedules as piecewise-constant segments
-# ---------------------------------------------------------------------------------------------
-
-
-def schedule_segments(
-    schedule: Schedule, duration: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Piecewise-constant form of a schedule on [0, duration].
-
-    Parameters
-    ----------
-    schedule : Schedule
-        The heater schedule.
-    duration : float
-        Horizon [s].
-
-    Returns
-    -------
-    starts : ndarray
-        Segment start times [s], strictly increasing, ``starts[0] == 0`` and all ``< duration``.
-    levels : ndarray
-        u on each segment [-]; u(t) = ``levels[k]`` for ``starts[k] <= t < starts[k+1]`` and the
-        last level holds to the end.  Adjacent equal levels are merged.
-    """
-    if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"duration must be a positive finite number of seconds, got {duration!r}")
-    times: list[float] = []
-    values: list[float] = []
-    if schedule.kind == "constant":
-        times, values = [0.0], [1.0]
-    elif schedule.kind == "pulsed":
-        period, on_time = float(schedule.period or 0.0), float(schedule.on_time or 0.0)
-        n_periods = math.ceil(duration / period)
-        for k in range(n_periods):
-            times += [k * period, k * period + on_time]
-            values += [1.0, 0.0]
-    elif schedule.kind == "duty":
-        period = float(schedule.period or 0.0)
-        n_list = len(schedule.duty)
-        n_periods = math.ceil(duration / period) if schedule.repeat else n_list
-        for k in range(n_periods):
-            d = schedule.duty[k % n_list]
-            times += [k * period, (k + d) * period]
-            values += [1.0, 0.0]
-        if not times:
-            times, values = [0.0], [0.0]
-    elif schedule.kind == "piecewise":
-        times, values = list(schedule.times), list(schedule.levels)
-        if times[0] > 0.0:
-            times, values = [0.0, *times], [0.0, *values]
-    else:  # pragma: no cover - validated at load time
-        raise ValueError(f"unknown schedule kind {schedule.kind!r}")
-
-    starts_out: list[float] = []
-    levels_out: list[float] = []
-    for t, v in zip(times, values, strict=True):
-        if t >= duration:
-            break
-        if starts_out and t <= starts_out[-1]:
-            # zero-length segment (e.g. duty 0 or 1): the later value wins at that instant
-            levels_out[-1] = v
-        else:
-            starts_out.append(t)
-            levels_out.append(v)
-        if len(levels_out) >= 2 and levels_out[-1] == levels_out[-2]:
-            starts_out.pop()
-            levels_out.pop()
-    return np.asarray(starts_out, dtype=float), np.asarray(levels_out, dtype=float)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -422,21 +350,33 @@ def _schedule(value: Any, key: str) -> Schedule:
     if kind == "constant":
         return Schedule("constant")
     if kind == "pulsed":
-        period = read_number(tab["period"], f"{key}.period", positive=True)
-        on_time = read_number(tab["on_time"], f"{key}.on_time", nonnegative=True)
-        if on_time > period:
-            raise SceneError(f"{key}.on_time", f"{on_time!r} exceeds period {period!r}")
-        return Schedule("pulsed", period=period, on_time=on_time)
+        return _pulsed(tab, key)
     if kind == "duty":
-        period = read_number(tab["period"], f"{key}.period", positive=True)
-        duty = read_numbers(tab["duty"], f"{key}.duty")
-        for i, d in enumerate(duty):
-            if not 0.0 <= d <= 1.0:
-                raise SceneError(f"{key}.duty[{i}]", f"must lie in [0, 1], got {d!r}")
-        repeat = tab.get("repeat", False)
-        if not isinstance(repeat, bool):
-            raise SceneError(f"{key}.repeat", f"expected true or false, got {repeat!r}")
-        return Schedule("duty", period=period, duty=duty, repeat=repeat)
+        return _duty(tab, key)
+    return _piecewise(tab, key)
+
+
+def _pulsed(tab: Mapping[str, Any], key: str) -> Schedule:
+    period = read_number(tab["period"], f"{key}.period", positive=True)
+    on_time = read_number(tab["on_time"], f"{key}.on_time", nonnegative=True)
+    if on_time > period:
+        raise SceneError(f"{key}.on_time", f"{on_time!r} exceeds period {period!r}")
+    return Schedule("pulsed", period=period, on_time=on_time)
+
+
+def _duty(tab: Mapping[str, Any], key: str) -> Schedule:
+    period = read_number(tab["period"], f"{key}.period", positive=True)
+    duty = read_numbers(tab["duty"], f"{key}.duty")
+    for i, d in enumerate(duty):
+        if not 0.0 <= d <= 1.0:
+            raise SceneError(f"{key}.duty[{i}]", f"must lie in [0, 1], got {d!r}")
+    repeat = tab.get("repeat", False)
+    if not isinstance(repeat, bool):
+        raise SceneError(f"{key}.repeat", f"expected true or false, got {repeat!r}")
+    return Schedule("duty", period=period, duty=duty, repeat=repeat)
+
+
+def _piecewise(tab: Mapping[str, Any], key: str) -> Schedule:
     times = read_numbers(tab["times"], f"{key}.times")
     levels = read_numbers(tab["levels"], f"{key}.levels")
     if len(times) != len(levels):

@@ -28,12 +28,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import curvature_map
+from .drive import schedule_segments
 from .fidelity import choose_fidelity
 from .model import Plant
 from .modes import ModalBasis, ThermalStack, modal_basis
 from .response import checked_inputs, lag_integral
 from .result import Result
-from .scene import Scene, load_scene, schedule_segments
+from .scene import Scene, load_scene
 
 __all__ = ["batched_outputs", "simulate_sweep"]
 

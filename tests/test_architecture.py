@@ -84,3 +84,15 @@ def test_jsonable_writes_non_finite_as_null() -> None:
     out = plant.jsonable({"a": np.float64(np.inf), 1: [np.nan, np.int64(3)], "b": np.ones(2)})
     assert out == {"a": None, "1": [None, 3], "b": [1.0, 1.0]}
     assert plant.finite_or_none(None) is None and plant.finite_or_none(2) == 2.0
+
+
+def test_gait_spec_resolve_applies_overrides_to_a_given_spec() -> None:
+    base = GaitSpec.from_scene("gait-default")
+    assert GaitSpec.resolve("gait-default") == base
+    assert GaitSpec.resolve("paper-calibrated-pulsed", base) is base  # a given spec wins
+    moved = GaitSpec.resolve("gait-default", base, band_mm=[5, 20], period=None)
+    assert moved.band_mm == (5.0, 20.0) and moved.period == base.period
+    with pytest.raises(ValueError, match="power_max must be > 0 W"):
+        base.replace(power_max=-1.0)
+    with pytest.raises(ValueError, match="unknown GaitSpec field"):
+        base.replace(slot=1.0)

@@ -28,13 +28,14 @@ from plant import (
     dump_scene_toml,
     read_observations_csv,
     scene_to_dict,
+    schedule_segments,
     simulate,
 )
 from plant.calibration_parameters import make_block as _make_block
 from plant.key_paths import get_key_path, set_key_path
 from plant.modes import steady_profile
 from plant.response import modal_outputs
-from plant.scene import Control, Scene, Schedule, ShrinkCurve, load_scene, schedule_segments
+from plant.scene import Control, Scene, Schedule, ShrinkCurve, load_scene
 from plant.scene_toml import dumps_toml
 
 # Paper numbers (Cui et al. 2019; docs/paper.md), typed in here, not taken from the code under test.
@@ -289,7 +290,7 @@ def test_best_monotone_curve_with_printed_alpha_misses_4s_and_20s(
 def _lce_node_temperatures(alpha: float) -> dict[str, np.ndarray]:
     scene = paper_start_scene(alpha)
     plant = Plant.build(scene, **HIGH_FIDELITY)
-    nodes = slice(1 + plant.n_profile, None)
+    nodes = plant.layout.nodes
 
     def at(schedule: Schedule, t: float) -> np.ndarray:
         starts, levels = schedule_segments(schedule, 80.0)

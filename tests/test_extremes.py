@@ -410,8 +410,10 @@ def test_bad_values_name_the_key(path: tuple[Any, ...], value: float) -> None:
     ],
 )
 def test_outside_domain_but_physical_stays_finite(path: tuple[Any, ...], value: float) -> None:
-    """Measured behaviour outside the domain: finite results; the fidelity info says when the
-    tolerance was not reached within 256 modes (it never silently returns NaN/inf)."""
+    """Measured behaviour outside the domain: finite results, never a silent NaN/inf.
+
+    The fidelity info says when the tolerance was not reached within 256 modes.
+    """
     data = _paper()
     target: Any = data
     for part in path[:-1]:

@@ -1,5 +1,8 @@
-"""Honesty of the automatic fidelity's error estimate (plant.fidelity) on the scene family of
-experiments/family.py, against the reference solver, and the pieces of the radius bound."""
+"""Honesty of the automatic fidelity's error estimate (plant.fidelity) on a scene family.
+
+The family is that of experiments/family.py, checked against the reference solver, plus the
+pieces of the radius bound.
+"""
 
 from __future__ import annotations
 
@@ -197,9 +200,12 @@ def test_family_at_1s_output_is_honest_and_not_oversized(member: family.FamilySc
 
 
 def _fine_members() -> list[tuple[family.FamilyScene, tuple[int, int]]]:
-    """1 ms output: base and high-h scenes (12 s horizon: the first heating, whose onset sets
+    """Scenes at 1 ms output with the truth's refinements.
+
+    Base and high-h scenes (12 s horizon: the first heating, whose onset sets
     the radius error) and fast PWM (3 s, 30 slots of 0.1 s), with the truth's refinements (the
-    reference restarts at every PWM switch: its default mesh and 2x for those)."""
+    reference restarts at every PWM switch: its default mesh and 2x for those).
+    """
     fine = (1e-3,)
     out = [
         (m, (2, 4))

@@ -12,9 +12,10 @@ import pytest
 from scipy.optimize import brentq
 from scipy.special import erfc
 
+from plant import schedule_segments
 from plant.curvature import section_properties
 from plant.reference import reference_mesh, reference_simulate
-from plant.scene import Scene, Schedule, load_scene, schedule_segments
+from plant.scene import Scene, Schedule, load_scene
 
 TIGHT_RTOL = TIGHT_ATOL = 1e-10  # time error far below the spatial differences measured
 
@@ -166,8 +167,11 @@ def _scene_dict(name: str) -> dict[str, Any]:
 
 
 def test_thin_metal_film_stack() -> None:
-    """PI / PI / Au / PI / LCE with the heater on the gold film (the seed paper's heater
-    build-up: a thin metal film between polyimide layers, docs/paper.md)."""
+    """PI / PI / Au / PI / LCE with the heater on the gold film.
+
+    The seed paper's heater build-up: a thin metal film between polyimide layers
+    (docs/paper.md).
+    """
     shrink = {"temperature": [25.0, 40.0, 100.0], "strain": [0.0, 0.0, 0.24]}
     layers = [
         _layer("PI", 5e-5, 0.12, 7.75e-8, 2.5e9),
