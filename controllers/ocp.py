@@ -211,7 +211,7 @@ class OCPModel:
         return int(self.rates.size)
 
     def smoothing_error_bound(self, width: float) -> float:
-        """Upper bound of |κ_smooth − κ_exact| [1/m] for kink width ``width`` [K]."""
+        """Upper bound of abs(κ_smooth − κ_exact) [1/m] for kink width ``width`` [K]."""
         bound = 0.0
         for idx, _s0, _knots, deltas, _alpha in self.groups:
             bound += (

@@ -77,7 +77,7 @@ class GaitCheck:
     period_s : float
         Period [s].
     smoothing_error : float
-        Largest |κ_smooth − κ_exact| along the orbit [1/m].
+        Largest abs(κ_smooth − κ_exact) along the orbit [1/m].
     """
 
     min_radius_mm: float

@@ -44,10 +44,10 @@ class ReferenceTruth:
     cells : tuple of tuple of int
         Cells per layer of the coarse and of the fine run.
     uncertainty_T_heater_K : float
-        max |T_fine − T_coarse| / (r**p − 1) [K].
+        max abs(T_fine − T_coarse) / (r**p − 1) [K].
     uncertainty_radius_rel : float
-        max over samples with |κ| ≥ ``CURVATURE_FLOOR`` (R ≤ 1 m) of
-        |κ_fine − κ_coarse| / ((r**p − 1) |κ|) [-]; 0 if the strip never bends that far.
+        max over samples with abs(κ) ≥ ``CURVATURE_FLOOR`` (R ≤ 1 m) of
+        abs(κ_fine − κ_coarse) / ((r**p − 1) abs(κ)) [-]; 0 if the strip never bends that far.
     time_s : float
         Wall time of building the truth (default-mesh probe and both runs) [s].
     """
