@@ -28,7 +28,7 @@ from plant import Plant, Scene, finite_or_none, load_scene, radius_mm
 
 from .actuators import Heater
 from .design_model import ModalModel
-from .feedforward import power_limit
+from .feedforward import power_limit, steady_radius_text
 from .goal import DEFAULT_PWM_PERIOD, GaitSpec
 from .ocp import SLACK_NAMES, DutyOCP, OCPModel, OCPSolution, SolverSettings, smooth_curvature
 from .orbit import GaitCheck, verify_periodic_duties
@@ -513,9 +513,9 @@ def _diagnose(
         reason = (
             f"the band's small-radius edge {band[0]:g} mm needs more curvature than "
             f"{p_max:.4g} W can give within {t_limit:g} °C ({limiter} binds; "
-            f"steady radius at the limit {steady_r:.4g} mm)"
+            f"{steady_radius_text(steady_r)})"
         )
-        return False, "reach_small", reason, (steady_r, band[1])
+        return False, "reach_small", reason, (steady_r, max(steady_r, band[1]))
     if feasible:
         return True, None, "all constraints met on the exact model", None
     binding, reason = _classify(
@@ -529,4 +529,5 @@ def _diagnose(
             f"(radius {chk.min_radius_mm:.4g}–{chk.max_radius_mm:.4g} mm, "
             f"peak {chk.peak_T_C:.1f} °C; IPOPT: {sol.status})"
         )
-    return False, binding, reason, (max(steady_r, chk.min_radius_mm), chk.max_radius_mm)
+    low = max(steady_r, chk.min_radius_mm)
+    return False, binding, reason, (low, max(low, chk.max_radius_mm))

@@ -31,6 +31,7 @@ __all__ = [
     "pulse_duties",
     "pulse_segments",
     "static_inverse",
+    "steady_radius_text",
 ]
 
 
@@ -229,21 +230,31 @@ def _reachable_band(
     period: float | None,
     heater: Heater | None = None,
 ) -> tuple[float, float]:
-    """Closest reachable band under the power limit (and the period, if fixed)."""
-    steady_r = float(radius_mm(model.outputs(model.steady_state(p_lim), p_lim).curvature)[0])
+    """Closest reachable band [mm] under the power limit (and the period, if fixed).
+
+    Always ``low <= high``; ``(inf, inf)`` when even the steady state at the limit stays below
+    the shrink curve's onset (a flat strip), ``high = inf`` when the strip cools flat.  The
+    search runs on curvature [1/m], which stays finite where the radius does not.
+    """
+    steady_k = float(model.outputs(model.steady_state(p_lim), p_lim).curvature[0])
+    if not steady_k > 0.0:
+        return math.inf, math.inf
+    steady_r = 1e3 / steady_k
     # the small edge can only be approached; 5 % above the limit leaves time to cool
     r_lo = max(band_mm[0], 1.05 * steady_r)
     if period is None:
         return steady_r, math.inf
+    k_lo = 1e3 / r_lo
 
     # heat at the limit just long enough to reach r_lo; what remains of the period cools
     def gap(on: float) -> float:
-        return math.log(orbit_extremes(model, p_lim, on, period, heater).min_radius_mm / r_lo)
+        return 1e3 / orbit_extremes(model, p_lim, on, period, heater).min_radius_mm - k_lo
 
-    if gap(period * (1 - 1e-9)) > 0:
+    shortest, longest = 1e-6 * period, period * (1 - 1e-9)
+    if gap(longest) < 0:
         return steady_r, steady_r
-    on = brentq(gap, 1e-6 * period, period * (1 - 1e-9), xtol=1e-9 * period)
-    return steady_r, orbit_extremes(model, p_lim, on, period, heater).max_radius_mm
+    on = shortest if gap(shortest) >= 0 else brentq(gap, shortest, longest, xtol=1e-9 * period)
+    return steady_r, max(steady_r, orbit_extremes(model, p_lim, on, period, heater).max_radius_mm)
 
 
 def design_pulsed_gait(
@@ -329,7 +340,7 @@ def _solve_pulsed_gait(
         binding = "heater capability" if p_lim >= power_max else "temperature limit"
         raise Infeasible(
             f"the small-radius edge {r_lo:g} mm needs more curvature than {p_lim:.4g} W can give "
-            f"({binding} binds; steady radius {steady_r:.4g} mm)",
+            f"({binding} binds; {steady_radius_text(steady_r)})",
             _reachable_band(model, p_lim, band_mm, period, heater),
         )
 
@@ -339,7 +350,8 @@ def _solve_pulsed_gait(
         else:
             p, on, per = float(power or 0.0), theta[0], theta[0] + theta[1]
         g = orbit_extremes(model, p, on, per, heater, samples=2)
-        return np.array([math.log(g.min_radius_mm / r_lo), math.log(g.max_radius_mm / r_hi)])
+        # relative curvature errors: finite where the strip is flat (radius inf, curvature 0)
+        return np.array([r_lo / g.min_radius_mm - 1.0, r_hi / g.max_radius_mm - 1.0])
 
     if period is not None:
         x0 = np.array([0.5 * (p_lim + _static_power(model, r_lo)), 0.8])
@@ -367,6 +379,13 @@ def _solve_pulsed_gait(
             _reachable_band(model, p_lim, band_mm, period, heater),
         )
     return gait
+
+
+def steady_radius_text(steady_r: float) -> str:
+    """Words for the steady radius at the power limit [mm] (infinite: a flat strip)."""
+    if math.isfinite(steady_r):
+        return f"steady radius at the limit {steady_r:.4g} mm"
+    return "the strip stays flat: at the limit the LCE stays below the shrink curve's onset"
 
 
 def _static_power(model: ModalModel, radius: float) -> float:
