@@ -53,6 +53,7 @@ from .scene import (
 from .scene_toml import dump_scene_toml
 from .simulation import simulate, simulate_choice
 from .sweep import batched_outputs, simulate_sweep
+from .uncertainty import UncertainRange, UncertaintySet
 
 __all__ = [
     "CalibrationReport",
@@ -79,6 +80,8 @@ __all__ = [
     "SingularPlantError",
     "ThermalStack",
     "Tolerance",
+    "UncertainRange",
+    "UncertaintySet",
     "batched_outputs",
     "bundled_scenes",
     "calibrate",

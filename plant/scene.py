@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from .key_paths import parse_key_path
 from .scene_values import SceneError, read_number, read_numbers, read_string, read_table
+from .uncertainty import UncertaintySet, parse_uncertainty
 
 __all__ = [
     "Control",
@@ -236,7 +237,11 @@ class Control:
 
 @dataclass(frozen=True)
 class Scene:
-    """One validated situation: stack, heater, environment, horizon, tolerance, control goal."""
+    """One validated situation: stack, heater, environment, horizon, tolerance, control goal.
+
+    ``uncertainty`` is the ``[uncertainty]`` table (:class:`plant.uncertainty.UncertaintySet`):
+    the ranges a real strip's values may take, or None.
+    """
 
     name: str
     layers: tuple[Layer, ...]
@@ -244,6 +249,7 @@ class Scene:
     environment: Environment
     simulation: Simulation
     control: Control | None = None
+    uncertainty: UncertaintySet | None = None
 
     @property
     def boundaries(self) -> NDArray[np.float64]:
@@ -264,7 +270,7 @@ class Scene:
 # Loading and validation
 # ---------------------------------------------------------------------------------------------
 
-_SCENE_KEYS = {"name", "layers", "heater", "environment", "simulation", "control"}
+_SCENE_KEYS = {"name", "layers", "heater", "environment", "simulation", "control", "uncertainty"}
 _LAYER_KEYS = {
     "name",
     "thickness",
@@ -499,7 +505,13 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
     control = (
         _control(top["control"], "control", heater.power, env.ambient) if "control" in top else None
     )
-    return Scene(name, layers, heater, env, sim, control)
+    scene = Scene(name, layers, heater, env, sim, control)
+    if "uncertainty" not in top:
+        return scene
+    uncertainty = parse_uncertainty(
+        top["uncertainty"], lambda key: _nominal_value(scene, key), lambda c: override(scene, c)
+    )
+    return replace(scene, uncertainty=uncertainty)
 
 
 def bundled_scenes() -> list[str]:
@@ -568,6 +580,9 @@ def load_scene(source: str | Path | Mapping[str, Any] | Scene) -> Scene:
 
 
 _LAYER_OVERRIDES = {"thickness", "conductivity", "diffusivity", "modulus", "thermal_expansion"}
+_UNKNOWN_OVERRIDE = (
+    "unknown override (allowed: h_top, h_bottom, ambient, power, power_max, layers.N.KEY)"
+)
 
 
 def override(scene: Scene, changes: Mapping[str, float]) -> Scene:
@@ -585,7 +600,9 @@ def override(scene: Scene, changes: Mapping[str, float]) -> Scene:
     Returns
     -------
     Scene
-        Validated again, so bad values raise :class:`SceneError` naming the key.
+        Validated again, so bad values raise :class:`SceneError` naming the key.  The copy has
+        no ``uncertainty``: it is one strip of the set (and factors would be re-read against a
+        changed nominal value).
     """
     env = scene.environment
     heater = scene.heater
@@ -603,13 +620,31 @@ def override(scene: Scene, changes: Mapping[str, float]) -> Scene:
             i, attr = _layer_override_key(key, len(layers))
             layers[i] = _override_layer(layers[i], i, attr, value, key)
         else:
-            raise SceneError(
-                key,
-                "unknown override (allowed: h_top, h_bottom, ambient, power, power_max, "
-                "layers.N.KEY)",
-            )
-    new = replace(scene, layers=tuple(layers), environment=env, heater=heater, control=control)
+            raise SceneError(key, _UNKNOWN_OVERRIDE)
+    new = replace(
+        scene, layers=tuple(layers), environment=env, heater=heater, control=control,
+        uncertainty=None,
+    )  # fmt: skip
     return _scene_from_dict(scene_to_dict(new))
+
+
+def _nominal_value(scene: Scene, key: str) -> float | None:
+    """The value an :func:`override` key replaces (None: ``shrink_shift``, or no power_max)."""
+    if key in ("h_top", "h_bottom", "ambient"):
+        return float(getattr(scene.environment, key))
+    if key == "power":
+        return scene.heater.power
+    if key == "power_max":
+        return scene.control.power_max if scene.control is not None else None
+    if not key.startswith("layers."):
+        raise SceneError(key, _UNKNOWN_OVERRIDE)
+    i, attr = _layer_override_key(key, len(scene.layers))
+    layer = scene.layers[i]
+    if attr in _LAYER_OVERRIDES:
+        return float(getattr(layer, attr))
+    if attr in ("shrink_shift", "shrink_scale") and layer.shrink_strain is not None:
+        return None if attr == "shrink_shift" else 1.0  # a shift [K] has no nominal to scale
+    raise SceneError(key, f"cannot override {attr!r} of layer {i} ({layer.name})")
 
 
 def _layer_override_key(key: str, n_layers: int) -> tuple[int, str]:
@@ -731,4 +766,6 @@ def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
             if value is not None:
                 control[key] = value
         out["control"] = control
+    if scene.uncertainty is not None:
+        out["uncertainty"] = {r.key: r.as_toml() for r in scene.uncertainty.ranges}
     return out
