@@ -88,6 +88,7 @@ def _check_pulsed_schedule(scene: plant.Scene, power_max: float) -> None:
 @given(point=_point(), power_max=st.floats(0.05, BOUNDS["power_max"][1]))
 @example(point=HARD_CORNER, power_max=0.36)
 @example(point={k: BASE.uncertainty.nominal()[k] for k in PLANT_KEYS}, power_max=0.05)
+@example(point={k: BASE.uncertainty.nominal()[k] for k in PLANT_KEYS}, power_max=0.1)
 def test_optimal_gait_answers_on_the_domain(point: dict[str, float], power_max: float) -> None:
     scene = plant.override(BASE, point)
     with warnings.catch_warnings():
