@@ -108,8 +108,9 @@ class UncertaintySet:
             One value per key (the ideal sensor, clipped into its range: noise 0 K, bias 0 K).
         """
         out: dict[str, float] = {}
+        bounds = self.bounds
         for key, nom in zip(self.keys, self.nominal_values, strict=True):
-            low, high = self.bounds[key]
+            low, high = bounds[key]
             out[key] = float(nom) if nom is not None else float(min(max(0.0, low), high))
         return out
 
