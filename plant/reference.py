@@ -62,7 +62,7 @@ from .curvature import (
 )
 from .drive import schedule_segments
 from .result import Result
-from .scene import Layer, Scene
+from .scene import Layer, Scene, load_scene
 
 __all__ = ["ReferenceMesh", "reference_mesh", "reference_simulate"]
 
@@ -429,7 +429,7 @@ def _steady_rise(scene: Scene) -> float:
 
 
 def reference_simulate(
-    scene: Scene,
+    scene: Scene | str | dict[str, Any],
     *,
     cells: int | Sequence[int] | None = None,
     rtol: float | None = None,
@@ -441,8 +441,9 @@ def reference_simulate(
 
     Parameters
     ----------
-    scene : Scene
-        The situation to simulate (validated, see :func:`plant.scene.load_scene`).
+    scene : Scene, str or dict
+        The situation to simulate: anything :func:`~plant.scene.load_scene` accepts (a
+        ``Scene``, a bundled scene name, a TOML path or a dict), as :func:`plant.simulate` does.
     cells : int or sequence of int, optional
         Cells per layer (one number for all layers, or one per layer).  Default: chosen from the
         scene's temperature tolerance [K] so the spatial error at the heater is about a tenth of
@@ -479,6 +480,7 @@ def reference_simulate(
     evaluated in chunks to bound memory.
     """
     wall0 = _time.perf_counter()
+    scene = load_scene(scene)
     if method not in ("Radau", "BDF"):
         raise ValueError(f"method must be 'Radau' or 'BDF', got {method!r}")
     t_out = scene.simulation.times if times is None else np.asarray(times, dtype=float)

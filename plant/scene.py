@@ -397,16 +397,37 @@ def _piecewise(tab: Mapping[str, Any], key: str) -> Schedule:
     return Schedule("piecewise", times=times, levels=levels)
 
 
+# Sanity ranges of the [control] keys (docs/scenes.md): wide enough for any bench strip, narrow
+# enough to catch a value typed in the wrong unit (strip_length = 17 meant as mm, a period in ms).
+_CONTROL_LIMITS = {
+    "band_mm": 10_000.0,  # [mm] a radius above 10 m is a flat strip
+    "period": 3600.0,  # [s] one gait cycle within an hour
+    "strip_length": 1.0,  # [m]
+    "temperature_limit": 1000.0,  # [°C] above any polymer's decomposition
+}
+
+
+def _control_band(raw: Any, key: str) -> tuple[float, float]:
+    vals = read_numbers(raw, key, min_len=2)
+    if len(vals) != 2:
+        raise SceneError(key, f"expected [low, high] in mm, got {list(vals)!r}")
+    if not 0 < vals[0] < vals[1]:
+        raise SceneError(key, f"needs 0 < low < high [mm], got {list(vals)!r}")
+    if vals[1] > _CONTROL_LIMITS["band_mm"]:
+        raise SceneError(
+            key, f"high = {vals[1]!r} mm exceeds {_CONTROL_LIMITS['band_mm']:g} mm (a 10 m radius)"
+        )
+    return vals[0], vals[1]
+
+
+def _at_most(value: float | None, key: str, limit: float, unit: str, hint: str = "") -> None:
+    if value is not None and value > limit:
+        raise SceneError(key, f"{value!r} {unit} exceeds {limit:g} {unit}{hint}")
+
+
 def _control(value: Any, key: str, heater_power: float, ambient: float) -> Control:
     tab = read_table(value, key, _CONTROL_KEYS, set())
-    band: tuple[float, float] | None = None
-    if "band_mm" in tab:
-        vals = read_numbers(tab["band_mm"], f"{key}.band_mm", min_len=2)
-        if len(vals) != 2:
-            raise SceneError(f"{key}.band_mm", f"expected [low, high], got {list(vals)!r}")
-        if not 0 < vals[0] < vals[1]:
-            raise SceneError(f"{key}.band_mm", f"needs 0 < low < high, got {list(vals)!r}")
-        band = (vals[0], vals[1])
+    band = _control_band(tab["band_mm"], f"{key}.band_mm") if "band_mm" in tab else None
 
     def opt(name: str, **kw: bool) -> float | None:
         return read_number(tab[name], f"{key}.{name}", **kw) if name in tab else None
@@ -423,13 +444,28 @@ def _control(value: Any, key: str, heater_power: float, ambient: float) -> Contr
             f"{key}.temperature_limit",
             f"{limit!r} °C must exceed the ambient temperature {ambient!r} °C",
         )
+    _at_most(limit, f"{key}.temperature_limit", _CONTROL_LIMITS["temperature_limit"], "°C")
+    period = opt("period", positive=True)
+    _at_most(period, f"{key}.period", _CONTROL_LIMITS["period"], "s", " (one hour)")
+    pwm_period = opt("pwm_period", nonnegative=True)
+    _at_most(pwm_period, f"{key}.pwm_period", _CONTROL_LIMITS["period"], "s", " (one hour)")
+    if period is not None:
+        _at_most(pwm_period, f"{key}.pwm_period", period, "s", f" (the gait {key}.period)")
+    strip_length = opt("strip_length", positive=True)
+    _at_most(
+        strip_length,
+        f"{key}.strip_length",
+        _CONTROL_LIMITS["strip_length"],
+        "m",
+        " (the length is in metres: 17 mm is 0.017)",
+    )
     return Control(
         band_mm=band,
-        period=opt("period", positive=True),
+        period=period,
         power_max=power_max,
         temperature_limit=limit,
-        pwm_period=opt("pwm_period", nonnegative=True),
-        strip_length=opt("strip_length", positive=True),
+        pwm_period=pwm_period,
+        strip_length=strip_length,
     )
 
 
