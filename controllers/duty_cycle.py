@@ -79,7 +79,8 @@ class DutyCycleResult:
     reason : str
         Human-readable summary.
     reachable_band_mm : (float, float) or None
-        Reachable band under the same limits [mm] (from the static analysis) when infeasible.
+        Reachable band under the same limits [mm] (from the static analysis) when infeasible;
+        always low ≤ high, high = inf (JSON null) when only the small-radius edge is bounded.
     slacks : dict
         Normalised slacks of the final solve [-].
     smoothing_error_bound : float
@@ -429,13 +430,15 @@ def optimal_periodic_gait(
     -------
     DutyCycleResult
         Never raises for an unreachable band: ``success`` is False and ``binding``/``reason``
-        name the constraint that cannot be met.
+        name the constraint that cannot be met.  A reversed or non-positive ``band_mm`` is
+        bad input, not an unreachable band: it raises the ``ValueError`` below.
 
     Raises
     ------
     ValueError
-        An unknown ``objective``, a goal field out of range or no band, or a period that is not
-        a whole number (≥ 4) of slots.
+        An unknown ``objective``, a goal field out of range (``band_mm`` needs
+        0 < low < high [mm], the message names it), no band, or a period that is not a whole
+        number (≥ 4) of slots.
     """
     if objective not in ("energy", "rate", "mix"):
         raise ValueError(f"objective must be 'energy', 'rate' or 'mix', got {objective!r}")
@@ -515,7 +518,9 @@ def _diagnose(
             f"{p_max:.4g} W can give within {t_limit:g} °C ({limiter} binds; "
             f"steady radius at the limit {steady_r:.4g} mm)"
         )
-        return False, "reach_small", reason, (steady_r, band[1])
+        # every radius above the steady one can be reached; the static analysis does not bound
+        # the large-radius edge (inf, JSON null), and band[1] may lie below steady_r
+        return False, "reach_small", reason, (steady_r, math.inf)
     if feasible:
         return True, None, "all constraints met on the exact model", None
     binding, reason = _classify(
@@ -529,4 +534,5 @@ def _diagnose(
             f"(radius {chk.min_radius_mm:.4g}–{chk.max_radius_mm:.4g} mm, "
             f"peak {chk.peak_T_C:.1f} °C; IPOPT: {sol.status})"
         )
-    return False, binding, reason, (max(steady_r, chk.min_radius_mm), chk.max_radius_mm)
+    lo = max(steady_r, chk.min_radius_mm)
+    return False, binding, reason, (lo, max(lo, chk.max_radius_mm))
