@@ -2,7 +2,8 @@
 
 :func:`design_pi` places the crossover and phase margin of a discrete PI on the sampled thermal
 plant (power → heater-plane temperature, ZOH at the control slot) and verifies both with
-``control.stability_margins``.  :class:`PIController` adds back-calculation anti-windup against
+``control.stability_margins`` (the gain margin from the phase crossovers at ω > 0,
+:func:`discrete_gain_margin`).  :class:`PIController` adds back-calculation anti-windup against
 0 … P_max and setpoint weighting (less overshoot on set-point steps).
 
 :class:`PIGait` turns it into a gait: each cycle boosts, then *holds* the heater temperature at
@@ -16,10 +17,12 @@ the measured cooling curve.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from plant import Plant, radius_mm
@@ -39,6 +42,7 @@ __all__ = [
     "PISpec",
     "design_pi",
     "design_pi_gait",
+    "discrete_gain_margin",
     "fit_trough",
     "pi_gait_targets",
 ]
@@ -76,7 +80,8 @@ class PIGains:
     sample_time : float
         [s].
     gain_margin : float
-        [-] (inf if the phase never crosses −180°).
+        [-] (inf if the phase never crosses −180° at 0 < ω ≤ π/Ts); see
+        :func:`discrete_gain_margin`.
     phase_margin : float
         [deg].
     crossover : float
@@ -89,6 +94,53 @@ class PIGains:
     gain_margin: float
     phase_margin: float
     crossover: float
+
+
+def discrete_gain_margin(
+    response: Callable[[NDArray[np.complex128]], Any], sample_time: float, points: int = 4000
+) -> float:
+    """Gain margin [-] of a discrete loop from its phase crossovers at 0 < ω ≤ π/Ts.
+
+    ``control.stability_margins`` counts a phase crossing at ω = 0 for a type-1 discrete loop
+    (a PI on a sampled plant) and reports a near-zero margin; this looks only at ω > 0: the
+    loop's response L(e^{jωTs}) on a log-spaced grid of ``points`` frequencies from
+    1e-6·π/Ts to the Nyquist frequency π/Ts, each sign change of Im L with Re L < 0 refined by
+    a root search, plus the Nyquist frequency itself (where L is real).
+
+    Parameters
+    ----------
+    response : callable
+        L(z) for an array of complex z (a python-control discrete system is such a callable).
+    sample_time : float
+        Ts [s].
+    points : int
+        Frequency grid size [-].
+
+    Returns
+    -------
+    float
+        min over the crossovers of 1/|L| [-]; inf if the phase never reaches −180°.
+    """
+    nyquist = math.pi / sample_time
+
+    def loop(w: NDArray[np.float64]) -> NDArray[np.complex128]:
+        out = np.asarray(response(np.exp(1j * w * sample_time)), dtype=complex)
+        return out.reshape(w.shape)
+
+    def imag(w: float) -> float:
+        return float(loop(np.array([w]))[0].imag)
+
+    w = np.logspace(math.log10(nyquist) - 6.0, math.log10(nyquist), points)
+    val = loop(w)
+    gains = []
+    # the grid without its Nyquist end, where Im L = 0 up to rounding
+    im, re = val.imag[:-1], val.real[:-1]
+    for i in np.nonzero((np.sign(im[:-1]) != np.sign(im[1:])) & (re[:-1] + re[1:] < 0))[0]:
+        root = brentq(imag, w[i], w[i + 1], xtol=1e-12 * w[i + 1])
+        gains.append(abs(complex(loop(np.array([root]))[0])))
+    if val[-1].real < 0:
+        gains.append(abs(val[-1].real))
+    return 1.0 / max(gains) if gains else math.inf
 
 
 def design_pi(plant: Plant, spec: PISpec | None = None) -> PIGains:
@@ -130,8 +182,9 @@ def design_pi(plant: Plant, spec: PISpec | None = None) -> PIGains:
             f"ki={ki:.3g}; choose a lower crossover or margin"
         )
     c = control.tf([kp + ki * ts, -kp], [1.0, -1.0], ts)
-    gm, pm, _, _, wgc, _ = control.stability_margins(c * g)
-    gm = float(gm) if gm is not None and np.isfinite(gm) else math.inf
+    _, pm, _, _, wgc, _ = control.stability_margins(c * g)
+    # python-control's gain margin sees the integrator's phase at ω = 0; ours does not
+    gm = discrete_gain_margin(c * g, ts)
     if abs(float(pm) - spec.phase_margin) > 2.0 or abs(float(wgc) / w - 1.0) > 0.05:
         raise ValueError(
             f"verified margins (pm {float(pm):.1f}°, crossover {float(wgc):.3g} rad/s) miss the "

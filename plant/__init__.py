@@ -18,6 +18,7 @@ from .curvature import (
     section_properties,
 )
 from .drive import schedule_segments
+from .export import nlsys_response, output_points, to_nlsys, to_statespace
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
 from .jsonable import finite_or_none, jsonable
 from .layout import OutputGroups, OutputLayout
@@ -96,6 +97,8 @@ __all__ = [
     "modal_outputs",
     "modal_rates",
     "modal_states",
+    "nlsys_response",
+    "output_points",
     "override",
     "radius_mm",
     "read_observations_csv",
@@ -109,4 +112,6 @@ __all__ = [
     "simulate_choice",
     "simulate_sweep",
     "steady_profile",
+    "to_nlsys",
+    "to_statespace",
 ]

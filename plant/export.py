@@ -5,23 +5,42 @@ The state is the vector of modal amplitudes xₙ [K·J^½/m]; the input is heate
 ``StateSpace`` are *rises above ambient* [K] (an LTI system carries no offset); the ``nlsys``
 reports absolute temperatures [°C] and the curvature [1/m].
 
-python-control is imported inside the functions, so ``import plant`` stays light.
+Both accept a built :class:`~plant.model.Plant` or anything :func:`~plant.scene.load_scene`
+accepts (a ``Scene``, a bundled name, a TOML path, a dict), built with
+:meth:`Plant.build`'s defaults.  python-control is imported inside the functions, so
+``import plant`` stays light.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .model import Plant
+from .modes import modal_rates
+from .scene import Scene
 
 if TYPE_CHECKING:  # pragma: no cover
     import control
 
-__all__ = ["output_points", "to_nlsys", "to_statespace"]
+__all__ = ["STIFF_METHOD", "nlsys_response", "output_points", "to_nlsys", "to_statespace"]
+
+PlantSource = Plant | Scene | str | Path | Mapping[str, Any]
+
+# The modal rates span decades (the 8th mode decays ~100x faster than the 1st), so an explicit
+# RK45 crawls: 37.7 s against 1.9 s with LSODA on a 75 s pulsed gait (issue 13).
+STIFF_METHOD = "LSODA"
+
+
+def _as_plant(source: PlantSource, n_modes: int | None) -> Plant:
+    """A Plant as given, or built from a scene source (``n_modes`` or 8 modes)."""
+    if isinstance(source, Plant):
+        return _reduced(source, n_modes)
+    return Plant.build(source, n_modes=8 if n_modes is None else n_modes)
 
 
 def _reduced(plant: Plant, n_modes: int | None) -> Plant:
@@ -70,18 +89,39 @@ def _matrices(
     return a, b, c, d
 
 
+def _residual_lag(plant: Plant, a: Any, b: Any, c: Any, d: Any) -> tuple[Any, Any, Any, Any]:
+    """Move the feedthrough ``d`` into one extra state at the first dropped mode's rate.
+
+    The static correction stands for the dropped modes' steady response; a first-order lag at
+    the slowest dropped rate μ_{n+1} keeps that steady response (the DC gain is unchanged) and
+    makes the system strictly proper.
+    """
+    rate = float(modal_rates(plant.basis.stack, plant.n_modes + 1)[-1])
+    n = a.shape[0]
+    a2 = np.zeros((n + 1, n + 1))
+    a2[:n, :n] = a
+    a2[n, n] = -rate
+    b2 = np.vstack([b, [[rate]]])
+    c2 = np.hstack([c, d])
+    return a2, b2, c2, np.zeros_like(d)
+
+
 def to_statespace(
-    plant: Plant,
+    plant: PlantSource,
     n_modes: int | None = None,
     outputs: Sequence[str] | None = None,
     name: str = "thermal",
+    *,
+    strictly_proper: bool = False,
+    dc_match: bool = True,
 ) -> control.StateSpace:
     """The linear thermal plant as a ``control.StateSpace``.
 
     Parameters
     ----------
-    plant : Plant
-        The Wiener plant (its modes, static correction and quadrature nodes are used).
+    plant : Plant, Scene, str or dict
+        The Wiener plant (its modes, static correction and quadrature nodes are used), or a
+        scene source, built with ``n_modes`` (default 8) modes and the static correction.
     n_modes : int, optional
         Keep only the first modes; with the plant's static correction on, the dropped modes'
         steady response stays as a feedthrough, so the DC gain is unchanged (DC-matched reduction).
@@ -89,38 +129,48 @@ def to_statespace(
         Output names from :func:`output_points` (default: all of them).
     name : str
         System name for ``control.interconnect``.
+    strictly_proper : bool
+        No feedthrough (D = 0), so a controller with its own feedthrough (a PI) closes around
+        it in ``control.interconnect`` without an algebraic loop.  With ``dc_match`` (default)
+        the static correction becomes one extra state ``x_residual``, a first-order lag at the
+        first dropped mode's rate μ_{n+1} [1/s]: the DC gain is unchanged and the response
+        differs from the exact one only over ~1/μ_{n+1} after each power step.
+    dc_match : bool
+        Only with ``strictly_proper``: False drops the static correction instead (n states, the
+        modal truncation itself), so every steady temperature rise falls short by
+        ``plant.feedthrough_per_watt`` [K/W] times the power [W]; at 8 modes on gait-default
+        that is 0.12 of 263 K/W at the heater, 0.05 % (:func:`output_points` names the rows).
 
     Returns
     -------
     control.StateSpace
         Input ``power`` [W]; outputs ``T_heater``, ``T_q0``, … as temperature rises above ambient
-        [K]; states ``x0``, ``x1``, … (modal amplitudes).
+        [K]; states ``x0``, ``x1``, … (modal amplitudes) and, strictly proper and DC-matched,
+        ``x_residual`` [K].
     """
     import control
 
-    reduced = _reduced(plant, n_modes)
+    reduced = _as_plant(plant, n_modes)
     names = list(output_points(reduced)) if outputs is None else list(outputs)
     a, b, c, d = _matrices(reduced, names)
-    return control.ss(
-        a,
-        b,
-        c,
-        d,
-        inputs=["power"],
-        outputs=names,
-        states=[f"x{i}" for i in range(reduced.n_modes)],
-        name=name,
-    )
+    states = [f"x{i}" for i in range(reduced.n_modes)]
+    if strictly_proper and dc_match:
+        a, b, c, d = _residual_lag(reduced, a, b, c, d)
+        states.append("x_residual")
+    elif strictly_proper:
+        d = np.zeros_like(d)
+    return control.ss(a, b, c, d, inputs=["power"], outputs=names, states=states, name=name)
 
 
 def to_nlsys(
-    plant: Plant, n_modes: int | None = None, name: str = "lce"
+    plant: PlantSource, n_modes: int | None = None, name: str = "lce"
 ) -> control.NonlinearIOSystem:
     """The Wiener plant (modal dynamics, then the curvature map) as a ``control.nlsys``.
 
     Parameters
     ----------
-    plant : Plant
+    plant : Plant, Scene, str or dict
+        As in :func:`to_statespace`.
     n_modes : int, optional
         As in :func:`to_statespace`.
     name : str
@@ -131,10 +181,17 @@ def to_nlsys(
     control.NonlinearIOSystem
         Input ``power`` [W]; outputs ``T_heater`` [°C] and ``curvature`` [1/m]; works in
         ``control.interconnect`` and ``control.input_output_response``.
+
+    Notes
+    -----
+    The system is stiff (its modal rates span decades): simulate it with a stiff integrator,
+    ``control.input_output_response(sys, t, u, solve_ivp_method="LSODA")`` (or ``"BDF"``,
+    ``"Radau"``), or with :func:`nlsys_response`, which does that by default.  python-control's
+    default RK45 took 37.7 s where LSODA took 1.9 s on a 75 s pulsed gait.
     """
     import control
 
-    reduced = _reduced(plant, n_modes)
+    reduced = _as_plant(plant, n_modes)
     names = list(output_points(reduced))
     a, b, c, d = _matrices(reduced, names)
     rates = -np.diag(a)
@@ -158,3 +215,36 @@ def to_nlsys(
         states=[f"x{i}" for i in range(reduced.n_modes)],
         name=name,
     )
+
+
+def nlsys_response(
+    sys: control.InputOutputSystem,
+    t: Any,
+    u: Any,
+    *,
+    solve_ivp_method: str = STIFF_METHOD,
+    **kwargs: Any,
+) -> control.TimeResponseData:
+    """``control.input_output_response`` with a stiff integrator by default.
+
+    Parameters
+    ----------
+    sys : control.InputOutputSystem
+        E.g. :func:`to_nlsys`, alone or interconnected.
+    t : array_like
+        Output times [s].
+    u : array_like
+        Input (power [W] for :func:`to_nlsys`), one value per time or per input and time.
+    solve_ivp_method : str
+        :func:`scipy.integrate.solve_ivp` method; :data:`STIFF_METHOD` (``"LSODA"``) by default.
+    **kwargs
+        Passed on (``X0``, ``params``, ``solve_ivp_kwargs``, …).
+
+    Returns
+    -------
+    control.TimeResponseData
+    """
+    import control
+
+    run: Callable[..., control.TimeResponseData] = control.input_output_response
+    return run(sys, t, u, solve_ivp_method=solve_ivp_method, **kwargs)
