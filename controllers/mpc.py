@@ -334,8 +334,25 @@ class MPCController:
 
     @property
     def info(self) -> dict[str, Any]:
-        """Solver counters and step times of the run (``state.info``)."""
-        return self.state.info
+        """Solver counters and step-time statistics of the run (JSON-sized).
+
+        ``solves``, ``failures``, ``fallbacks``, ``max_slack`` (from ``state.info``) and
+        ``steps``, ``step_time_median_s``, ``step_time_p95_s``, ``step_time_max_s`` [s] (None
+        before the first step); the raw per-step list is :attr:`step_times_s`.
+        """
+        times = np.asarray(self.step_times_s, dtype=float)
+        out = {key: value for key, value in self.state.info.items() if key != "step_times_s"}
+        stats = (np.median(times), np.percentile(times, 95), times.max()) if times.size else ()
+        out["steps"] = int(times.size)
+        for key, value in zip(("median", "p95", "max"), stats or (None,) * 3, strict=True):
+            out[f"step_time_{key}_s"] = None if value is None else float(value)
+        return out
+
+    @property
+    def step_times_s(self) -> list[float]:
+        """Wall time of each step of the run [s] (``state.info["step_times_s"]``)."""
+        times: list[float] = self.state.info["step_times_s"]
+        return times
 
     @property
     def cycle_starts(self) -> list[float]:

@@ -180,7 +180,7 @@ def mpc_metrics(
     ctl = design_mpc(sc)
     res = run_case(sc, ctl, dict(plant_overrides or {}), dict(sensor or {}), cycles)
     out: dict[str, Any] = dict(metrics(res))
-    times = np.asarray(ctl.info["step_times_s"])
+    times = np.asarray(ctl.step_times_s)
     out["info"] = {
         "solver_failures": int(ctl.info["failures"]),
         "fallbacks": int(ctl.info["fallbacks"]),

@@ -13,8 +13,7 @@ accepts (a ``Scene``, a bundled name, a TOML path, a dict), built with
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -29,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["STIFF_METHOD", "nlsys_response", "output_points", "to_nlsys", "to_statespace"]
 
-PlantSource = Plant | Scene | str | Path | Mapping[str, Any]
+PlantSource = Plant | Scene | str | dict[str, Any]
 
 # The modal rates span decades (the 8th mode decays ~100x faster than the 1st), so an explicit
 # RK45 crawls: 37.7 s against 1.9 s with LSODA on a 75 s pulsed gait (issue 13).
