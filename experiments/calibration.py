@@ -407,10 +407,16 @@ def _parser() -> argparse.ArgumentParser:
     paper = sub.add_parser("paper", help="fit the seed paper's shrink curve to its five anchors")
     paper.add_argument("--alpha", type=float, default=PAPER_LCE_DIFFUSIVITY, help="LCE α [m²/s]")
     paper.add_argument("--write", metavar="DIR", help="write the two calibrated presets here")
-    paper.add_argument("--json", action="store_true")
+    paper.add_argument("--json", action="store_true", help="print the report as JSON")
     fit = sub.add_parser("fit", help="fit scene parameters to CSV data")
-    fit.add_argument("scene")
-    fit.add_argument("--data", action="append", required=True, metavar="CSV")
+    fit.add_argument("scene", help="starting scene, a TOML file or bundled name")
+    fit.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="CSV",
+        help="observations CSV (plant.read_observations_csv); repeat for several files",
+    )
     fit.add_argument(
         "--param",
         action="append",
@@ -419,9 +425,11 @@ def _parser() -> argparse.ArgumentParser:
         help="dotted key path to fit, e.g. layers.1.diffusivity or environment.h_top",
     )
     fit.add_argument("--shrink", metavar="LAYER", help="also fit this layer's shrink curve")
-    fit.add_argument("--knees", type=int, default=2)
+    fit.add_argument(
+        "--knees", type=int, default=2, help="interior knees of the fitted shrink curve (default 2)"
+    )
     fit.add_argument("--out", metavar="TOML", help="write the fitted scene here")
-    fit.add_argument("--json", action="store_true")
+    fit.add_argument("--json", action="store_true", help="print the report as JSON")
     return parser
 
 

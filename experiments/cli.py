@@ -4,7 +4,9 @@ Subcommands
 -----------
 ``simulate SCENE [--json] [--reference] [--plot FILE] [--n-modes N] [--no-static-correction]
 [--quadrature N]``
-    Simulate a scene (a TOML path or a bundled name) and print a summary or one JSON object.
+    Simulate a scene (a TOML path or a bundled name) and print a summary or one JSON object;
+    ``--plot`` titles the figure with the scene's name, and with ``--reference`` overlays the
+    modal model on the reference solver.
 ``scenes``
     List the bundled scenes.
 ``design [SCENE] [--plant KEY=VALUE ...] [--sensor KEY=VALUE ...] [--cycles N] [--json]``
@@ -24,7 +26,8 @@ Subcommands
 ``tradeoff SCENE [--out DIR] [--dt DT]``
     Runtime versus error of every fidelity knob, with the automatic choice marked.
 
-Bad input (a scene error, a missing file) prints one line ``lcegait: error: ...`` and exits 2.
+``--version`` prints the installed version.  Bad input (a scene error, a missing file) prints
+one line ``lcegait: error: ...`` and exits 2.
 """
 
 from __future__ import annotations
@@ -32,13 +35,67 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
-from collections.abc import Sequence
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from plant import finite_or_none, jsonable
+
+from .timing import progress
+
+
+def plain_help(text: str) -> str:
+    """``text`` without reStructuredText markup, for argparse help.
+
+    ``:role:`target``` becomes ``target`` and double or single backticks are dropped, so a
+    docstring line reads cleanly in a terminal.
+    """
+    text = re.sub(r":[\w:.-]+:`~?([^`]*)`", r"\1", text)
+    return text.replace("``", "").replace("`", "")
+
+
+def package_version() -> str:
+    """The installed ``lcegait`` version, else the one in the source tree's pyproject.toml."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("lcegait")
+    except PackageNotFoundError:
+        import tomllib
+
+        pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+        try:
+            return str(tomllib.loads(pyproject.read_text())["project"]["version"])
+        except (OSError, KeyError, tomllib.TOMLDecodeError):
+            return "unknown"
+
+
+@contextmanager
+def _heartbeat(label: str, message: str, every: float = 5.0) -> Iterator[None]:
+    """Progress lines on stderr while a long step runs: start, elapsed every ``every`` s, end."""
+    start = time.perf_counter()
+    progress(label, message)
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(every):
+            progress(label, f"running, {time.perf_counter() - start:.0f} s")
+
+    thread = threading.Thread(target=beat, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        progress(label, f"done in {time.perf_counter() - start:.1f} s")
 
 
 def simulation_report(
@@ -127,6 +184,26 @@ def _summary(scene_name: str, report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _plot_simulation(args: argparse.Namespace, result: Any, report: dict[str, Any]) -> None:
+    """The ``--plot`` figure, titled by scene name; ``--reference`` also draws the modal model."""
+    import plant
+
+    from .plots import plot_results
+
+    scene = plant.load_scene(args.scene)
+    results, labels = [result], [str(report["info"].get("model", ""))]
+    if args.reference:
+        modal = plant.simulate(
+            scene,
+            n_modes=args.n_modes,
+            static_correction=False if args.no_static_correction else None,
+            quadrature_points=args.quadrature,
+        )
+        results.append(modal)
+        labels.append(f"modal (N={modal.info.get('n_modes')})")
+    plot_results(results, labels, args.plot, title=scene.name)
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     report, result = simulation_report(
         args.scene,
@@ -136,9 +213,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         quadrature_points=args.quadrature,
     )
     if args.plot:
-        from .plots import plot_results
-
-        plot_results([result], [report["info"].get("model", "")], args.plot, title=args.scene)
+        _plot_simulation(args, result, report)
     if args.json:
         json.dump(report, sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
@@ -191,7 +266,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
             f"--sensor {unknown[0]}: unknown key (allowed: {', '.join(sorted(_SENSOR_KEYS))})"
         )
     if args.json or overrides or sensor:
-        report = design_report(args.scene, overrides, sensor, args.cycles)
+        with _heartbeat("design", f"designing and running 4 controllers on {args.scene} (~30 s)"):
+            report = design_report(args.scene, overrides, sensor, args.cycles)
         if args.json:
             json.dump(jsonable(report), sys.stdout, allow_nan=False)
             sys.stdout.write("\n")
@@ -240,7 +316,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lcegait``."""
-    parser = argparse.ArgumentParser(prog="lcegait", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="lcegait", description=plain_help(__doc__.splitlines()[0])
+    )
+    parser.add_argument("--version", action="version", version=f"lcegait {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sim = sub.add_parser("simulate", help="simulate a scene")
@@ -259,7 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
     scenes.set_defaults(func=_cmd_scenes)
 
     rep = sub.add_parser("reproduce", help="reproduce the seed paper's figures")
-    rep.add_argument("figure", choices=["fig2", "fig3", "fig4", "all"])
+    rep.add_argument(
+        "figure", choices=["fig2", "fig3", "fig4", "all"], help="which figure (all: every one)"
+    )
     rep.add_argument("--out", default="out/paper", help="output folder")
     rep.set_defaults(func=_cmd_reproduce)
 
@@ -268,7 +349,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("tradeoff", help="runtime vs error of every fidelity knob", add_help=False)
 
     design = sub.add_parser("design", help="design and evaluate gait controllers")
-    design.add_argument("scene", nargs="?", default="gait-default")
+    design.add_argument(
+        "scene",
+        nargs="?",
+        default="gait-default",
+        help="nominal scene, a TOML file or bundled name with a [control] band (default: "
+        "gait-default)",
+    )
     design.add_argument(
         "--plant",
         action="append",
@@ -282,20 +369,36 @@ def build_parser() -> argparse.ArgumentParser:
         help="sensor model: noise [K RMS], bias [K], dropout [-], seed",
     )
     design.add_argument("--cycles", type=int, default=12, help="cycles after start-up")
-    design.add_argument("--json", action="store_true")
+    design.add_argument(
+        "--json",
+        action="store_true",
+        help="one JSON object: feasible and each controller's metrics (exit 3 if infeasible)",
+    )
     design.add_argument("--out", default="out/design", help="folder for the plots")
     design.set_defaults(func=_cmd_design)
 
     opt = sub.add_parser("optimize", help="CasADi optimal periodic gait")
-    opt.add_argument("scene", nargs="?", default="gait-default")
-    opt.add_argument("--objective", choices=["energy", "rate"], default="energy")
+    opt.add_argument(
+        "scene",
+        nargs="?",
+        default="gait-default",
+        help="scene with a [control] band, TOML file or bundled name (default: gait-default)",
+    )
+    opt.add_argument(
+        "--objective",
+        choices=["energy", "rate"],
+        default="energy",
+        help="least energy per cycle at the scene's period, or the shortest period",
+    )
     opt.add_argument(
         "--plant",
         action="append",
         metavar="KEY=VALUE",
         help="change the scene before the design (e.g. power_max=0.2)",
     )
-    opt.add_argument("--json", action="store_true")
+    opt.add_argument(
+        "--json", action="store_true", help="one JSON object (exit 3 if the design fails)"
+    )
     opt.add_argument(
         "--compare",
         action="store_true",
@@ -305,9 +408,15 @@ def build_parser() -> argparse.ArgumentParser:
     opt.set_defaults(func=_cmd_optimize)
 
     demo = sub.add_parser("demo", help="the main job: gait design on gait-default, all cases")
-    demo.add_argument("--scene", default="gait-default")
-    demo.add_argument("--out", default="out/demo")
-    demo.add_argument("--cycles", type=int, default=12)
+    demo.add_argument(
+        "--scene",
+        default="gait-default",
+        help="nominal scene with a [control] band (default: gait-default)",
+    )
+    demo.add_argument("--out", default="out/demo", help="folder for the plots (default: out/demo)")
+    demo.add_argument(
+        "--cycles", type=int, default=12, help="cycles evaluated after start-up (default: 12)"
+    )
     demo.set_defaults(func=_cmd_demo)
     return parser
 
