@@ -5,6 +5,7 @@ Scene in, temperatures and curvature out: the truncated modal series of layered 
 to curvature, plus an independent method-of-lines reference solver to validate it.
 """
 
+from . import truth  # noqa: F401  (docs/api.md names plant.truth.*: resolves after import plant)
 from .calibration import calibrate
 from .calibration_parameters import ScalarParameter, ShrinkCurveParameters
 from .calibration_report import CalibrationReport
