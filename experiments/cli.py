@@ -77,16 +77,27 @@ def package_version() -> str:
             return "unknown"
 
 
+# seconds between progress lines; a run that ends (or fails) sooner prints none, so bad input
+# stays one line on stderr
+PROGRESS_EVERY = 5.0
+
+
 @contextmanager
-def _heartbeat(label: str, message: str, every: float = 5.0) -> Iterator[None]:
-    """Progress lines on stderr while a long step runs: start, elapsed every ``every`` s, end."""
+def _heartbeat(label: str, message: str, every: float | None = None) -> Iterator[None]:
+    """Progress lines on stderr while a long step runs: elapsed time every ``every`` s, then done.
+
+    Nothing is printed if the step ends within ``every`` seconds; no "done" line after an error.
+    """
+    every = PROGRESS_EVERY if every is None else every
     start = time.perf_counter()
-    progress(label, message)
     stop = threading.Event()
+    beats = 0
 
     def beat() -> None:
+        nonlocal beats
         while not stop.wait(every):
-            progress(label, f"running, {time.perf_counter() - start:.0f} s")
+            beats += 1
+            progress(label, f"{message}: {time.perf_counter() - start:.0f} s")
 
     thread = threading.Thread(target=beat, daemon=True)
     thread.start()
@@ -95,6 +106,7 @@ def _heartbeat(label: str, message: str, every: float = 5.0) -> Iterator[None]:
     finally:
         stop.set()
         thread.join()
+    if beats:
         progress(label, f"done in {time.perf_counter() - start:.1f} s")
 
 

@@ -286,22 +286,26 @@ def test_simulate_plot_is_titled_by_scene_name_and_overlays_the_modal_model(
 
 def test_design_json_prints_progress_on_stderr(monkeypatch, capsys) -> None:
     def slow_report(*args: Any, **kwargs: Any) -> dict[str, Any]:
-        time.sleep(0.05)
+        time.sleep(0.2)
         return {"feasible": True, "controllers": {}}
 
     monkeypatch.setattr("experiments.gait_regulation.design_report", slow_report)
+    monkeypatch.setattr(cli, "PROGRESS_EVERY", 0.03)
     assert cli.main(["design", "--json"]) == 0
     out, err = capsys.readouterr()
-    assert json.loads(out) == {"feasible": True, "controllers": {}}
-    assert err.startswith("[design] ") and "done in" in err
+    assert json.loads(out) == {"feasible": True, "controllers": {}}, "stdout stays one object"
+    lines = err.splitlines()
+    assert lines[0].startswith("[design] designing") and lines[-1].startswith("[design] done in")
 
 
-def test_heartbeat_reports_while_running(capsys) -> None:
-    with cli._heartbeat("job", "starting", every=0.02):
-        time.sleep(0.15)
-    lines = capsys.readouterr().err.splitlines()
-    assert lines[0] == "[job] starting" and lines[-1].startswith("[job] done in")
-    assert any("running" in line for line in lines[1:-1])
+def test_heartbeat_is_silent_for_a_short_or_failing_step(capsys) -> None:
+    with cli._heartbeat("job", "working", every=10.0):
+        pass
+    with pytest.raises(ValueError), cli._heartbeat("job", "working", every=0.01):
+        time.sleep(0.05)
+        raise ValueError("bad input")
+    err = capsys.readouterr().err
+    assert "done" not in err
 
 
 def test_mpc_info_carries_step_time_statistics_not_the_list() -> None:
