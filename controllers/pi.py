@@ -119,7 +119,7 @@ def discrete_gain_margin(
     Returns
     -------
     float
-        min over the crossovers of 1/|L| [-]; inf if the phase never reaches −180°.
+        min over the crossovers of 1/abs(L) [-]; inf if the phase never reaches −180°.
     """
     nyquist = math.pi / sample_time
 
