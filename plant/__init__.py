@@ -5,6 +5,7 @@ Scene in, temperatures and curvature out: the truncated modal series of layered 
 to curvature, plus an independent method-of-lines reference solver to validate it.
 """
 
+from . import truth  # noqa: F401  (docs/api.md names plant.truth.*: resolves after import plant)
 from .calibration import calibrate
 from .calibration_parameters import ScalarParameter, ShrinkCurveParameters
 from .calibration_report import CalibrationReport
@@ -18,6 +19,7 @@ from .curvature import (
     section_properties,
 )
 from .drive import schedule_segments
+from .export import nlsys_response, output_points, to_nlsys, to_statespace
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
 from .jsonable import finite_or_none, jsonable
 from .layout import OutputGroups, OutputLayout
@@ -99,6 +101,8 @@ __all__ = [
     "modal_outputs",
     "modal_rates",
     "modal_states",
+    "nlsys_response",
+    "output_points",
     "override",
     "radius_mm",
     "read_observations_csv",
@@ -112,4 +116,6 @@ __all__ = [
     "simulate_choice",
     "simulate_sweep",
     "steady_profile",
+    "to_nlsys",
+    "to_statespace",
 ]
