@@ -90,7 +90,7 @@ def bench_mpc(scene_name: str = "gait-default", cycles: int = 4) -> dict[str, An
     ctl = design_mpc(scene)
     overrides, sensor = CASES["nominal"]
     run_case(scene, ctl, overrides, sensor, cycles=cycles, startup_cycles=1)
-    times = np.asarray(ctl.info["step_times_s"])
+    times = np.asarray(ctl.step_times_s)
     return {
         "steps": int(times.size),
         "median_s": float(np.median(times)),
