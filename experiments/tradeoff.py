@@ -560,7 +560,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``out/tradeoff/<scene name>``) and prints the table.  Bad input exits 2.
     """
     parser = argparse.ArgumentParser(
-        prog="lcegait tradeoff", description=(__doc__ or "").splitlines()[0]
+        prog="lcegait tradeoff",
+        description="Trade-off study: runtime versus error of every fidelity knob on one scene.",
     )
     parser.add_argument("scene", help="scene TOML file or bundled scene name")
     parser.add_argument("--out", default=None, help="output folder (default out/tradeoff/NAME)")
