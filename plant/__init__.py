@@ -17,6 +17,7 @@ from .curvature import (
     radius_mm,
     section_properties,
 )
+from .design_sweep import RESULT_COLUMNS, DesignSweep, design_sweep
 from .drive import schedule_segments
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
 from .jsonable import finite_or_none, jsonable
@@ -55,9 +56,11 @@ from .simulation import simulate, simulate_choice
 from .sweep import batched_outputs, simulate_sweep
 
 __all__ = [
+    "RESULT_COLUMNS",
     "CalibrationReport",
     "Control",
     "CurvatureMap",
+    "DesignSweep",
     "Environment",
     "FidelityChoice",
     "Heater",
@@ -85,6 +88,7 @@ __all__ = [
     "choose_fidelity",
     "curvature_from_resultants",
     "curvature_map",
+    "design_sweep",
     "dump_scene_toml",
     "eigenstrain",
     "finite_or_none",

@@ -36,6 +36,8 @@ _MAX_BLOCK = 1024
 # e^{-x} for x beyond this is taken as 0 (below 1e-150 of a modal amplitude, as in
 # plant.response, and it keeps subnormal numbers out of the arithmetic)
 _DECAY_CUTOFF = float(np.log(1e150))
+# e^{-40} < 1e-17: a mode decayed this far changes no temperature by more than its rounding
+_NEGLIGIBLE = 40.0
 
 
 @dataclass(frozen=True)
@@ -64,10 +66,18 @@ class HeatingResponse:
 
         Returns shape (len(rows), m, J).
         """
-        exponent = self.rates[rows][:, None, :] * t[:, :, None]  # (r, m, n)
-        live = exponent < _DECAY_CUTOFF
-        decay = np.where(live, np.exp(-np.where(live, exponent, 0.0)), 0.0)
-        lacking = np.matmul(decay, np.transpose(self.transient[rows], (0, 2, 1)))  # (r, m, J)
+        rates = self.rates[rows]
+        # a mode whose e^{-μ t} is below e^{-40} at every requested time adds less than 1e-17
+        # of its amplitude: the modes still alive at the earliest time are summed, the rest not
+        earliest = np.min(t, axis=1, initial=np.inf)
+        live = int(np.max(np.sum(rates * earliest[:, None] < _NEGLIGIBLE, axis=1), initial=1))
+        transient = self.transient[rows]
+        lacking = np.zeros(t.shape + transient.shape[1:2])
+        for n in range(max(live, 1)):
+            exponent = rates[:, n, None] * t
+            alive = exponent < _DECAY_CUTOFF
+            decay = np.where(alive, np.exp(-np.where(alive, exponent, 0.0)), 0.0)
+            lacking += decay[:, :, None] * transient[:, None, :, n]
         temps = self.steady[rows][:, None, :] - lacking
         # at t = 0 the static correction is not applied yet (input's left limit): T = ambient
         temps = np.where(t[:, :, None] > 0.0, temps, 0.0)
