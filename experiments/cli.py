@@ -23,6 +23,9 @@ Subcommands
     presets; ``PATH`` is a dotted key path such as ``layers.1.diffusivity``.
 ``tradeoff SCENE [--out DIR] [--dt DT]``
     Runtime versus error of every fidelity knob, with the automatic choice marked.
+``sweep SCENE --grid KEY=START:STOP:N ... [--csv FILE] [--json]``
+    Steady heater temperature, steady radius and response time over a grid of overrides
+    (:func:`plant.design_sweep`); CSV on standard output unless ``--csv`` or ``--json``.
 
 Bad input (a scene error, a missing file) prints one line ``lcegait: error: ...`` and exits 2.
 """
@@ -238,6 +241,40 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grid_axis(item: str) -> tuple[str, Any]:
+    """``KEY=START:STOP:N`` of ``lcegait sweep --grid`` as (key, N linspace values)."""
+    key, sep, spec = item.partition("=")
+    parts = spec.split(":")
+    if not sep or not key or len(parts) != 3:
+        raise ValueError(f"--grid {item!r}: expected KEY=START:STOP:N")
+    try:
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise ValueError(f"--grid {key}: expected numbers START:STOP and an integer N") from None
+    if count < 1 or not (math.isfinite(start) and math.isfinite(stop)):
+        raise ValueError(f"--grid {key}: needs finite START, STOP and N >= 1, got {spec!r}")
+    return key, np.linspace(start, stop, count)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import plant
+
+    from .timing import progress_count
+
+    grid = dict(_grid_axis(item) for item in args.grid or [])
+    result = plant.design_sweep(
+        args.scene, grid, progress=lambda done, total: progress_count("sweep", done, total)
+    )
+    if args.csv:
+        result.to_csv(args.csv)
+    if args.json:
+        json.dump(result.to_dict(), sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    elif not args.csv:
+        sys.stdout.write(result.csv_text())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lcegait``."""
     parser = argparse.ArgumentParser(prog="lcegait", description=__doc__.splitlines()[0])
@@ -309,6 +346,19 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="out/demo")
     demo.add_argument("--cycles", type=int, default=12)
     demo.set_defaults(func=_cmd_demo)
+
+    sweep = sub.add_parser("sweep", help="steady state and response time over a grid of scenes")
+    sweep.add_argument("scene", help="scene TOML file or bundled scene name")
+    sweep.add_argument(
+        "--grid",
+        action="append",
+        metavar="KEY=START:STOP:N",
+        help="N values (linspace) of an override key (h, h_top, h_bottom, ambient, power, "
+        "layers.N.KEY); several --grid give their Cartesian product",
+    )
+    sweep.add_argument("--csv", metavar="FILE", help="write the columns as CSV")
+    sweep.add_argument("--json", action="store_true", help="print one JSON object of columns")
+    sweep.set_defaults(func=_cmd_sweep)
     return parser
 
 

@@ -53,9 +53,7 @@ class LayerFields:
 
     def take(self, rows: NDArray[np.intp] | slice) -> LayerFields:
         """The fields of stacks ``rows``."""
-        return LayerFields(
-            *(np.asarray(getattr(self, f))[rows] for f in self.__dataclass_fields__)
-        )
+        return LayerFields(*(np.asarray(getattr(self, f))[rows] for f in self.__dataclass_fields__))
 
 
 @dataclass(frozen=True)
@@ -100,35 +98,38 @@ class NodeCurvature:
         ``temperature_c`` has shape (len(rows), ..., J); the result has shape (len(rows), ...).
         """
         temps = np.asarray(temperature_c, dtype=float)
-        if self.z.shape[1] == 0:
-            return np.zeros(temps.shape[:-1])
+        kappa = np.zeros(temps.shape[:-1])
         lead = (-1,) + (1,) * (temps.ndim - 1)  # per-stack values against (rows, ..., J)
-        strain = np.zeros(temps.shape)
-        columns = np.asarray(self.node_layer)
-        for i, layer in enumerate(self.layers):
-            sel = np.flatnonzero(columns == i)
-            if sel.size == 0:
-                continue
-            t_layer = temps[..., sel]
-            curve = layer.shrink_strain
+        # κ = (z_b N − M)/D = Σⱼ wⱼ (z_b − zⱼ) εⱼ / D: one weighted sum per layer's node block
+        lever = (self.weights * (self.neutral_axis[:, None] - self.z))[rows]
+        lever /= self.bending[rows, None]
+        lever = lever.reshape(temps.shape[:1] + (1,) * (temps.ndim - 2) + (-1,))
+        for i, first, stop in self._blocks():
+            t_layer = temps[..., first:stop]
+            strain = np.zeros(t_layer.shape)
+            curve = self.layers[i].shrink_strain
             if curve is not None:
-                shift = self.fields.shrink_shift[rows, i].reshape(lead)
-                scale = self.fields.shrink_scale[rows, i].reshape(lead)
-                shrink = np.interp(t_layer - shift, curve.temperature, curve.strain)
-                strain[..., sel] = -shrink * scale
+                shift = self.fields.shrink_shift[rows, i]
+                shifted = t_layer - shift.reshape(lead) if np.any(shift != 0.0) else t_layer
+                strain = np.interp(shifted, curve.temperature, curve.strain)
+                scale = self.fields.shrink_scale[rows, i]
+                strain *= -scale.reshape(lead) if np.any(scale != 1.0) else -1.0
             expansion = self.fields.thermal_expansion[rows, i]
             if np.any(expansion != 0.0):
                 amb = self.ambient[rows].reshape(lead)
-                strain[..., sel] += expansion.reshape(lead) * (t_layer - amb)
-        w = self.weights[rows].reshape(temps.shape[:1] + (1,) * (temps.ndim - 2) + (-1,))
-        z = self.z[rows].reshape(w.shape)
-        axial = np.sum(w * strain, axis=-1)
-        moment = np.sum(w * z * strain, axis=-1)
-        z_b = self.neutral_axis[rows].reshape(lead[:-1])
-        kappa: NDArray[np.float64] = (z_b * axial - moment) / self.bending[rows].reshape(
-            lead[:-1]
-        )
+                strain += expansion.reshape(lead) * (t_layer - amb)
+            kappa += np.einsum("...j,...j->...", strain, lever[..., first:stop])
         return kappa
+
+    def _blocks(self) -> list[tuple[int, int, int]]:
+        """(layer, first node, end node) of every layer with nodes (nodes are grouped by layer)."""
+        out: list[tuple[int, int, int]] = []
+        for j, i in enumerate(self.node_layer):
+            if out and out[-1][0] == i:
+                out[-1] = (i, out[-1][1], j + 1)
+            else:
+                out.append((i, j, j + 1))
+        return out
 
 
 def node_curvature(
