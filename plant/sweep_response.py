@@ -71,17 +71,22 @@ class HeatingResponse:
         # of its amplitude: the modes still alive at the earliest time are summed, the rest not
         earliest = np.min(t, axis=1, initial=np.inf)
         live = int(np.max(np.sum(rates * earliest[:, None] < _NEGLIGIBLE, axis=1), initial=1))
-        transient = self.transient[rows]
-        lacking = np.zeros(t.shape + transient.shape[1:2])
-        for n in range(max(live, 1)):
-            exponent = rates[:, n, None] * t
-            alive = exponent < _DECAY_CUTOFF
-            decay = np.where(alive, np.exp(-np.where(alive, exponent, 0.0)), 0.0)
-            lacking += decay[:, :, None] * transient[:, None, :, n]
-        temps = self.steady[rows][:, None, :] - lacking
+        live = max(live, 1)
+        exponent = rates[:, None, :live] * t[:, :, None]  # (r, m, live)
+        # beyond the cutoff e^{-x} is below 1e-150 of an amplitude: clipped, no subnormals
+        np.minimum(exponent, _DECAY_CUTOFF, out=exponent)
+        decay = np.exp(np.negative(exponent, out=exponent), out=exponent)
+        transient = self.transient[rows, :, :live]  # (r, J, live)
+        if live == 1:
+            lacking = decay * transient[:, None, :, 0]
+        else:
+            lacking = np.einsum("rml,rjl->rmj", decay, transient)
+        level = self.steady[rows] + self.ambient[rows, None]
+        temps = np.subtract(level[:, None, :], lacking, out=lacking)
         # at t = 0 the static correction is not applied yet (input's left limit): T = ambient
-        temps = np.where(t[:, :, None] > 0.0, temps, 0.0)
-        temps += self.ambient[rows][:, None, None]
+        start = t <= 0.0
+        if np.any(start):
+            temps[start] = np.broadcast_to(self.ambient[rows, None], t.shape)[start][:, None]
         return temps
 
 
