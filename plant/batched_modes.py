@@ -116,7 +116,9 @@ def _jump(angle: NDArray[np.float64], ratio: NDArray[np.float64], co: bool) -> N
     return turns * _PI + np.arctan2(ratio * np.sin(frac), np.cos(frac))
 
 
-def _angle_gap(batch: StackBatch, root_rate: NDArray[np.float64], stack: NDArray[np.intp]) -> Any:
+def _angle_gap(
+    batch: StackBatch, root_rate: NDArray[np.float64], stack: NDArray[np.intp]
+) -> NDArray[np.float64]:
     """G(s) − π of stacks ``stack`` at s = √μ ``root_rate`` (1-D, same length): increasing in s.
 
     The co-angle form of :func:`plant.modes._oscillation_angle` (small-Biot roots keep their
@@ -131,7 +133,10 @@ def _angle_gap(batch: StackBatch, root_rate: NDArray[np.float64], stack: NDArray
         chi = chi + root_rate * d[:, i] / sqrt_a[:, i]
         if i < batch.n_layers - 1:
             chi = _jump(chi, e[:, i + 1] / e[:, i], co=True)
-    return chi - np.arctan2(batch.h_top[stack], k[:, -1] * root_rate / sqrt_a[:, -1])
+    gap: NDArray[np.float64] = chi - np.arctan2(
+        batch.h_top[stack], k[:, -1] * root_rate / sqrt_a[:, -1]
+    )
+    return gap
 
 
 def batched_rates(batch: StackBatch, n_modes: int) -> NDArray[np.float64]:
@@ -161,7 +166,7 @@ def batched_rates(batch: StackBatch, n_modes: int) -> NDArray[np.float64]:
     hi = (order + layers) * _PI / tau
 
     def gap(x: NDArray[np.float64], rows: NDArray[np.intp]) -> NDArray[np.float64]:
-        return np.asarray(_angle_gap(batch, x, stack[rows]) - target[rows], dtype=float)
+        return _angle_gap(batch, x, stack[rows]) - target[rows]
 
     everything = np.arange(lo.size)
     root = refine_roots(gap, lo, hi, gap(lo, everything), gap(hi, everything))
