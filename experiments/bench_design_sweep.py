@@ -6,6 +6,7 @@ scenes (default 10³ = 1000), each its own stack.  The loop is the per-scene pat
 (``Plant.build(override(base, changes))``, ``Plant.steady``, :func:`plant.response_time`) over
 an evenly spaced subset of ``loop`` scenes (default 100), timed in the same run and scaled per
 scene; it also gives the reference for the largest relative difference of the three columns.
+The sweep itself uses no BLAS; run with ``OPENBLAS_NUM_THREADS=1`` for a strictly one-core loop.
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ together (:mod:`plant.batched_modes`), the steady profile is the series-resistan
 the curvature map has per-scene nodes and shared strain tables (:mod:`plant.sweep_curvature`),
 and the response time is the same scan-then-root search run for all scenes at once
 (:mod:`plant.sweep_response`).  docs/sweeps.md describes it; tests/test_design_sweep.py checks
-every column against the per-scene path to 1e-9 relative.
+every column against the per-scene path to 1e-9 relative (for response times far below the
+slowest time constant, to the per-scene root search's own tolerance, 1e-12 of its horizon).
 """
 
 from __future__ import annotations
@@ -194,7 +195,8 @@ def design_sweep(
     DesignSweep
         Every grid key's values and the :data:`RESULT_COLUMNS`, one row per scene; each equals
         the per-scene path (``Plant.build``, ``Plant.steady``, :func:`plant.response_time`) to
-        1e-9 relative.
+        1e-9 relative, or the response time to the per-scene root tolerance (1e-12 of 40 slowest
+        time constants) where that is larger.
 
     Raises
     ------
