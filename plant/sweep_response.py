@@ -33,6 +33,7 @@ SCAN_DECAYS = 40.0
 # Samples per scene in the first scan block, and the largest block
 _FIRST_BLOCK = 32
 _MAX_BLOCK = 1024
+_BLOCK_ELEMENTS = 1 << 20
 # e^{-x} for x beyond this is taken as 0 (below 1e-150 of a modal amplitude, as in
 # plant.response, and it keeps subnormal numbers out of the arithmetic)
 _DECAY_CUTOFF = float(np.log(1e150))
@@ -112,7 +113,10 @@ def _scan(
         first_hit[pending[found]] = ks[np.argmax(hit[found], axis=1)]
         pending = pending[~found]
         k0 += ks.size
-        width = min(2 * width, _MAX_BLOCK)
+        # grow the block, but keep a block's (scenes × samples) work array bounded
+        width = min(
+            2 * width, _MAX_BLOCK, max(_FIRST_BLOCK, _BLOCK_ELEMENTS // max(pending.size, 1))
+        )
     return first_hit
 
 
