@@ -18,6 +18,7 @@ from .curvature import (
     radius_mm,
     section_properties,
 )
+from .design_sweep import RESULT_COLUMNS, DesignSweep, design_sweep
 from .drive import schedule_segments
 from .export import nlsys_response, output_points, to_nlsys, to_statespace
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
@@ -58,9 +59,11 @@ from .sweep import batched_outputs, simulate_sweep
 from .uncertainty import UncertainRange, UncertaintySet
 
 __all__ = [
+    "RESULT_COLUMNS",
     "CalibrationReport",
     "Control",
     "CurvatureMap",
+    "DesignSweep",
     "Environment",
     "FidelityChoice",
     "Heater",
@@ -90,6 +93,7 @@ __all__ = [
     "choose_fidelity",
     "curvature_from_resultants",
     "curvature_map",
+    "design_sweep",
     "dump_scene_toml",
     "eigenstrain",
     "finite_or_none",
