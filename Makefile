@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(BIN)/python -m experiments.bench
 	$(BIN)/python -m experiments.bench_simulate
 	$(BIN)/python -m experiments.bench_control
+	$(BIN)/python -m experiments.bench_design_sweep
 
 clean:
 	rm -rf $(VENV) docs/_build .pytest_cache .mypy_cache .ruff_cache

@@ -18,7 +18,7 @@ from .curvature import (
     radius_mm,
     section_properties,
 )
-from .design_sweep import RESULT_COLUMNS, DesignSweep, design_sweep
+from .design_sweeps import RESULT_COLUMNS, DesignSweep, design_sweep
 from .drive import schedule_segments
 from .export import nlsys_response, output_points, to_nlsys, to_statespace
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
