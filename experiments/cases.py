@@ -20,6 +20,7 @@ from controllers import (
     GaitSpec,
     HeaterSensor,
     ModalModel,
+    band_check,
     OpenLoopGait,
     design_cycle_regulator,
     design_pi_gait,
@@ -46,6 +47,7 @@ __all__ = [
 DEFAULT_SCENE = "gait-default"
 #: The metrics of one run in the JSON of ``lcegait design`` (docs/cli.md), in table order.
 METRIC_KEYS = (
+    "holds",
     "band_violation_mm",
     "min_radius_mm",
     "max_radius_mm",
@@ -67,8 +69,8 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, float]]] = {
     "noise 0.3 K": ({}, {"noise": 0.3}),
 }
 
-#: One run's :data:`METRIC_KEYS`, ``None`` where not finite (JSON null).
-Metrics = dict[str, float | None]
+#: One run's :data:`METRIC_KEYS`, ``None`` where not finite (JSON null); ``holds`` is a bool.
+Metrics = dict[str, float | bool | None]
 
 
 def design_plant(scene: plant.Scene) -> plant.Plant:
@@ -142,10 +144,16 @@ def run_case(
         ``seed``).
     cycles, startup_cycles : int
         Evaluated cycles and the start-up cycles before them.
+
+    Returns
+    -------
+    ClosedLoopResult
+        Its ``summary`` also records the scene's band as ``band_mm`` [mm] (``None`` without
+        one), which :func:`metrics` judges ``holds`` against.
     """
     settings = {k: float(v) for k, v in sensor.items() if k != "seed"}
     seed = int(sensor.get("seed", 0))
-    return simulate_closed_loop(
+    result = simulate_closed_loop(
         scene,
         controller,
         plant_overrides=_true_overrides(scene, overrides),
@@ -153,15 +161,32 @@ def run_case(
         cycles=cycles + startup_cycles,
         startup_cycles=startup_cycles,
     )
+    result.summary["band_mm"] = GaitSpec.from_scene(scene).band_mm
+    return result
 
 
 def metrics(result: ClosedLoopResult) -> Metrics:
-    """The :data:`METRIC_KEYS` of a run's summary (``None`` where missing or not finite)."""
-    return {key: plant.finite_or_none(result.summary.get(key, math.nan)) for key in METRIC_KEYS}
+    """The :data:`METRIC_KEYS` of a run's summary (``None`` where missing or not finite).
+
+    ``holds`` is :func:`controllers.band_check`'s verdict with its defaults on the band the run
+    recorded (``summary["band_mm"]``, set by :func:`run_case`): every radius after start-up
+    within the band widened by 2 % on both sides, and every scored cycle within 5 % of both
+    edges.  It is ``None`` when the run recorded no band.
+    """
+    summary = result.summary
+    out: Metrics = {
+        key: plant.finite_or_none(summary.get(key, math.nan))
+        for key in METRIC_KEYS
+        if key != "holds"
+    }
+    band = summary.get("band_mm")
+    out["holds"] = None if band is None else bool(band_check(summary, band))
+    return {key: out[key] for key in METRIC_KEYS}
 
 
 # column title, width and decimals of each metric in the printed tables
 _COLUMNS = {
+    "holds": ("holds", 7, 0),
     "band_violation_mm": ("violation", 10, 3),
     "min_radius_mm": ("R min", 8, 3),
     "max_radius_mm": ("R max", 8, 2),
@@ -174,7 +199,10 @@ _COLUMNS = {
 
 
 def print_table(title: str, rows: Mapping[str, Metrics], keys: Sequence[str] = METRIC_KEYS) -> None:
-    """Print one case's table: a title line, a header, one row per controller (NaN for None)."""
+    """Print one case's table: a title line, a header, one row per controller (NaN for None).
+
+    ``holds`` prints as ``yes`` or ``NO``.
+    """
     print(f"\n{title}")
     print(f"{'controller':12s}" + "".join(f"{_COLUMNS[k][0]:>{_COLUMNS[k][1]}s}" for k in keys))
     for name, row in rows.items():
@@ -182,7 +210,10 @@ def print_table(title: str, rows: Mapping[str, Metrics], keys: Sequence[str] = M
         for key in keys:
             _, width, decimals = _COLUMNS[key]
             value = row[key]
-            cells.append(f"{value if value is not None else math.nan:{width}.{decimals}f}")
+            if isinstance(value, bool):
+                cells.append(f"{'yes' if value else 'NO':>{width}s}")
+            else:
+                cells.append(f"{value if value is not None else math.nan:{width}.{decimals}f}")
         print(f"{name:12s}" + "".join(cells))
 
 

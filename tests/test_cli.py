@@ -115,7 +115,7 @@ def test_design_json_contract(capsys) -> None:
     assert set(data["controllers"]) == {"feedforward", "pi", "cycle", "mpc"}
     # the documented contract (docs/cli.md), restated here rather than taken from the code
     keys = set(
-        "band_violation_mm min_radius_mm max_radius_mm period_s stroke_mm speed_mm_s"
+        "holds band_violation_mm min_radius_mm max_radius_mm period_s stroke_mm speed_mm_s"
         " energy_per_mm_J peak_T_C".split()
     )
     for metrics in data["controllers"].values():
