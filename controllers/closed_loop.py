@@ -44,11 +44,24 @@ __all__ = [
 
 
 class Controller(Protocol):
-    """What the harness needs from a controller.
+    """What :func:`simulate_closed_loop` needs from a controller (a structural protocol).
 
-    ``step`` is called at the start of every slot of length ``sample_time`` with the sensor
-    reading (``None`` if the sample was lost) and returns the heater duty in [0, 1] for that
-    slot.  ``cycle_starts`` lists the times [s] at which gait cycles began (heating onsets).
+    Any object with these members is a controller; no base class is needed.  The harness calls
+    :meth:`reset` once before a run, then :meth:`step` at the start of every slot of length
+    ``sample_time``, and reads ``cycle_starts`` after the run to split it into gait cycles.
+    docs/python-control.md builds one from a python-control design.
+
+    Attributes
+    ----------
+    name : str
+        Label of the controller; the harness copies it into ``summary["controller"]``.
+    sample_time : float
+        Slot length [s]: the controller decides once per slot (the PWM period for a PWM
+        heater).
+    cycle_starts : list of float
+        Times [s] at which gait cycles began (heating onsets), in increasing order; the gait
+        metrics are computed per cycle between consecutive starts (the last cycle is closed by
+        the run's end once it has lasted a typical period).
     """
 
     name: str
@@ -56,10 +69,25 @@ class Controller(Protocol):
     cycle_starts: list[float]
 
     def reset(self) -> None:
-        """Forget all state (called before a run)."""
+        """Forget all state and empty ``cycle_starts`` (called once before a run)."""
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty for the slot starting at ``t`` [s]."""
+        """Heater duty for the slot starting at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Start of the slot [s] (a multiple of ``sample_time``, from 0).
+        measurement : float or None
+            The heater-plane sensor reading at ``t`` [°C], ``None`` when the sample was lost
+            (see :class:`~controllers.actuators.HeaterSensor`).
+
+        Returns
+        -------
+        float
+            Duty [-] in [0, 1]: the heater delivers duty × its capability over the slot (as PWM,
+            or continuously for a continuous heater).
+        """
 
 
 def chord_mm(radius: NDArray[np.float64] | float, length_m: float) -> NDArray[np.float64]:
@@ -163,9 +191,28 @@ def true_plant(
     """The simulated "real" plant and its heater capability [W] after ``overrides``.
 
     ``n_modes`` modes with the static correction: at 24 the heater-temperature error of the
-    paper stack is below 1e-3 K for delays of 10 ms after a switch.  The capability is
-    ``overrides["power_max"]`` if given, else ``spec.power_max``; without a ``spec`` it is the
-    overridden scene's (:meth:`GaitSpec.from_scene`).
+    paper stack is below 1e-3 K for delays of 10 ms after a switch.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene.
+    overrides : mapping, optional
+        Changes that make the true plant differ (:func:`plant.scene.override` keys, e.g.
+        ``h_top`` [W/(m² K)], ``ambient`` [°C], ``power_max`` [W], ``layers.N.KEY``).
+    n_modes : int
+        Modes of the true plant [-].
+    spec : GaitSpec, optional
+        The control goal; its ``power_max`` [W] is the capability unless ``overrides`` names
+        ``power_max``.
+
+    Returns
+    -------
+    Plant
+        The true plant (8 Gauss points per layer for the curvature).
+    float
+        Heater capability [W]: ``overrides["power_max"]`` if given, else ``spec.power_max``;
+        without a ``spec`` the overridden scene's (:meth:`GaitSpec.from_scene`).
     """
     changes = dict(overrides or {})
     true_scene = override(scene, changes)

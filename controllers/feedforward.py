@@ -55,7 +55,19 @@ class Infeasible(ValueError):  # noqa: N818 - the name the contract uses
 
 @dataclass(frozen=True)
 class StaticPoint:
-    """A steady operating point: curvature [1/m], uniform LCE temperature [°C], power [W]."""
+    """A steady operating point, as :func:`static_inverse` returns it.
+
+    Attributes
+    ----------
+    curvature : float
+        The curvature of the point [1/m].
+    temperature_C : float
+        Uniform LCE temperature with that curvature (the static map's inverse) [°C].
+    power_W : float
+        Constant heater power whose steady profile gives that curvature [W].
+    T_heater_C : float
+        Steady heater-plane temperature at that power [°C] (a setpoint for a temperature loop).
+    """
 
     curvature: float
     temperature_C: float
@@ -169,7 +181,23 @@ def orbit_extremes(
 
 
 def power_limit(model: ModalModel, power_max: float, temperature_limit: float | None) -> float:
-    """Largest constant power [W] within ``power_max`` whose steady ``T_max`` stays at the limit."""
+    """Largest constant power within ``power_max`` whose steady ``T_max`` stays at the limit.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model (power in watts).
+    power_max : float
+        Heater capability [W].
+    temperature_limit : float or None
+        Never-exceed temperature anywhere in the stack [°C]; ``None`` for no limit.
+
+    Returns
+    -------
+    float
+        ``min(power_max, P)`` [W], P the constant power whose steady maximum temperature equals
+        ``temperature_limit`` (the steady rise is linear in power); ``power_max`` without a limit.
+    """
     if temperature_limit is None:
         return float(power_max)
     steady_rise = float(model.outputs(model.steady_state(1.0), 1.0).T_max[0]) - model.ambient
@@ -182,6 +210,18 @@ def static_inverse(model: ModalModel, curvature: float) -> StaticPoint:
 
     Returns the uniform LCE temperature with that curvature (the static map's inverse) and the
     constant power whose steady profile gives it.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model (power in watts).
+    curvature : float
+        Target curvature [1/m] (> 0; a radius R [mm] is ``1 / (R * 1e-3)``).
+
+    Returns
+    -------
+    StaticPoint
+        The uniform temperature [°C], the steady power [W] and heater temperature [°C].
 
     Raises
     ------
