@@ -30,24 +30,10 @@ from .actuators import Heater
 from .design_model import ModalModel
 from .feedforward import power_limit, steady_radius_text
 from .goal import DEFAULT_PWM_PERIOD, GaitSpec
-from .ocp import SLACK_NAMES, DutyOCP, OCPModel, OCPSolution, SolverSettings, smooth_curvature
+from .ocp import DutyOCP, OCPModel, OCPSolution, SolverSettings
 from .orbit import GaitCheck, verify_periodic_duties
 
-__all__ = [
-    "SLACK_NAMES",
-    "DutyCycleResult",
-    "DutyOCP",
-    "GaitCheck",
-    "OCPModel",
-    "OCPSolution",
-    "SolverSettings",
-    "optimal_periodic_gait",
-    "smooth_curvature",
-    "verify_periodic_duties",
-]
-# SLACK_NAMES, DutyOCP, OCPModel, OCPSolution, SolverSettings and smooth_curvature live in
-# controllers.ocp, GaitCheck and verify_periodic_duties in controllers.orbit; they stay importable
-# from here (the module paths docs/api.md has named).
+__all__ = ["DutyCycleResult", "optimal_periodic_gait"]
 
 Array = NDArray[np.float64]
 

@@ -54,7 +54,6 @@ __all__ = [
     "VARIANTS",
     "FamilyRow",
     "FamilyScene",
-    "FamilyTruth",
     "default_truth_factors",
     "errors_against",
     "evaluate_scene",
@@ -202,10 +201,6 @@ def family_scenes(
     return out
 
 
-#: The truth of a family scene (the shared reference truth; ``cells`` holds both runs' meshes).
-FamilyTruth = ReferenceTruth
-
-
 def default_truth_factors(scene: Scene) -> tuple[int, int]:
     """Refinements (F, 2F) of the truth: (4, 8) × the default cells, or (2, 4).
 
@@ -217,7 +212,7 @@ def default_truth_factors(scene: Scene) -> tuple[int, int]:
     return (2, 4) if starts.size > 100 else (4, 8)
 
 
-def truth_run(scene: Scene, factors: tuple[int, int] | None = None) -> FamilyTruth:
+def truth_run(scene: Scene, factors: tuple[int, int] | None = None) -> ReferenceTruth:
     """Reference runs on ``factors`` × the default cells, Richardson-extrapolated.
 
     Parameters
@@ -231,7 +226,7 @@ def truth_run(scene: Scene, factors: tuple[int, int] | None = None) -> FamilyTru
 
     Returns
     -------
-    FamilyTruth
+    ReferenceTruth
     """
     f1, f2 = default_truth_factors(scene) if factors is None else (int(f) for f in factors)
     if not (1 <= f1 < f2):
@@ -337,7 +332,7 @@ class FamilyRow:
 def evaluate_scene(
     member: FamilyScene,
     *,
-    truth: FamilyTruth | None = None,
+    truth: ReferenceTruth | None = None,
     truth_factors: tuple[int, int] | None = None,
     scan: bool = True,
     repeats: int = 3,
@@ -349,7 +344,7 @@ def evaluate_scene(
     ----------
     member : FamilyScene
         From :func:`family_scenes`.
-    truth : FamilyTruth, optional
+    truth : ReferenceTruth, optional
         Precomputed :func:`truth_run` of the same scene.
     truth_factors : tuple of int, optional
         Refinements of the truth (when it is computed here; default
