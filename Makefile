@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+EXTRAS := $(VENV)/.extras
 
 .PHONY: demo test lint typecheck pytest docs bench clean
 
@@ -11,6 +12,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev,docs]'
 	touch $(STAMP)
+
+# The optional extras (Dask, scikit-fem) for the test suite only; make demo stays light.
+$(EXTRAS): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,docs,dask,fem]'
+	touch $(EXTRAS)
 
 demo: $(STAMP)
 	$(BIN)/lcegait demo --out out/demo
@@ -21,8 +27,8 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-pytest: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+pytest: $(EXTRAS)
+	MPLBACKEND=Agg LCEGAIT_REQUIRE_EXTRAS=1 $(BIN)/python -m pytest -q
 
 test: lint typecheck pytest
 
@@ -30,6 +36,7 @@ docs: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 
 bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,docs,dask,bench]'
 	$(BIN)/python -m experiments.bench
 	$(BIN)/python -m experiments.bench_simulate
 	$(BIN)/python -m experiments.bench_control
