@@ -39,8 +39,10 @@ from .ocp import DutyOCP, OCPModel, SolverSettings
 from .open_loop import OpenLoopGait
 from .orbit import GaitCheck, verify_periodic_duties
 from .pi import PIController, PIGains, PIGait, PISpec, design_pi, design_pi_gait
+from .registry import CONTROLLER_NAMES, design_controller, design_controllers, design_plant
 
 __all__ = [
+    "CONTROLLER_NAMES",
     "BandCheck",
     "ClosedLoopResult",
     "Controller",
@@ -74,10 +76,13 @@ __all__ = [
     "chord_mm",
     "cycle_outputs",
     "cycle_sensitivity",
+    "design_controller",
+    "design_controllers",
     "design_cycle_regulator",
     "design_mpc",
     "design_pi",
     "design_pi_gait",
+    "design_plant",
     "design_pulsed_gait",
     "fit_trough",
     "optimal_periodic_gait",

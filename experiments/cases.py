@@ -20,13 +20,12 @@ from controllers import (
     GaitSpec,
     HeaterSensor,
     ModalModel,
-    OpenLoopGait,
     band_check,
-    design_cycle_regulator,
-    design_pi_gait,
-    design_pulsed_gait,
+    design_plant,
     simulate_closed_loop,
 )
+from controllers import design_controllers as named_designs
+from controllers.registry import DEFAULT_CONTROLLERS
 
 from .plots import plot_band_tracking
 
@@ -73,12 +72,6 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, float]]] = {
 Metrics = dict[str, float | bool | None]
 
 
-def design_plant(scene: plant.Scene) -> plant.Plant:
-    """The nominal design plant of the experiments."""
-    # 12 modes with static correction and 8 Gauss points: well inside the PWM-slot dynamics
-    return plant.Plant.build(scene, n_modes=12, quadrature_points=8)
-
-
 def design_model(scene: plant.Scene) -> ModalModel:
     """:func:`design_plant` as a :class:`controllers.ModalModel` (power in watts)."""
     return ModalModel(design_plant(scene))
@@ -87,6 +80,8 @@ def design_model(scene: plant.Scene) -> ModalModel:
 def design_controllers(scene: plant.Scene) -> dict[str, Controller]:
     """Feedforward, PI and cycle-to-cycle controllers designed on the nominal scene.
 
+    The named designs of :func:`controllers.design_controllers` (one design plant shared).
+
     Raises
     ------
     Infeasible
@@ -94,15 +89,7 @@ def design_controllers(scene: plant.Scene) -> dict[str, Controller]:
     ValueError
         If the scene's ``[control]`` table states no band.
     """
-    spec = GaitSpec.from_scene(scene)
-    spec.require_band()
-    p = design_plant(scene)
-    gait = design_pulsed_gait(ModalModel(p), spec=spec)
-    return {
-        "feedforward": OpenLoopGait(gait, spec.power_max, spec.slot),
-        "pi": design_pi_gait(p, spec=spec),
-        "cycle": design_cycle_regulator(p, spec=spec),
-    }
+    return named_designs(scene, DEFAULT_CONTROLLERS)
 
 
 def _true_overrides(scene: plant.Scene, overrides: Mapping[str, Any]) -> dict[str, float]:

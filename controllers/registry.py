@@ -1,0 +1,130 @@
+"""Controllers by name: the one place that designs a named controller for a scene.
+
+``lcegait design --controller NAME``, :func:`controllers.certify` and every executor worker
+design the controller they evaluate from its name here, so a run shipped to another process
+carries only the scene and the name, and every process designs the same controller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from plant import Plant, Scene
+
+from .closed_loop import Controller
+from .cycle import design_cycle_regulator
+from .design_model import ModalModel
+from .feedforward import design_pulsed_gait
+from .goal import GaitSpec
+from .open_loop import OpenLoopGait
+from .pi import design_pi_gait
+
+__all__ = [
+    "CONTROLLER_NAMES",
+    "DEFAULT_CONTROLLERS",
+    "design_controller",
+    "design_controllers",
+    "design_plant",
+]
+
+
+def design_plant(scene: Scene) -> Plant:
+    """The nominal design plant of every named controller.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene.
+
+    Returns
+    -------
+    Plant
+        12 modes with the static correction and 8 Gauss points: well inside the PWM-slot
+        dynamics (docs/controllers.md).
+    """
+    return Plant.build(scene, n_modes=12, quadrature_points=8)
+
+
+def _feedforward(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
+    gait = design_pulsed_gait(ModalModel(design), spec=spec)
+    return OpenLoopGait(gait, spec.power_max, spec.slot)
+
+
+def _pi(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
+    return design_pi_gait(design, spec=spec)
+
+
+def _cycle(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
+    return design_cycle_regulator(design, spec=spec)
+
+
+def _mpc(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
+    from .mpc import design_mpc  # CasADi only when an MPC is asked for
+
+    return design_mpc(design, spec=spec)
+
+
+_DESIGNERS: dict[str, Callable[[Scene, GaitSpec, Plant], Controller]] = {
+    "feedforward": _feedforward,
+    "pi": _pi,
+    "cycle": _cycle,
+    "mpc": _mpc,
+}
+
+#: Every controller name :func:`design_controller` knows, in the order tables list them.
+CONTROLLER_NAMES: tuple[str, ...] = tuple(_DESIGNERS)
+#: The controllers ``lcegait design`` evaluates when no ``--controller`` is given.
+DEFAULT_CONTROLLERS: tuple[str, ...] = ("feedforward", "pi", "cycle")
+
+
+def design_controller(scene: Scene, name: str, design: Plant | None = None) -> Controller:
+    """Design the controller called ``name`` on the nominal ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene; its ``[control]`` table states the goal (:class:`GaitSpec`).
+    name : str
+        One of :data:`CONTROLLER_NAMES`.
+    design : Plant, optional
+        The nominal design plant (default: :func:`design_plant` of ``scene``); pass one to
+        share it between several designs.
+
+    Returns
+    -------
+    Controller
+        Ready for :func:`controllers.simulate_closed_loop`.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is unknown (the message lists the known names) or the scene states no band.
+    Infeasible
+        If the band cannot be reached with the scene's heater, temperature limit and period.
+    """
+    if name not in _DESIGNERS:
+        raise ValueError(f"controller {name!r} is unknown; choose one of {', '.join(_DESIGNERS)}")
+    spec = GaitSpec.from_scene(scene)
+    spec.require_band()
+    return _DESIGNERS[name](scene, spec, design or design_plant(scene))
+
+
+def design_controllers(
+    scene: Scene, names: Sequence[str] = DEFAULT_CONTROLLERS
+) -> dict[str, Controller]:
+    """:func:`design_controller` for each of ``names``, sharing one design plant.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene.
+    names : sequence of str
+        Controller names (default :data:`DEFAULT_CONTROLLERS`).
+
+    Returns
+    -------
+    dict
+        Name → controller, in the order of ``names``.
+    """
+    design = design_plant(scene)
+    return {name: design_controller(scene, name, design) for name in names}
