@@ -200,13 +200,22 @@ def _summary(scene_name: str, report: dict[str, Any]) -> str:
 
 
 def _plot_simulation(args: argparse.Namespace, result: Any, report: dict[str, Any]) -> None:
-    """The ``--plot`` figure, titled by scene name; ``--reference`` also draws the modal model."""
+    """The ``--plot`` figure: radius, heater power and temperatures, titled by scene name.
+
+    With ``--reference`` the modal model (at the same fidelity options) is overlaid on the
+    reference solver, both labelled; the scene's ``[control]`` band is drawn when it has one.
+    """
     import plant
 
     from .plots import plot_results
 
     scene = plant.load_scene(args.scene)
-    results, labels = [result], [str(report["info"].get("model", ""))]
+
+    def modal_label(res: Any) -> str:
+        return f"modal model (N={res.info.get('n_modes')})"
+
+    results = [result]
+    labels = ["reference solver" if args.reference else modal_label(result)]
     if args.reference:
         modal = plant.simulate(
             scene,
@@ -215,8 +224,18 @@ def _plot_simulation(args: argparse.Namespace, result: Any, report: dict[str, An
             quadrature_points=args.quadrature,
         )
         results.append(modal)
-        labels.append(f"modal (N={modal.info.get('n_modes')})")
-    plot_results(results, labels, args.plot, title=scene.name)
+        labels.append(modal_label(modal))
+    t_end = max(float(res.t[-1]) for res in results)
+    starts, levels = plant.schedule_segments(scene.heater.schedule, max(t_end, 1e-9))
+    band = scene.control.band_mm if scene.control is not None else None
+    plot_results(
+        results,
+        labels,
+        args.plot,
+        title=scene.name,
+        band_mm=band,
+        power=(starts, levels * scene.heater.power),
+    )
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
