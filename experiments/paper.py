@@ -104,16 +104,11 @@ def anchor_table(
 
 
 def _plot(path: Path, draw: Callable[[Any], None], nrows: int = 1, ncols: int = 1) -> None:
-    import matplotlib
+    from .plots import new_figure, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5.0 * ncols, 3.6 * nrows), squeeze=False)
+    fig, axes = new_figure(nrows, ncols, (5.0 * ncols, 3.6 * nrows))
     draw(axes)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def fig2(out: Path) -> list[dict[str, Any]]:
@@ -135,22 +130,25 @@ def fig2(out: Path) -> list[dict[str, Any]]:
     _write_csv(out / "fig2.csv", header, rows)
 
     def draw(axes: Any) -> None:
+        from .plots import draw_band, fit_radius_axes
+
         for col, kind in enumerate(("constant", "pulsed")):
             ax_t, ax_r = axes[0, col], axes[1, col]
             for name in presets:
                 s = series[f"{name}/{kind}"]
                 label = name.replace("paper-", "").replace("-pulsed", "")
                 ax_t.plot(t, s["T"], label=label)
-                ax_r.plot(t, np.where(np.isfinite(s["R"]), s["R"], np.nan), label=label)
+                ax_r.plot(t, s["R"], label=label)
             ax_t.set_title(f"{kind} heating, 237 mW")
             ax_t.set_ylabel("interface temperature [°C]")
-            ax_r.set_yscale("log")
             ax_r.set_ylabel("radius [mm]")
             ax_r.set_xlabel("time [s]")
         axes[0, 0].axhline(86.8, color="k", ls=":", lw=0.8, label="paper steady 86.8 °C")
         axes[1, 0].axhline(3.921, color="k", ls=":", lw=0.8, label="paper steady 3.921 mm")
         axes[1, 0].plot([4.0, 20.0], [102.8, 4.7], "k*", ms=9, label="paper 4 s / 20 s")
-        axes[1, 1].axhspan(4.2, 27.4, color="tab:green", alpha=0.12, label="paper band")
+        draw_band(axes[1, 1], (4.2, 27.4), tolerance=0.0, name="paper band")
+        for ax in axes[1]:
+            fit_radius_axes([ax])
         for ax in axes.ravel():
             ax.legend(fontsize=7)
 
@@ -187,17 +185,19 @@ def fig3(out: Path) -> list[dict[str, Any]]:
     )
 
     def draw(axes: Any) -> None:
+        from .plots import fit_radius_axes
+
         for ax, prefix, title in (
             (axes[0, 0], "LCE", "LCE thickness"),
             (axes[0, 1], "E_PI", "modulus ratio"),
         ):
             for label, r in radii.items():
                 if label.startswith(prefix):
-                    ax.plot(t, np.where(np.isfinite(r), r, np.nan), label=label)
-            ax.set_yscale("log")
+                    ax.plot(t, r, label=label)
+            fit_radius_axes([ax], decades=3.0)  # the transient's trend spans more than a band
             ax.set_xlabel("heating time [s]")
             ax.set_ylabel("radius [mm]")
-            ax.set_title(f"{title} (calibrated preset, 237 mW)")
+            ax.set_title(f"{title}\n(calibrated preset, 237 mW)", loc="left", fontsize=10)
             ax.legend(fontsize=7)
 
     _plot(out / "fig3.png", draw, 1, 2)

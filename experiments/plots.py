@@ -104,22 +104,26 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     return out
 
 
-def draw_band(ax: Axes, band: tuple[float, float], tolerance: float = BAND_TOLERANCE) -> None:
-    """Shade the target band [mm] and draw its tolerance edges as dashed lines.
+def draw_band(
+    ax: Axes, band: tuple[float, float], tolerance: float = BAND_TOLERANCE, name: str = "band"
+) -> None:
+    """Shade a radius band [mm] and draw its tolerance edges as dashed lines.
 
     Parameters
     ----------
     ax : Axes
         A radius axes.
     band : (float, float)
-        Target band (low, high) [mm].
+        Band (low, high) [mm].
     tolerance : float
         Relative tolerance [-]: the lines are at ``low·(1 − tolerance)`` and
-        ``high·(1 + tolerance)``.
+        ``high·(1 + tolerance)`` (at the band's edges, unlabelled, for 0).
+    name : str
+        Legend label's start (``"<name> low–high mm"``, ``"<name> ±2 %"``).
     """
     low, high = band
-    ax.axhspan(low, high, color=_BAND_COLOR, alpha=0.15, lw=0, label=f"band {low:g}–{high:g} mm")
-    label = f"band ±{tolerance:.0%}"
+    ax.axhspan(low, high, color=_BAND_COLOR, alpha=0.15, lw=0, label=f"{name} {low:g}–{high:g} mm")
+    label = f"{name} ±{tolerance:.0%}" if tolerance > 0 else "_band edge"
     for edge in (low * (1.0 - tolerance), high * (1.0 + tolerance)):
         ax.axhline(edge, color=_BAND_COLOR, ls="--", lw=0.8, label=label)
 
@@ -185,10 +189,18 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(change[::2], change[1::2], strict=True)]
 
 
-def _off_scale_note(label: str, x: NDArray[np.float64], mask: NDArray[np.bool_]) -> str:
-    spans = [f"{x[a]:.3g}–{x[b]:.3g} s" for a, b in _runs(mask)]
-    more = f" +{len(spans) - 2} more" if len(spans) > 2 else ""
-    return f"{label}: {', '.join(spans[:2])}{more}"
+def _off_scale_notes(lines: Sequence[tuple[str, NDArray[np.float64], NDArray[np.bool_]]]) -> str:
+    """Which line left the axes when: (label, x, mask) per line, condensed past three lines."""
+    if len(lines) > 3:
+        first = min(float(x[m][0]) for _, x, m in lines)
+        last = max(float(x[m][-1]) for _, x, m in lines)
+        return f"{len(lines)} lines, within {first:.3g}–{last:.3g} s"
+    notes = []
+    for label, x, mask in lines:
+        spans = [f"{x[a]:.3g}–{x[b]:.3g} s" for a, b in _runs(mask)]
+        more = f" +{len(spans) - 2} more" if len(spans) > 2 else ""
+        notes.append(f"{label}: {', '.join(spans[:2])}{more}")
+    return "\n".join(notes)
 
 
 def _radius_ticks(ax: Axes, low: float, high: float, band: tuple[float, float] | None) -> None:
@@ -238,21 +250,20 @@ def fit_radius_axes(
     bottom = float(finite.min()) / 1.15
     top = min(float(finite.max()) * 1.15, bottom * 10.0**decades)
     for ax in axes:
-        notes = []
+        off: list[tuple[str, NDArray[np.float64], NDArray[np.bool_]]] = []
         for line in ax.get_lines():
             y = np.array(line.get_ydata(), dtype=float)
-            above = ~(y <= top)  # NaN stays NaN: a gap, not an excursion
-            above &= ~np.isnan(y)
+            above = (y > top) | np.isposinf(y)  # NaN stays NaN: a gap, not an excursion
             if np.any(above):
-                x = np.asarray(line.get_xdata(), dtype=float)
-                notes.append(_off_scale_note(str(line.get_label()), x, above))
+                off.append((str(line.get_label()), np.asarray(line.get_xdata(), float), above))
                 y[above] = np.nan
                 line.set_ydata(y)
         ax.set_yscale("log")
         ax.set_ylim(bottom, top)
         _radius_ticks(ax, bottom, top, band)
-        if notes:  # above the frame, where it covers no trace
-            note = f"above {top:.3g} mm (∞ = flat), not drawn:\n" + "\n".join(notes)
+        if off:  # above the frame, where it covers no trace
+            shown = f"{top:.0f}" if top >= 100 else f"{top:.3g}"
+            note = f"above {shown} mm (∞ = flat), not drawn:\n" + _off_scale_notes(off)
             ax.set_title(note, loc="right", fontsize=6.5, color="0.25")
     return bottom, top
 
