@@ -206,8 +206,10 @@ def _off_scale_notes(lines: Sequence[tuple[str, NDArray[np.float64], NDArray[np.
 def _radius_ticks(ax: Axes, low: float, high: float, band: tuple[float, float] | None) -> None:
     import matplotlib.ticker
 
-    ticks = [10.0**k for k in range(int(np.floor(np.log10(low))), int(np.ceil(np.log10(high))) + 1)]
-    ticks += [1.0 * v for v in band or ()]
+    decades = range(int(np.floor(np.log10(low))), int(np.ceil(np.log10(high))) + 1)
+    ticks = [10.0**k for k in decades] + [1.0 * v for v in band or ()]
+    if sum(low <= v <= high for v in ticks) < 3:  # a narrow axis: 2 and 5 per decade too
+        ticks += [m * 10.0**k for k in decades for m in (2.0, 5.0)]
     keep = sorted({v for v in ticks if low <= v <= high})
     if band is not None:  # a decade tick crowding a band edge goes
         keep = [v for v in keep if v in band or all(abs(np.log10(v / b)) > 0.15 for b in band)]
