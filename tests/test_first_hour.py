@@ -269,7 +269,7 @@ def test_simulate_plot_is_titled_by_scene_name_and_overlays_the_modal_model(
     plant.dump_scene_toml(data, path)
     seen: dict[str, Any] = {}
 
-    def fake_plot(results, labels, out, title="", band_mm=None):
+    def fake_plot(results, labels, out, title="", band_mm=None, power=None):
         seen.update(results=results, labels=labels, title=title)
         return Path(out)
 
