@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from .bracketed_roots import refine_roots
 from .modes import SingularPlantError, ThermalStack, _sin2_integral
+from .scene import Scene
 
 __all__ = [
     "BatchedBasis",
@@ -27,9 +28,41 @@ __all__ = [
     "batched_basis",
     "batched_rates",
     "batched_steady_profile",
+    "require_batchable",
 ]
 
 _PI = np.pi
+
+
+def require_batchable(scene: Scene) -> None:
+    """Raise a ValueError naming the key if the batched sweep cannot represent ``scene``.
+
+    The batched code carries thicknesses, conductivities, diffusivities, face coefficients
+    (including ``inf``, a face held at its ambient) and one ambient per scene; it has no contact
+    resistances and no second face ambient, so a scene with either would be computed wrong.
+    (``[initial]`` does not enter the sweep's columns: steady values and the response time from
+    the heater-off state.)
+
+    Raises
+    ------
+    ValueError
+        Naming ``layers[i].contact_resistance`` or ``environment.ambient_bottom`` /
+        ``environment.ambient_top``.
+    """
+    for i, layer in enumerate(scene.layers):
+        if layer.contact_resistance != 0.0:
+            raise ValueError(
+                f"layers[{i}].contact_resistance = {layer.contact_resistance!r}: the batched "
+                "design sweep has no contact resistances; use the per-scene path (Plant.build)"
+            )
+    env = scene.environment
+    for key in ("ambient_bottom", "ambient_top"):
+        value = getattr(env, key)
+        if value is not None and value != env.ambient:
+            raise ValueError(
+                f"environment.{key} = {value!r} differs from ambient = {env.ambient!r}: the "
+                "batched design sweep has one ambient per scene; use the per-scene path"
+            )
 
 
 @dataclass(frozen=True)
@@ -70,7 +103,19 @@ class StackBatch:
 
     @classmethod
     def from_stacks(cls, stacks: Sequence[ThermalStack]) -> StackBatch:
-        """The batch of some :class:`~plant.modes.ThermalStack` (all with the same layer count)."""
+        """The batch of some :class:`~plant.modes.ThermalStack` (all with the same layer count).
+
+        Raises
+        ------
+        ValueError
+            If a stack has a contact resistance (``contact_resistance``: not batched).
+        """
+        for j, stack in enumerate(stacks):
+            if np.any(stack.contact > 0.0):
+                raise ValueError(
+                    f"stack {j}: contact_resistance {stack.contact.tolist()} is not supported by "
+                    "the batched eigen code (use plant.modes.modal_basis per stack)"
+                )
         return cls(
             np.array([s.thickness for s in stacks]),
             np.array([s.conductivity for s in stacks]),

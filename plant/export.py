@@ -2,8 +2,11 @@
 
 The state is the vector of modal amplitudes xₙ [K·J^½/m]; the input is heater power [W]
 (not the normalised u), so the systems compose with actuator models in watts.  Temperatures from the
-``StateSpace`` are *rises above ambient* [K] (an LTI system carries no offset); the ``nlsys``
-reports absolute temperatures [°C] and the curvature [1/m].
+``StateSpace`` are *rises above the heater-off steady state* [K] (an LTI system carries no offset;
+:func:`output_offsets` gives that state's temperature at each output [°C]: the ambient, or a
+linear profile between two face ambients); the ``nlsys`` reports absolute temperatures [°C] and
+the curvature [1/m].  A scene's ``[initial]`` state is the vector :func:`initial_condition`
+(pass it as ``X0``).
 
 Both accept a built :class:`~plant.model.Plant` or anything :func:`~plant.scene.load_scene`
 accepts (a ``Scene``, a bundled name, a TOML path, a dict), built with
@@ -26,7 +29,15 @@ from .scene import Scene
 if TYPE_CHECKING:  # pragma: no cover
     import control
 
-__all__ = ["STIFF_METHOD", "nlsys_response", "output_points", "to_nlsys", "to_statespace"]
+__all__ = [
+    "STIFF_METHOD",
+    "initial_condition",
+    "nlsys_response",
+    "output_offsets",
+    "output_points",
+    "to_nlsys",
+    "to_statespace",
+]
 
 PlantSource = Plant | Scene | str | dict[str, Any]
 
@@ -71,6 +82,60 @@ def output_points(plant: Plant) -> dict[str, float]:
     The ``T_q*`` outputs are the curvature quadrature nodes, bottom to top.
     """
     return {name: float(plant.z_outputs[row]) for name, row in _output_rows(plant).items()}
+
+
+def output_offsets(plant: PlantSource, outputs: Sequence[str] | None = None) -> dict[str, float]:
+    """Temperature [°C] of the heater-off steady state at each named output.
+
+    The :func:`to_statespace` outputs are rises above these: absolute temperature = offset +
+    output.  Equal to the ambient everywhere unless the faces have their own ambients.
+
+    Parameters
+    ----------
+    plant : Plant, Scene, str or dict
+        As in :func:`to_statespace`.
+    outputs : sequence of str, optional
+        Output names from :func:`output_points` (default: all of them).
+    """
+    built = _as_plant(plant, None)
+    rows_of = _output_rows(built)
+    names = list(rows_of) if outputs is None else list(outputs)
+    unknown = [n for n in names if n not in rows_of]
+    if unknown:
+        raise ValueError(f"unknown output(s) {unknown}; available: {list(rows_of)}")
+    return {n: float(built.base_temperature[rows_of[n]]) for n in names}
+
+
+def initial_condition(
+    plant: PlantSource,
+    n_modes: int | None = None,
+    *,
+    strictly_proper: bool = False,
+    dc_match: bool = True,
+) -> NDArray[np.float64]:
+    """The scene's initial state as the ``X0`` of :func:`to_statespace` / :func:`to_nlsys`.
+
+    Parameters
+    ----------
+    plant : Plant, Scene, str or dict
+        As in :func:`to_statespace`.
+    n_modes, strictly_proper, dc_match
+        As given to :func:`to_statespace` (they fix the states).
+
+    Returns
+    -------
+    ndarray
+        The modal amplitudes at t = 0 (:attr:`plant.Plant.initial_state`: the projection of the
+        scene's ``[initial]`` on the kept modes, zeros without one) and, strictly proper and
+        DC-matched, ``x_residual`` = the power just before t = 0 [W] (nonzero only on an orbit
+        that ends heated).  What the kept modes miss of the initial profile decays at the first
+        dropped rate μ_{N+1}; the ``Plant`` keeps it, the exported systems do not.
+    """
+    reduced = _as_plant(plant, n_modes)
+    x0 = np.array(reduced.initial_state, dtype=float)
+    if strictly_proper and dc_match:
+        x0 = np.append(x0, reduced.input_before * reduced.scene.heater.power)
+    return x0
 
 
 def _matrices(
@@ -143,8 +208,10 @@ def to_statespace(
     Returns
     -------
     control.StateSpace
-        Input ``power`` [W]; outputs ``T_heater``, ``T_q0``, … as temperature rises above ambient
-        [K]; states ``x0``, ``x1``, … (modal amplitudes) and, strictly proper and DC-matched,
+        Input ``power`` [W]; outputs ``T_heater``, ``T_q0``, … as temperature rises [K] above
+        the heater-off steady state (:func:`output_offsets`; the ambient unless the faces have
+        their own ambients); start it from :func:`initial_condition`; states ``x0``, ``x1``, …
+        (modal amplitudes) and, strictly proper and DC-matched,
         ``x_residual`` [K].
     """
     import control
@@ -178,8 +245,10 @@ def to_nlsys(
     Returns
     -------
     control.NonlinearIOSystem
-        Input ``power`` [W]; outputs ``T_heater`` [°C] and ``curvature`` [1/m]; works in
-        ``control.interconnect`` and ``control.input_output_response``.
+        Input ``power`` [W]; outputs ``T_heater`` [°C] and ``curvature`` [1/m] (absolute: the
+        heater-off steady state, :func:`output_offsets`, is added); works in
+        ``control.interconnect`` and ``control.input_output_response`` (``X0`` from
+        :func:`initial_condition` starts it from the scene's ``[initial]``).
 
     Notes
     -----
@@ -195,14 +264,15 @@ def to_nlsys(
     a, b, c, d = _matrices(reduced, names)
     rates = -np.diag(a)
     gain = b[:, 0]
-    ambient = reduced.scene.environment.ambient
+    rows_of = _output_rows(reduced)
+    offsets = reduced.base_temperature[[rows_of[n] for n in names]]
     cmap = reduced.curvature
 
     def update(t: float, x: NDArray[np.float64], u: NDArray[np.float64], params: Any) -> Any:
         return -rates * x + gain * float(u[0])
 
     def output(t: float, x: NDArray[np.float64], u: NDArray[np.float64], params: Any) -> Any:
-        temps = c @ x + d[:, 0] * float(u[0]) + ambient
+        temps = c @ x + d[:, 0] * float(u[0]) + offsets
         kappa = float(cmap(temps[1:])) if temps.size > 1 else 0.0
         return np.array([temps[0], kappa])
 

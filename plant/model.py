@@ -9,7 +9,7 @@ active layer.  :func:`plant.simulate` (:mod:`plant.simulation`) chooses it for a
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,8 +17,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CurvatureMap, curvature_map
 from .drive import HeaterSegments, simulation_segments
+from .initial_state import initial_modal_state, initial_rise, orbit_modal_state
 from .layout import OutputLayout
-from .modes import ModalBasis, ThermalStack, modal_basis, steady_profile
+from .modes import ModalBasis, ThermalStack, base_profile, modal_basis, modal_rates, steady_profile
 from .response import modal_response
 from .result import Result
 from .scene import Scene, Schedule, load_scene
@@ -32,7 +33,9 @@ def profile_points(
     """Heights [m] at which the profile maximum ``T_max`` is searched.
 
     Every layer boundary plus a uniform grid per layer that puts ``per_half_wave`` points on each
-    half-wavelength of the fastest retained mode (at least 3, at most ``cap`` per layer).
+    half-wavelength of the fastest retained mode (at least 3, at most ``cap`` per layer).  Below
+    an interface with a contact resistance (where θ jumps) the lower side is searched too, at
+    1e-9 of the layer's thickness under the boundary (which belongs to the layer above).
     """
     stack = basis.stack
     edges = stack.boundaries
@@ -42,6 +45,8 @@ def profile_points(
         half_waves = fastest[i] * stack.thickness[i] / np.pi
         n = int(np.clip(np.ceil(per_half_wave * half_waves) + 1, 3, cap))
         pts.append(np.linspace(edges[i], edges[i + 1], n)[:-1])
+        if i < stack.n_layers - 1 and stack.contact[i] > 0.0:
+            pts.append(np.array([edges[i + 1] - 1e-9 * stack.thickness[i]]))
     pts.append(edges[-1:])
     return np.concatenate(pts)
 
@@ -73,6 +78,19 @@ class Plant:
         Zₙ at ``z_outputs``.
     layout : OutputLayout
         Which output rows are the heater plane, the profile points and the curvature nodes.
+    base_temperature : ndarray, shape (p,)
+        The steady state with the heater off at ``z_outputs`` [°C] (the ambient, or linear
+        through the series resistances between two face ambients); temperatures are this plus
+        the modal rise.
+    initial_state : ndarray, shape (n,)
+        Modal state at t = 0 (:mod:`plant.initial_state`; zeros without ``[initial]``).
+    initial_residual : ndarray, shape (p,) or None
+        What the kept modes and the static correction miss of the initial rise at each output
+        [K], kept as a term decaying as e^{−μ_{N+1} t} (None: nothing to keep).
+    residual_rate : float
+        μ_{N+1} [1/s], the decay rate of ``initial_residual`` (0 when there is none).
+    input_before : float
+        u at t = 0⁻ (the schedule's last level for ``orbit = true``, else 0).
     """
 
     scene: Scene
@@ -84,6 +102,11 @@ class Plant:
     z_outputs: NDArray[np.float64]
     output_matrix: NDArray[np.float64]
     layout: OutputLayout
+    base_temperature: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    initial_state: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    initial_residual: NDArray[np.float64] | None = None
+    residual_rate: float = 0.0
+    input_before: float = 0.0
 
     @classmethod
     def build(
@@ -130,7 +153,13 @@ class Plant:
         else:
             feed = np.zeros(z_out.size)
         layout = OutputLayout(n_profile=z_prof.size, n_nodes=cmap.z.size)
-        return cls(scene, basis, static_correction, cmap, gains, feed, z_out, shapes, layout)
+        base = base_profile(stack, scene.environment.face_ambients, z_out)
+        x0, residual, rate, u_before = _initial(scene, basis, gains * scene.heater.power, z_out,
+                                                feed if static_correction else None)  # fmt: skip
+        return cls(
+            scene, basis, static_correction, cmap, gains, feed, z_out, shapes, layout,
+            base, x0, residual, rate, u_before,
+        )  # fmt: skip
 
     @property
     def input_gains(self) -> NDArray[np.float64]:
@@ -173,7 +202,7 @@ class Plant:
         }
 
     def respond(
-        self, starts: ArrayLike, levels: ArrayLike, t: ArrayLike
+        self, starts: ArrayLike, levels: ArrayLike, t: ArrayLike, from_initial: bool = True
     ) -> dict[str, NDArray[np.float64]]:
         """Heater temperature [°C], profile maximum [°C] and curvature [1/m] at times ``t`` [s].
 
@@ -188,32 +217,87 @@ class Plant:
             Piecewise-constant u (fraction of heater power): ``levels[k]`` from ``starts[k]``.
         t : array_like
             Output times [s].
+        from_initial : bool
+            Start from the scene's ``[initial]`` state (default); False starts from the
+            heater-off steady state (what :func:`response_time` measures from).
         """
-        ambient = self.scene.environment.ambient
         feed = self.feedthrough if self.static_correction else None
         profile = self.layout.profile
         dense = self.layout.dense
+        rates, gains, matrix, x0 = self._augmented(from_initial)
+        base = self.base_temperature
+        uniform = bool(np.all(base == base[0]))
+        # a non-uniform base (two face ambients) shifts each profile row by its own offset, so
+        # the profile maximum is taken over evaluated rows instead of the bound-guided search
+        rows_out = dense if uniform else np.r_[np.arange(matrix.shape[0])[dense],
+                                               np.arange(matrix.shape[0])[profile]]  # fmt: skip
         temps, peak = modal_response(
-            self.basis.rates,
-            self.input_gains,
-            self.output_matrix[dense],
+            rates,
+            gains,
+            matrix[rows_out],
             starts,
             levels,
             t,
-            feedthrough=None if feed is None else feed[dense],
-            peak_matrix=self.output_matrix[profile],
-            peak_feedthrough=None if feed is None else feed[profile],
+            feedthrough=None if feed is None else feed[rows_out],
+            x0=x0,
+            peak_matrix=matrix[profile] if uniform else None,
+            peak_feedthrough=None if feed is None or not uniform else feed[profile],
         )
-        rows = temps.T  # (1 + nodes, m), each time series contiguous
-        rows += ambient
-        assert peak is not None
-        peak += ambient
-        heater, nodes = self.layout.split_dense(temps)
+        rows = temps.T  # (rows, m), each time series contiguous
+        if uniform:
+            rows += base[0]
+            assert peak is not None
+            peak += base[0]
+        else:
+            rows += base[rows_out][:, None]
+            n_dense = int(np.arange(matrix.shape[0])[dense].size)
+            peak = rows[n_dense:].max(axis=0)
+            rows = rows[:n_dense]
+        if feed is not None and self.input_before != 0.0 and from_initial:
+            peak = self._orbit_start_fix(rows, peak, np.asarray(t, dtype=float), feed)
+        heater, nodes = self.layout.split_dense(rows.T)
         return {
             "T_heater": heater,
             "T_max": peak,
             "curvature": self.curvature(nodes),
         }
+
+    def _augmented(
+        self, from_initial: bool = True
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], Any]:
+        """Rates, gains, output matrix and x(0), with the initial residual as one extra term."""
+        rates, gains, matrix = self.basis.rates, self.input_gains, self.output_matrix
+        if self.scene.initial is None or not from_initial:
+            return rates, gains, matrix, None
+        if self.initial_residual is None:
+            return rates, gains, matrix, self.initial_state
+        return (
+            np.append(rates, self.residual_rate),
+            np.append(gains, 0.0),
+            np.hstack([matrix, self.initial_residual[:, None]]),
+            np.append(self.initial_state, 1.0),
+        )
+
+    def _orbit_start_fix(
+        self,
+        rows: NDArray[np.float64],
+        peak: NDArray[np.float64],
+        t: NDArray[np.float64],
+        feed: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """At t = 0 on an orbit that ends heated, the feedthrough uses u(0⁻), not 0."""
+        zero = np.flatnonzero(t == 0.0)
+        if zero.size == 0:
+            return peak
+        u0 = self.input_before
+        rows[:, zero] += (feed[self.layout.dense] * u0)[:, None]
+        prof = self.layout.profile
+        start = self.output_matrix[prof] @ self.initial_state + feed[prof] * u0
+        if self.initial_residual is not None:
+            start = start + self.initial_residual[prof]
+        peak = np.array(peak, dtype=float)
+        peak[zero] = float(np.max(start + self.base_temperature[prof]))
+        return peak
 
     def steady(self, u: float = 1.0) -> dict[str, float]:
         """Steady heater temperature [°C], ``T_max`` [°C] and curvature [1/m] at constant u.
@@ -222,7 +306,7 @@ class Plant:
         """
         stack = self.basis.stack
         theta = steady_profile(stack, self.scene.heater.interface, self.z_outputs)
-        temps = theta * self.scene.heater.flux * u + self.scene.environment.ambient
+        temps = theta * self.scene.heater.flux * u + self.base_temperature
         out = self.outputs(temps[None, :])
         return {key: float(val[0]) for key, val in out.items()}
 
@@ -263,8 +347,45 @@ class Plant:
         return Result(t, out["T_heater"], out["T_max"], out["curvature"], info)
 
 
+def _initial(
+    scene: Scene,
+    basis: ModalBasis,
+    gains: NDArray[np.float64],
+    z_out: NDArray[np.float64],
+    feed: NDArray[np.float64] | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, float, float]:
+    """x(0), initial residual, its rate μ_{N+1} [1/s] and u(0⁻) of the scene's ``[initial]``.
+
+    The residual is taken at ``z_out`` with the static correction ``feed`` (None: off), see
+    :mod:`plant.initial_state`; ``gains`` are the kept modes' input gains per unit u [K/s].
+    """
+    n, stack = basis.n_modes, basis.stack
+    if scene.initial is None:
+        return np.zeros(n), None, 0.0, 0.0
+    residual: NDArray[np.float64] | None = None
+    if scene.initial.kind == "orbit":
+        x0, u_before = orbit_modal_state(scene, basis.rates, gains)
+        if feed is not None:
+            # the dropped modes' departure from their quasi-static value D·u(0⁻), from a
+            # larger basis (the modes beyond it have settled to e^{-μ Δ} of their values)
+            big = modal_basis(stack, max(4 * n, n + 32))
+            big_gains = big.shapes([scene.heater_z])[0] * scene.heater.flux
+            x_big, _ = orbit_modal_state(scene, big.rates, big_gains)
+            lag = x_big[n:] - big_gains[n:] * u_before / big.rates[n:]
+            residual = big.shapes(z_out)[:, n:] @ lag
+    else:
+        x0, u_before = initial_modal_state(scene, basis), 0.0
+        if feed is not None:
+            residual = initial_rise(scene, stack, z_out) - basis.shapes(z_out) @ x0
+    rate = float(modal_rates(stack, n + 1)[-1]) if residual is not None else 0.0
+    return x0, residual, rate, u_before
+
+
 def response_time(plant: Plant, fraction: float = 0.8, u: float = 1.0) -> float | None:
     """Heating time [s] at which the curvature first reaches ``fraction`` of its steady value.
+
+    Heating starts from the steady state with the heater off (the scene's ``[initial]`` is not
+    used: the response time is a property of the strip, as in the seed paper).
 
     Parameters
     ----------
@@ -290,12 +411,13 @@ def response_time(plant: Plant, fraction: float = 0.8, u: float = 1.0) -> float 
     starts, levels = np.array([0.0]), np.array([float(u)])
 
     def gap(t: float) -> float:
-        return float(np.abs(plant.respond(starts, levels, [t])["curvature"][0]) - target)
+        out = plant.respond(starts, levels, [t], from_initial=False)
+        return float(np.abs(out["curvature"][0]) - target)
 
     # e^{-40} of the slowest mode is left at the end of the scan: the crossing lies inside
     horizon = 40.0 / float(plant.basis.rates[0])
     grid = np.linspace(0.0, horizon, 4001)
-    kappa = np.abs(plant.respond(starts, levels, grid)["curvature"])
+    kappa = np.abs(plant.respond(starts, levels, grid, from_initial=False)["curvature"])
     above = np.nonzero(kappa >= target)[0]
     if above.size == 0:
         return None

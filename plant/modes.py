@@ -29,6 +29,7 @@ __all__ = [
     "ModalBasis",
     "SingularPlantError",
     "ThermalStack",
+    "base_profile",
     "modal_basis",
     "modal_rates",
     "steady_profile",
@@ -54,7 +55,11 @@ class ThermalStack:
     diffusivity : ndarray
         α [m²/s].
     h_bottom, h_top : float
-        Convection coefficients of the bottom (z = 0) and top faces [W/(m² K)]; 0 = insulated.
+        Convection coefficients of the bottom (z = 0) and top faces [W/(m² K)]; 0 = insulated,
+        ``inf`` = the face held at its ambient (Dirichlet, the limit of an infinite Biot number).
+    contact_resistance : ndarray, optional
+        Thermal contact resistance Rᵢ [m² K/W] at each interior interface, bottom first (L − 1
+        values; default none): θ jumps by θ⁺ − θ⁻ = −Rᵢ F there, F the upward heat flux.
     """
 
     thickness: NDArray[np.float64]
@@ -62,6 +67,7 @@ class ThermalStack:
     diffusivity: NDArray[np.float64]
     h_bottom: float
     h_top: float
+    contact_resistance: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         for name in ("thickness", "conductivity", "diffusivity"):
@@ -73,9 +79,22 @@ class ThermalStack:
             raise ValueError("ThermalStack: thickness, conductivity, diffusivity differ in length")
         for name in ("h_bottom", "h_top"):
             h = float(getattr(self, name))
-            if not (np.isfinite(h) and h >= 0):
-                raise ValueError(f"ThermalStack.{name} must be finite and >= 0, got {h!r}")
+            if not h >= 0:  # inf is a Dirichlet face
+                raise ValueError(f"ThermalStack.{name} must be >= 0 (or inf), got {h!r}")
             object.__setattr__(self, name, h)
+        contact = (
+            np.zeros(self.thickness.size - 1)
+            if self.contact_resistance is None
+            else np.atleast_1d(np.asarray(self.contact_resistance, dtype=float))
+        )
+        if contact.shape != (self.thickness.size - 1,) or not np.all(
+            np.isfinite(contact) & (contact >= 0)
+        ):
+            raise ValueError(
+                f"ThermalStack.contact_resistance needs {self.thickness.size - 1} finite values "
+                f">= 0 (one per interior interface), got {contact}"
+            )
+        object.__setattr__(self, "contact_resistance", contact)
         if self.h_bottom == 0.0 and self.h_top == 0.0:
             raise SingularPlantError(
                 "h_bottom = h_top = 0: both faces insulated, the first decay rate is 0 and the "
@@ -91,12 +110,19 @@ class ThermalStack:
             diffusivity=np.array([layer.diffusivity for layer in layers]),
             h_bottom=environment.h_bottom,
             h_top=environment.h_top,
+            contact_resistance=np.array([layer.contact_resistance for layer in layers[:-1]]),
         )
 
     @classmethod
     def from_scene(cls, scene: Scene) -> ThermalStack:
         """Stack of a :class:`~plant.scene.Scene`."""
         return cls.from_layers(scene.layers, scene.environment)
+
+    @property
+    def contact(self) -> NDArray[np.float64]:
+        """Contact resistance at each interior interface [m² K/W] (L − 1 values, ≥ 0)."""
+        assert self.contact_resistance is not None  # set in __post_init__
+        return self.contact_resistance
 
     @property
     def n_layers(self) -> int:
@@ -151,6 +177,21 @@ def _co_remap(angle: NDArray[np.float64], ratio: float) -> NDArray[np.float64]:
     return turns * _PI + np.arctan2(np.sin(frac), ratio * np.cos(frac))
 
 
+def _contact_co_remap(
+    angle: NDArray[np.float64], ratio: float, shift: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Interface jump of the co-angle χ = ψ − π/2 across a contact resistance.
+
+    tan ψ ← ratio · tan ψ + shift, with shift = e⁺ √μ R ≥ 0 (θ⁺ = θ⁻ + R k θ', e⁺ the upper
+    layer's effusivity).  Only the zeros of the flux (cos ψ = 0, i.e. sin χ = 0) are fixed, so the
+    angle keeps its interval χ ∈ (−π, 0] + mπ; the image grows with ``shift``.
+    """
+    turns = np.ceil(angle / _PI)
+    frac = angle - turns * _PI  # in (−π, 0]: sin χ ≤ 0, the flux kθ' = −ρ sin χ ≥ 0
+    sin_f, cos_f = np.sin(frac), np.cos(frac)
+    return turns * _PI + np.arctan2(sin_f, ratio * cos_f - shift * sin_f)
+
+
 def _oscillation_angle(stack: ThermalStack, root_rate: NDArray[np.float64]) -> NDArray[np.float64]:
     """G(s) − π, s = √μ: strictly increasing, equal to (n − 1)π at the n-th eigenvalue.
 
@@ -162,10 +203,13 @@ def _oscillation_angle(stack: ThermalStack, root_rate: NDArray[np.float64]) -> N
     s = np.asarray(root_rate, dtype=float)
     k, a, d = stack.conductivity, stack.diffusivity, stack.thickness
     ratios = stack.effusivity[1:] / stack.effusivity[:-1]
+    contact = stack.contact
     chi = -np.arctan2(stack.h_bottom, k[0] * s / np.sqrt(a[0]))
     for i in range(stack.n_layers):
         chi = chi + s * d[i] / np.sqrt(a[i])
-        if i < stack.n_layers - 1:
+        if i < stack.n_layers - 1 and contact[i] > 0.0:
+            chi = _contact_co_remap(chi, float(ratios[i]), stack.effusivity[i + 1] * s * contact[i])
+        elif i < stack.n_layers - 1:
             chi = _co_remap(chi, float(ratios[i]))
     angle: NDArray[np.float64] = chi - np.arctan2(stack.h_top, k[-1] * s / np.sqrt(a[-1]))
     return angle
@@ -335,11 +379,18 @@ def modal_basis(stack: ThermalStack, n_modes: int) -> ModalBasis:
     # unreduced so that the π-interval bookkeeping of the interface map stays exact.
     psi = np.arctan2(k[0] * lam[:, 0], stack.h_bottom)
     rho = np.ones_like(psi)
+    contact = stack.contact
     for i in range(layers):
         phase[:, i] = psi
         amp[:, i] = rho
         psi = psi + lam[:, i] * d[i]
-        if i < layers - 1:
+        if i < layers - 1 and contact[i] > 0.0:
+            # θ⁺ = θ⁻ + R kθ': ρ⁺ sin ψ⁺ = ρ (r sin ψ + c cos ψ), ρ⁺ cos ψ⁺ = ρ cos ψ
+            r, c = float(ratios[i]), stack.effusivity[i + 1] * root[:, 0] * contact[i]
+            sin_new = r * np.sin(psi) + c * np.cos(psi)
+            rho = rho * np.hypot(sin_new, np.cos(psi))
+            psi = np.arctan2(sin_new, np.cos(psi))
+        elif i < layers - 1:
             r = float(ratios[i])
             rho = rho * np.hypot(r * np.sin(psi), np.cos(psi))
             psi = _remap(psi, r)
@@ -357,6 +408,29 @@ def modal_basis(stack: ThermalStack, n_modes: int) -> ModalBasis:
 # ---------------------------------------------------------------------------------------------
 
 
+def _cumulative_resistance(stack: ThermalStack) -> NDArray[np.float64]:
+    """Resistance [m² K/W] from the bottom face to each layer's bottom, then to the top face.
+
+    L + 1 values; a layer's bottom is the upper side of the contact resistance below it.
+    """
+    per_layer = stack.thickness / stack.conductivity + np.append(stack.contact, 0.0)
+    return np.concatenate([[0.0], np.cumsum(per_layer)])
+
+
+def _resistance_from_bottom(stack: ThermalStack, z: ArrayLike) -> NDArray[np.float64]:
+    """R(z) = ∫₀^z dz'/k plus the contact resistances below z [m² K/W].
+
+    A boundary belongs to the layer above it, so its contact resistance is included.
+    """
+    cum = _cumulative_resistance(stack)
+    zz = np.asarray(z, dtype=float)
+    layer = stack.layer_of(zz)
+    resistance: NDArray[np.float64] = (
+        cum[layer] + (zz - stack.boundaries[layer]) / stack.conductivity[layer]
+    )
+    return resistance
+
+
 def steady_profile(stack: ThermalStack, heater_interface: int, z: ArrayLike) -> NDArray[np.float64]:
     """Steady temperature rise per unit heater flux [K m²/W] at heights ``z``.
 
@@ -364,30 +438,37 @@ def steady_profile(stack: ThermalStack, heater_interface: int, z: ArrayLike) -> 
     ----------
     stack : ThermalStack
     heater_interface : int
-        Boundary index of the planar source (0 = bottom face … L = top face).
+        Boundary index of the planar source (0 = bottom face … L = top face).  The heater plane
+        belongs to the layer above it, so a contact resistance at its interface lies between
+        the heater and the layer below.
     z : array_like
-        Heights [m].
+        Heights [m] (a layer boundary is evaluated in the layer above it).
 
     Returns
     -------
     ndarray
-        θ(z) / q: piecewise linear; the heat splits between the faces in inverse proportion to
-        the thermal resistances 1/h + Σ d/k of the two paths (an insulated face takes none).
+        θ(z) / q: piecewise linear, with a jump R·F at each contact resistance (F the flux
+        through it); the heat splits between the faces in inverse proportion to the thermal
+        resistances 1/h + Σ d/k + Σ R_contact of the two paths (an insulated face takes none, a
+        face with h = inf adds no 1/h).
     """
     if not 0 <= heater_interface <= stack.n_layers:
         raise ValueError(
             f"heater_interface must lie in 0..{stack.n_layers}, got {heater_interface}"
         )
-    edges = stack.boundaries
-    cell_resistance = stack.thickness / stack.conductivity
-    # R(z) = ∫₀^z dz'/k, piecewise linear
-    cum = np.concatenate([[0.0], np.cumsum(cell_resistance)])
-    zz = np.asarray(z, dtype=float)
-    layer = stack.layer_of(zz)
-    r_of_z = cum[layer] + (zz - edges[layer]) / stack.conductivity[layer]
-    r_heater = cum[heater_interface]
-    g_bottom = 0.0 if stack.h_bottom == 0 else 1.0 / (1.0 / stack.h_bottom + r_heater)
-    g_top = 0.0 if stack.h_top == 0 else 1.0 / (1.0 / stack.h_top + cum[-1] - r_heater)
+    cum = _cumulative_resistance(stack)
+    r_of_z = _resistance_from_bottom(stack, z)
+    r_heater = float(cum[heater_interface])
+    r_total = float(cum[-1])
+    path_bottom = 1.0 / stack.h_bottom + r_heater if stack.h_bottom > 0 else np.inf
+    path_top = 1.0 / stack.h_top + r_total - r_heater if stack.h_top > 0 else np.inf
+    if path_bottom == 0.0 or path_top == 0.0:
+        raise ValueError(
+            f"heater_interface {heater_interface} lies on a face with h = inf (held at its "
+            "ambient): the heater would heat nothing"
+        )
+    g_bottom = 1.0 / path_bottom
+    g_top = 1.0 / path_top
     theta_heater = 1.0 / (g_bottom + g_top)
     flux_down = g_bottom * theta_heater
     flux_up = g_top * theta_heater
@@ -396,5 +477,38 @@ def steady_profile(stack: ThermalStack, heater_interface: int, z: ArrayLike) -> 
         below,
         theta_heater - flux_down * (r_heater - r_of_z),
         theta_heater - flux_up * (r_of_z - r_heater),
+    )
+    return profile
+
+
+def base_profile(
+    stack: ThermalStack, ambients: tuple[float, float], z: ArrayLike
+) -> NDArray[np.float64]:
+    """Steady temperature [°C] with the heater off, faces at their own ambients.
+
+    Parameters
+    ----------
+    stack : ThermalStack
+    ambients : (float, float)
+        Ambient temperatures of the bottom and top faces [°C].
+    z : array_like
+        Heights [m] (a boundary is evaluated in the layer above it).
+
+    Returns
+    -------
+    ndarray
+        T(z) = T_b + (T_t − T_b) (1/h_b + R(z)) / (1/h_b + Σ d/k + Σ R_contact + 1/h_t), linear
+        through the series resistances (an insulated face: the other face's ambient everywhere;
+        equal ambients: exactly that ambient).
+    """
+    t_bottom, t_top = float(ambients[0]), float(ambients[1])
+    zz = np.asarray(z, dtype=float)
+    if stack.h_bottom == 0.0 or stack.h_top == 0.0 or t_bottom == t_top:
+        level = t_top if stack.h_bottom == 0.0 else t_bottom
+        return np.full(zz.shape, level)
+    r_bottom = 1.0 / stack.h_bottom
+    total = r_bottom + float(_cumulative_resistance(stack)[-1]) + 1.0 / stack.h_top
+    profile: NDArray[np.float64] = (
+        t_bottom + (t_top - t_bottom) * (r_bottom + _resistance_from_bottom(stack, zz)) / total
     )
     return profile

@@ -61,6 +61,7 @@ from .curvature import (
     temperature_budget,
 )
 from .drive import schedule_segments
+from .reference_boundary import FaceConditions, initial_nodes
 from .result import Result
 from .scene import Layer, Scene, load_scene
 
@@ -74,6 +75,8 @@ _SPATIAL_SHARE = 0.1
 _TIME_SHARE = 0.01
 #: Fewest cells in any layer.
 _MIN_CELLS = 4
+#: Most cells per layer that the initial-state rule asks for.
+_MAX_INITIAL_CELLS = 1000
 #: Largest system handed to the integrator as a dense Jacobian (sparse above).
 _DENSE_MAX_NODES = 64
 #: Output samples evaluated at once (bounds memory to about n_nodes × this × 8 bytes).
@@ -87,17 +90,20 @@ class ReferenceMesh:
     Attributes
     ----------
     z : ndarray
-        Node heights, bottom face first [m]; every layer boundary is a node.
+        Node heights, bottom face first [m]; every layer boundary is a node, and an interface
+        with a contact resistance is two nodes at the same height (one per side).
     cell_layer : ndarray of int
-        Layer index of each cell (``len(z) - 1`` cells).
+        Layer index of each edge between consecutive nodes (``len(z) - 1`` edges); -1 for the
+        zero-length link across a contact resistance.
     boundary_nodes : ndarray of int
-        Node index of each layer boundary (``len(layers) + 1`` entries).
+        Node index of each layer boundary (``len(layers) + 1`` entries; at a contact resistance
+        the node on the upper side, where the heater plane sits).
     heater_node : int
         Node at the heater plane.
     capacity : ndarray
         Lumped heat capacity of each node, C [J/(m² K)].
     conductance : ndarray
-        Edge conductance k / Δz of each cell [W/(m² K)].
+        Edge conductance [W/(m² K)]: k / Δz of each cell, 1 / R of a contact link.
     cells_per_layer : tuple of int
         Number of cells in each layer.
     grading : tuple of float
@@ -116,6 +122,13 @@ class ReferenceMesh:
     cells_per_layer: tuple[int, ...]
     grading: tuple[float, ...]
     t_first: float
+    top_nodes: tuple[int, ...] = ()
+
+    @property
+    def layer_nodes(self) -> list[tuple[int, int]]:
+        """(first, last) node index of each layer (the last on the lower side of a contact)."""
+        tops = self.top_nodes or tuple(int(b) for b in self.boundary_nodes[1:])
+        return [(int(self.boundary_nodes[j]), tops[j]) for j in range(len(tops))]
 
     @property
     def nodes(self) -> int:
@@ -134,8 +147,8 @@ class ReferenceMesh:
         diag = np.zeros(self.nodes)
         diag[:-1] += g
         diag[1:] += g
-        diag[0] += h_bottom
-        diag[-1] += h_top
+        diag[0] += h_bottom if math.isfinite(h_bottom) else 0.0  # a held face is not a state
+        diag[-1] += h_top if math.isfinite(h_top) else 0.0
         return sp.diags([-g, diag, -g], [-1, 0, 1], format="csr")
 
 
@@ -244,6 +257,31 @@ def _layer_counts(scene: Scene, t_first: float, tolerance: float) -> tuple[list[
     return counts, grading
 
 
+def _initial_step_counts(
+    scene: Scene, t_first: float, tolerance: float, counts: list[int]
+) -> list[int]:
+    """Cells per layer that also resolve the relaxation of a given initial temperature.
+
+    The initial state departs from the heater-off steady state by up to ΔT; like a heater
+    switch it relaxes through a boundary layer of width ℓ₁ = √(α t₁) at the first output t₁,
+    and the same error model c ΔT (Δz/ℓ₁)² ≤ tolerance/10 bounds the (uniform) cell size
+    (at most :data:`_MAX_INITIAL_CELLS` per layer).
+    """
+    assert scene.initial is not None
+    step = max(
+        abs(t - face) for t in scene.initial.temperature for face in scene.environment.face_ambients
+    )
+    if step == 0.0:
+        return counts
+    ratio = math.sqrt(_SPATIAL_SHARE * tolerance / (_ERROR_CONSTANT * step))
+    out = []
+    for j, layer in enumerate(scene.layers):
+        cell = math.sqrt(layer.diffusivity * t_first) * ratio
+        need = min(_MAX_INITIAL_CELLS, math.ceil(layer.thickness / cell - 1e-9))
+        out.append(max(counts[j], need))
+    return out
+
+
 def reference_mesh(
     scene: Scene,
     cells: int | Sequence[int] | None = None,
@@ -272,6 +310,11 @@ def reference_mesh(
     starts, _ = schedule_segments(scene.heater.schedule, horizon)
     t_first = _first_output_gap(t_out, starts)
     auto_counts, grading = _layer_counts(scene, t_first, _budget(scene))
+    positive = t_out[t_out > 0.0]
+    if positive.size and scene.initial is not None and scene.initial.kind != "orbit":
+        auto_counts = _initial_step_counts(
+            scene, float(positive.min()), _budget(scene), auto_counts
+        )
     n_layers = len(scene.layers)
     if cells is None:
         counts = auto_counts
@@ -285,10 +328,21 @@ def reference_mesh(
         if c < 1:
             raise ValueError(f"cells for layer {j} ({scene.layers[j].name}) must be >= 1, got {c}")
 
+    return _assemble(scene, counts, grading, t_first)
+
+
+def _assemble(
+    scene: Scene, counts: list[int], grading: list[float], t_first: float
+) -> ReferenceMesh:
+    """Nodes, lumped capacities and edge conductances of the mesh (contact links included)."""
     bounds = scene.boundaries
     i_heat = scene.heater.interface
     pieces: list[NDArray[np.float64]] = [np.zeros(1)]
     owner: list[NDArray[np.int64]] = []
+    links: list[float] = []  # conductance of each edge; nan: a cell (k / dz below)
+    firsts: list[int] = [0]
+    tops: list[int] = []
+    n_nodes = 1
     for j, layer in enumerate(scene.layers):
         xi = np.linspace(0.0, 1.0, counts[j] + 1)
         w = grading[j]
@@ -297,29 +351,46 @@ def reference_mesh(
             frac = 1.0 - frac[::-1]
         x = bounds[j] + layer.thickness * frac
         x[0], x[-1] = bounds[j], bounds[j + 1]
+        below = scene.layers[j - 1].contact_resistance if j > 0 else 0.0
+        if below > 0.0:  # the interface is two nodes: its own bottom node and a link
+            pieces.append(x[:1])
+            owner.append(np.full(1, -1, dtype=np.int64))
+            links.append(1.0 / below)
+            firsts[-1] = n_nodes
+            n_nodes += 1
         pieces.append(x[1:])
         owner.append(np.full(counts[j], j, dtype=np.int64))
+        links.extend([math.nan] * counts[j])
+        n_nodes += counts[j]
+        tops.append(n_nodes - 1)
+        firsts.append(n_nodes - 1)
     z = np.concatenate(pieces)
     cell_layer = np.concatenate(owner)
     dz = np.diff(z)
-    if np.any(dz <= 0.0):
+    cells = cell_layer >= 0
+    if np.any(dz[cells] <= 0.0):
         raise ValueError("mesh has non-positive cells (layer too thin for the cell count?)")
-    k = np.array([scene.layers[j].conductivity for j in cell_layer])
-    rho_c = np.array([scene.layers[j].heat_capacity for j in cell_layer])
+    safe = np.maximum(cell_layer, 0)
+    k = np.array([scene.layers[j].conductivity for j in safe])
+    rho_c = np.array([scene.layers[j].heat_capacity for j in safe])
+    rho_c[~cells] = 0.0  # a contact resistance stores no heat
     capacity = np.zeros(z.size)
     capacity[:-1] += 0.5 * rho_c * dz
     capacity[1:] += 0.5 * rho_c * dz
-    boundary_nodes = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    conductance = np.where(cells, k / np.where(cells, dz, 1.0), np.asarray(links))
+    boundary_nodes = np.asarray(firsts, dtype=np.int64)
+    contact = any(layer.contact_resistance > 0.0 for layer in scene.layers)
     return ReferenceMesh(
         z=z,
         cell_layer=cell_layer,
         boundary_nodes=boundary_nodes,
         heater_node=int(boundary_nodes[i_heat]),
         capacity=capacity,
-        conductance=k / dz,
+        conductance=conductance,
         cells_per_layer=tuple(counts),
         grading=tuple(grading),
         t_first=t_first,
+        top_nodes=tuple(tops) if contact else (),
     )
 
 
@@ -347,7 +418,7 @@ def _quadrature(scene: Scene, mesh: ReferenceMesh) -> list[_LayerQuadrature]:
     for j, layer in enumerate(scene.layers):
         if not layer.is_active:
             continue
-        lo, hi = int(mesh.boundary_nodes[j]), int(mesh.boundary_nodes[j + 1])
+        lo, hi = mesh.layer_nodes[j]
         zn = mesh.z[lo : hi + 1]
         dz = np.diff(zn)
         za = zn[:-1]
@@ -513,7 +584,7 @@ def reference_simulate(
         "segments": int(starts.size),
         **counts,
         "z_nodes": mesh.z.tolist(),
-        "T_final": (run.y + scene.environment.ambient).tolist(),
+        "T_final": (run.full(run.y) + scene.environment.ambient).tolist(),
         "wall_time_s": _time.perf_counter() - wall0,
     }
     return Result(
@@ -545,16 +616,25 @@ class _MethodOfLines:
         env = scene.environment
         stiffness = mesh.stiffness(env.h_bottom, env.h_top)
         inv_c = 1.0 / mesh.capacity
+        # θ = T − ambient.  A face with h = inf is held at its ambient: its node leaves the
+        # state and enters the others' balances as a known temperature.
+        self.boundary = FaceConditions(scene, mesh, stiffness)
+        free = self.boundary.free
+        if free.size < mesh.nodes:
+            stiffness = stiffness[free][:, free]
+            inv_c = inv_c[free]
         self.jac_csr = (-(sp.diags(inv_c) @ stiffness)).tocsr()
         # The Jacobian is built sparse and analytically.  The integrator gets the storage that
         # is faster for it: LAPACK dense LU beats SuperLU's per-call overhead up to about 64
         # nodes (paper pulsed scene, 1 ms output: 0.068 s against 0.074 s at 16 nodes), sparse
         # LU wins above (0.22 s against 0.35 s at 151 nodes).
         self.jac: Any = (
-            self.jac_csr.toarray() if mesh.nodes <= _DENSE_MAX_NODES else self.jac_csr.tocsc()
+            self.jac_csr.toarray() if free.size <= _DENSE_MAX_NODES else self.jac_csr.tocsc()
         )
-        self.forcing = np.zeros(mesh.nodes)
-        self.forcing[mesh.heater_node] = scene.heater.flux * inv_c[mesh.heater_node]
+        heater = np.zeros(mesh.nodes)
+        heater[mesh.heater_node] = scene.heater.flux
+        self.forcing = heater[free] * inv_c
+        self.held = self.boundary.load[free] * inv_c  # ambients and held faces, u-independent
         self.mesh, self.t_out = mesh, t_out
         self.quad = _quadrature(scene, mesh)
         self.section = section_properties(scene.layers)
@@ -563,11 +643,24 @@ class _MethodOfLines:
         self.t_heater = np.empty(n_out)
         self.t_max = np.empty(n_out)
         self.kappa = np.empty(n_out)
-        self.y = np.zeros(mesh.nodes)
+        self.y = np.zeros(free.size)
+        if np.any(self.held) or scene.initial is not None:
+            self.y = initial_nodes(scene, mesh, self)
+
+    def full(self, state: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Every node's θ [K] from the free nodes' ``state`` (n_free, ...)."""
+        if self.boundary.free.size == self.mesh.nodes:
+            return state
+        out = np.empty((self.mesh.nodes, *state.shape[1:]))
+        out[self.boundary.free] = state
+        for node, value in self.boundary.held_values.items():
+            out[node] = value
+        return out
 
     def emit(self, idx: NDArray[np.int64], theta: NDArray[np.float64]) -> None:
         """Store outputs for samples ``idx`` from θ [K] of shape (n_nodes, len(idx))."""
         ambient = self.ambient
+        theta = self.full(theta)
         self.t_heater[idx] = theta[self.mesh.heater_node] + ambient
         self.t_max[idx] = theta.max(axis=0) + ambient
         self.kappa[idx] = _curvature(theta.T + ambient, self.quad, ambient, self.section)
@@ -582,14 +675,15 @@ class _MethodOfLines:
         atol: float,
     ) -> dict[str, int]:
         """Integrate every segment and store the outputs; returns ``nfev``, ``njev``, ``nlu``."""
-        mesh, t_out = self.mesh, self.t_out
+        t_out = self.t_out
+        n_state = self.y.size
         ends = np.append(starts[1:], horizon)
         # samples belong to the segment that contains them (the last one also owns its end)
         seg_of = np.clip(np.searchsorted(starts, t_out, side="right") - 1, 0, starts.size - 1)
         counts = {"nfev": 0, "njev": 0, "nlu": 0}
         for k, (t0, t1, u) in enumerate(zip(starts, ends, levels, strict=True)):
             idx_all = np.nonzero(seg_of == k)[0]
-            drive = self.forcing * u
+            drive = self.forcing * u + self.held
             if t1 <= t0 or not (np.any(drive) or np.any(self.y)):  # nothing happens here
                 for lo in range(0, idx_all.size, _CHUNK):
                     idx = idx_all[lo : lo + _CHUNK]
@@ -620,6 +714,6 @@ class _MethodOfLines:
                 counts[key] += int(getattr(sol, key))
             for lo in range(0, idx_all.size, _CHUNK):
                 idx = idx_all[lo : lo + _CHUNK]
-                self.emit(idx, np.atleast_2d(sol.sol(t_out[idx])).reshape(mesh.nodes, idx.size))
+                self.emit(idx, np.atleast_2d(sol.sol(t_out[idx])).reshape(n_state, idx.size))
             self.y = sol.y[:, -1].copy()
         return counts

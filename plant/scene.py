@@ -25,6 +25,13 @@ from numpy.typing import NDArray
 
 from .key_paths import parse_key_path
 from .scene_control import Control, parse_control
+from .scene_physics import (
+    Environment,
+    InitialState,
+    environment_to_dict,
+    parse_environment,
+    parse_initial,
+)
 from .scene_values import SceneError, read_number, read_numbers, read_string, read_table
 from .uncertainty import UncertaintySet, parse_uncertainty
 
@@ -32,6 +39,7 @@ __all__ = [
     "Control",
     "Environment",
     "Heater",
+    "InitialState",
     "Layer",
     "Scene",
     "SceneError",
@@ -97,6 +105,9 @@ class Layer:
     thermal_expansion : float
         Linear thermal expansion coefficient [1/K] relative to the ambient temperature
         (0 neglects it, as the seed paper does for PI).
+    contact_resistance : float
+        Thermal contact resistance between this layer and the next one up [m² K/W] (0: perfect
+        contact; the top layer has none).
     """
 
     name: str
@@ -106,6 +117,7 @@ class Layer:
     modulus: float
     shrink_strain: ShrinkCurve | None = None
     thermal_expansion: float = 0.0
+    contact_resistance: float = 0.0
 
     @property
     def heat_capacity(self) -> float:
@@ -174,15 +186,6 @@ class Heater:
 
 
 @dataclass(frozen=True)
-class Environment:
-    """Ambient temperature [°C] and convection coefficients of the two faces [W/(m² K)]."""
-
-    ambient: float
-    h_bottom: float
-    h_top: float
-
-
-@dataclass(frozen=True)
 class Tolerance:
     """Accuracy the scene asks for: temperature [K, absolute], radius [-, relative]."""
 
@@ -213,7 +216,9 @@ class Scene:
     """One validated situation: stack, heater, environment, horizon, tolerance, control goal.
 
     ``uncertainty`` is the ``[uncertainty]`` table (:class:`plant.uncertainty.UncertaintySet`):
-    the ranges a real strip's values may take, or None.
+    the ranges a real strip's values may take, or None.  ``initial`` is the ``[initial]``
+    table (:class:`plant.scene_physics.InitialState`), or None: the steady state with the heater
+    off.
     """
 
     name: str
@@ -223,6 +228,7 @@ class Scene:
     simulation: Simulation
     control: Control | None = None
     uncertainty: UncertaintySet | None = None
+    initial: InitialState | None = None
 
     @property
     def boundaries(self) -> NDArray[np.float64]:
@@ -243,7 +249,9 @@ class Scene:
 # Loading and validation
 # ---------------------------------------------------------------------------------------------
 
-_SCENE_KEYS = {"name", "layers", "heater", "environment", "simulation", "control", "uncertainty"}
+_SCENE_KEYS = {
+    "name", "layers", "heater", "environment", "simulation", "control", "uncertainty", "initial"
+}  # fmt: skip
 _LAYER_KEYS = {
     "name",
     "thickness",
@@ -252,9 +260,9 @@ _LAYER_KEYS = {
     "modulus",
     "shrink_strain",
     "thermal_expansion",
+    "contact_resistance",
 }
 _HEATER_KEYS = {"interface", "power", "area", "schedule"}
-_ENV_KEYS = {"ambient", "h_bottom", "h_top"}
 _SIM_KEYS = {"duration", "dt", "tolerance"}
 _TOL_KEYS = {"temperature", "radius"}
 _SCHEDULE_KEYS: dict[str, set[str]] = {
@@ -302,6 +310,9 @@ def _layer(value: Any, key: str) -> Layer:
         shrink_strain=shrink,
         thermal_expansion=read_number(
             tab.get("thermal_expansion", 0.0), f"{key}.thermal_expansion"
+        ),
+        contact_resistance=read_number(
+            tab.get("contact_resistance", 0.0), f"{key}.contact_resistance", nonnegative=True
         ),
     )
 
@@ -381,18 +392,13 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
         raise SceneError("layers", "needs at least one layer")
     layers = tuple(_layer(v, f"layers[{i}]") for i, v in enumerate(raw_layers))
 
-    env_tab = read_table(top["environment"], "environment", _ENV_KEYS, _ENV_KEYS)
-    env = Environment(
-        ambient=read_number(env_tab["ambient"], "environment.ambient"),
-        h_bottom=read_number(env_tab["h_bottom"], "environment.h_bottom", nonnegative=True),
-        h_top=read_number(env_tab["h_top"], "environment.h_top", nonnegative=True),
-    )
-    if env.h_bottom == 0.0 and env.h_top == 0.0:
+    if layers[-1].contact_resistance != 0.0:
         raise SceneError(
-            "environment",
-            "h_bottom = h_top = 0: both faces insulated, so no heat leaves the strip; the "
-            "thermal plant is singular (an integrator, no steady state). Give one face h > 0.",
+            f"layers[{len(layers) - 1}].contact_resistance",
+            f"{layers[-1].contact_resistance!r}: the top layer has no layer above it (the "
+            "resistance is between a layer and the next one up)",
         )
+    env = parse_environment(top["environment"])
 
     h_tab = read_table(top["heater"], "heater", _HEATER_KEYS, _HEATER_KEYS)
     interface = int(read_number(h_tab["interface"], "heater.interface", integer=True))
@@ -408,6 +414,7 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
         area=read_number(h_tab["area"], "heater.area", positive=True),
         schedule=_schedule(h_tab["schedule"], "heater.schedule"),
     )
+    _check_heater_face(heater, env, len(layers))
 
     s_tab = read_table(top["simulation"], "simulation", _SIM_KEYS, {"duration", "dt"})
     tol = Tolerance()
@@ -434,13 +441,33 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
     control = None
     if "control" in top:
         control = parse_control(top["control"], "control", heater.power, env.ambient)
-    scene = Scene(name, layers, heater, env, sim, control)
+    initial = None
+    if "initial" in top:
+        schedule = heater.schedule
+        periodic = schedule.kind in ("constant", "pulsed") or (
+            schedule.kind == "duty" and schedule.repeat
+        )
+        total = float(sum(layer.thickness for layer in layers))
+        initial = parse_initial(top["initial"], len(layers), total, periodic)
+    scene = Scene(name, layers, heater, env, sim, control, initial=initial)
     if "uncertainty" not in top:
         return scene
     uncertainty = parse_uncertainty(
         top["uncertainty"], lambda key: _nominal_value(scene, key), lambda c: override(scene, c)
     )
     return replace(scene, uncertainty=uncertainty)
+
+
+def _check_heater_face(heater: Heater, env: Environment, n_layers: int) -> None:
+    """A heater on a face held at its ambient (h = inf) heats nothing: refuse it."""
+    faces = {0: ("h_bottom", env.h_bottom), n_layers: ("h_top", env.h_top)}
+    if heater.interface in faces and math.isinf(faces[heater.interface][1]):
+        key = faces[heater.interface][0]
+        raise SceneError(
+            "heater.interface",
+            f"{heater.interface}: the heater sits on the face with environment.{key} = inf, "
+            "which is held at its ambient, so it would heat nothing",
+        )
 
 
 def bundled_scenes() -> list[str]:
@@ -539,6 +566,11 @@ def override(scene: Scene, changes: Mapping[str, float]) -> Scene:
     layers = list(scene.layers)
     for key, raw in changes.items():
         value = read_number(raw, key)
+        if key == "ambient" and None not in (env.ambient_bottom, env.ambient_top):
+            raise SceneError(
+                key,
+                "the scene gives ambient_bottom and ambient_top (no shared ambient to change)",
+            )
         if key in ("h_top", "h_bottom", "ambient"):
             env = replace(env, **{key: value})
         elif key == "power":
@@ -663,6 +695,8 @@ def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
             }
         if defaults or layer.thermal_expansion != 0.0:
             entry["thermal_expansion"] = layer.thermal_expansion
+        if layer.contact_resistance != 0.0:
+            entry["contact_resistance"] = layer.contact_resistance
         layers.append(entry)
     tol = scene.simulation.tolerance
     out: dict[str, Any] = {
@@ -674,11 +708,7 @@ def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
             "area": scene.heater.area,
             "schedule": _schedule_to_dict(scene.heater.schedule),
         },
-        "environment": {
-            "ambient": scene.environment.ambient,
-            "h_bottom": scene.environment.h_bottom,
-            "h_top": scene.environment.h_top,
-        },
+        "environment": environment_to_dict(scene.environment),
         "simulation": {
             "duration": scene.simulation.duration,
             "dt": scene.simulation.dt,
@@ -695,6 +725,8 @@ def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
             if value is not None:
                 control[key] = value
         out["control"] = control
+    if scene.initial is not None:
+        out["initial"] = scene.initial.to_dict()
     if scene.uncertainty is not None:
         out["uncertainty"] = {r.key: r.as_toml() for r in scene.uncertainty.ranges}
     return out
