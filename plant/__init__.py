@@ -20,7 +20,14 @@ from .curvature import (
 )
 from .design_sweeps import RESULT_COLUMNS, DesignSweep, design_sweep
 from .drive import schedule_segments
-from .export import nlsys_response, output_points, to_nlsys, to_statespace
+from .export import (
+    initial_condition,
+    nlsys_response,
+    output_offsets,
+    output_points,
+    to_nlsys,
+    to_statespace,
+)
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
 from .jsonable import finite_or_none, jsonable
 from .layout import OutputGroups, OutputLayout
@@ -29,6 +36,7 @@ from .modes import (
     ModalBasis,
     SingularPlantError,
     ThermalStack,
+    base_profile,
     modal_basis,
     modal_rates,
     steady_profile,
@@ -41,6 +49,7 @@ from .scene import (
     Control,
     Environment,
     Heater,
+    InitialState,
     Layer,
     Scene,
     SceneError,
@@ -67,6 +76,7 @@ __all__ = [
     "Environment",
     "FidelityChoice",
     "Heater",
+    "InitialState",
     "Layer",
     "ModalBasis",
     "Observation",
@@ -87,6 +97,7 @@ __all__ = [
     "Tolerance",
     "UncertainRange",
     "UncertaintySet",
+    "base_profile",
     "batched_outputs",
     "bundled_scenes",
     "calibrate",
@@ -97,6 +108,7 @@ __all__ = [
     "dump_scene_toml",
     "eigenstrain",
     "finite_or_none",
+    "initial_condition",
     "jsonable",
     "lag_integral",
     "load_scene",
@@ -106,6 +118,7 @@ __all__ = [
     "modal_rates",
     "modal_states",
     "nlsys_response",
+    "output_offsets",
     "output_points",
     "override",
     "radius_mm",

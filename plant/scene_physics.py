@@ -21,7 +21,14 @@ from typing import Any, Literal
 
 from .scene_values import SceneError, read_number, read_numbers, read_table
 
-__all__ = ["Environment", "InitialState", "parse_environment", "parse_initial", "read_face_h"]
+__all__ = [
+    "Environment",
+    "InitialState",
+    "environment_to_dict",
+    "parse_environment",
+    "parse_initial",
+    "read_face_h",
+]
 
 InitialKind = Literal["uniform", "layers", "profile", "orbit"]
 
