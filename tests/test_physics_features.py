@@ -432,3 +432,65 @@ def test_override_ambient_with_two_face_ambients_refused() -> None:
     scene = plant.load_scene(_stack_dict(0.0, (60.0, 20.0), 0.1))
     with pytest.raises(plant.SceneError, match=r"^ambient: the scene gives ambient_bottom"):
         plant.override(scene, {"ambient": 30.0})
+
+
+@pytest.mark.parametrize("contact", [1e-3, 1.0, 100.0])
+def test_contact_eigenvalues_match_finite_volume_eigenproblem(contact: float) -> None:
+    """Rates with a contact resistance (top face held) against K v = μ C v of the reference mesh.
+
+    R = 100 m² K/W nearly decouples the layers, so rates crowd into near-pairs (1224 / 1253 1/s):
+    none may be missed or found twice.  The FV error is second order: halving the cells cuts it
+    about fourfold.
+    """
+    import scipy.linalg as la
+
+    from plant.reference import reference_mesh
+
+    data = _variant(layer0={"contact_resistance": contact}, env={"h_top": "inf"})
+    scene = plant.load_scene(data)
+    rates = modal_rates(ThermalStack.from_scene(scene), 8)
+    errors = []
+    for cells in ([50, 300], [100, 600]):
+        mesh = reference_mesh(scene, cells=cells)
+        k = mesh.stiffness(scene.environment.h_bottom, scene.environment.h_top).toarray()
+        keep = np.arange(mesh.nodes - 1)  # the held top node is no unknown
+        fv = la.eigh(k[np.ix_(keep, keep)], np.diag(mesh.capacity[keep]), eigvals_only=True)
+        errors.append(np.abs(fv[:8] / rates - 1.0))
+    assert np.max(errors[1]) < 5e-3
+    assert np.all(errors[1] < errors[0] / 3.0)
+
+
+def test_toml_round_trip(tmp_path: Any) -> None:
+    scene = plant.load_scene(FEATURES["all_at_once"])
+    path = plant.dump_scene_toml(scene, tmp_path / "s.toml")
+    text = path.read_text(encoding="utf-8")
+    assert 'h_bottom = "inf"' in text and "contact_resistance = 0.001" in text
+    assert plant.load_scene(path) == scene
+
+
+def test_strictly_proper_export_starts_on_a_heated_orbit() -> None:
+    """An always-on orbit is the heated steady state: the exported system must stay there."""
+    control = pytest.importorskip("control")
+    data = _variant(
+        initial={"orbit": True},
+        heater={"schedule": {"kind": "pulsed", "period": 6.0, "on_time": 6.0}},
+    )
+    p = plant.Plant.build(data, n_modes=6)
+    sys = to_statespace(p, outputs=["T_heater"], strictly_proper=True)
+    x0 = initial_condition(p, strictly_proper=True)
+    assert x0[-1] == pytest.approx(p.scene.heater.power)
+    t = np.linspace(0.0, 2.0, 21)
+    resp = control.forced_response(sys, t, np.full(t.size, p.scene.heater.power), X0=x0)
+    heated = p.steady(1.0)["T_heater"] - output_offsets(p, ["T_heater"])["T_heater"]
+    np.testing.assert_allclose(np.asarray(resp.outputs), heated, atol=1e-9)
+
+
+def test_nlsys_adds_the_base_state() -> None:
+    pytest.importorskip("control")
+    from plant.export import to_nlsys
+
+    p = plant.Plant.build(FEATURES["two_ambients"], n_modes=4)
+    sys = to_nlsys(p)
+    y = sys.output(0.0, np.zeros(sys.nstates), np.array([0.0]))
+    assert y[0] == pytest.approx(float(p.base_temperature[p.layout.heater]), abs=1e-12)
+    assert 25.0 < y[0] < 45.0  # between the two face ambients
