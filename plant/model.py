@@ -139,6 +139,12 @@ class Plant:
             basis = modal_basis(stack, n_modes)
         else:
             stack = basis.stack
+            contact = [layer.contact_resistance for layer in scene.layers[:-1]]
+            if not np.array_equal(stack.contact, contact):
+                raise ValueError(
+                    f"basis: built for contact resistances {stack.contact.tolist()} m²K/W, the "
+                    f"scene has {contact} (layers[i].contact_resistance): not the scene's stack"
+                )
             basis = basis.truncate(n_modes)
         cmap = curvature_map(scene.layers, scene.environment.ambient, quadrature_points)
         z_h = scene.heater_z

@@ -494,3 +494,10 @@ def test_nlsys_adds_the_base_state() -> None:
     y = sys.output(0.0, np.zeros(sys.nstates), np.array([0.0]))
     assert y[0] == pytest.approx(float(p.base_temperature[p.layout.heater]), abs=1e-12)
     assert 25.0 < y[0] < 45.0  # between the two face ambients
+
+
+def test_basis_of_another_contact_resistance_refused() -> None:
+    """A shared basis (e.g. a sweep's group) must not hide a contact resistance."""
+    basis = modal_basis(ThermalStack.from_scene(plant.load_scene(_variant())), 8)
+    with pytest.raises(ValueError, match=r"layers\[i\]\.contact_resistance"):
+        plant.Plant.build(FEATURES["contact"], basis=basis)
