@@ -489,11 +489,16 @@ def _curvature(
 
 
 def _steady_rise(scene: Scene) -> float:
-    """Steady heater temperature rise at u = 1 from series resistances [K] (scale for rtol)."""
+    """Steady heater temperature rise at u = 1 from series resistances [K] (scale for rtol).
+
+    A held face (h = inf) adds no 1/h.
+    """
     i = scene.heater.interface
     env = scene.environment
-    r_b = sum(layer.thickness / layer.conductivity for layer in scene.layers[:i])
-    r_t = sum(layer.thickness / layer.conductivity for layer in scene.layers[i:])
+    # a layer's contact resistance (to the layer above) is on that layer's side of the heater,
+    # since the heater plane belongs to the layer above its interface
+    r_b = sum(ly.thickness / ly.conductivity + ly.contact_resistance for ly in scene.layers[:i])
+    r_t = sum(ly.thickness / ly.conductivity + ly.contact_resistance for ly in scene.layers[i:])
     g_b = 1.0 / (r_b + 1.0 / env.h_bottom) if env.h_bottom > 0 else 0.0
     g_t = 1.0 / (r_t + 1.0 / env.h_top) if env.h_top > 0 else 0.0
     return scene.heater.flux / (g_b + g_t)
