@@ -5,7 +5,7 @@ Scene in, temperatures and curvature out: the truncated modal series of layered 
 to curvature, plus an independent method-of-lines reference solver to validate it.
 """
 
-from . import truth  # noqa: F401  (docs/api.md names plant.truth.*: resolves after import plant)
+from . import fem2d, fem2d_elastic, fem2d_mesh, fem2d_thermal, truth  # noqa: F401  (api.md names)
 from .calibration import calibrate
 from .calibration_parameters import ScalarParameter, ShrinkCurveParameters
 from .calibration_report import CalibrationReport
