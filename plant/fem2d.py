@@ -35,7 +35,7 @@ from .fem2d_mesh import (
 )
 from .scene import Scene, load_scene
 
-__all__ = ["Fem2dResult", "fem2d_simulate"]
+__all__ = ["Fem2dResult", "fem2d_simulate", "fem2d_steady"]
 
 
 @dataclass
@@ -90,6 +90,69 @@ def _drive(scene: Scene, horizon: float) -> tuple[Any, NDArray[np.float64]]:
     return drive, starts[1:]
 
 
+def _systems(scene: Scene, settings: Fem2dSettings, pattern: HeaterPattern) -> tuple[Any, Any, Any]:
+    """The section's mesh, thermal system and elastic system."""
+    from .fem2d_elastic import elastic_system
+    from .fem2d_thermal import thermal_system
+
+    fem, _ = scikit_fem()
+    x, z = node_lines(scene, settings, pattern)
+    mesh = fem.MeshQuad.init_tensor(x, z)
+    return (
+        mesh,
+        thermal_system(scene, mesh, settings, pattern),
+        elastic_system(scene, mesh, settings),
+    )
+
+
+def fem2d_steady(
+    scene: Scene | str | dict[str, Any],
+    *,
+    coverage: float = 1.0,
+    trace_width: float | None = None,
+    pitch: float | None = None,
+    settings: Fem2dSettings | None = None,
+    u: float = 1.0,
+) -> dict[str, Any]:
+    """Steady state of the 2-D section under constant drive ``u`` (one sparse solve).
+
+    Parameters
+    ----------
+    scene : Scene, str or dict
+        As for :func:`fem2d_simulate`.
+    coverage, trace_width, pitch : float
+        The heater's footprint, as for :func:`fem2d_simulate` ([-], [m], [m]).
+    settings : Fem2dSettings, optional
+        Mesh and mechanics settings (the time step is not used).
+    u : float
+        Constant drive as a fraction of the heater power [-].
+
+    Returns
+    -------
+    dict
+        ``T_heater`` [°C] (mean over the footprint), ``T_max`` [°C], ``curvature`` [1/m] (mean
+        over the length), ``end_deflection`` [m], ``profile_x`` [m] and ``profile_curvature``
+        [1/m].
+    """
+    from scipy.sparse.linalg import spsolve
+
+    scene = load_scene(scene)
+    settings = Fem2dSettings() if settings is None else settings
+    _, thermal, elastic = _systems(scene, settings, HeaterPattern(coverage, trace_width, pitch))
+    theta = np.asarray(spsolve(thermal.stiffness.tocsc(), u * thermal.load))
+    ambient = scene.environment.ambient
+    kappa, deflection = elastic.outputs(theta)
+    profile_x, profile = elastic.curvature_profile(theta)
+    return {
+        "T_heater": ambient + float(thermal.heater_mean @ theta),
+        "T_max": ambient + float(theta.max()),
+        "curvature": kappa,
+        "end_deflection": deflection,
+        "profile_x": profile_x,
+        "profile_curvature": profile,
+    }
+
+
 def fem2d_simulate(
     scene: Scene | str | dict[str, Any],
     *,
@@ -122,10 +185,7 @@ def fem2d_simulate(
         The same total heater power as the 1-D model (P at u = 1), concentrated on the
         footprint.
     """
-    fem, _ = scikit_fem()
-
-    from .fem2d_elastic import elastic_system
-    from .fem2d_thermal import step_times, thermal_system, time_steps
+    from .fem2d_thermal import step_times, time_steps
 
     start = time.perf_counter()
     scene = load_scene(scene)
@@ -134,12 +194,9 @@ def fem2d_simulate(
     t = scene.simulation.times if times is None else np.asarray(times, dtype=float)
     if t.ndim != 1 or t.size < 1 or t[0] < 0 or np.any(np.diff(t) <= 0):
         raise ValueError("times must be a non-empty increasing array of times >= 0 [s]")
-    x, z = node_lines(scene, settings, pattern)
-    mesh = fem.MeshQuad.init_tensor(x, z)
-    thermal = thermal_system(scene, mesh, settings, pattern)
-    elastic = elastic_system(scene, mesh, settings)
+    mesh, thermal, elastic = _systems(scene, settings, pattern)
     drive, switches = _drive(scene, max(float(t[-1]), 1e-9))
-    grid, out_index = step_times(t, switches, settings.dt)
+    grid, out_index = step_times(t, switches, settings.dt, settings.start_levels)
     ambient = scene.environment.ambient
     n = t.size
     t_heater, t_max, kappa, deflection = (np.empty(n) for _ in range(4))
@@ -166,7 +223,7 @@ def fem2d_simulate(
             "model": "fem2d",
             "length_m": length,
             "footprint_m": heater_footprint(length, pattern).tolist(),
-            "elements": [x.size - 1, z.size - 1],
+            "elements": [int(np.unique(mesh.p[i]).size - 1) for i in (0, 1)],
             "steps": int(grid.size - 1),
             "settings": settings,
             "wall_time_s": time.perf_counter() - start,

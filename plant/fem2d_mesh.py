@@ -102,6 +102,9 @@ class Fem2dSettings:
         Strength β ∈ [0, 1) of the mesh grading toward the heater (0: uniform).
     dt : float
         Largest time step [s]; the steps also land on every output time and heater switch.
+    start_levels : int
+        After t = 0 and every heater switch the first step is split into steps growing by 2
+        (h/2^L, h/2^L, …, h/2; see :func:`plant.fem2d_thermal.step_times`); 0 turns it off.
     scheme : {"bdf2", "euler"}
         Implicit time scheme: variable-step BDF2 (second order, started by one backward-Euler
         step) or backward Euler (first order).
@@ -127,6 +130,7 @@ class Fem2dSettings:
     refine: int = 1
     grading: float = 0.6
     dt: float = 0.05
+    start_levels: int = 4
     scheme: TimeScheme = "bdf2"
     stress_state: StressState = "plane_stress"
     poisson_ratio: float | tuple[float, ...] = 0.35
@@ -147,6 +151,8 @@ class Fem2dSettings:
             raise ValueError(f"grading must lie in [0, 1), got {self.grading!r}")
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {self.dt!r}")
+        if self.start_levels < 0:
+            raise ValueError(f"start_levels must be >= 0, got {self.start_levels!r}")
         if self.scheme not in ("bdf2", "euler"):
             raise ValueError(f"scheme must be 'bdf2' or 'euler', got {self.scheme!r}")
         if self.stress_state not in ("plane_stress", "plane_strain"):

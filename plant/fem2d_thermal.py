@@ -159,9 +159,18 @@ def thermal_system(
 
 
 def step_times(
-    output_times: NDArray[np.float64], switch_times: NDArray[np.float64], dt: float
+    output_times: NDArray[np.float64],
+    switch_times: NDArray[np.float64],
+    dt: float,
+    start_levels: int = 4,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Time steps landing on every output time and switch, none longer than ``dt``.
+
+    After t = 0 and after every switch the first step is split into steps growing by 2
+    (h/2^L, h/2^L, h/2^(L-1), …, h/2): the fast through-thickness modes a switch excites decay
+    within a few milliseconds, and the one backward-Euler step that restarts BDF2 there would
+    otherwise leave an error of a few 0.01 K at the next output.  The pattern scales with ``dt``,
+    so the observed orders are kept.
 
     Parameters
     ----------
@@ -171,6 +180,8 @@ def step_times(
         Times where the heater input jumps [s].
     dt : float
         Largest step [s].
+    start_levels : int
+        L, the number of halvings of the first step after a switch (0: none).
 
     Returns
     -------
@@ -180,11 +191,18 @@ def step_times(
         Position of every output time in ``grid``.
     """
     end = float(output_times[-1])
-    marks = np.unique(np.concatenate([[0.0], output_times, switch_times[switch_times < end]]))
+    switches = switch_times[switch_times < end]
+    marks = np.unique(np.concatenate([[0.0], output_times, switches]))
+    starts = np.concatenate([[0.0], switches])
+    fractions = np.concatenate([[0.0], 2.0 ** -np.arange(start_levels, 0, -1)])
     pieces = [marks[:1]]
     for a, b in itertools.pairwise(marks):
         n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
-        pieces.append(a + (b - a) * np.arange(1, n + 1) / n)
+        steps = a + (b - a) * np.arange(1, n + 1) / n
+        if start_levels > 0 and np.any(np.isclose(a, starts, rtol=0.0, atol=1e-12 * end)):
+            h = (b - a) / n
+            steps = np.concatenate([a + h * fractions[1:], steps])
+        pieces.append(steps)
     grid = np.concatenate(pieces)
     index = np.searchsorted(grid, output_times - 1e-12 * max(end, 1.0))
     return grid, index.astype(np.int64)

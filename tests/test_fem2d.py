@@ -59,16 +59,45 @@ def test_mesh_convergence_is_second_order() -> None:
 
 @pytest.mark.parametrize(("scheme", "order"), [("euler", 1.0), ("bdf2", 2.0)])
 def test_time_convergence_order(scheme: str, order: float) -> None:
-    """Backward Euler is first order, BDF2 (restarted at each switch) second (band ±0.15)."""
+    """Backward Euler is first order, BDF2 (restarted at each switch) second (band ±0.15).
+
+    Measured on uniform steps (``start_levels=0``): the default's split first steps after a
+    switch lower the error (next test) but mix two error terms, so its observed orders wander.
+    """
     from plant.fem2d import fem2d_simulate
 
     values = []
     for dt in (0.2, 0.1, 0.05):
-        settings = Fem2dSettings(elements_along=16, elements_through=6, dt=dt, scheme=scheme)  # type: ignore[arg-type]
+        settings = Fem2dSettings(
+            elements_along=16,
+            elements_through=6,
+            dt=dt,
+            scheme=scheme,
+            start_levels=0,  # type: ignore[arg-type]
+        )
         r = fem2d_simulate(_scene(), coverage=0.6, times=[0.0, 10.0], settings=settings)
         values.append([r.T_heater[-1], r.T_max[-1], r.curvature[-1]])
     orders = _orders(values)
     assert np.all(np.abs(orders - order) < 0.15), orders
+
+
+def test_split_first_steps_lower_the_error_after_a_switch() -> None:
+    """Against a BDF2 run at dt/16, the default (start_levels=4) beats uniform steps fivefold.
+
+    The output 0.05 s after switching off, where uniform steps leave the largest error (measured:
+    0.053 K uniform, 0.0062 K split, at dt = 0.05 s).
+    """
+    from plant.fem2d import fem2d_simulate
+
+    times = [0.0, 8.05, 10.0]
+
+    def heater(dt: float, levels: int) -> np.ndarray:
+        settings = Fem2dSettings(elements_along=16, elements_through=6, dt=dt, start_levels=levels)
+        return fem2d_simulate(_scene(), coverage=0.6, times=times, settings=settings).T_heater
+
+    fine = heater(0.05 / 16, 4)
+    uniform, split = (np.abs(heater(0.05, levels) - fine).max() for levels in (0, 4))
+    assert split < 0.2 * uniform, (split, uniform)
 
 
 def test_full_coverage_insulated_ends_reproduce_the_modal_plant() -> None:
@@ -224,6 +253,7 @@ def test_serpentine_footprint() -> None:
         ({"stress_state": "shell"}, "stress_state"),
         ({"edges": "open"}, "edges"),
         ({"refine": 0}, "refine"),
+        ({"start_levels": -1}, "start_levels"),
     ],
 )
 def test_settings_name_the_bad_field(kwargs: dict[str, object], word: str) -> None:
