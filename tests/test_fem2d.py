@@ -269,3 +269,27 @@ def test_heater_pattern_and_length_errors() -> None:
     scene = plant.load_scene("paper-calibrated-pulsed")  # no control.strip_length
     with pytest.raises(ValueError, match="strip_length"):
         node_lines(scene, Fem2dSettings(), HeaterPattern())
+
+
+def test_band_edges_are_the_last_periods_extremes() -> None:
+    from experiments.validity import band_edges
+
+    t = np.linspace(0.0, 75.0, 1501)
+    curvature = 200.0 + 100.0 * np.sin(2 * np.pi * t / 25.0) - t  # drifting: the last period wins
+    lo, hi = band_edges(t, curvature, 25.0)
+    last = t > 50.0
+    assert lo == pytest.approx(1e3 / curvature[last].max())
+    assert hi == pytest.approx(1e3 / curvature[last].min())
+
+
+def test_validity_point_at_full_coverage_matches_the_1d_steady_state() -> None:
+    """The study's scoring: insulated ends, full coverage, the paper's strip -> steady error 0."""
+    from experiments.validity import PAPER_LENGTH, _point, _scene, _settings, one_d_reference
+
+    scene = _scene("paper-calibrated-pulsed")
+    height = float(scene.boundaries[-1])
+    ref = one_d_reference(scene)
+    row = _point(scene, ref, _settings(PAPER_LENGTH / height, height, elements_through=8))
+    assert abs(row["steady_T_heater_err_K"]) < 1e-6
+    assert row["pulsed_T_heater_err_K"] < 0.05  # a coarse through-thickness mesh
+    assert 0.0 < row["band_err_rel"] < 0.1  # the end effect (5.6 % on the study's mesh)
