@@ -163,8 +163,20 @@ def _segment_coefficients(
 def _thermal_key(scene: Scene) -> tuple[Any, ...]:
     """What the modal basis and the heater's mode gains depend on."""
     env = scene.environment
-    layers = tuple((ly.thickness, ly.conductivity, ly.diffusivity) for ly in scene.layers)
+    layers = tuple(
+        (ly.thickness, ly.conductivity, ly.diffusivity, ly.contact_resistance)
+        for ly in scene.layers
+    )
     return (layers, env.h_bottom, env.h_top, scene.heater.interface)
+
+
+def _batchable(scene: Scene) -> bool:
+    """Whether the batch's shared offset (one ambient) and zero start state are this scene's.
+
+    An ``[initial]`` state or two face ambients need the scene's own :class:`Plant` (its
+    initial modal state and per-row heater-off profile); such scenes run alone.
+    """
+    return scene.initial is None and scene.environment.uniform_ambient
 
 
 def _levels_on(scene: Scene, union: NDArray[np.float64], duration: float) -> NDArray[np.float64]:
@@ -197,7 +209,8 @@ def simulate_sweep(
         In the order of ``scenes``.  ``info`` holds the scene's own fidelity choice and
         ``info["sweep"]``: ``group`` (index), ``group_size``, ``chosen_n_modes`` and
         ``chosen_quadrature_points`` (the scene's own choice), ``batched`` (whether it ran in
-        a batch or, on a grid of more than 4096 samples, alone); ``n_modes`` and
+        a batch or alone: on a grid of more than 4096 samples, or with an ``[initial]`` state or
+        two face ambients); ``n_modes`` and
         ``quadrature_points`` are what was used (in a batch the group's largest, alone the
         scene's own choice), ``segments`` in a batch counts the union of the members'
         switching instants, ``wall_time_s`` is the group's time divided by its size.
@@ -217,7 +230,7 @@ def simulate_sweep(
     ]
     groups: dict[tuple[Any, ...], list[int]] = {}
     for i, (sc, t) in enumerate(zip(loaded, grids, strict=True)):
-        key = (_thermal_key(sc), t.size, t.tobytes())
+        key = (_thermal_key(sc), t.size, t.tobytes(), _batchable(sc))
         groups.setdefault(key, []).append(i)
     results: list[Result | None] = [None] * len(loaded)
     bases: dict[tuple[Any, ...], ModalBasis] = {}
@@ -238,9 +251,10 @@ def simulate_sweep(
         q = max(int(info_of[i]["quadrature_points"]) for i in idx)
         if bases[key].n_modes < n:
             bases[key] = modal_basis(ThermalStack.from_scene(loaded[idx[0]]), n)
-        if t.size > _BATCH_MAX_SAMPLES:
+        if t.size > _BATCH_MAX_SAMPLES or not _batchable(loaded[idx[0]]):
             # long grids: the single-scene path's tiled decay tables and T_max bound beat
-            # one dense batch (measured 0.8× on 42 scenes at 7501 samples); keep the basis
+            # one dense batch (measured 0.8× on 42 scenes at 7501 samples), and scenes with their
+            # own start state or two ambients need their own plant; keep the basis
             for i in idx:
                 chosen = info_of[i]
                 own = Plant.build(

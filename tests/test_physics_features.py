@@ -501,3 +501,22 @@ def test_basis_of_another_contact_resistance_refused() -> None:
     basis = modal_basis(ThermalStack.from_scene(plant.load_scene(_variant())), 8)
     with pytest.raises(ValueError, match=r"layers\[i\]\.contact_resistance"):
         plant.Plant.build(FEATURES["contact"], basis=basis)
+
+
+def test_simulate_sweep_runs_new_physics_scenes_on_their_own_plant() -> None:
+    # the batch shares one zero start state and one ambient: scenes with an [initial] state,
+    # two face ambients or another contact resistance must give what their own simulate gives
+    variants = [
+        _variant(),
+        _variant(initial={"temperature": 40.0}),
+        _variant(env={"ambient": None, "ambient_top": 30.0, "ambient_bottom": 20.0}),
+        _variant(layer0={"contact_resistance": 1e-3}),
+    ]
+    for data in variants:
+        if data["environment"].get("ambient", 0.0) is None:
+            del data["environment"]["ambient"]
+    swept = plant.simulate_sweep(variants)
+    for data, res in zip(variants, swept, strict=True):
+        own = plant.simulate(data)
+        np.testing.assert_allclose(res.T_heater, own.T_heater, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.curvature, own.curvature, rtol=1e-9, atol=0)
