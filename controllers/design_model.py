@@ -44,6 +44,11 @@ class ModalModel:
         self.c: NDArray[np.float64] = plant.output_matrix
         self.d: NDArray[np.float64] = plant.feedthrough_per_watt
         self.ambient = float(plant.scene.environment.ambient)
+        base = plant.base_temperature
+        # the heater-off state per output row (two face ambients make it linear in z)
+        self.base_temperature: NDArray[np.float64] = (
+            base if base.size == self.c.shape[0] else np.full(self.c.shape[0], self.ambient)
+        )
         self.layout = plant.layout
         self.cmap = plant.curvature
 
@@ -90,7 +95,7 @@ class ModalModel:
         """
         xs = np.atleast_2d(x)
         p = np.broadcast_to(np.asarray(power, dtype=float), xs.shape[:1])
-        return xs @ self.c.T + p[:, None] * self.d[None, :] + self.ambient
+        return xs @ self.c.T + p[:, None] * self.d[None, :] + self.base_temperature
 
     def heater_temperature(
         self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0

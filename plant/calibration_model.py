@@ -60,13 +60,17 @@ class ThermalSolution:
 
 def _thermal_key(scene: Scene, node_z: NDArray[np.float64]) -> tuple[Any, ...]:
     """Everything the thermal solution depends on (hashable)."""
-    layers = tuple((la.thickness, la.conductivity, la.diffusivity) for la in scene.layers)
+    layers = tuple(
+        (la.thickness, la.conductivity, la.diffusivity, la.contact_resistance)
+        for la in scene.layers
+    )
     env = scene.environment
     heater = scene.heater
     return (
         layers,
         env.h_bottom,
         env.h_top,
+        env.face_ambients,  # the heater-off base state of the plant
         heater.interface,
         heater.power,
         heater.area,
@@ -124,6 +128,12 @@ class ObservationModel:
     def thermal(self, scene: Scene, node_z: NDArray[np.float64]) -> ThermalSolution:
         """The (cached) thermal solution of ``scene`` with curvature nodes at ``node_z`` [m]."""
         key = _thermal_key(scene, node_z)
+        if scene.initial is not None:
+            # the observations' transients are rises from the heater-off state
+            raise ValueError(
+                "initial: calibration observations start from the heater-off steady state; "
+                "remove the scene's [initial] table to calibrate it"
+            )
         hit = self.cache.get(key)
         if hit is not None:
             self.cache.move_to_end(key)
@@ -144,7 +154,6 @@ class ObservationModel:
 
     def values(self, scene: Scene) -> NDArray[np.float64]:
         """Model value of every observation (radius [mm], temperatures [°C], curvature [1/m])."""
-        ambient = scene.environment.ambient
         cmap = self.curvature(scene)
         thermal = self.thermal(scene, cmap.z)
         layout = thermal.plant.layout
@@ -159,7 +168,7 @@ class ObservationModel:
             else:
                 times = np.array([float(self.observations[i].time) for i in idx])
                 theta = self.transient(thermal, sched, times)
-            rows = layout.split(theta + ambient)
+            rows = layout.split(theta + thermal.plant.base_temperature)
             kappa = cmap(rows.nodes) if cmap.z.size else np.zeros(len(idx))
             for row, i in enumerate(idx):
                 q = self.observations[i].quantity
@@ -246,7 +255,7 @@ def _strain_points(
         else:
             sched = o.schedule or scene.heater.schedule
             theta = model.transient(thermal, sched, np.array([float(o.time)]))[0]
-        nodes = layout.split(theta).nodes[sel] + scene.environment.ambient
+        nodes = layout.split(theta + thermal.plant.base_temperature).nodes[sel]
         t_eff = float(np.sum(nodes * arm) / np.sum(arm))
         kappa = 1e3 / o.value if o.quantity == "radius_mm" else abs(o.value)
         points.append((t_eff, min(kappa / kappa_unit, end_strain)))

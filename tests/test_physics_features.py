@@ -520,3 +520,22 @@ def test_simulate_sweep_runs_new_physics_scenes_on_their_own_plant() -> None:
         own = plant.simulate(data)
         np.testing.assert_allclose(res.T_heater, own.T_heater, rtol=0, atol=1e-9)
         np.testing.assert_allclose(res.curvature, own.curvature, rtol=1e-9, atol=0)
+
+
+def test_calibration_model_sees_two_face_ambients() -> None:
+    # the calibration's fast path adds the heater-off base state per row, like the plant does
+    from plant.calibration_model import ObservationModel
+    from plant.observations import Observation
+
+    data = _variant(env={"ambient_top": 31.0, "ambient_bottom": 19.0})
+    del data["environment"]["ambient"]
+    scene = plant.load_scene(data)
+    obs = [Observation("T_heater", 3.0, 0.0), Observation("T_heater", "steady", 0.0)]
+    got = ObservationModel(obs, 12, 8).values(scene)
+    own = plant.Plant.build(scene, n_modes=12, quadrature_points=8)
+    expected_transient = own.simulate(times=np.array([3.0])).T_heater[0]
+    assert got[0] == pytest.approx(expected_transient, abs=1e-6)
+    assert got[1] == pytest.approx(own.steady(1.0)["T_heater"], abs=1e-9)
+    with pytest.raises(ValueError, match="initial"):
+        warm = plant.load_scene(_variant(initial={"temperature": 40.0}))
+        ObservationModel(obs, 12, 8).values(warm)
