@@ -200,9 +200,18 @@ def power_limit(model: ModalModel, power_max: float, temperature_limit: float | 
     """
     if temperature_limit is None:
         return float(power_max)
-    steady_rise = float(model.outputs(model.steady_state(1.0), 1.0).T_max[0]) - model.ambient
-    allowed = (temperature_limit - model.ambient) / steady_rise
-    return float(min(power_max, allowed))
+    if np.all(model.base_temperature == model.ambient):
+        steady_rise = float(model.outputs(model.steady_state(1.0), 1.0).T_max[0]) - model.ambient
+        allowed = (temperature_limit - model.ambient) / steady_rise
+        return float(min(power_max, allowed))
+    # two face ambients: each profile point starts from its own heater-off temperature, so the
+    # limit binds at the point with the least headroom per watt, not at the hottest one
+    layout = model.layout
+    base = layout.split(model.base_temperature[None, :]).profile[0]
+    rise = layout.split(model.temperatures(model.steady_state(1.0), 1.0)).profile[0] - base
+    heated = rise > 0
+    allowed = float(np.min((temperature_limit - base[heated]) / rise[heated]))
+    return float(min(power_max, max(allowed, 0.0)))
 
 
 def static_inverse(model: ModalModel, curvature: float) -> StaticPoint:

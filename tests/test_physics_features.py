@@ -539,3 +539,16 @@ def test_calibration_model_sees_two_face_ambients() -> None:
     with pytest.raises(ValueError, match="initial"):
         warm = plant.load_scene(_variant(initial={"temperature": 40.0}))
         ObservationModel(obs, 12, 8).values(warm)
+
+
+def test_power_limit_with_two_face_ambients_meets_the_limit_exactly() -> None:
+    from controllers import ModalModel, power_limit
+
+    data = _variant(env={"ambient_top": 45.0, "ambient_bottom": 20.0})
+    del data["environment"]["ambient"]
+    own = plant.Plant.build(data, n_modes=12, quadrature_points=8)
+    limit = 90.0
+    allowed = power_limit(ModalModel(own), 10.0, limit)
+    # independent check: the plant's exact steady state at that power touches the limit
+    steady = own.steady(allowed / own.scene.heater.power)
+    assert steady["T_max"] == pytest.approx(limit, abs=1e-6)
