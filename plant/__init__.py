@@ -20,6 +20,7 @@ from .curvature import (
 )
 from .design_sweeps import RESULT_COLUMNS, DesignSweep, design_sweep
 from .drive import schedule_segments
+from .executors import DaskExecutor, Executor, ProcessExecutor, SerialExecutor, make_executor
 from .export import nlsys_response, output_points, to_nlsys, to_statespace
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
 from .jsonable import finite_or_none, jsonable
@@ -63,8 +64,10 @@ __all__ = [
     "CalibrationReport",
     "Control",
     "CurvatureMap",
+    "DaskExecutor",
     "DesignSweep",
     "Environment",
+    "Executor",
     "FidelityChoice",
     "Heater",
     "Layer",
@@ -73,12 +76,14 @@ __all__ = [
     "OutputGroups",
     "OutputLayout",
     "Plant",
+    "ProcessExecutor",
     "Result",
     "ScalarParameter",
     "Scene",
     "SceneError",
     "Schedule",
     "SectionProperties",
+    "SerialExecutor",
     "ShrinkCurve",
     "ShrinkCurveParameters",
     "Simulation",
@@ -100,6 +105,7 @@ __all__ = [
     "jsonable",
     "lag_integral",
     "load_scene",
+    "make_executor",
     "modal_basis",
     "modal_error_bound",
     "modal_outputs",

@@ -32,13 +32,14 @@ from numpy.typing import NDArray
 
 from .batched_modes import StackBatch, batched_basis, batched_steady_profile
 from .curvature import radius_mm
+from .executors import Executor
 from .jsonable import jsonable
-from .scene import Scene, load_scene
+from .scene import Scene, load_scene, scene_to_dict
 from .sweep_curvature import node_curvature
 from .sweep_grid import Grid, SceneTable, grid_columns, scene_table
 from .sweep_response import HeatingResponse, response_times
 
-__all__ = ["RESULT_COLUMNS", "DesignSweep", "design_sweep", "sweep_table"]
+__all__ = ["RESULT_COLUMNS", "DesignSweep", "design_sweep", "sweep_chunk", "sweep_table"]
 
 #: The computed columns of a design sweep, after the grid keys.
 RESULT_COLUMNS = ("steady_T_heater_C", "steady_radius_mm", "response_time_s")
@@ -162,7 +163,7 @@ def sweep_table(
 def design_sweep(
     base: Scene | str | Mapping[str, Any],
     grid: Grid,
-    executor: object | None = None,
+    executor: Executor | None = None,
     *,
     n_modes: int = 8,
     fraction: float = 0.8,
@@ -179,16 +180,17 @@ def design_sweep(
         ``ambient``, ``power``, ``power_max``; see :func:`plant.override`) to value arrays, whose
         Cartesian product is swept (the first key varies slowest); or a list of override dicts,
         one scene each (a key a dict leaves out keeps the base value).
-    executor : None
-        Only ``None`` (serial, in this process) is implemented; chunked execution through an
-        executor is the robust-design issue's interface and raises ``NotImplementedError``.
+    executor : Executor, optional
+        Where the chunks of scenes run (:mod:`plant.executors`: processes, a Dask cluster);
+        default: serially in this process.  Every executor gives the same columns bit for bit
+        (the chunks are the same, each evaluated by the same function).
     n_modes : int
         Modes of the per-scene plant whose response time is matched (``Plant.build`` default:
         8, with static correction).
     fraction : float
         Fraction of the steady curvature defining the response time (0.8: the seed paper's).
     progress : callable, optional
-        ``progress(done, total)`` after every chunk of scenes.
+        ``progress(done, total)`` after every chunk of scenes (scenes done, scenes in all).
 
     Returns
     -------
@@ -203,14 +205,7 @@ def design_sweep(
     ValueError
         Naming the grid key: unknown key, bad value, conflicting keys (see
         :func:`plant.sweep_grid.grid_columns`); or a bad ``n_modes``/``fraction``.
-    NotImplementedError
-        For any ``executor`` other than ``None``.
     """
-    if executor is not None:
-        raise NotImplementedError(
-            "design_sweep: only executor=None (serial) is implemented; executors come with the "
-            "robust-design issue's executor interface"
-        )
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
     if n_modes < 1:
@@ -220,11 +215,59 @@ def design_sweep(
     table = scene_table(scene, columns)
     total = len(table)
     parts: list[dict[str, NDArray[np.float64]]] = []
-    for lo in range(0, total, _CHUNK):
-        parts.append(sweep_table(table.take(slice(lo, lo + _CHUNK)), n_modes, fraction))
-        if progress is not None:
-            progress(min(lo + _CHUNK, total), total)
+    if executor is None:
+        for lo in range(0, total, _CHUNK):
+            parts.append(sweep_table(table.take(slice(lo, lo + _CHUNK)), n_modes, fraction))
+            if progress is not None:
+                progress(min(lo + _CHUNK, total), total)
+    else:
+        parts = _sweep_through(executor, scene, columns, total, (n_modes, fraction), progress)
     out = dict(columns)
     for name in RESULT_COLUMNS:
         out[name] = np.concatenate([p[name] for p in parts])
     return DesignSweep(tuple(columns), out, n_modes)
+
+
+# one chunk shipped to an executor: (scene dict, its grid columns, n_modes, fraction)
+_SweepTask = tuple[dict[str, Any], dict[str, NDArray[np.float64]], int, float]
+
+
+def sweep_chunk(task: _SweepTask) -> dict[str, NDArray[np.float64]]:
+    """The :data:`RESULT_COLUMNS` of one chunk of scenes (what an executor's worker runs).
+
+    Parameters
+    ----------
+    task : tuple
+        ``(scene dict, grid columns of the chunk, n_modes, fraction)``; the scene dict is
+        :func:`plant.scene_to_dict` of the base scene.
+
+    Returns
+    -------
+    dict of str to ndarray
+        As :func:`sweep_table`.
+    """
+    scene_dict, columns, n_modes, fraction = task
+    scene = load_scene(scene_dict)
+    return sweep_table(scene_table(scene, columns), n_modes, fraction)
+
+
+def _sweep_through(
+    executor: Executor,
+    scene: Scene,
+    columns: Mapping[str, NDArray[np.float64]],
+    total: int,
+    settings: tuple[int, float],
+    progress: Callable[[int, int], None] | None,
+) -> list[dict[str, NDArray[np.float64]]]:
+    """The serial loop's chunks (same boundaries, so the same numbers) mapped by ``executor``."""
+    data = scene_to_dict(scene)
+    tasks: list[_SweepTask] = [
+        (data, {k: v[lo : lo + _CHUNK] for k, v in columns.items()}, *settings)
+        for lo in range(0, total, _CHUNK)
+    ]
+
+    def scenes_done(done: int, _: int) -> None:
+        if progress is not None:  # every chunk but the last holds _CHUNK scenes
+            progress(min(done * _CHUNK, total), total)
+
+    return executor.map(sweep_chunk, tasks, progress=scenes_done if progress else None)

@@ -127,9 +127,44 @@ def test_bad_grid_raises_naming_the_key(grid: Any, named: str) -> None:
         plant.design_sweep(base, grid)
 
 
-def test_executors_are_not_implemented_yet() -> None:
-    with pytest.raises(NotImplementedError, match="executor"):
-        plant.design_sweep("gait-default", {"power": [0.1]}, executor=object())
+# 2 500 scenes: two chunks of the sweep, so the executor really ships several tasks
+_EXECUTOR_GRID = {
+    "layers.1.thickness": np.linspace(2e-4, 8e-4, 10),
+    "h": np.linspace(6.0, 40.0, 10),
+    "power": np.linspace(0.1, 0.4, 25),
+}
+
+
+def _assert_same_sweep(got: plant.DesignSweep, want: plant.DesignSweep) -> None:
+    assert got.keys == want.keys
+    for name in (*want.keys, *plant.RESULT_COLUMNS):
+        a, b = got[name], want[name]
+        same = np.isclose(a, b, rtol=1e-12, atol=0.0) | (np.isnan(a) & np.isnan(b)) | (a == b)
+        assert same.all(), name
+
+
+def test_executor_sweep_equals_serial() -> None:
+    base = plant.load_scene("paper-calibrated-pulsed")
+    serial = plant.design_sweep(base, _EXECUTOR_GRID)
+    calls: list[tuple[int, int]] = []
+    chunked = plant.design_sweep(
+        base,
+        _EXECUTOR_GRID,
+        executor=plant.SerialExecutor(chunk_size=1),
+        progress=lambda done, total: calls.append((done, total)),
+    )
+    _assert_same_sweep(chunked, serial)
+    assert calls[-1] == (2500, 2500) and len(calls) == 2
+
+
+@pytest.mark.dask
+@pytest.mark.slow
+def test_dask_sweep_equals_serial() -> None:
+    base = plant.load_scene("paper-calibrated-pulsed")
+    serial = plant.design_sweep(base, _EXECUTOR_GRID)
+    with plant.DaskExecutor(workers=2, processes=False, chunk_size=1) as executor:
+        distributed = plant.design_sweep(base, _EXECUTOR_GRID, executor=executor)
+    _assert_same_sweep(distributed, serial)
 
 
 def _stacks() -> list[ThermalStack]:

@@ -1,0 +1,176 @@
+"""One certification run, and what an executor's worker ships and keeps.
+
+A run is one strip of an uncertainty set driven by one named controller: the point is split
+into plant overrides and sensor settings (:meth:`plant.UncertaintySet.split`), the controller
+(designed on the nominal scene) runs for ``cycles`` gait periods against the true plant with its
+own sensor seed, and the run's extremes after the start-up cycles are kept.  :func:`run_point`
+is the only place that turns a point into a closed-loop run, so a new sensor (a curvature
+sensor's keys in the point) is wired in there.
+
+A task crosses process boundaries as a :class:`RunTask`: the scene as its TOML dict, the
+controller's *name*, the point and the seed.  Each worker designs the controller once per scene
+and name (:func:`designed`) and reuses it; :func:`controllers.simulate_closed_loop` resets it
+before every run, so a run does not depend on which runs the worker did before.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from plant import Scene, load_scene
+
+from .actuators import HeaterSensor
+from .closed_loop import Controller, band_check, simulate_closed_loop
+from .goal import GaitSpec
+from .registry import design_controller
+
+__all__ = ["RunOutcome", "RunTask", "designed", "run_point", "run_task"]
+
+# scenes and controllers a worker keeps designed: (scene dict repr, name) -> (scene, controller)
+_DESIGNED: dict[tuple[str, str], tuple[Scene, Controller]] = {}
+_KEEP = 4
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """Everything one run needs, picklable (what an executor ships).
+
+    Attributes
+    ----------
+    scene : dict
+        The nominal scene as :func:`plant.scene_to_dict` gives it, with the ``[uncertainty]``
+        table being certified.
+    controller : str
+        A name of :data:`controllers.CONTROLLER_NAMES`.
+    point : dict of str to float
+        The point of the set (plant override keys and ``sensor.*`` keys, the keys' units).
+    seed : int
+        The run's own sensor-noise seed.
+    cycles, startup_cycles : int
+        Gait periods simulated, and the first of them left out of the extremes.
+    """
+
+    scene: dict[str, Any]
+    controller: str
+    point: dict[str, float]
+    seed: int
+    cycles: int
+    startup_cycles: int = 3
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """The extremes of one run.
+
+    Attributes
+    ----------
+    point : dict of str to float
+        The point of the set.
+    seed : int
+        Its sensor seed.
+    min_radius_mm, max_radius_mm : float
+        Smallest and largest radius after the start-up cycles [mm].
+    peak_T_C : float
+        Highest temperature anywhere in the stack over the whole run [°C].
+    holds : bool
+        :func:`controllers.band_check`'s verdict on the scene's band (±2 %, every cycle within
+        5 % of both edges).
+    """
+
+    point: dict[str, float]
+    seed: int
+    min_radius_mm: float
+    max_radius_mm: float
+    peak_T_C: float
+    holds: bool
+
+
+def designed(scene_dict: Mapping[str, Any], name: str) -> tuple[Scene, Controller]:
+    """The scene and its controller ``name``, designed once per process and kept.
+
+    Parameters
+    ----------
+    scene_dict : mapping
+        :func:`plant.scene_to_dict` of the scene.
+    name : str
+        Controller name (:data:`controllers.CONTROLLER_NAMES`).
+
+    Returns
+    -------
+    (Scene, Controller)
+    """
+    key = (repr(scene_dict), name)
+    if key not in _DESIGNED:
+        if len(_DESIGNED) >= _KEEP:
+            _DESIGNED.pop(next(iter(_DESIGNED)))
+        scene = load_scene(scene_dict)
+        _DESIGNED[key] = (scene, design_controller(scene, name))
+    return _DESIGNED[key]
+
+
+def run_point(
+    scene: Scene,
+    controller: Controller,
+    point: Mapping[str, float],
+    seed: int,
+    cycles: int,
+    startup_cycles: int = 3,
+) -> RunOutcome:
+    """Run ``controller`` on the strip ``point`` of ``scene.uncertainty``.
+
+    Parameters
+    ----------
+    scene : Scene
+        The nominal scene, with the uncertainty set the point belongs to.
+    controller : Controller
+        Designed on the nominal scene (reset before the run).
+    point : mapping of str to float
+        Plant override keys and sensor keys (``sensor.noise`` [K RMS], ``sensor.bias`` [K]).
+    seed : int
+        Seed of the sensor noise.
+    cycles, startup_cycles : int
+        Gait periods in all, and the start-up periods left out.
+
+    Returns
+    -------
+    RunOutcome
+    """
+    assert scene.uncertainty is not None  # certify attaches the set before shipping
+    overrides, sensor = scene.uncertainty.split(point)
+    spec = GaitSpec.from_scene(scene)
+    result = simulate_closed_loop(
+        scene,
+        controller,
+        plant_overrides=overrides,
+        sensor=HeaterSensor(**sensor, seed=seed),
+        cycles=cycles,
+        startup_cycles=startup_cycles,
+        spec=spec,
+    )
+    summary = result.summary
+    low, high = summary["min_radius_mm"], summary["max_radius_mm"]
+    if not (math.isfinite(low) and math.isfinite(high)):
+        # no complete cycle after start-up: the extremes of every sample after it
+        after = result.t >= startup_cycles * spec.period - 1e-9
+        radius = result.radius_mm[after] if np.any(after) else result.radius_mm
+        low, high = float(np.min(radius)), float(np.max(radius))
+    band = spec.require_band()
+    return RunOutcome(
+        point=dict(point),
+        seed=seed,
+        min_radius_mm=float(low),
+        max_radius_mm=float(high),
+        peak_T_C=float(summary["peak_T_C"]),
+        holds=bool(band_check(summary, band)),
+    )
+
+
+def run_task(task: RunTask) -> RunOutcome:
+    """:func:`run_point` of a shipped task (the function executors map)."""
+    scene, controller = designed(task.scene, task.controller)
+    return run_point(scene, controller, task.point, task.seed, task.cycles, task.startup_cycles)

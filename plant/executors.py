@@ -1,0 +1,335 @@
+"""One interface for every set of runs: serial, local processes, or a Dask cluster.
+
+An :class:`Executor` maps a picklable top-level function over a list of picklable tasks and
+returns the results in task order.  Tasks are grouped into chunks so the per-task overhead of
+shipping work to another process is small; every task carries what it needs (its own seed
+included), so the same tasks give the same results on every executor.
+
+- :class:`SerialExecutor`: in this process (the default everywhere).
+- :class:`ProcessExecutor`: ``workers`` local processes (``concurrent.futures`` with the
+  ``spawn`` start method, safe with threads and on every platform).
+- :class:`DaskExecutor`: Dask distributed (the ``lcegait[dask]`` extra): ``workers`` starts a
+  local cluster of that many single-threaded worker processes, ``scheduler`` joins an existing
+  cluster at an address.  What it started it closes.
+
+:func:`make_executor` turns the command line's ``--workers N`` / ``--scheduler ADDRESS`` into one.
+docs/sweeps.md describes the interface.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, TypeVar
+
+__all__ = [
+    "DaskExecutor",
+    "Executor",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "chunked",
+    "make_executor",
+]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: ``progress(done, total)``: tasks finished so far and the number of tasks.
+Progress = Callable[[int, int], None]
+
+
+class Executor(Protocol):
+    """Maps a function over tasks, results in task order (a structural protocol).
+
+    ``fn`` must be a top-level (importable) function and every task picklable, so that an
+    executor running elsewhere can ship them; ``fn`` must not depend on global random state.
+    """
+
+    def map(
+        self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
+    ) -> list[R]:
+        """``[fn(task) for task in tasks]``, computed by the executor.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable top-level function of one task.
+        tasks : sequence
+            Picklable tasks.
+        progress : callable, optional
+            ``progress(done, total)`` after every finished chunk (in this process).
+
+        Returns
+        -------
+        list
+            The results, in the order of ``tasks``.
+        """
+        ...
+
+    def close(self) -> None:
+        """Release what the executor started (worker processes, a local cluster)."""
+        ...
+
+
+def chunked(tasks: Sequence[T], size: int) -> list[list[T]]:
+    """``tasks`` in consecutive chunks of ``size`` (the last may be shorter).
+
+    Parameters
+    ----------
+    tasks : sequence
+    size : int
+        Tasks per chunk (≥ 1).
+
+    Returns
+    -------
+    list of list
+    """
+    if size < 1:
+        raise ValueError(f"chunk size must be >= 1, got {size}")
+    return [list(tasks[i : i + size]) for i in range(0, len(tasks), size)]
+
+
+def run_chunk(fn: Callable[[Any], R], chunk: Sequence[Any]) -> list[R]:
+    """``[fn(task) for task in chunk]``: what one worker does with one chunk."""
+    return [fn(task) for task in chunk]
+
+
+def _chunk_size(n_tasks: int, workers: int, chunk_size: int | None) -> int:
+    """Given ``chunk_size``, else about 4 chunks per worker (load balance vs. overhead)."""
+    if chunk_size is not None:
+        if chunk_size < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+        return chunk_size
+    return max(1, math.ceil(n_tasks / (4 * max(1, workers))))
+
+
+class SerialExecutor:
+    """Runs every task in this process, in order.
+
+    Parameters
+    ----------
+    chunk_size : int, optional
+        Tasks between progress reports (default: about 1 % of the tasks).
+    """
+
+    def __init__(self, chunk_size: int | None = None) -> None:
+        self.chunk_size = chunk_size
+
+    def map(
+        self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
+    ) -> list[R]:
+        """``[fn(task) for task in tasks]`` (see :meth:`Executor.map`)."""
+        size = self.chunk_size or max(1, len(tasks) // 100)
+        out: list[R] = []
+        for chunk in chunked(tasks, size):
+            out.extend(run_chunk(fn, chunk))
+            if progress is not None:
+                progress(len(out), len(tasks))
+        return out
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def __enter__(self) -> SerialExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class ProcessExecutor:
+    """Runs chunks of tasks in ``workers`` local processes (started on first use, reused).
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes (≥ 1).
+    chunk_size : int, optional
+        Tasks per chunk (default: about 4 chunks per worker and call).
+    """
+
+    def __init__(self, workers: int, chunk_size: int | None = None) -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = workers
+        self.chunk_size = chunk_size
+        self._pool: Any = None
+
+    def _executor(self) -> Any:
+        if self._pool is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            # spawn: no inherited threads or locks (fork is unsafe with BLAS/dask threads)
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            )
+        return self._pool
+
+    def map(
+        self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
+    ) -> list[R]:
+        """``[fn(task) for task in tasks]`` in the worker processes (see :meth:`Executor.map`)."""
+        from concurrent.futures import as_completed
+
+        if not tasks:
+            return []
+        chunks = chunked(tasks, _chunk_size(len(tasks), self.workers, self.chunk_size))
+        pool = self._executor()
+        futures = {pool.submit(run_chunk, fn, chunk): i for i, chunk in enumerate(chunks)}
+        results: list[list[R] | None] = [None] * len(chunks)
+        done = 0
+        for future in as_completed(futures):
+            index = futures[future]
+            results[index] = future.result()
+            done += len(chunks[index])
+            if progress is not None:
+                progress(done, len(tasks))
+        return [r for part in results if part is not None for r in part]
+
+    def close(self) -> None:
+        """Shut the worker processes down."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> ProcessExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class DaskExecutor:
+    """Runs chunks of tasks on a Dask distributed cluster (the ``lcegait[dask]`` extra).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Start a local cluster of this many single-threaded worker processes.
+    scheduler : str, optional
+        Join the existing cluster whose scheduler is at this address (``tcp://host:8786``).
+    chunk_size : int, optional
+        Tasks per chunk (default: about 4 chunks per worker and call).
+    processes : bool
+        Local cluster only: worker processes (True) or threads in this process (False, for
+        small tests).
+
+    Give exactly one of ``workers`` and ``scheduler``.  The local cluster (or the client
+    connection) is opened here and closed by :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        workers: int | None = None,
+        scheduler: str | None = None,
+        chunk_size: int | None = None,
+        *,
+        processes: bool = True,
+    ) -> None:
+        if (workers is None) == (scheduler is None):
+            raise ValueError("DaskExecutor: give exactly one of workers and scheduler")
+        if workers is not None and (isinstance(workers, bool) or workers < 1):
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        distributed = _distributed()
+        self.chunk_size = chunk_size
+        self._cluster: Any = None
+        if workers is not None:
+            self._cluster = distributed.LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=processes,
+                dashboard_address=None,
+            )
+            self._client: Any = distributed.Client(self._cluster)
+        else:
+            self._client = distributed.Client(scheduler)
+        self.workers = workers or max(1, len(self._client.scheduler_info()["workers"]))
+
+    def map(
+        self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
+    ) -> list[R]:
+        """``[fn(task) for task in tasks]`` on the cluster (see :meth:`Executor.map`)."""
+        if not tasks:
+            return []
+        as_completed = _distributed().as_completed
+        chunks = chunked(tasks, _chunk_size(len(tasks), self.workers, self.chunk_size))
+        futures = [self._client.submit(run_chunk, fn, chunk, pure=False) for chunk in chunks]
+        index = {future.key: i for i, future in enumerate(futures)}
+        done = 0
+        for future in as_completed(futures):
+            done += len(chunks[index[future.key]])
+            if progress is not None:
+                progress(done, len(tasks))
+        parts: list[list[R]] = self._client.gather(futures)
+        return [r for part in parts for r in part]
+
+    def close(self) -> None:
+        """Close the client, and the local cluster if this executor started it."""
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def __enter__(self) -> DaskExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None) -> Executor:
+    """The executor of the command line's ``--workers N`` / ``--scheduler ADDRESS``.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local worker processes: 1 or None (with no ``scheduler``) → :class:`SerialExecutor`;
+        N > 1 → a local Dask cluster of N workers if ``dask.distributed`` is installed, else
+        :class:`ProcessExecutor` of N processes.
+    scheduler : str, optional
+        Address of a running Dask scheduler → :class:`DaskExecutor` joining it.
+
+    Returns
+    -------
+    Executor
+        Close it (``close()``) when done.
+
+    Raises
+    ------
+    ValueError
+        Both given, ``workers`` < 1, or a scheduler address without ``dask.distributed``
+        installed (the message names ``--scheduler`` and the extra).
+    """
+    if workers is not None and scheduler is not None:
+        raise ValueError("--workers and --scheduler: give one of them, not both")
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ValueError(f"--workers must be an integer >= 1, got {workers!r}")
+    if scheduler is not None:
+        if not _has_dask():
+            raise ValueError(
+                f"--scheduler {scheduler!r}: needs dask.distributed (pip install lcegait[dask])"
+            )
+        return DaskExecutor(scheduler=scheduler)
+    if workers is None or workers == 1:
+        return SerialExecutor()
+    if _has_dask():
+        return DaskExecutor(workers=workers)
+    return ProcessExecutor(workers)
+
+
+def _distributed() -> Any:
+    """The ``dask.distributed`` module (imported only when a Dask executor is used; untyped)."""
+    import importlib
+
+    return importlib.import_module("dask.distributed")
+
+
+def _has_dask() -> bool:
+    """Whether ``dask.distributed`` can be imported (without importing it)."""
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("dask.distributed") is not None
+    except ModuleNotFoundError:
+        return False
