@@ -8,6 +8,7 @@ optimal duty cycles and the MPC (:mod:`controllers.ocp`, :mod:`controllers.duty_
 """
 
 from .actuators import Heater, HeaterSensor
+from .certify import Certificate, WorstCase, certify
 from .closed_loop import (
     BandCheck,
     ClosedLoopResult,
@@ -44,6 +45,7 @@ from .registry import CONTROLLER_NAMES, design_controller, design_controllers, d
 __all__ = [
     "CONTROLLER_NAMES",
     "BandCheck",
+    "Certificate",
     "ClosedLoopResult",
     "Controller",
     "CoolingLog",
@@ -72,7 +74,9 @@ __all__ = [
     "PulsedGait",
     "SolverSettings",
     "StaticPoint",
+    "WorstCase",
     "band_check",
+    "certify",
     "chord_mm",
     "cycle_outputs",
     "cycle_sensitivity",

@@ -9,9 +9,11 @@ Subcommands
     modal model on the reference solver.
 ``scenes``
     List the bundled scenes.
-``design [SCENE] [--plant KEY=VALUE ...] [--sensor KEY=VALUE ...] [--cycles N] [--json]``
-    Design feedforward, PI and cycle-to-cycle gait controllers on the nominal scene (default
-    ``gait-default``) and evaluate them on the true strip; an infeasible band exits 3.
+``design [SCENE] [--controller NAME ...] [--plant KEY=VALUE ...] [--sensor KEY=VALUE ...]
+[--cycles N] [--json]``
+    Design feedforward, PI and cycle-to-cycle gait controllers (or only the ``--controller``
+    names) on the nominal scene (default ``gait-default``) and evaluate them on the true strip;
+    an infeasible band exits 3.
 ``optimize [SCENE] [--objective energy|rate] [--plant KEY=VALUE ...] [--json] [--compare]``
     The CasADi optimal periodic gait (checked on the exact model) and the paper-style schedule;
     ``--compare`` also runs the comparison with the PI, cycle and MPC controllers (plots).
@@ -28,6 +30,10 @@ Subcommands
 ``sweep SCENE --grid KEY=START:STOP:N ... [--csv FILE] [--json]``
     Steady heater temperature, steady radius and response time over a grid of overrides
     (:func:`plant.design_sweep`); CSV on standard output unless ``--csv`` or ``--json``.
+``certify SCENE --controller NAME [--uncertainty FILE] [--samples N] [--seed S] [--cycles C]
+[--workers N | --scheduler ADDRESS] [--json]``
+    The band a controller keeps on every strip of the scene's uncertainty set
+    (:func:`controllers.certify`); an infeasible nominal design exits 3.
 
 ``--version`` prints the installed version.  Bad input (a scene error, a missing file) prints
 one line ``lcegait: error: ...`` and exits 2.
@@ -271,8 +277,9 @@ _SENSOR_KEYS = {"noise", "bias", "dropout", "seed"}
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    from .gait_regulation import design_report, run_main_job
+    from .gait_regulation import check_controller_names, design_report, run_main_job
 
+    names = None if args.controller is None else check_controller_names(args.controller)
     overrides = _key_values(args.plant, "--plant")
     sensor = _key_values(args.sensor, "--sensor")
     unknown = sorted(set(sensor) - _SENSOR_KEYS)
@@ -281,15 +288,16 @@ def _cmd_design(args: argparse.Namespace) -> int:
             f"--sensor {unknown[0]}: unknown key (allowed: {', '.join(sorted(_SENSOR_KEYS))})"
         )
     if args.json or overrides or sensor:
-        with _heartbeat("design", f"designing and running 4 controllers on {args.scene} (~30 s)"):
-            report = design_report(args.scene, overrides, sensor, args.cycles)
+        count = 4 if names is None else len(names)
+        with _heartbeat("design", f"designing and running {count} controllers on {args.scene}"):
+            report = design_report(args.scene, overrides, sensor, args.cycles, names=names)
         if args.json:
             json.dump(jsonable(report), sys.stdout, allow_nan=False)
             sys.stdout.write("\n")
         else:
             print(json.dumps(jsonable(report), indent=2, allow_nan=False))
         return 0 if report["feasible"] else 3
-    run_main_job(args.scene, args.out, args.cycles)
+    run_main_job(args.scene, args.out, args.cycles, names)
     return 0
 
 
@@ -363,6 +371,55 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_certify(args: argparse.Namespace) -> int:
+    from controllers import Infeasible
+
+    from .certify import certify_report, format_certificate
+
+    try:
+        report = certify_report(
+            args.scene,
+            args.controller,
+            uncertainty_file=args.uncertainty,
+            samples=args.samples,
+            seed=args.seed,
+            cycles=args.cycles,
+            workers=args.workers,
+            scheduler=args.scheduler,
+        )
+    except Infeasible as exc:
+        print(f"lcegait: infeasible: {exc.reason}", file=sys.stderr)
+        return 3
+    if args.json:
+        json.dump(report, sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        print(format_certificate(report))
+    return 0
+
+
+def _add_certify(sub: Any) -> None:
+    """The ``certify`` subcommand's arguments."""
+    cert = sub.add_parser("certify", help="certify a controller on the scene's uncertainty set")
+    cert.add_argument("scene", help="nominal scene, TOML file or bundled name with a band")
+    cert.add_argument(
+        "--controller", required=True, metavar="NAME", help="feedforward, pi, cycle, mpc, ..."
+    )
+    cert.add_argument(
+        "--uncertainty", metavar="FILE", help="TOML file whose [uncertainty] replaces the scene's"
+    )
+    cert.add_argument("--samples", type=int, default=64, help="Sobol points (default 64)")
+    cert.add_argument("--seed", type=int, default=0, help="seed of the sample and the noise")
+    cert.add_argument(
+        "--cycles", type=int, default=15, help="gait periods per run, 3 of them start-up"
+    )
+    where = cert.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="local workers (a Dask cluster if installed)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="join a running Dask scheduler")
+    cert.add_argument("--json", action="store_true", help="one JSON object (docs/cli.md)")
+    cert.set_defaults(func=_cmd_certify)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lcegait``."""
     parser = argparse.ArgumentParser(
@@ -416,6 +473,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="KEY=VALUE",
         help="sensor model: noise [K RMS], bias [K], dropout [-], seed",
+    )
+    design.add_argument(
+        "--controller",
+        action="append",
+        metavar="NAME",
+        help="evaluate only this controller (repeatable): feedforward, pi, cycle, mpc, ... "
+        "(controllers.CONTROLLER_NAMES)",
     )
     design.add_argument("--cycles", type=int, default=12, help="cycles after start-up")
     design.add_argument(
@@ -480,6 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--csv", metavar="FILE", help="write the columns as CSV")
     sweep.add_argument("--json", action="store_true", help="print one JSON object of columns")
     sweep.set_defaults(func=_cmd_sweep)
+    _add_certify(sub)
     return parser
 
 

@@ -10,12 +10,13 @@ one run live in :mod:`experiments.cases` (importable from here too).
 from __future__ import annotations
 
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import plant
-from controllers import GaitSpec, Infeasible
+from controllers import CONTROLLER_NAMES, GaitSpec, Infeasible
+from controllers import design_controllers as named_designs
 
 from .cases import (
     CASES,
@@ -32,11 +33,32 @@ __all__ = [
     "CASES",
     "DEFAULT_SCENE",
     "METRIC_KEYS",
+    "check_controller_names",
     "design_controllers",
     "design_report",
     "run_case",
     "run_main_job",
 ]
+
+
+def check_controller_names(names: Sequence[str]) -> list[str]:
+    """``names`` without repeats, each checked against :data:`controllers.CONTROLLER_NAMES`.
+
+    Raises
+    ------
+    ValueError
+        ``--controller NAME: unknown ...`` for the first unknown name (lists the known ones).
+    """
+    out: list[str] = []
+    for name in names:
+        if name not in CONTROLLER_NAMES:
+            raise ValueError(
+                f"--controller {name!r}: unknown controller; choose from "
+                f"{', '.join(CONTROLLER_NAMES)}"
+            )
+        if name not in out:
+            out.append(name)
+    return out
 
 
 def design_report(
@@ -45,21 +67,34 @@ def design_report(
     sensor: Mapping[str, float] | None = None,
     cycles: int = 12,
     include_mpc: bool = True,
+    names: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """The JSON object of ``lcegait design --json``.
 
     ``include_mpc`` adds the CasADi MPC (designed on the nominal scene, about 15 s per run).
+    ``names`` (``--controller``, repeatable) evaluates only those controllers of
+    :data:`controllers.CONTROLLER_NAMES`, in that order (``mpc`` among them adds the MPC;
+    ``include_mpc`` is then ignored).
 
     Returns
     -------
     dict
         ``{"feasible": True, "controllers": {name: metrics}}`` (names ``feedforward``, ``pi``,
-        ``cycle`` and ``mpc``) or, when the band cannot be
-        reached, ``{"feasible": False, "reason": ..., "reachable_band_mm": [lo, hi]}``.
+        ``cycle`` and ``mpc``, or ``names``; each with its ``holds`` flag) or, when the band
+        cannot be reached, ``{"feasible": False, "reason": ..., "reachable_band_mm": [lo, hi]}``.
+
+    Raises
+    ------
+    ValueError
+        Naming an unknown controller of ``names``.
     """
     scene = plant.load_scene(scene_source)
+    if names is not None:
+        chosen = check_controller_names(names)
+        include_mpc = "mpc" in chosen
+        others = [n for n in chosen if n != "mpc"]
     try:
-        controllers = design_controllers(scene)
+        controllers = design_controllers(scene) if names is None else named_designs(scene, others)
     except Infeasible as exc:
         lo, hi = exc.reachable_band_mm
         return {
@@ -80,13 +115,21 @@ def design_report(
 
 
 def run_main_job(
-    scene_source: str | Path = DEFAULT_SCENE, out: str | Path = "out/design", cycles: int = 12
+    scene_source: str | Path = DEFAULT_SCENE,
+    out: str | Path = "out/design",
+    cycles: int = 12,
+    names: Sequence[str] | None = None,
 ) -> dict[str, dict[str, Metrics]]:
-    """Design all controllers, run every mismatch case, print tables and save plots."""
+    """Design the controllers, run every mismatch case, print tables and save plots.
+
+    ``names`` (``--controller``) picks controllers of :data:`controllers.CONTROLLER_NAMES`
+    (default: feedforward, PI and cycle regulator).
+    """
     scene = plant.load_scene(scene_source)
+    chosen = None if names is None else check_controller_names(names)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    controllers = design_controllers(scene)
+    controllers = design_controllers(scene) if chosen is None else named_designs(scene, chosen)
     lo, hi = GaitSpec.from_scene(scene).require_band()
 
     def title(index: int, case: str) -> str:

@@ -1,0 +1,152 @@
+"""The body of ``lcegait certify``: read the inputs, run :func:`controllers.certify`, report.
+
+``lcegait certify SCENE --controller NAME [--uncertainty FILE] [--samples N] [--seed S]
+[--cycles C] [--workers N | --scheduler ADDRESS] [--json]``.  ``FILE`` is a TOML file whose
+``[uncertainty]`` table replaces the scene's.  The JSON object is a contract (docs/cli.md):
+``controller``, ``band_mm``, ``target_band_mm``, ``holds``, ``pass_fraction``, ``worst``
+{``low``, ``high``: {``params``, ``radius_mm``}}, ``peak_T_C``, ``samples``, ``runs``,
+``seconds``, and further keys.  Progress goes to standard error.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import plant
+
+from .timing import progress, progress_count
+
+__all__ = ["certify_report", "format_certificate", "read_uncertainty_file"]
+
+
+def read_uncertainty_file(path: str | Path) -> dict[str, Any]:
+    """The ``[uncertainty]`` table of a TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+        The table as written (read against the scene by :func:`controllers.certify`).
+
+    Raises
+    ------
+    ValueError
+        Naming ``--uncertainty`` and the file: unreadable, not TOML, or no ``[uncertainty]``
+        table.
+    """
+    file = Path(path)
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"--uncertainty {str(file)!r}: cannot read it ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"--uncertainty {str(file)!r}: not valid TOML ({exc})") from None
+    table = data.get("uncertainty")
+    if not isinstance(table, dict):
+        raise ValueError(f"--uncertainty {str(file)!r}: needs an [uncertainty] table")
+    return table
+
+
+class _Progress:
+    """In-place run counters on standard error, one line per stage."""
+
+    def __init__(self) -> None:
+        self.stage = ""
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if stage != self.stage:
+            self.stage = stage
+            progress("certify", f"{stage}: {total} runs" if stage != "physics" else
+                     f"optimiser checks at {total} failing points")  # fmt: skip
+        progress_count(f"certify {stage}", done, total)
+
+
+def certify_report(
+    scene_source: str,
+    controller: str,
+    *,
+    uncertainty_file: str | None = None,
+    samples: int = 64,
+    seed: int = 0,
+    cycles: int = 15,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    show_progress: bool = True,
+) -> dict[str, Any]:
+    """Certify ``controller`` on the scene's (or the file's) uncertainty set; the JSON object.
+
+    Parameters
+    ----------
+    scene_source : str
+        Scene TOML file or bundled name.
+    controller : str
+        A name of :data:`controllers.CONTROLLER_NAMES`.
+    uncertainty_file : str, optional
+        TOML file whose ``[uncertainty]`` table replaces the scene's.
+    samples, seed, cycles : int
+        As :func:`controllers.certify`.
+    workers, scheduler : optional
+        ``--workers N`` / ``--scheduler ADDRESS`` (:func:`plant.make_executor`).
+    show_progress : bool
+        Counters on standard error.
+
+    Returns
+    -------
+    dict
+        :meth:`controllers.Certificate.to_dict`.
+
+    Raises
+    ------
+    ValueError
+        Naming the bad option or key (a ``SceneError`` names ``uncertainty.KEY``).
+    Infeasible
+        If the controller cannot be designed for the nominal band.
+    """
+    from controllers import certify
+
+    scene = plant.load_scene(scene_source)
+    table = None if uncertainty_file is None else read_uncertainty_file(uncertainty_file)
+    executor = plant.make_executor(workers, scheduler)
+    try:
+        cert = certify(
+            scene,
+            controller,
+            table,
+            samples=samples,
+            seed=seed,
+            executor=executor,
+            cycles=cycles,
+            progress=_Progress() if show_progress else None,
+        )
+    finally:
+        executor.close()
+    return cert.to_dict()
+
+
+def format_certificate(report: dict[str, Any]) -> str:
+    """The human-readable summary ``lcegait certify`` prints without ``--json``."""
+    lo, hi = report["band_mm"]
+    t_lo, t_hi = report["target_band_mm"]
+    lines = [
+        f"controller     {report['controller']} on {report['scene']}",
+        f"holds          {'yes' if report['holds'] else 'NO'} (target {t_lo:g}-{t_hi:g} mm ±2 %)",
+        f"band           {lo:.4g}-{hi:.4g} mm (lowest min, highest max over {report['runs']} runs)",
+        f"pass fraction  {report['pass_fraction']:.3f} of {report['samples']} Sobol samples",
+        f"peak T         {report['peak_T_C']:.1f} °C",
+    ]
+    for edge in ("low", "high"):
+        worst = report["worst"][edge]
+        params = ", ".join(f"{k}={v:.4g}" for k, v in worst["params"].items())
+        lines.append(f"worst {edge:4s}     {worst['radius_mm']:.4g} mm at {params}")
+    for check in report["physics"]:
+        params = ", ".join(f"{k}={v:.4g}" for k, v in check["params"].items())
+        verdict = "reachable" if check["reachable"] else f"UNREACHABLE ({check['binding']})"
+        lines.append(f"physics        {verdict} at {params}")
+    lines.append(f"method         {report['method']}")
+    lines.append(f"time           {report['seconds']:.1f} s")
+    return "\n".join(lines)

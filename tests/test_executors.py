@@ -1,0 +1,82 @@
+"""plant.executors: every executor returns [fn(task) for task in tasks], in order."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import plant
+from plant.executors import chunked
+
+
+def seeded_draws(task: tuple[int, int]) -> list[float]:
+    """A task that carries its own seed (no global random state): ``size`` normal draws."""
+    seed, size = task
+    return [float(v) for v in np.random.default_rng(seed).standard_normal(size)]
+
+
+_TASKS = [(seed, 1 + seed % 3) for seed in range(23)]
+# the reference: the plain loop, not an executor
+_EXPECTED = [seeded_draws(task) for task in _TASKS]
+
+
+def test_chunked_keeps_order_and_sizes() -> None:
+    assert chunked(list(range(7)), 3) == [[0, 1, 2], [3, 4, 5], [6]]
+    assert chunked([], 2) == []
+    with pytest.raises(ValueError, match="chunk size"):
+        chunked([1], 0)
+
+
+@pytest.mark.parametrize("chunk_size", [None, 1, 5, 100])
+def test_serial_executor_equals_the_loop(chunk_size: int | None) -> None:
+    calls: list[tuple[int, int]] = []
+    out = plant.SerialExecutor(chunk_size).map(
+        seeded_draws, _TASKS, progress=lambda d, t: calls.append((d, t))
+    )
+    assert out == _EXPECTED
+    assert calls[-1] == (len(_TASKS), len(_TASKS))
+    assert all(a[0] < b[0] for a, b in zip(calls, calls[1:], strict=False))
+
+
+@pytest.mark.slow
+def test_process_executor_equals_the_loop() -> None:
+    calls: list[tuple[int, int]] = []
+    with plant.ProcessExecutor(2, chunk_size=4) as executor:
+        out = executor.map(seeded_draws, _TASKS, progress=lambda d, t: calls.append((d, t)))
+        again = executor.map(seeded_draws, _TASKS[:3])  # the pool is reused
+    assert out == _EXPECTED
+    assert again == _EXPECTED[:3]
+    assert sorted(calls)[-1] == (len(_TASKS), len(_TASKS)) and len(calls) == 6
+
+
+@pytest.mark.dask
+def test_dask_executor_equals_the_loop() -> None:
+    calls: list[tuple[int, int]] = []
+    with plant.DaskExecutor(workers=2, processes=False, chunk_size=4) as executor:
+        out = executor.map(seeded_draws, _TASKS, progress=lambda d, t: calls.append((d, t)))
+        assert executor.map(seeded_draws, []) == []
+    assert out == _EXPECTED
+    assert calls[-1] == (len(_TASKS), len(_TASKS)) and len(calls) == 6
+
+
+def test_make_executor_choices_and_errors() -> None:
+    assert isinstance(plant.make_executor(), plant.SerialExecutor)
+    assert isinstance(plant.make_executor(workers=1), plant.SerialExecutor)
+    with pytest.raises(ValueError, match="--workers and --scheduler"):
+        plant.make_executor(2, "tcp://localhost:1")
+    with pytest.raises(ValueError, match="--workers"):
+        plant.make_executor(0)
+    with pytest.raises(ValueError, match="workers"):
+        plant.ProcessExecutor(0)
+    assert plant.ProcessExecutor(2).map(seeded_draws, []) == []
+
+
+@pytest.mark.dask
+@pytest.mark.slow
+def test_make_executor_starts_a_local_dask_cluster() -> None:
+    executor = plant.make_executor(workers=2)
+    try:
+        assert isinstance(executor, plant.DaskExecutor)
+        assert executor.map(seeded_draws, _TASKS[:5]) == _EXPECTED[:5]
+    finally:
+        executor.close()
