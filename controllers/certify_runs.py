@@ -8,14 +8,15 @@ is the only place that turns a point into a closed-loop run, so a new sensor (a 
 sensor's keys in the point) is wired in there.
 
 A task crosses process boundaries as a :class:`RunTask`: the scene as its TOML dict, the
-controller's *name*, the point and the seed.  Each worker designs the controller once per scene
-and name (:func:`designed`) and reuses it; :func:`controllers.simulate_closed_loop` resets it
-before every run, so a run does not depend on which runs the worker did before.
+controller's *name*, the point and the seed.  Each worker thread designs the controller once per
+scene and name (:func:`designed`) and reuses it; :func:`controllers.simulate_closed_loop` resets
+it before every run, so a run does not depend on which runs the worker did before.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -31,8 +32,10 @@ from .registry import design_controller
 
 __all__ = ["RunOutcome", "RunTask", "designed", "run_point", "run_task"]
 
-# scenes and controllers a worker keeps designed: (scene dict repr, name) -> (scene, controller)
-_DESIGNED: dict[tuple[str, str], tuple[Scene, Controller]] = {}
+# scenes and controllers a worker keeps designed: (scene dict repr, name) -> (scene, controller),
+# one cache per thread — a controller has state, and a threaded worker (Dask with threads) runs
+# several tasks at once
+_CACHE = threading.local()
 _KEEP = 4
 
 
@@ -91,7 +94,7 @@ class RunOutcome:
 
 
 def designed(scene_dict: Mapping[str, Any], name: str) -> tuple[Scene, Controller]:
-    """The scene and its controller ``name``, designed once per process and kept.
+    """The scene and its controller ``name``, designed once per worker thread and kept.
 
     Parameters
     ----------
@@ -104,13 +107,16 @@ def designed(scene_dict: Mapping[str, Any], name: str) -> tuple[Scene, Controlle
     -------
     (Scene, Controller)
     """
+    if not hasattr(_CACHE, "designed"):
+        _CACHE.designed = {}
+    cache: dict[tuple[str, str], tuple[Scene, Controller]] = _CACHE.designed
     key = (repr(scene_dict), name)
-    if key not in _DESIGNED:
-        if len(_DESIGNED) >= _KEEP:
-            _DESIGNED.pop(next(iter(_DESIGNED)))
+    if key not in cache:
+        if len(cache) >= _KEEP:
+            cache.pop(next(iter(cache)))
         scene = load_scene(scene_dict)
-        _DESIGNED[key] = (scene, design_controller(scene, name))
-    return _DESIGNED[key]
+        cache[key] = (scene, design_controller(scene, name))
+    return cache[key]
 
 
 def run_point(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -35,7 +37,7 @@ def test_serial_executor_equals_the_loop(chunk_size: int | None) -> None:
     )
     assert out == _EXPECTED
     assert calls[-1] == (len(_TASKS), len(_TASKS))
-    assert all(a[0] < b[0] for a, b in zip(calls, calls[1:], strict=False))
+    assert all(a[0] < b[0] for a, b in itertools.pairwise(calls))
 
 
 @pytest.mark.slow
