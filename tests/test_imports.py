@@ -72,7 +72,9 @@ def _imports(path: Path, module: str, known: set[str]) -> set[str]:
 
 
 def _graph() -> dict[str, set[str]]:
-    files = {_module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+    files = {
+        _module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))
+    }
     known = set(files)
     return {name: _imports(path, name, known) for name, path in files.items()}
 

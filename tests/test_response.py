@@ -78,14 +78,14 @@ def test_outputs_are_linear_in_the_input_and_time_invariant() -> None:
     one = modal_outputs(basis.rates, gains, c, [0.0], [1.0], t)
     # a pulse 2 s .. 7 s equals the difference of two shifted steps
     pulse = modal_outputs(basis.rates, gains, c, [0.0, 2.0, 7.0], [0.0, 1.0, 0.0], t)
-
     def shift(d):
         return (
-            np.array([np.interp(tt - d, t, one[:, j], left=0.0) for j in range(2) for tt in t])
+            np.array(
+                [np.interp(tt - d, t, one[:, j], left=0.0) for j in range(2) for tt in t]
+            )
             .reshape(2, -1)
             .T
         )
-
     np.testing.assert_allclose(pulse, shift(2.0) - shift(7.0), atol=1e-9)
     half = modal_outputs(basis.rates, gains, c, [0.0], [0.5], t)
     np.testing.assert_allclose(half, 0.5 * one, rtol=1e-13, atol=1e-13)

@@ -94,7 +94,9 @@ def test_automatic_choice_meets_tolerance_and_is_not_oversized(
         if r.sweep == "modes" and r.static_correction and r.meets_tolerance
     ]
     passing_points = [
-        int(r.quadrature_points or 0) for r in rows if r.sweep == "quadrature" and r.meets_tolerance
+        int(r.quadrature_points or 0)
+        for r in rows
+        if r.sweep == "quadrature" and r.meets_tolerance
     ]
     assert passing_modes and passing_points
     assert int(auto.n_modes or 0) <= 2 * min(passing_modes)
