@@ -336,6 +336,9 @@ def certify(
     """
     start = time.perf_counter()
     _check_args(controller, samples, cycles, startup_cycles)
+    for name, value in (("search_steps", search_steps), ("physics_checks", physics_checks)):
+        if value < 0:
+            raise ValueError(f"{name} must be >= 0, got {value!r}")
     nominal = load_scene(scene)
     spec = GaitSpec.from_scene(nominal)
     band = spec.require_band()

@@ -76,6 +76,8 @@ def certify_report(
     cycles: int = 15,
     workers: int | None = None,
     scheduler: str | None = None,
+    search_steps: int = 2,
+    physics_checks: int = 4,
     show_progress: bool = True,
 ) -> dict[str, Any]:
     """Certify ``controller`` on the scene's (or the file's) uncertainty set; the JSON object.
@@ -88,7 +90,7 @@ def certify_report(
         A name of :data:`controllers.CONTROLLER_NAMES`.
     uncertainty_file : str, optional
         TOML file whose ``[uncertainty]`` table replaces the scene's.
-    samples, seed, cycles : int
+    samples, seed, cycles, search_steps, physics_checks : int
         As :func:`controllers.certify`.
     workers, scheduler : optional
         ``--workers N`` / ``--scheduler ADDRESS`` (:func:`plant.make_executor`).
@@ -121,6 +123,8 @@ def certify_report(
             seed=seed,
             executor=executor,
             cycles=cycles,
+            search_steps=search_steps,
+            physics_checks=physics_checks,
             progress=_Progress() if show_progress else None,
         )
     finally:

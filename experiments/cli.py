@@ -386,6 +386,8 @@ def _cmd_certify(args: argparse.Namespace) -> int:
             cycles=args.cycles,
             workers=args.workers,
             scheduler=args.scheduler,
+            search_steps=args.search_steps,
+            physics_checks=args.physics_checks,
         )
     except Infeasible as exc:
         print(f"lcegait: infeasible: {exc.reason}", file=sys.stderr)
@@ -412,6 +414,15 @@ def _add_certify(sub: Any) -> None:
     cert.add_argument("--seed", type=int, default=0, help="seed of the sample and the noise")
     cert.add_argument(
         "--cycles", type=int, default=15, help="gait periods per run, 3 of them start-up"
+    )
+    cert.add_argument(
+        "--search-steps", type=int, default=2, help="local worst-case search steps (default 2)"
+    )
+    cert.add_argument(
+        "--physics-checks",
+        type=int,
+        default=4,
+        help="optimiser checks at the worst failing points, a few s each (default 4)",
     )
     where = cert.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local workers (a Dask cluster if installed)")
