@@ -223,20 +223,40 @@ def true_plant(
 
 
 class _ExactStepper:
-    """The true plant's state, advanced exactly over constant-power segments."""
+    """The true plant's state, advanced exactly over constant-power segments.
+
+    The same arithmetic as :meth:`ModalModel.temperatures` and :meth:`ModalModel.advance`
+    (bit for bit), without their per-call broadcasting, and with the decay and equilibrium of
+    each (duration, power) computed once: a run repeats a few slot lengths and power levels
+    thousands of times.
+    """
 
     def __init__(self, model: ModalModel) -> None:
         self.model = model
         self.x = np.zeros(model.n_states)
         self.last_power = 0.0
+        self._c_t = model.c.T
+        self._d = model.d[None, :]
+        rows = model.layout
+        self._rows = (rows.heater, rows.profile, rows.nodes)
+        self._decay: dict[float, NDArray[np.float64]] = {}
+        self._equilibrium: dict[float, NDArray[np.float64]] = {}
 
     def outputs(self) -> tuple[float, float, NDArray[np.float64]]:
         # left limit of the power: temperature is continuous across a switch
-        groups = self.model.layout.split(self.model.temperatures(self.x, self.last_power)[0])
-        return float(groups.heater), float(groups.profile.max()), groups.nodes
+        temps = (self.x[None, :] @ self._c_t + self.last_power * self._d + self.model.ambient)[0]
+        heater, profile, nodes = self._rows
+        return float(temps[heater]), float(temps[profile].max()), temps[nodes]
 
     def advance(self, duration: float, power: float) -> None:
-        self.x = self.model.advance(self.x, duration, power)
+        decay = self._decay.get(duration)
+        if decay is None:
+            decay = self._decay[duration] = self.model.decay(duration)
+        equilibrium = self._equilibrium.get(power)
+        if equilibrium is None:
+            model = self.model
+            equilibrium = self._equilibrium[power] = model.gain_per_watt * power / model.rates
+        self.x = equilibrium + (self.x - equilibrium) * decay
         self.last_power = power
 
 
