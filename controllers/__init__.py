@@ -8,7 +8,7 @@ optimal duty cycles and the MPC (:mod:`controllers.ocp`, :mod:`controllers.duty_
 """
 
 from .actuators import Heater, HeaterSensor
-from .certify import Certificate, WorstCase, certify
+from .certify import Certificate, WorstCase, certify, certify_uncertainty
 from .closed_loop import (
     BandCheck,
     ClosedLoopResult,
@@ -77,6 +77,7 @@ __all__ = [
     "WorstCase",
     "band_check",
     "certify",
+    "certify_uncertainty",
     "chord_mm",
     "cycle_outputs",
     "cycle_sensitivity",

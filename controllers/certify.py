@@ -98,6 +98,8 @@ class Certificate:
         The certificate's seed and the gait periods per run (3 of them start-up).
     seconds : float
         Wall time [s] (runs and optimiser checks).
+    physics_seconds : float
+        The part of ``seconds`` spent in the optimiser checks [s].
     """
 
     controller: str
@@ -119,6 +121,7 @@ class Certificate:
     seed: int
     cycles: int
     seconds: float
+    physics_seconds: float = 0.0
 
     @property
     def unreachable(self) -> tuple[PhysicsCheck, ...]:
@@ -126,8 +129,12 @@ class Certificate:
         return tuple(c for c in self.physics if not c.reachable)
 
     def same_result(self, other: Certificate) -> bool:
-        """Equal in everything but the wall time (what every executor must give)."""
-        return dataclasses.replace(self, seconds=0.0) == dataclasses.replace(other, seconds=0.0)
+        """Equal in everything but the wall times (what every executor must give)."""
+
+        def timeless(cert: Certificate) -> Certificate:
+            return dataclasses.replace(cert, seconds=0.0, physics_seconds=0.0)
+
+        return timeless(self) == timeless(other)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``lcegait certify --json`` (docs/cli.md; ``inf``/NaN as null)."""
@@ -152,6 +159,7 @@ class Certificate:
                 "seed": self.seed,
                 "cycles": self.cycles,
                 "seconds": self.seconds,
+                "physics_seconds": self.physics_seconds,
             }
         )
         return out
@@ -210,6 +218,13 @@ def _check_args(controller: str, samples: int, cycles: int, startup_cycles: int)
         )
 
 
+def _check_counts(**counts: int) -> None:
+    """Each count ≥ 0, else a ValueError naming it."""
+    for name, value in counts.items():
+        if value < 0:
+            raise ValueError(f"{name} must be >= 0, got {value!r}")
+
+
 def _run_seed(seed: int, stage: int, index: int) -> int:
     """A run's own noise seed, from the certificate's seed, the stage and the run's index."""
     return int(np.random.SeedSequence([seed, stage, index]).generate_state(1)[0])
@@ -241,6 +256,22 @@ def _physics_points(
         if len(out) == limit:
             break
     return out
+
+
+def _physics(
+    executor: Executor,
+    scene_dict: dict[str, Any],
+    runs: Sequence[RunOutcome],
+    band: tuple[float, float],
+    limit: int,
+    progress: Callable[[str, int, int], None] | None,
+) -> tuple[PhysicsCheck, ...]:
+    """The optimiser's answer at the worst failing points (none when every run holds)."""
+    if limit == 0 or all(r.holds for r in runs):
+        return ()
+    targets = _physics_points(runs, band, limit)
+    tick = None if progress is None else (lambda d, t: progress("physics", d, t))
+    return tuple(executor.map(physics_task, [(scene_dict, p) for p in targets], progress=tick))
 
 
 @dataclass
@@ -336,9 +367,7 @@ def certify(
     """
     start = time.perf_counter()
     _check_args(controller, samples, cycles, startup_cycles)
-    for name, value in (("search_steps", search_steps), ("physics_checks", physics_checks)):
-        if value < 0:
-            raise ValueError(f"{name} must be >= 0, got {value!r}")
+    _check_counts(search_steps=search_steps, physics_checks=physics_checks)
     nominal = load_scene(scene)
     spec = GaitSpec.from_scene(nominal)
     band = spec.require_band()
@@ -359,14 +388,8 @@ def certify(
         steps=search_steps,
     )
     runs = [*first, *searched]
-    holds_all = all(r.holds for r in runs)
-    checks: tuple[PhysicsCheck, ...] = ()
-    if not holds_all and physics_checks > 0:
-        targets = _physics_points(runs, band, physics_checks)
-        tick = None if progress is None else (lambda d, t: progress("physics", d, t))
-        checks = tuple(
-            executor.map(physics_task, [(scene_dict, p) for p in targets], progress=tick)
-        )
+    physics_start = time.perf_counter()
+    checks = _physics(executor, scene_dict, runs, band, physics_checks, progress)
     return _certificate(
         controller, nominal, spec, runs, sampled, checks,
         f"{corner_words}, {samples} scrambled Sobol points (seed {seed}) and a pattern search "
@@ -374,7 +397,7 @@ def certify(
         f"{cycles} gait periods per run ({startup_cycles} start-up), each with its own noise "
         f"seed; optimiser checks at {len(checks)} failing points",
         (samples, len(corners), len(searched), seed, cycles),
-        time.perf_counter() - start,
+        (time.perf_counter() - start, time.perf_counter() - physics_start),
     )  # fmt: skip
 
 
@@ -387,7 +410,7 @@ def _certificate(
     checks: tuple[PhysicsCheck, ...],
     method: str,
     counts: tuple[int, int, int, int, int],
-    seconds: float,
+    seconds: tuple[float, float],
 ) -> Certificate:
     """Assemble the certificate from the runs."""
     band = spec.require_band()
@@ -415,5 +438,6 @@ def _certificate(
         runs=len(runs),
         seed=seed,
         cycles=cycles,
-        seconds=seconds,
+        seconds=seconds[0],
+        physics_seconds=seconds[1],
     )
