@@ -132,6 +132,11 @@ def certify_report(
     return cert.to_dict()
 
 
+def _mm(value: float | None) -> str:
+    """A radius [mm] of the JSON (None: infinite, the strip flat)."""
+    return "inf" if value is None else f"{value:.4g}"
+
+
 def format_certificate(report: dict[str, Any]) -> str:
     """The human-readable summary ``lcegait certify`` prints without ``--json``."""
     lo, hi = report["band_mm"]
@@ -139,14 +144,14 @@ def format_certificate(report: dict[str, Any]) -> str:
     lines = [
         f"controller     {report['controller']} on {report['scene']}",
         f"holds          {'yes' if report['holds'] else 'NO'} (target {t_lo:g}-{t_hi:g} mm ±2 %)",
-        f"band           {lo:.4g}-{hi:.4g} mm (lowest min, highest max over {report['runs']} runs)",
+        f"band           {_mm(lo)}-{_mm(hi)} mm (lowest min, highest max of {report['runs']} runs)",
         f"pass fraction  {report['pass_fraction']:.3f} of {report['samples']} Sobol samples",
         f"peak T         {report['peak_T_C']:.1f} °C",
     ]
     for edge in ("low", "high"):
         worst = report["worst"][edge]
         params = ", ".join(f"{k}={v:.4g}" for k, v in worst["params"].items())
-        lines.append(f"worst {edge:4s}     {worst['radius_mm']:.4g} mm at {params}")
+        lines.append(f"worst {edge:4s}     {_mm(worst['radius_mm'])} mm at {params}")
     for check in report["physics"]:
         params = ", ".join(f"{k}={v:.4g}" for k, v in check["params"].items())
         verdict = "reachable" if check["reachable"] else f"UNREACHABLE ({check['binding']})"

@@ -116,3 +116,27 @@ def test_design_unknown_controller_exits_2(capsys: pytest.CaptureFixture[str]) -
     code, out, err = _run(["design", "--controller", "pid", "--json"], capsys)
     lines = err.strip().splitlines()
     assert code == 2 and out == "" and len(lines) == 1 and "'pid'" in lines[0]
+
+
+def test_text_summary_of_a_flat_strip() -> None:
+    """A strip that cools flat has an infinite radius: JSON null, printed as inf."""
+    from experiments.certify import format_certificate
+
+    worst = {"params": {"ambient": 15.0}, "radius_mm": None, "seed": 1}
+    report: dict[str, Any] = {
+        "controller": "cycle",
+        "scene": "gait-default",
+        "band_mm": [3.3, None],
+        "target_band_mm": [4.2, 27.4],
+        "holds": False,
+        "pass_fraction": 0.0,
+        "runs": 10,
+        "samples": 4,
+        "peak_T_C": 100.0,
+        "worst": {"low": dict(worst, radius_mm=3.3), "high": worst},
+        "physics": [],
+        "method": "m",
+        "seconds": 1.0,
+    }
+    text = format_certificate(report)
+    assert "3.3-inf mm" in text and "worst high     inf mm" in text
