@@ -27,9 +27,11 @@ Subcommands
     presets; ``PATH`` is a dotted key path such as ``layers.1.diffusivity``.
 ``tradeoff SCENE [--out DIR] [--dt DT]``
     Runtime versus error of every fidelity knob, with the automatic choice marked.
-``sweep SCENE --grid KEY=START:STOP:N ... [--csv FILE] [--json]``
+``sweep SCENE --grid KEY=START:STOP:N ... [--csv FILE] [--json] [--workers N | --scheduler
+ADDRESS]``
     Steady heater temperature, steady radius and response time over a grid of overrides
-    (:func:`plant.design_sweep`); CSV on standard output unless ``--csv`` or ``--json``.
+    (:func:`plant.design_sweep`); CSV on standard output unless ``--csv`` or ``--json``;
+    chunks of scenes go to local workers or a Dask cluster with ``--workers``/``--scheduler``.
 ``certify SCENE --controller NAME [--uncertainty FILE] [--samples N] [--seed S] [--cycles C]
 [--workers N | --scheduler ADDRESS] [--json]``
     The band a controller keeps on every strip of the scene's uncertainty set
@@ -358,9 +360,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from .timing import progress_count
 
     grid = dict(_grid_axis(item) for item in args.grid or [])
-    result = plant.design_sweep(
-        args.scene, grid, progress=lambda done, total: progress_count("sweep", done, total)
-    )
+    executor = plant.make_executor(args.workers, args.scheduler)
+    try:
+        result = plant.design_sweep(
+            args.scene,
+            grid,
+            executor=None if isinstance(executor, plant.SerialExecutor) else executor,
+            progress=lambda done, total: progress_count("sweep", done, total),
+        )
+    finally:
+        executor.close()
     if args.csv:
         result.to_csv(args.csv)
     if args.json:
@@ -554,6 +563,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--csv", metavar="FILE", help="write the columns as CSV")
     sweep.add_argument("--json", action="store_true", help="print one JSON object of columns")
+    sweep_where = sweep.add_mutually_exclusive_group()
+    sweep_where.add_argument(
+        "--workers", type=int, help="local workers (a Dask cluster if installed)"
+    )
+    sweep_where.add_argument("--scheduler", metavar="ADDRESS", help="join a running Dask scheduler")
     sweep.set_defaults(func=_cmd_sweep)
     _add_certify(sub)
     return parser

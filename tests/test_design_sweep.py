@@ -260,3 +260,19 @@ def test_cli_sweep_bad_grid_exits_2(spec: str, capsys: pytest.CaptureFixture[str
     assert main(["sweep", "paper-calibrated-pulsed", "--grid", spec, "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("lcegait: error: ")
+
+
+@pytest.mark.dask
+@pytest.mark.slow
+def test_cli_sweep_on_workers_equals_serial(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["sweep", "paper-calibrated-pulsed", "--grid", "power=0.1:0.3:3", "--json"]
+    assert main(args) == 0
+    serial = json.loads(capsys.readouterr().out)
+    assert main([*args, "--workers", "2"]) == 0
+    assert json.loads(capsys.readouterr().out) == serial
+
+
+def test_cli_sweep_workers_and_scheduler_exclude_each_other() -> None:
+    with pytest.raises(SystemExit):
+        main(["sweep", "gait-default", "--grid", "power=0.1:0.2:2", "--workers", "2",
+              "--scheduler", "tcp://x:1"])  # fmt: skip
