@@ -218,6 +218,14 @@ def _check_args(controller: str, samples: int, cycles: int, startup_cycles: int)
         )
 
 
+def _band(value: Sequence[float]) -> tuple[float, float]:
+    """A radius band [mm]: two finite numbers 0 < low < high, else a ValueError naming it."""
+    low, high = (float(v) for v in value)
+    if not 0.0 < low < high < float("inf"):
+        raise ValueError(f"target_band_mm must be 0 < low < high [mm], got {value!r}")
+    return low, high
+
+
 def _check_counts(**counts: int) -> None:
     """Each count ≥ 0, else a ValueError naming it."""
     for name, value in counts.items():
@@ -271,7 +279,8 @@ def _physics(
         return ()
     targets = _physics_points(runs, band, limit)
     tick = None if progress is None else (lambda d, t: progress("physics", d, t))
-    return tuple(executor.map(physics_task, [(scene_dict, p) for p in targets], progress=tick))
+    tasks = [(scene_dict, p, band) for p in targets]
+    return tuple(executor.map(physics_task, tasks, progress=tick))
 
 
 @dataclass
@@ -285,6 +294,7 @@ class _Runner:
     cycles: int
     startup_cycles: int
     progress: Callable[[str, int, int], None] | None
+    target_band_mm: tuple[float, float]
     made: int = 0
 
     def __call__(self, points: Sequence[dict[str, float]], stage: int, label: str) -> list[Any]:
@@ -296,6 +306,7 @@ class _Runner:
                 _run_seed(self.seed, stage, self.made + i if stage == _STAGE_SEARCH else i),
                 self.cycles,
                 self.startup_cycles,
+                self.target_band_mm,
             )
             for i, point in enumerate(points)
         ]
@@ -319,6 +330,7 @@ def certify(
     search_starts: int = 2,
     search_steps: int = 2,
     physics_checks: int = 4,
+    target_band_mm: tuple[float, float] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> Certificate:
     """Certify the named controller on every strip of an uncertainty set.
@@ -348,6 +360,9 @@ def certify(
         (0 steps: no search).
     physics_checks : int
         Most optimiser checks at failing points (each a few seconds).
+    target_band_mm : (float, float), optional
+        The band the runs are judged against [mm]; default the scene's, which the controller is
+        designed for (:func:`controllers.design_robust` designs for a band moved inward).
     progress : callable, optional
         ``progress(stage, done, total)`` as runs finish (``stage``: ``"corners+samples"``,
         ``"search"``, ``"physics"``).
@@ -370,12 +385,12 @@ def certify(
     _check_counts(search_steps=search_steps, physics_checks=physics_checks)
     nominal = load_scene(scene)
     spec = GaitSpec.from_scene(nominal)
-    band = spec.require_band()
+    band = spec.require_band() if target_band_mm is None else _band(target_band_mm)
     uset = certify_uncertainty(nominal, uncertainty)
     scene_dict = scene_to_dict(dataclasses.replace(nominal, uncertainty=uset))
     designed(scene_dict, controller)  # design errors surface here, before any run is shipped
     executor = executor if executor is not None else SerialExecutor()
-    runner = _Runner(executor, scene_dict, controller, seed, cycles, startup_cycles, progress)
+    runner = _Runner(executor, scene_dict, controller, seed, cycles, startup_cycles, progress, band)
     corners, corner_words = _corners(uset)
     points = uset.sample(samples, seed)
     first = runner([*corners, *points], _STAGE_FIRST, "corners+samples")
@@ -391,7 +406,7 @@ def certify(
     physics_start = time.perf_counter()
     checks = _physics(executor, scene_dict, runs, band, physics_checks, progress)
     return _certificate(
-        controller, nominal, spec, runs, sampled, checks,
+        controller, nominal, spec, band, runs, sampled, checks,
         f"{corner_words}, {samples} scrambled Sobol points (seed {seed}) and a pattern search "
         f"({len(searched)} runs) from the {search_starts} worst runs of each edge; "
         f"{cycles} gait periods per run ({startup_cycles} start-up), each with its own noise "
@@ -405,6 +420,7 @@ def _certificate(
     controller: str,
     scene: Scene,
     spec: GaitSpec,
+    band: tuple[float, float],
     runs: Sequence[RunOutcome],
     sampled: Sequence[RunOutcome],
     checks: tuple[PhysicsCheck, ...],
@@ -413,7 +429,6 @@ def _certificate(
     seconds: tuple[float, float],
 ) -> Certificate:
     """Assemble the certificate from the runs."""
-    band = spec.require_band()
     low = min(runs, key=lambda r: r.min_radius_mm)
     high = max(runs, key=lambda r: r.max_radius_mm)
     peak = max(r.peak_T_C for r in runs)

@@ -65,7 +65,11 @@ class PhysicsCheck:
         return out
 
 
-def physics_check(scene_dict: Mapping[str, Any], point: Mapping[str, float]) -> PhysicsCheck:
+def physics_check(
+    scene_dict: Mapping[str, Any],
+    point: Mapping[str, float],
+    band_mm: tuple[float, float] | None = None,
+) -> PhysicsCheck:
     """Whether any periodic schedule spans the scene's band on the strip ``point``.
 
     Parameters
@@ -75,6 +79,8 @@ def physics_check(scene_dict: Mapping[str, Any], point: Mapping[str, float]) -> 
     point : mapping of str to float
         A point of the set; ``sensor.*`` keys are ignored, ``power_max`` [W] is the heater
         capability, the other keys override the scene (:func:`plant.override`).
+    band_mm : (float, float), optional
+        The band to span [mm] (default: the scene's).
 
     Returns
     -------
@@ -87,7 +93,9 @@ def physics_check(scene_dict: Mapping[str, Any], point: Mapping[str, float]) -> 
     power_max = changes.pop("power_max", None)
     try:
         scene = override(load_scene(scene_dict), changes)
-        result = optimal_periodic_gait(ModalModel(design_plant(scene)), power_max=power_max)
+        result = optimal_periodic_gait(
+            ModalModel(design_plant(scene)), band_mm=band_mm, power_max=power_max
+        )
     except (ValueError, RuntimeError, ArithmeticError) as exc:
         return PhysicsCheck(params, False, "error", f"{type(exc).__name__}: {exc}", None)
     band = result.reachable_band_mm
@@ -100,6 +108,8 @@ def physics_check(scene_dict: Mapping[str, Any], point: Mapping[str, float]) -> 
     )
 
 
-def physics_task(task: tuple[dict[str, Any], dict[str, float]]) -> PhysicsCheck:
-    """:func:`physics_check` of a shipped ``(scene dict, point)`` (what executors map)."""
+def physics_task(
+    task: tuple[dict[str, Any], dict[str, float], tuple[float, float] | None],
+) -> PhysicsCheck:
+    """:func:`physics_check` of a shipped ``(scene dict, point, band)`` (what executors map)."""
     return physics_check(*task)

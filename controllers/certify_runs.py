@@ -56,6 +56,9 @@ class RunTask:
         The run's own sensor-noise seed.
     cycles, startup_cycles : int
         Gait periods simulated, and the first of them left out of the extremes.
+    target_band_mm : (float, float) or None
+        The band a run is judged against [mm] (default: the scene's, the one it is designed
+        for).
     """
 
     scene: dict[str, Any]
@@ -64,6 +67,7 @@ class RunTask:
     seed: int
     cycles: int
     startup_cycles: int = 3
+    target_band_mm: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -126,6 +130,7 @@ def run_point(
     seed: int,
     cycles: int,
     startup_cycles: int = 3,
+    target_band_mm: tuple[float, float] | None = None,
 ) -> RunOutcome:
     """Run ``controller`` on the strip ``point`` of ``scene.uncertainty``.
 
@@ -141,6 +146,8 @@ def run_point(
         Seed of the sensor noise.
     cycles, startup_cycles : int
         Gait periods in all, and the start-up periods left out.
+    target_band_mm : (float, float), optional
+        The band ``holds`` judges [mm] (default: the scene's).
 
     Returns
     -------
@@ -165,7 +172,7 @@ def run_point(
         after = result.t >= startup_cycles * spec.period - 1e-9
         radius = result.radius_mm[after] if np.any(after) else result.radius_mm
         low, high = float(np.min(radius)), float(np.max(radius))
-    band = spec.require_band()
+    band = spec.require_band() if target_band_mm is None else target_band_mm
     return RunOutcome(
         point=dict(point),
         seed=seed,
@@ -179,4 +186,12 @@ def run_point(
 def run_task(task: RunTask) -> RunOutcome:
     """:func:`run_point` of a shipped task (the function executors map)."""
     scene, controller = designed(task.scene, task.controller)
-    return run_point(scene, controller, task.point, task.seed, task.cycles, task.startup_cycles)
+    return run_point(
+        scene,
+        controller,
+        task.point,
+        task.seed,
+        task.cycles,
+        task.startup_cycles,
+        task.target_band_mm,
+    )

@@ -239,7 +239,7 @@ class DaskExecutor:
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=processes,
-                dashboard_address=None,
+                dashboard_address=":0",  # any free port: several clusters may run at once
             )
             self._client: Any = distributed.Client(self._cluster)
         else:

@@ -120,7 +120,7 @@ def test_chunking_and_earlier_runs_do_not_change_the_certificate() -> None:
     a = _tiny(None)
     b = _tiny(plant.SerialExecutor(chunk_size=1))
     assert a.same_result(b)
-    assert dataclasses.replace(b, seconds=a.seconds) == a
+    assert dataclasses.replace(b, seconds=a.seconds, physics_seconds=a.physics_seconds) == a
 
 
 @pytest.mark.slow
