@@ -9,6 +9,7 @@ optimal duty cycles and the MPC (:mod:`controllers.ocp`, :mod:`controllers.duty_
 
 from .actuators import Heater, HeaterSensor
 from .certify import Certificate, WorstCase, certify, certify_uncertainty
+from .certify_robust import RobustDesign, design_robust
 from .closed_loop import (
     BandCheck,
     ClosedLoopResult,
@@ -72,6 +73,7 @@ __all__ = [
     "PIGait",
     "PISpec",
     "PulsedGait",
+    "RobustDesign",
     "SolverSettings",
     "StaticPoint",
     "WorstCase",
@@ -89,6 +91,7 @@ __all__ = [
     "design_pi_gait",
     "design_plant",
     "design_pulsed_gait",
+    "design_robust",
     "fit_trough",
     "optimal_periodic_gait",
     "orbit_extremes",
