@@ -162,8 +162,10 @@ def _advice(best: Certificate, aim: tuple[float, float], what_if: Mapping[str, C
     fixes = [name for name, cert in what_if.items() if cert.holds]
     if fixes:
         text.append("it would hold with " + " or ".join(fixes))
-    else:
+    elif what_if:
         text.append("none of the what-if sets (" + ", ".join(what_if) + ") makes it hold")
+    else:
+        text.append("no what-if set was certified")
     unreachable = best.unreachable
     if unreachable:
         text.append(f"no schedule spans the band at {len(unreachable)} checked strips (physics)")
@@ -181,6 +183,7 @@ def design_robust(
     cycles: int = 15,
     iterations: int = 3,
     what_if: bool = True,
+    physics_checks: int = 2,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> RobustDesign:
     """Tune the controller's aim until its certificate holds inside the target band.
@@ -199,6 +202,8 @@ def design_robust(
         Most moves of the aim after the first certificate.
     what_if : bool
         When nothing holds, certify the best aim on :func:`what_if_sets`.
+    physics_checks : int
+        Optimiser checks per certificate at its worst failing strips (a few seconds each).
     progress : callable, optional
         As :func:`controllers.certify`.
 
@@ -218,7 +223,7 @@ def design_robust(
     uset = certify_uncertainty(nominal, uncertainty)
     settings: dict[str, Any] = {
         "samples": samples, "seed": seed, "executor": executor, "cycles": cycles,
-        "target_band_mm": target, "progress": progress,
+        "target_band_mm": target, "progress": progress, "physics_checks": physics_checks,
     }  # fmt: skip
     aim: tuple[float, float] | None = target
     tried: list[tuple[tuple[float, float], Certificate]] = []

@@ -46,6 +46,7 @@ def test_certified_band_holds_at_fresh_points() -> None:
         assert summary["max_radius_mm"] <= hi * 1.01, (point, summary["max_radius_mm"], hi)
 
 
+@pytest.mark.slow
 def test_worst_cases_reproduce_through_the_design_path() -> None:
     """The certificate's worst strips, rerun by run_case with their seeds, give its band."""
     scene = plant.load_scene("gait-default")

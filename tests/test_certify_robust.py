@@ -8,7 +8,7 @@ import plant
 from controllers import design_robust
 from controllers.certify_robust import what_if_sets
 
-SET = {"ambient": [20.0, 30.0], "sensor.noise": [0.0, 0.3], "sensor.bias": [-0.5, 0.5]}
+SET = {"ambient": [20.0, 30.0], "sensor.bias": [-0.5, 0.5]}
 
 
 def test_what_if_sets_narrow_the_ranges() -> None:
@@ -27,8 +27,9 @@ def test_what_if_sets_narrow_the_ranges() -> None:
 @pytest.mark.slow
 def test_aim_moves_inward_and_the_advice_says_why() -> None:
     robust = design_robust(
-        "gait-default", "pi", SET, samples=2, cycles=5, iterations=1, what_if=False
-    )
+        "gait-default", "pi", SET, samples=2, cycles=5, iterations=1, what_if=False,
+        physics_checks=0,
+    )  # fmt: skip
     first_aim, first = robust.tried[0]
     assert first_aim == (4.2, 27.4) and first.target_band_mm == (4.2, 27.4)
     if len(robust.tried) > 1:

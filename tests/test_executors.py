@@ -82,3 +82,19 @@ def test_make_executor_starts_a_local_dask_cluster() -> None:
         assert executor.map(seeded_draws, _TASKS[:5]) == _EXPECTED[:5]
     finally:
         executor.close()
+
+
+@pytest.mark.dask
+def test_dask_executor_joins_a_scheduler_and_leaves_it_running() -> None:
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
+    ) as cluster:
+        executor = plant.make_executor(scheduler=cluster.scheduler_address)
+        assert isinstance(executor, plant.DaskExecutor)
+        assert executor.map(seeded_draws, _TASKS[:4]) == _EXPECTED[:4]
+        executor.close()
+        # the cluster was not the executor's: it still serves a new client
+        with plant.DaskExecutor(scheduler=cluster.scheduler_address) as again:
+            assert again.map(seeded_draws, _TASKS[4:6]) == _EXPECTED[4:6]
