@@ -50,7 +50,9 @@ def test_certified_band_holds_at_fresh_points() -> None:
 def test_worst_cases_reproduce_through_the_design_path() -> None:
     """The certificate's worst strips, rerun by run_case with their seeds, give its band."""
     scene = plant.load_scene("gait-default")
-    cert = certify(scene, "cycle", TINY_SET, samples=4, seed=5, search_steps=1, cycles=8)
+    cert = certify(
+        scene, "cycle", TINY_SET, samples=4, seed=5, search_steps=1, cycles=8, physics_checks=0
+    )
     low = _rerun(scene, "cycle", cert.worst_low.params, cert.worst_low.seed, cycles=8)
     high = _rerun(scene, "cycle", cert.worst_high.params, cert.worst_high.seed, cycles=8)
     assert low["min_radius_mm"] == pytest.approx(cert.band_mm[0], rel=1e-12)
