@@ -3,9 +3,9 @@
 A run is one strip of an uncertainty set driven by one named controller: the point is split
 into plant overrides and sensor settings (:meth:`plant.UncertaintySet.split`), the controller
 (designed on the nominal scene) runs for ``cycles`` gait periods against the true plant with its
-own sensor seed, and the run's extremes after the start-up cycles are kept.  :func:`run_point`
-is the only place that turns a point into a closed-loop run, so a new sensor (a curvature
-sensor's keys in the point) is wired in there.
+own sensor seed, and the run's extremes after the start-up cycles are kept.
+:func:`simulate_point` is the only place that turns a point into a closed-loop run, so a new
+sensor (a curvature sensor's keys in the point) is wired in there.
 
 A task crosses process boundaries as a :class:`RunTask`: the scene as its TOML dict, the
 controller's *name*, the point and the seed.  Each worker thread designs the controller once per
@@ -26,11 +26,11 @@ import numpy as np
 from plant import Scene, load_scene
 
 from .actuators import HeaterSensor
-from .closed_loop import Controller, band_check, simulate_closed_loop
+from .closed_loop import ClosedLoopResult, Controller, band_check, simulate_closed_loop
 from .goal import GaitSpec
 from .registry import design_controller
 
-__all__ = ["RunOutcome", "RunTask", "designed", "run_point", "run_task"]
+__all__ = ["RunOutcome", "RunTask", "designed", "run_point", "run_task", "simulate_point"]
 
 # scenes and controllers a worker keeps designed: (scene dict repr, name) -> (scene, controller),
 # one cache per thread — a controller has state, and a threaded worker (Dask with threads) runs
@@ -123,16 +123,18 @@ def designed(scene_dict: Mapping[str, Any], name: str) -> tuple[Scene, Controlle
     return cache[key]
 
 
-def run_point(
+def simulate_point(
     scene: Scene,
     controller: Controller,
     point: Mapping[str, float],
     seed: int,
     cycles: int,
     startup_cycles: int = 3,
-    target_band_mm: tuple[float, float] | None = None,
-) -> RunOutcome:
-    """Run ``controller`` on the strip ``point`` of ``scene.uncertainty``.
+) -> ClosedLoopResult:
+    """The closed-loop run of ``controller`` on the strip ``point`` of ``scene.uncertainty``.
+
+    The one place a point of a set becomes a run: the point is split into plant overrides and
+    sensor settings (:meth:`plant.UncertaintySet.split`) and the sensor is built from them.
 
     Parameters
     ----------
@@ -145,7 +147,40 @@ def run_point(
     seed : int
         Seed of the sensor noise.
     cycles, startup_cycles : int
-        Gait periods in all, and the start-up periods left out.
+        Gait periods in all, and the start-up periods left out of the summary.
+
+    Returns
+    -------
+    ClosedLoopResult
+    """
+    assert scene.uncertainty is not None  # certify attaches the set before shipping
+    overrides, sensor = scene.uncertainty.split(point)
+    return simulate_closed_loop(
+        scene,
+        controller,
+        plant_overrides=overrides,
+        sensor=HeaterSensor(**sensor, seed=seed),
+        cycles=cycles,
+        startup_cycles=startup_cycles,
+        spec=GaitSpec.from_scene(scene),
+    )
+
+
+def run_point(
+    scene: Scene,
+    controller: Controller,
+    point: Mapping[str, float],
+    seed: int,
+    cycles: int,
+    startup_cycles: int = 3,
+    target_band_mm: tuple[float, float] | None = None,
+) -> RunOutcome:
+    """The extremes of :func:`simulate_point`'s run.
+
+    Parameters
+    ----------
+    scene, controller, point, seed, cycles, startup_cycles
+        As :func:`simulate_point`.
     target_band_mm : (float, float), optional
         The band ``holds`` judges [mm] (default: the scene's).
 
@@ -153,18 +188,8 @@ def run_point(
     -------
     RunOutcome
     """
-    assert scene.uncertainty is not None  # certify attaches the set before shipping
-    overrides, sensor = scene.uncertainty.split(point)
+    result = simulate_point(scene, controller, point, seed, cycles, startup_cycles)
     spec = GaitSpec.from_scene(scene)
-    result = simulate_closed_loop(
-        scene,
-        controller,
-        plant_overrides=overrides,
-        sensor=HeaterSensor(**sensor, seed=seed),
-        cycles=cycles,
-        startup_cycles=startup_cycles,
-        spec=spec,
-    )
     summary = result.summary
     low, high = summary["min_radius_mm"], summary["max_radius_mm"]
     if not (math.isfinite(low) and math.isfinite(high)):

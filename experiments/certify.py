@@ -18,7 +18,7 @@ import plant
 
 from .timing import progress, progress_count
 
-__all__ = ["certify_report", "format_certificate", "read_uncertainty_file"]
+__all__ = ["certify_report", "format_certificate", "plot_worst_cases", "read_uncertainty_file"]
 
 
 def read_uncertainty_file(path: str | Path) -> dict[str, Any]:
@@ -79,6 +79,7 @@ def certify_report(
     search_steps: int = 2,
     physics_checks: int = 4,
     show_progress: bool = True,
+    plot: str | Path | None = None,
 ) -> dict[str, Any]:
     """Certify ``controller`` on the scene's (or the file's) uncertainty set; the JSON object.
 
@@ -96,6 +97,9 @@ def certify_report(
         ``--workers N`` / ``--scheduler ADDRESS`` (:func:`plant.make_executor`).
     show_progress : bool
         Counters on standard error.
+    plot : str or Path, optional
+        Also save the radius traces of the two worst strips, target band shaded
+        (:func:`plot_worst_cases`).
 
     Returns
     -------
@@ -129,12 +133,55 @@ def certify_report(
         )
     finally:
         executor.close()
+    if plot is not None:
+        plot_worst_cases(scene, cert, plot, table)
     return cert.to_dict()
 
 
+def plot_worst_cases(
+    scene: plant.Scene,
+    cert: Any,
+    path: str | Path,
+    uncertainty: dict[str, Any] | None = None,
+) -> Path:
+    """Radius [mm] versus time [s] of a certificate's two worst strips, the target band shaded.
+
+    Parameters
+    ----------
+    scene : Scene
+        The nominal scene the certificate was made for.
+    cert : Certificate
+        From :func:`controllers.certify` (its worst strips are rerun with their noise seeds).
+    path : str or Path
+        Output PNG.
+    uncertainty : dict, optional
+        The ``[uncertainty]`` table the certificate used, if not the scene's.
+
+    Returns
+    -------
+    Path
+    """
+    import dataclasses
+
+    from controllers import certify_uncertainty
+    from controllers.certify_runs import designed, simulate_point
+
+    from .plots import plot_band_tracking
+
+    uset = certify_uncertainty(scene, uncertainty)
+    with_set = dataclasses.replace(scene, uncertainty=uset)
+    nominal, controller = designed(plant.scene_to_dict(with_set), cert.controller)
+    runs = {}
+    for edge, worst in (("low", cert.worst_low), ("high", cert.worst_high)):
+        result = simulate_point(nominal, controller, worst.params, worst.seed, cert.cycles)
+        runs[f"worst {edge}: {_mm(worst.radius_mm)} mm"] = result
+    title = f"{cert.controller} on {scene.name}: the worst strips of the set"
+    return plot_band_tracking(Path(path), title, runs, cert.target_band_mm)
+
+
 def _mm(value: float | None) -> str:
-    """A radius [mm] of the JSON (None: infinite, the strip flat)."""
-    return "inf" if value is None else f"{value:.4g}"
+    """A radius [mm] (None or inf: infinite, the strip flat)."""
+    return "inf" if value is None or value == float("inf") else f"{value:.4g}"
 
 
 def format_certificate(report: dict[str, Any]) -> str:

@@ -397,6 +397,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             search_steps=args.search_steps,
             physics_checks=args.physics_checks,
+            plot=args.plot,
         )
     except Infeasible as exc:
         print(f"lcegait: infeasible: {exc.reason}", file=sys.stderr)
@@ -436,6 +437,9 @@ def _add_certify(sub: Any) -> None:
     where = cert.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local workers (a Dask cluster if installed)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="join a running Dask scheduler")
+    cert.add_argument(
+        "--plot", metavar="FILE", help="save the radius traces of the two worst strips (PNG)"
+    )
     cert.add_argument("--json", action="store_true", help="one JSON object (docs/cli.md)")
     cert.set_defaults(func=_cmd_certify)
 

@@ -56,9 +56,11 @@ def test_certify_json_contract(tiny_set: Path, capsys: pytest.CaptureFixture[str
 def test_certify_text_summary(tiny_set: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = ["certify", "gait-default", "--controller", "feedforward", "--uncertainty"]
     options = ["--samples", "1", "--cycles", "4", "--search-steps", "1", "--physics-checks", "0"]
-    code, out, _ = _run([*args, str(tiny_set), *options], capsys)
+    plot = tiny_set.parent / "worst.png"
+    code, out, _ = _run([*args, str(tiny_set), *options, "--plot", str(plot)], capsys)
     assert code == 0
     assert "holds" in out and "worst low" in out and "method" in out
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.parametrize(
