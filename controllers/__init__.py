@@ -8,6 +8,8 @@ optimal duty cycles and the MPC (:mod:`controllers.ocp`, :mod:`controllers.duty_
 """
 
 from .actuators import Heater, HeaterSensor
+from .certify import Certificate, WorstCase, certify, certify_uncertainty
+from .certify_robust import RobustDesign, design_robust
 from .closed_loop import (
     BandCheck,
     ClosedLoopResult,
@@ -44,6 +46,7 @@ from .registry import CONTROLLER_NAMES, design_controller, design_controllers, d
 __all__ = [
     "CONTROLLER_NAMES",
     "BandCheck",
+    "Certificate",
     "ClosedLoopResult",
     "Controller",
     "CoolingLog",
@@ -70,9 +73,13 @@ __all__ = [
     "PIGait",
     "PISpec",
     "PulsedGait",
+    "RobustDesign",
     "SolverSettings",
     "StaticPoint",
+    "WorstCase",
     "band_check",
+    "certify",
+    "certify_uncertainty",
     "chord_mm",
     "cycle_outputs",
     "cycle_sensitivity",
@@ -84,6 +91,7 @@ __all__ = [
     "design_pi_gait",
     "design_plant",
     "design_pulsed_gait",
+    "design_robust",
     "fit_trough",
     "optimal_periodic_gait",
     "orbit_extremes",

@@ -20,6 +20,7 @@ from .curvature import (
 )
 from .design_sweeps import RESULT_COLUMNS, DesignSweep, design_sweep
 from .drive import schedule_segments
+from .executors import DaskExecutor, Executor, ProcessExecutor, SerialExecutor, make_executor
 from .export import (
     initial_condition,
     nlsys_response,
@@ -72,8 +73,10 @@ __all__ = [
     "CalibrationReport",
     "Control",
     "CurvatureMap",
+    "DaskExecutor",
     "DesignSweep",
     "Environment",
+    "Executor",
     "FidelityChoice",
     "Heater",
     "InitialState",
@@ -83,12 +86,14 @@ __all__ = [
     "OutputGroups",
     "OutputLayout",
     "Plant",
+    "ProcessExecutor",
     "Result",
     "ScalarParameter",
     "Scene",
     "SceneError",
     "Schedule",
     "SectionProperties",
+    "SerialExecutor",
     "ShrinkCurve",
     "ShrinkCurveParameters",
     "Simulation",
@@ -112,6 +117,7 @@ __all__ = [
     "jsonable",
     "lag_integral",
     "load_scene",
+    "make_executor",
     "modal_basis",
     "modal_error_bound",
     "modal_outputs",
