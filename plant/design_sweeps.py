@@ -30,7 +30,7 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from .batched_modes import StackBatch, batched_basis, batched_steady_profile
+from .batched_modes import StackBatch, batched_basis, batched_steady_profile, require_batchable
 from .curvature import radius_mm
 from .executors import Executor
 from .jsonable import jsonable
@@ -211,6 +211,7 @@ def design_sweep(
     if n_modes < 1:
         raise ValueError(f"n_modes must be >= 1, got {n_modes}")
     scene = load_scene(base)
+    require_batchable(scene)
     columns = grid_columns(scene, grid)
     table = scene_table(scene, columns)
     total = len(table)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .batched_modes import require_batchable
 from .key_paths import parse_key_path
 from .scene import Scene, SceneError, override
 from .sweep_curvature import LayerFields
@@ -70,8 +71,12 @@ def _check_key(base: Scene, key: str, values: NDArray[np.float64]) -> None:
         )
     for value in sorted({float(values.min()), float(values.max())}):
         try:
-            override(base, _overrides(key, value))
+            changed = override(base, _overrides(key, value))
         except SceneError as exc:
+            raise ValueError(f"grid key {key!r} = {value!r}: {exc}") from None
+        try:
+            require_batchable(changed)  # a contact resistance or a second ambient
+        except ValueError as exc:
             raise ValueError(f"grid key {key!r} = {value!r}: {exc}") from None
 
 

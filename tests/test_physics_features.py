@@ -552,3 +552,10 @@ def test_power_limit_with_two_face_ambients_meets_the_limit_exactly() -> None:
     # independent check: the plant's exact steady state at that power touches the limit
     steady = own.steady(allowed / own.scene.heater.power)
     assert steady["T_max"] == pytest.approx(limit, abs=1e-6)
+
+
+def test_design_sweep_refuses_contact_resistance_in_base_and_grid() -> None:
+    with pytest.raises(ValueError, match="contact_resistance"):
+        plant.design_sweep(_variant(layer0={"contact_resistance": 1e-3}), {"h": [10.0, 12.0]})
+    with pytest.raises(ValueError, match="grid key 'layers.0.contact_resistance'"):
+        plant.design_sweep(_variant(), {"layers.0.contact_resistance": [0.0, 1e-3]})
