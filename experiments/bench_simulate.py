@@ -1,31 +1,48 @@
-"""Benchmark: automatic modal ``plant.simulate`` against a bare lfilter floor and the reference.
+"""Benchmark: ``plant.simulate`` against a bare recursion floor and a method-of-lines BDF solve.
 
-Run ``PYTHONPATH=. python experiments/bench_simulate.py [--no-ref]``.  For each bundled pulsed
-scene and output spacing (1 ms and the scene's default grid) it prints the best of 7 wall times
-of ``simulate`` (and of its two parts: the fidelity choice, and the chosen model's run,
-``simulate_choice``), of a bare ``scipy.signal.lfilter`` recursion of the same retained modes that
-produces only T_heater (the "floor"), and of ``reference_simulate`` (best of 3), measured side
-by side in one run.
+Run ``python -m experiments.bench_simulate [--json] [--scene NAME] [--repeats N]``.  On one
+scene (default ``paper-calibrated-pulsed``, 75 s) at 1 ms, 0.1 s and 1 s output spacing it
+times, side by side in one run (best of ``repeats``):
+
+* ``plant.simulate`` (automatic fidelity, the choice included; the fidelity cache warm, as in
+  any repeated use: the first, cold call is reported as ``simulate_cold_s``), and its two parts:
+  the choice (:func:`plant.choose_fidelity`) and the chosen model's run (``simulate_choice``);
+* the *floor*: a bare ``scipy.signal.lfilter`` recursion of the same retained modes that produces
+  only T_heater, on the same grid;
+* a method-of-lines BDF solve (:func:`plant.reference_simulate` with ``method="BDF"``, 50 cells
+  per layer, its tolerance-driven integrator tolerances: ``scipy.integrate.solve_ivp``), giving
+  the same outputs (T_heater, T_max, curvature); their largest differences from ``simulate``
+  are reported beside the scene's tolerance.
+
+``--json`` prints one object: ``scene``, ``tolerance``, ``cases`` (one per spacing) and
+``acceptance`` (``bdf_over_simulate_1s`` — issue target ≥ 100 — and ``simulate_over_floor_1ms``
+— target ≤ 2).
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
+import json
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import lfilter
 
 import plant
-from experiments.timing import best_time
+from experiments.timing import best_time, progress
+from plant.curvature import CURVATURE_FLOOR
+
+SPACINGS = (1e-3, 0.1, 1.0)
+BDF_CELLS = 50
 
 
-def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, points: int) -> float:
+def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, repeats: int) -> float:
     """Best time of an lfilter recursion of ``n_modes`` modes giving T_heater on grid ``t`` [s]."""
-    p = plant.Plant.build(sc, n_modes=n_modes, quadrature_points=points)
+    p = plant.Plant.build(sc, n_modes=n_modes)
     mu, g, c = p.basis.rates, p.input_gains, p.output_matrix[0]
     dt = float(t[1] - t[0])
-    starts, levels = plant.schedule_segments(sc.heater.schedule, sc.simulation.duration)
+    starts, levels = plant.schedule_segments(sc.heater.schedule, float(t[-1]))
     u = levels[np.searchsorted(starts, t, side="right") - 1]
 
     def floor() -> NDArray[np.float64]:
@@ -36,36 +53,104 @@ def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, points: in
             y += c[i] * lfilter([0.0, bb[i]], [1.0, -a[i]], u)
         return y
 
-    return best_time(floor, 7)[0]
+    return best_time(floor, repeats)[0]
 
 
-def case(name: str, dt: float, with_ref: bool) -> None:
-    """Print the timings of one scene at output spacing ``dt`` [s]."""
-    sc = plant.load_scene(name)
-    t = np.linspace(0.0, sc.simulation.duration, round(sc.simulation.duration / dt) + 1)
-    r = plant.simulate(sc, times=t)
-    n, q = r.info["n_modes"], r.info["quadrature_points"]
-    tm = best_time(lambda: plant.simulate(sc, times=t), 7)[0]
+def _radius_diff(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """Max |R_a − R_b| / R_b over samples with |κ_b| ≥ 1 1/m [-]."""
+    sel = np.abs(b) >= CURVATURE_FLOOR
+    if not np.any(sel):
+        return 0.0
+    return float(np.max(np.abs(np.abs(b[sel]) / np.abs(a[sel]) - 1.0)))
+
+
+def case(sc: plant.Scene, dt: float, repeats: int) -> dict[str, Any]:
+    """The timings and differences of one output spacing ``dt`` [s]."""
+    duration = sc.simulation.duration
+    t = np.linspace(0.0, duration, round(duration / dt) + 1)
+    plant.clear_fidelity_cache()
+    cold, r = best_time(lambda: plant.simulate(sc, times=t), 1)
+    warm = best_time(lambda: plant.simulate(sc, times=t), repeats)[0]
     choice = plant.choose_fidelity(sc, t)
-    tc = best_time(lambda: plant.choose_fidelity(sc, t), 7)[0]
-    tp = best_time(lambda: plant.simulate_choice(choice, t), 7)[0]
-    tf = bare_floor(sc, t, n, q)
-    tr = best_time(lambda: plant.reference_simulate(sc, times=t), 3)[0] if with_ref else np.nan
-    print(
-        f"{name:24s} dt={dt:g}s samples={t.size:6d} modes={n} gauss={q} "
-        f"profile={r.info['profile_points']}: simulate {tm * 1e3:7.2f} ms "
-        f"(choice {tc * 1e3:5.2f}, model {tp * 1e3:6.2f})  floor {tf * 1e3:6.2f} ms  "
-        f"ratio {tm / tf:6.2f} (model {tp / tf:5.2f})  reference {tr * 1e3:7.1f} ms  "
-        f"ref/modal {tr / tm:6.1f} (model {tr / tp:6.1f})"
+    t_choice = best_time(lambda: plant.choose_fidelity(sc, t), repeats)[0]
+    t_run = best_time(lambda: plant.simulate_choice(choice, t), repeats)[0]
+    n = int(r.info["n_modes"])
+    floor = bare_floor(sc, t, n, repeats)
+    progress("bench_simulate", f"dt = {dt:g} s: BDF method of lines, {BDF_CELLS} cells per layer")
+    t_bdf, bdf = best_time(
+        lambda: plant.reference_simulate(sc, cells=BDF_CELLS, method="BDF", times=t),
+        max(1, repeats // 3),
     )
+    return {
+        "dt_s": dt,
+        "samples": int(t.size),
+        "n_modes": n,
+        "quadrature_points": int(r.info["quadrature_points"]),
+        "simulate_s": warm,
+        "simulate_cold_s": cold,
+        "choice_s": t_choice,
+        "run_s": t_run,
+        "floor_s": floor,
+        "bdf_s": t_bdf,
+        "simulate_over_floor": warm / floor,
+        "run_over_floor": t_run / floor,
+        "bdf_over_simulate": t_bdf / warm,
+        "bdf_nodes": int(bdf.info["nodes"]),
+        "bdf_rtol": float(bdf.info["rtol"]),
+        "bdf_atol_K": float(bdf.info["atol"]),
+        "max_dT_heater_vs_bdf_K": float(np.max(np.abs(r.T_heater - bdf.T_heater))),
+        "max_dT_max_vs_bdf_K": float(np.max(np.abs(r.T_max - bdf.T_max))),
+        "max_dR_rel_vs_bdf": _radius_diff(r.curvature, bdf.curvature),
+    }
 
 
-def main() -> None:
-    """Run every case."""
-    with_ref = "--no-ref" not in sys.argv
-    for name in ("paper-printed-pulsed", "paper-calibrated-pulsed"):
-        for dt in (1e-3, plant.load_scene(name).simulation.dt):
-            case(name, dt, with_ref)
+def run(scene: str = "paper-calibrated-pulsed", repeats: int = 7) -> dict[str, Any]:
+    """Every spacing; the dict ``--json`` prints."""
+    sc = plant.load_scene(scene)
+    cases = []
+    for dt in SPACINGS:
+        progress("bench_simulate", f"{scene}: dt = {dt:g} s")
+        cases.append(case(sc, dt, repeats))
+    by_dt = {c["dt_s"]: c for c in cases}
+    tol = sc.simulation.tolerance
+    return {
+        "scene": scene,
+        "tolerance": {"temperature_K": tol.temperature, "radius_rel": tol.radius},
+        "cases": cases,
+        "acceptance": {
+            "bdf_over_simulate_1s": by_dt[1.0]["bdf_over_simulate"],
+            "simulate_over_floor_1ms": by_dt[1e-3]["simulate_over_floor"],
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print the measurement (one JSON object with ``--json``)."""
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--scene", default="paper-calibrated-pulsed")
+    parser.add_argument("--repeats", type=int, default=7, help="timing repeats (best is kept)")
+    args = parser.parse_args(argv)
+    out = run(args.scene, args.repeats)
+    if args.json:
+        print(json.dumps(plant.jsonable(out), allow_nan=False))
+        return
+    for c in out["cases"]:
+        print(
+            f"{out['scene']} dt={c['dt_s']:g}s samples={c['samples']:6d} modes={c['n_modes']} "
+            f"gauss={c['quadrature_points']}: simulate {c['simulate_s'] * 1e3:7.2f} ms "
+            f"(cold {c['simulate_cold_s'] * 1e3:6.2f}; choice {c['choice_s'] * 1e3:5.2f}, "
+            f"run {c['run_s'] * 1e3:6.2f})  floor {c['floor_s'] * 1e3:6.2f} ms  "
+            f"ratio {c['simulate_over_floor']:5.2f}  BDF ({c['bdf_nodes']} nodes) "
+            f"{c['bdf_s'] * 1e3:7.1f} ms = {c['bdf_over_simulate']:6.1f}x simulate; "
+            f"vs BDF {c['max_dT_heater_vs_bdf_K']:.1e} K, {c['max_dR_rel_vs_bdf']:.1e} rel"
+        )
+    acc = out["acceptance"]
+    print(
+        f"acceptance: 1 s output BDF / simulate = {acc['bdf_over_simulate_1s']:.0f} "
+        f"(target >= 100); 1 ms output simulate / floor = {acc['simulate_over_floor_1ms']:.2f} "
+        "(target <= 2)"
+    )
 
 
 if __name__ == "__main__":

@@ -10,8 +10,9 @@ For one scene the study times and scores
   default cell counts, default integrator tolerances),
 * the automatic choice :func:`plant.simulate` (its ``info`` gives the fidelity it picked).
 
-Errors are measured against a *truth*: the reference solver on 8× and 16× its default cell counts
-with tight integrator tolerances, Richardson-extrapolated (the scheme is second order) by
+Errors are measured against a *truth*: the reference solver on 4× and 8× its default cell counts
+(the default mesh is chosen from the scene's tolerance, so the truth's mesh scales with it; rtol
+1e-8, as in the scene-family study), Richardson-extrapolated (the scheme is second order) by
 :func:`plant.truth.reference_truth`, and
 cross-checked against a 400-mode modal run with 64 Gauss points; the two must agree far below the
 scene's tolerance for the table to mean anything, and their discrepancy is reported.
@@ -67,8 +68,8 @@ MODE_COUNTS: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 #: Multiples of the reference solver's default cell counts.
 REFERENCE_FACTORS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0)
 #: Refinements (× default cells) of the two reference runs extrapolated into the truth.
-_TRUTH_FACTORS = (8, 16)
-_TRUTH_RTOL = 1e-10
+_TRUTH_FACTORS = (4, 8)
+_TRUTH_RTOL = 1e-8
 _TRUTH_ATOL = 1e-8  # [K]
 
 
@@ -227,8 +228,10 @@ def truth_run(scene: Scene, times: NDArray[np.float64] | None = None) -> Truth:
     Returns
     -------
     Truth
-        T_heater [°C] and curvature [1/m] as (4 y₁₆ − y₈) / 3 of the reference runs on 8× and
-        16× the default cells (rtol 1e-10, atol 1e-8 K).
+        T_heater [°C] and curvature [1/m] as (4 y₈ − y₄) / 3 of the reference runs on 4× and
+        8× the default cells (rtol 1e-8, atol 1e-8 K; tighter tolerances stall the integrator's
+        Newton iteration on these meshes: 8× at rtol 1e-10 took 24.5 s on
+        ``paper-calibrated-pulsed``, at 1e-8 about 2.5 s).
     """
     t = scene.simulation.times if times is None else np.asarray(times, dtype=float)
     reference = reference_truth(scene, t, _TRUTH_FACTORS, rtol=_TRUTH_RTOL, atol=_TRUTH_ATOL)

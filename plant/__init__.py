@@ -22,6 +22,7 @@ from .design_sweeps import RESULT_COLUMNS, DesignSweep, design_sweep
 from .drive import schedule_segments
 from .export import nlsys_response, output_points, to_nlsys, to_statespace
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
+from .fidelity_cache import clear_fidelity_cache, fidelity_cache_info
 from .jsonable import finite_or_none, jsonable
 from .layout import OutputGroups, OutputLayout
 from .model import Plant, response_time
@@ -91,11 +92,13 @@ __all__ = [
     "bundled_scenes",
     "calibrate",
     "choose_fidelity",
+    "clear_fidelity_cache",
     "curvature_from_resultants",
     "curvature_map",
     "design_sweep",
     "dump_scene_toml",
     "eigenstrain",
+    "fidelity_cache_info",
     "finite_or_none",
     "jsonable",
     "lag_integral",

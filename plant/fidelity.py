@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .drive import HeaterSegments, output_horizon
+from .fidelity_cache import ThermalProblem, thermal_problem
 from .modal_error import (
     SwitchMemory,
     modal_error_bound,
@@ -39,7 +40,7 @@ from .modal_error import (
     switch_memory,
 )
 from .model import Plant
-from .modes import ModalBasis, ThermalStack, modal_basis
+from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
 from .radius_bound import radius_error_bound
 from .scene import Scene
@@ -154,6 +155,7 @@ class _Chooser:
         self.scene, self.correction = scene, correction
         self.tol = scene.simulation.tolerance
         self.stack = ThermalStack.from_scene(scene)
+        self.problem: ThermalProblem = thermal_problem(scene, self.stack)
         if basis is not None and not _same_stack(basis.stack, self.stack):
             raise ValueError("basis: it was computed for another stack than the scene's")
         self.basis = basis
@@ -176,7 +178,7 @@ class _Chooser:
         """The candidate pool of ``size`` modes (from the given basis where it covers them)."""
         if self.basis is not None and self.basis.n_modes >= size:
             return self.basis.truncate(size)
-        return modal_basis(self.stack, size)
+        return self.problem.pool(size)
 
     def temperature_bounds(self) -> NDArray[np.float64]:
         """:func:`modal_error_bound` [K] on the current pool."""
@@ -211,9 +213,21 @@ class _Chooser:
         )
 
     def quadrature_check(self, n: int) -> QuadratureCheck:
-        """The measured quadrature error on the ``n``-mode model of the current pool."""
+        """The measured quadrature error on the ``n``-mode model of the current pool.
+
+        The schedule-independent node data (curvature maps, mode shapes and steady profile at
+        the Gauss nodes) come from the thermal problem's cache.
+        """
+        big = self.big
+        own = self.basis is None  # the problem's own pools: their node data are reused
         return QuadratureCheck(
-            self.scene, self.big, self.correction, self.sorted_t, n, self.segments
+            self.scene,
+            big,
+            self.correction,
+            self.sorted_t,
+            n,
+            self.segments,
+            node_data=(lambda points: self.problem.quadrature_nodes(points, big)) if own else None,
         )
 
     def first_quadrature(self, quadrature_points: int | None) -> None:
@@ -236,12 +250,16 @@ class _Chooser:
     def radius_of(self, modes: int, points: int) -> tuple[Plant, dict[str, float]]:
         """The plant of ``modes`` modes and ``points`` Gauss points, and its radius bound."""
         big = self.big
-        built = Plant.build(self.scene, modes, self.correction, points, basis=big)
+        terms = None
+        if self.basis is None:  # the problem's own pools: its plants are reused
+            built, terms = self.problem.plant(self.scene, modes, self.correction, points, big)
+        else:
+            built = Plant.build(self.scene, modes, self.correction, points, basis=big)
         starts, levels = self.segments.starts, self.segments.levels
         if big.n_modes not in self.memory:
             self.memory[big.n_modes] = SwitchMemory(starts, levels, big.rates)
         bound = radius_error_bound(
-            built, big, starts, levels, self.sorted_t, self.memory[big.n_modes]
+            built, big, starts, levels, self.sorted_t, self.memory[big.n_modes], terms
         )
         return built, bound
 

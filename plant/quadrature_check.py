@@ -13,6 +13,8 @@ missed (the refinement makes that unlikely).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -22,7 +24,7 @@ from .modes import ModalBasis, steady_profile
 from .response import modal_states
 from .scene import Scene
 
-__all__ = ["QUADRATURE_CANDIDATES", "QUADRATURE_REFERENCE", "QuadratureCheck"]
+__all__ = ["QUADRATURE_CANDIDATES", "QUADRATURE_REFERENCE", "QuadratureCheck", "quadrature_nodes"]
 
 #: Gauss counts the quadrature choice tries, in order.
 QUADRATURE_CANDIDATES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
@@ -34,6 +36,32 @@ _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 
 # (curvature map, mode shapes at its nodes, static correction per unit u or None, steady rise)
 _Nodes = tuple[CurvatureMap, NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64]]
+# (curvature map, the pool's mode shapes at its nodes, steady rise per unit u [K])
+PoolNodes = tuple[CurvatureMap, NDArray[np.float64], NDArray[np.float64]]
+
+
+def quadrature_nodes(scene: Scene, pool: ModalBasis, points: int) -> PoolNodes:
+    """The schedule-independent node data of ``points`` Gauss points for a pool of modes.
+
+    Parameters
+    ----------
+    scene : Scene
+        Layers, ambient and heater (its schedule is not used).
+    pool : ModalBasis
+        The modes; a model of its first N modes uses the first N columns of the shapes.
+    points : int
+        Gauss points across each active layer.
+
+    Returns
+    -------
+    tuple
+        (curvature map, mode shapes at its nodes (nodes, pool modes), steady rise per unit u at
+        its nodes [K]).
+    """
+    cmap = curvature_map(scene.layers, scene.environment.ambient, points)
+    shapes = pool.shapes(cmap.z)
+    steady = steady_profile(pool.stack, scene.heater.interface, cmap.z) * scene.heater.flux
+    return cmap, shapes, steady
 
 
 def _quadrature_samples(t: NDArray[np.float64], starts: NDArray[np.float64]) -> NDArray[np.int64]:
@@ -111,6 +139,9 @@ class QuadratureCheck:
         N, the modes of the model whose profile is integrated.
     segments : HeaterSegments
         The heater input over the output times.
+    node_data : callable, optional
+        ``points -> quadrature_nodes(scene, pool, points)`` from a cache (computed here when
+        absent).
     """
 
     def __init__(
@@ -121,6 +152,7 @@ class QuadratureCheck:
         sorted_t: NDArray[np.float64],
         n_modes: int,
         segments: HeaterSegments,
+        node_data: Callable[[int], PoolNodes] | None = None,
     ) -> None:
         basis = pool.truncate(n_modes)
         self.scene = scene
@@ -131,6 +163,8 @@ class QuadratureCheck:
         self.gains = basis.shapes([scene.heater_z])[0] * scene.heater.flux
         self.dc_gain = self.gains / basis.rates
         self.sorted_t = sorted_t
+        self.pool = pool
+        self.node_data = node_data
         self._nodes: dict[int, _Nodes] = {}
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
@@ -143,11 +177,11 @@ class QuadratureCheck:
         steady rise per unit u [K]).
         """
         if points not in self._nodes:
-            scene = self.scene
-            cmap = curvature_map(scene.layers, scene.environment.ambient, points)
-            shapes = self.basis.shapes(cmap.z)
-            steady = steady_profile(self.basis.stack, scene.heater.interface, cmap.z)
-            steady *= scene.heater.flux
+            if self.node_data is None:
+                cmap, pool_shapes, steady = quadrature_nodes(self.scene, self.pool, points)
+            else:
+                cmap, pool_shapes, steady = self.node_data(points)
+            shapes = pool_shapes[:, : self.basis.n_modes]  # the same values as basis.shapes
             feed = steady - shapes @ self.dc_gain if self.correction else None
             self._nodes[points] = (cmap, shapes, feed, steady)
         return self._nodes[points]

@@ -45,7 +45,7 @@ from .model import Plant
 from .modes import ModalBasis
 from .response import modal_outputs
 
-__all__ = ["radius_error_bound"]
+__all__ = ["NodeTerms", "radius_error_bound"]
 
 _RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
 
@@ -113,8 +113,8 @@ def _groups(count: int) -> list[tuple[int, int]]:
     return out
 
 
-class _NodeBound:
-    """The per-sample bound on Δκ / |κ| of one plant against a pool, and its cheap upper bound.
+class NodeTerms:
+    """The schedule-independent part of the radius bound of one plant against a pool.
 
     Parameters
     ----------
@@ -122,38 +122,21 @@ class _NodeBound:
         The N-mode plant (it has curvature nodes).
     pool : ModalBasis
         At least N modes of the same stack.
-    starts, levels : ndarray
-        Input segments.
-    memory : SwitchMemory, optional
-        Switch memory of ``pool.rates`` on these segments (built when absent).
     """
 
-    def __init__(
-        self,
-        plant: Plant,
-        pool: ModalBasis,
-        starts: NDArray[np.float64],
-        levels: NDArray[np.float64],
-        memory: SwitchMemory | None,
-    ) -> None:
+    def __init__(self, plant: Plant, pool: ModalBasis) -> None:
         cmap = plant.curvature
         scene = plant.scene
-        self.plant, self.starts, self.levels = plant, starts, levels
         self.correction = plant.static_correction
         modes, terms = node_error_terms(
             pool, plant.n_modes, cmap.z, scene.heater_z, scene.heater.flux
         )
-        self.modes, self.terms = modes, terms
+        self.modes, self.terms, self.pool_rates = modes, terms, pool.rates
         self.amp = np.abs(terms)  # (r, p): |e(zᵢ)| ≤ Σ_terms amp · S
         self.lever = cmap.weights * (cmap.section.neutral_axis - cmap.z) / cmap.section.bending
         self.c_abs = np.abs(self.lever)  # |c′ᵢ|
         self.tables = _strain_tables(cmap)
         weight = self.amp @ (self.c_abs * _steepest_slopes(self.tables, cmap.z.size))  # [1/m]
-        if self.correction:
-            self.table = memory if memory is not None else SwitchMemory(starts, levels, pool.rates)
-            self.signed = SwitchMemory(starts, levels, pool.rates[modes[:-1]], signed=True)
-        # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
-        self.u_max = float(np.max(np.abs(levels), initial=0.0))
         # cheap bound: each group of terms at its slowest rate, the steepest slope, R = 1 m
         groups = _groups(modes.size)
         self.group_modes = np.array([modes[a] for a, _ in groups], dtype=np.int64)
@@ -161,6 +144,43 @@ class _NodeBound:
         nodes = plant.layout.nodes
         self.rows = plant.output_matrix[nodes]
         self.feed = plant.feedthrough[nodes] if self.correction else None
+
+
+class _NodeBound:
+    """The per-sample bound on Δκ / |κ| of one plant against a pool, and its cheap upper bound.
+
+    Parameters
+    ----------
+    plant : Plant
+        The N-mode plant (it has curvature nodes).
+    fixed : NodeTerms
+        Its schedule-independent terms against the pool.
+    starts, levels : ndarray
+        Input segments.
+    memory : SwitchMemory, optional
+        Switch memory of the pool's rates on these segments (built when absent).
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        fixed: NodeTerms,
+        starts: NDArray[np.float64],
+        levels: NDArray[np.float64],
+        memory: SwitchMemory | None,
+    ) -> None:
+        self.plant, self.starts, self.levels = plant, starts, levels
+        self.correction = fixed.correction
+        self.modes, self.terms, self.amp = fixed.modes, fixed.terms, fixed.amp
+        self.lever, self.c_abs, self.tables = fixed.lever, fixed.c_abs, fixed.tables
+        self.group_modes, self.group_weight = fixed.group_modes, fixed.group_weight
+        self.rows, self.feed = fixed.rows, fixed.feed
+        rates = fixed.pool_rates
+        if self.correction:
+            self.table = memory if memory is not None else SwitchMemory(starts, levels, rates)
+            self.signed = SwitchMemory(starts, levels, rates[self.modes[:-1]], signed=True)
+        # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
+        self.u_max = float(np.max(np.abs(levels), initial=0.0))
 
     def memory(self, t: NDArray[np.float64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
         """Switch memory [-] at ``t`` of pool modes ``cols`` (without the correction: max u)."""
@@ -219,6 +239,7 @@ def radius_error_bound(
     levels: ArrayLike,
     times: ArrayLike,
     memory: SwitchMemory | None = None,
+    terms: NodeTerms | None = None,
 ) -> dict[str, float]:
     """Bound on the largest relative radius error of the modal truncation (module docstring).
 
@@ -234,6 +255,8 @@ def radius_error_bound(
         Output times [s].
     memory : SwitchMemory, optional
         Switch memory table of ``pool.rates`` on these segments (built when absent).
+    terms : NodeTerms, optional
+        ``NodeTerms(plant, pool)`` from a cache (built when absent).
 
     Returns
     -------
@@ -253,7 +276,8 @@ def radius_error_bound(
     none = {"radius_rel": 0.0, "curvature_1_per_m": 0.0, "samples_evaluated": 0.0}
     if plant.curvature.z.size == 0:
         return none
-    return _largest_bound(_NodeBound(plant, pool, s, u, memory), sorted_times(t), s, none)
+    fixed = NodeTerms(plant, pool) if terms is None else terms
+    return _largest_bound(_NodeBound(plant, fixed, s, u, memory), sorted_times(t), s, none)
 
 
 def _largest_bound(

@@ -1,0 +1,230 @@
+"""What the fidelity choice reuses between calls: the schedule-independent data of a problem.
+
+A *thermal problem* is everything about a scene except its schedule, its horizon, output spacing
+and tolerance, its name and its control and uncertainty tables: the layers, the environment, the
+heater's geometry and power, and any other scene data (:func:`thermal_key` walks the scene's
+dataclasses generically, so a field added to the scene later is part of the key without a change
+here).  For one thermal problem :func:`thermal_problem` keeps, computed on first use:
+
+- the candidate pools of modes (:func:`plant.modes.modal_basis`, shared by all problems on the
+  same :class:`~plant.modes.ThermalStack`),
+- the plants the choice builds (modes, static correction, Gauss points) and the
+  schedule-independent terms of their radius bounds (:class:`plant.radius_bound.NodeTerms`),
+- the node data of the quadrature check (:func:`plant.quadrature_check.quadrature_nodes`: the
+  curvature map, the pool's mode shapes and the steady rise at the Gauss nodes of each count).
+
+The cache holds at most :data:`CACHE_SIZE` problems (least recently used dropped first) and is
+keyed by the exact values (no hash of them), so a result is never taken from another problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from typing import Any, Generic, TypeVar
+
+import numpy as np
+
+from .model import Plant
+from .modes import ModalBasis, ThermalStack, modal_basis
+from .quadrature_check import PoolNodes, quadrature_nodes
+from .radius_bound import NodeTerms
+from .scene import Scene
+
+__all__ = [
+    "CACHE_SIZE",
+    "ThermalProblem",
+    "clear_fidelity_cache",
+    "fidelity_cache_info",
+    "thermal_key",
+    "thermal_problem",
+]
+
+#: Thermal problems kept (least recently used dropped first).
+CACHE_SIZE = 64
+_PLANTS_PER_PROBLEM = 32
+_NODES_PER_PROBLEM = 32
+_POOLS_KEPT = 64
+
+# Scene data that is not part of the thermal problem (paths of dataclass field names).
+_NOT_THERMAL: frozenset[tuple[str, ...]] = frozenset(
+    {
+        ("name",),
+        ("control",),
+        ("uncertainty",),
+        ("heater", "schedule"),
+        ("simulation", "duration"),
+        ("simulation", "dt"),
+        ("simulation", "tolerance"),
+    }
+)
+
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
+
+
+class _Lru(Generic[K, V]):
+    """A bounded least-recently-used map with hit and miss counts (thread-safe)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.items: OrderedDict[K, V] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+        self.lock = threading.Lock()
+
+    def get(self, key: K, make: Callable[[], V]) -> V:
+        """The value of ``key``, made (and stored) on a miss."""
+        with self.lock:
+            if key in self.items:
+                self.items.move_to_end(key)
+                self.hits += 1
+                return self.items[key]
+            self.misses += 1
+        value = make()  # outside the lock: making may take milliseconds
+        with self.lock:
+            self.items[key] = value
+            self.items.move_to_end(key)
+            while len(self.items) > self.size:
+                self.items.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        """Drop every entry and reset the counts."""
+        with self.lock:
+            self.items.clear()
+            self.hits = self.misses = 0
+
+
+def _canonical(value: Any, path: tuple[str, ...]) -> Hashable:
+    """A hashable, exact image of ``value`` with the non-thermal fields left out."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return (
+            type(value).__qualname__,
+            tuple(
+                (f.name, _canonical(getattr(value, f.name), (*path, f.name)))
+                for f in dataclasses.fields(value)
+                if (*path, f.name) not in _NOT_THERMAL
+            ),
+        )
+    if isinstance(value, np.ndarray):
+        return ("ndarray", value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, tuple | list):
+        return tuple(_canonical(v, path) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((str(k), _canonical(v, path)) for k, v in value.items()))
+    if isinstance(value, float | np.floating):
+        return ("float", float(value).hex())  # -0.0 and 0.0 differ; NaN equals NaN
+    if value is None or isinstance(value, str | int | bool | np.integer | np.bool_):
+        return value if not isinstance(value, np.generic) else value.item()
+    return ("repr", repr(value))
+
+
+def thermal_key(scene: Scene) -> Hashable:
+    """The key of a scene's thermal problem (module docstring): equal iff the data are equal.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    Hashable
+        An exact image of every scene field except the name, the schedule, the horizon, the
+        output spacing, the tolerance and the control and uncertainty tables.
+    """
+    return _canonical(scene, ())
+
+
+def _stack_key(stack: ThermalStack) -> Hashable:
+    """Exact image of a stack (every dataclass field)."""
+    return _canonical(stack, ("stack",))
+
+
+_POOLS: _Lru[Hashable, ModalBasis] = _Lru(_POOLS_KEPT)
+
+
+class ThermalProblem:
+    """The schedule-independent data of one thermal problem, computed on first use.
+
+    Parameters
+    ----------
+    scene : Scene
+        Any scene of the problem (its schedule, horizon and tolerance are not used).
+    stack : ThermalStack, optional
+        The scene's stack (built when absent).
+    """
+
+    def __init__(self, scene: Scene, stack: ThermalStack | None = None) -> None:
+        self.scene = scene
+        self.stack = ThermalStack.from_scene(scene) if stack is None else stack
+        self._stack_key = _stack_key(self.stack)
+        self._plants: _Lru[tuple[int, bool, int, int], tuple[Plant, NodeTerms]] = _Lru(
+            _PLANTS_PER_PROBLEM
+        )
+        self._nodes: _Lru[tuple[int, int], PoolNodes] = _Lru(_NODES_PER_PROBLEM)
+
+    def pool(self, size: int) -> ModalBasis:
+        """The first ``size`` modes of the stack (:func:`plant.modes.modal_basis`)."""
+        return _POOLS.get((self._stack_key, int(size)), lambda: modal_basis(self.stack, size))
+
+    def plant(
+        self, scene: Scene, n_modes: int, correction: bool, points: int, pool: ModalBasis
+    ) -> tuple[Plant, NodeTerms]:
+        """``Plant.build(scene, n_modes, correction, points, basis=pool)`` and its radius terms.
+
+        Reused; ``pool`` must be :meth:`pool` of this problem.  The plant carries ``scene`` (the
+        caller's schedule and tolerance).
+        """
+
+        def make() -> tuple[Plant, NodeTerms]:
+            built = Plant.build(self.scene, n_modes, correction, points, basis=pool)
+            return built, NodeTerms(built, pool)
+
+        key = (int(n_modes), bool(correction), int(points), pool.n_modes)
+        built, terms = self._plants.get(key, make)
+        if built.scene is not scene:
+            built = dataclasses.replace(built, scene=scene)
+        return built, terms
+
+    def quadrature_nodes(self, points: int, pool: ModalBasis) -> PoolNodes:
+        """:func:`plant.quadrature_check.quadrature_nodes` of ``points`` on ``pool``, reused.
+
+        ``pool`` must be :meth:`pool` of this problem (keyed by its size).
+        """
+        key = (int(points), pool.n_modes)
+        return self._nodes.get(key, lambda: quadrature_nodes(self.scene, pool, points))
+
+
+_PROBLEMS: _Lru[Hashable, ThermalProblem] = _Lru(CACHE_SIZE)
+
+
+def thermal_problem(scene: Scene, stack: ThermalStack | None = None) -> ThermalProblem:
+    """The cached :class:`ThermalProblem` of ``scene`` (made on a miss).
+
+    Parameters
+    ----------
+    scene : Scene
+    stack : ThermalStack, optional
+        The scene's stack, if the caller has it (used on a miss).
+    """
+    return _PROBLEMS.get(thermal_key(scene), lambda: ThermalProblem(scene, stack))
+
+
+def fidelity_cache_info() -> dict[str, int]:
+    """Counts of the thermal-problem cache: ``hits``, ``misses``, ``size``, ``max_size``."""
+    with _PROBLEMS.lock:
+        return {
+            "hits": _PROBLEMS.hits,
+            "misses": _PROBLEMS.misses,
+            "size": len(_PROBLEMS.items),
+            "max_size": _PROBLEMS.size,
+        }
+
+
+def clear_fidelity_cache() -> None:
+    """Empty the thermal-problem cache and the shared pools of modes."""
+    _PROBLEMS.clear()
+    _POOLS.clear()
