@@ -219,7 +219,6 @@ class _Chooser:
         the Gauss nodes) come from the thermal problem's cache.
         """
         big = self.big
-        own = self.basis is None  # the problem's own pools: their node data are reused
         return QuadratureCheck(
             self.scene,
             big,
@@ -227,7 +226,7 @@ class _Chooser:
             self.sorted_t,
             n,
             self.segments,
-            node_data=(lambda points: self.problem.quadrature_nodes(points, big)) if own else None,
+            node_data=lambda points: self.problem.quadrature_nodes(points, big),
         )
 
     def first_quadrature(self, quadrature_points: int | None) -> None:
@@ -250,11 +249,7 @@ class _Chooser:
     def radius_of(self, modes: int, points: int) -> tuple[Plant, dict[str, float]]:
         """The plant of ``modes`` modes and ``points`` Gauss points, and its radius bound."""
         big = self.big
-        terms = None
-        if self.basis is None:  # the problem's own pools: its plants are reused
-            built, terms = self.problem.plant(self.scene, modes, self.correction, points, big)
-        else:
-            built = Plant.build(self.scene, modes, self.correction, points, basis=big)
+        built, terms = self.problem.plant(self.scene, modes, self.correction, points, big)
         starts, levels = self.segments.starts, self.segments.levels
         if big.n_modes not in self.memory:
             self.memory[big.n_modes] = SwitchMemory(starts, levels, big.rates)

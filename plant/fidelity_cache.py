@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any, Generic, TypeVar
@@ -122,6 +123,27 @@ def _canonical(value: Any, path: tuple[str, ...]) -> Hashable:
     return ("repr", repr(value))
 
 
+# the key of recently seen scene objects (scenes are frozen: a scene's key never changes)
+_KEYS: weakref.WeakKeyDictionary[Scene, Hashable] = weakref.WeakKeyDictionary()
+_KEYS_LOCK = threading.Lock()
+
+
+def _key_of(scene: Scene) -> Hashable:
+    """:func:`thermal_key`, remembered per scene object."""
+    with _KEYS_LOCK:
+        try:
+            return _KEYS[scene]
+        except (KeyError, TypeError):
+            pass
+    key = thermal_key(scene)
+    with _KEYS_LOCK:
+        try:
+            _KEYS[scene] = key
+        except TypeError:  # not weakly referenceable
+            pass
+    return key
+
+
 def thermal_key(scene: Scene) -> Hashable:
     """The key of a scene's thermal problem (module docstring): equal iff the data are equal.
 
@@ -146,6 +168,11 @@ def _stack_key(stack: ThermalStack) -> Hashable:
 _POOLS: _Lru[Hashable, ModalBasis] = _Lru(_POOLS_KEPT)
 
 
+def _pool_key(pool: ModalBasis) -> bytes:
+    """The rates of a pool of one stack: the shapes follow from them mode by mode."""
+    return pool.rates.tobytes()
+
+
 class ThermalProblem:
     """The schedule-independent data of one thermal problem, computed on first use.
 
@@ -161,10 +188,10 @@ class ThermalProblem:
         self.scene = scene
         self.stack = ThermalStack.from_scene(scene) if stack is None else stack
         self._stack_key = _stack_key(self.stack)
-        self._plants: _Lru[tuple[int, bool, int, int], tuple[Plant, NodeTerms]] = _Lru(
+        self._plants: _Lru[tuple[int, bool, int, bytes], tuple[Plant, NodeTerms]] = _Lru(
             _PLANTS_PER_PROBLEM
         )
-        self._nodes: _Lru[tuple[int, int], PoolNodes] = _Lru(_NODES_PER_PROBLEM)
+        self._nodes: _Lru[tuple[int, bytes], PoolNodes] = _Lru(_NODES_PER_PROBLEM)
 
     def pool(self, size: int) -> ModalBasis:
         """The first ``size`` modes of the stack (:func:`plant.modes.modal_basis`)."""
@@ -175,15 +202,16 @@ class ThermalProblem:
     ) -> tuple[Plant, NodeTerms]:
         """``Plant.build(scene, n_modes, correction, points, basis=pool)`` and its radius terms.
 
-        Reused; ``pool`` must be :meth:`pool` of this problem.  The plant carries ``scene`` (the
-        caller's schedule and tolerance).
+        Reused for the same pool values (a pool of this problem's stack, e.g. :meth:`pool` or a
+        shared basis of a scene sweep).  The plant carries ``scene`` (the caller's schedule and
+        tolerance).
         """
 
         def make() -> tuple[Plant, NodeTerms]:
             built = Plant.build(self.scene, n_modes, correction, points, basis=pool)
             return built, NodeTerms(built, pool)
 
-        key = (int(n_modes), bool(correction), int(points), pool.n_modes)
+        key = (int(n_modes), bool(correction), int(points), _pool_key(pool))
         built, terms = self._plants.get(key, make)
         if built.scene is not scene:
             built = dataclasses.replace(built, scene=scene)
@@ -192,9 +220,9 @@ class ThermalProblem:
     def quadrature_nodes(self, points: int, pool: ModalBasis) -> PoolNodes:
         """:func:`plant.quadrature_check.quadrature_nodes` of ``points`` on ``pool``, reused.
 
-        ``pool`` must be :meth:`pool` of this problem (keyed by its size).
+        ``pool``: a pool of this problem's stack (keyed by its values).
         """
-        key = (int(points), pool.n_modes)
+        key = (int(points), _pool_key(pool))
         return self._nodes.get(key, lambda: quadrature_nodes(self.scene, pool, points))
 
 
@@ -210,7 +238,7 @@ def thermal_problem(scene: Scene, stack: ThermalStack | None = None) -> ThermalP
     stack : ThermalStack, optional
         The scene's stack, if the caller has it (used on a miss).
     """
-    return _PROBLEMS.get(thermal_key(scene), lambda: ThermalProblem(scene, stack))
+    return _PROBLEMS.get(_key_of(scene), lambda: ThermalProblem(scene, stack))
 
 
 def fidelity_cache_info() -> dict[str, int]:
