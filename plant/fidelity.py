@@ -19,6 +19,10 @@ N grows until the sum fits (``info["fidelity"]["n_modes"]`` says which tolerance
 
 ``info["estimated_error"]["radius_rel"]`` is the sum of the modal radius bound
 (``radius_rel_modal``) and the quadrature estimate (``quadrature_rel``).
+
+What does not depend on the schedule or the output times (the candidate pools, the quadrature
+check's node data, the candidate plants and their radius-bound terms) is computed once per
+thermal problem and reused (:mod:`plant.fidelity_cache`); the choice is the same either way.
 """
 
 from __future__ import annotations
