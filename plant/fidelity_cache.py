@@ -8,8 +8,9 @@ here).  For one thermal problem :func:`thermal_problem` keeps, computed on first
 
 - the candidate pools of modes (:func:`plant.modes.modal_basis`, shared by all problems on the
   same :class:`~plant.modes.ThermalStack`),
-- the plants the choice builds (modes, static correction, Gauss points) and the
-  schedule-independent terms of their radius bounds (:class:`plant.radius_bound.NodeTerms`),
+- the plants of up to 32 modes the choice builds (modes, static correction, Gauss points; the
+  last 8 used) and the schedule-independent terms of their radius bounds
+  (:class:`plant.radius_bound.NodeTerms`),
 - the node data of the quadrature check (:func:`plant.quadrature_check.quadrature_nodes`: the
   curvature map, the pool's mode shapes and the steady rise at the Gauss nodes of each count).
 
@@ -45,8 +46,10 @@ __all__ = [
 
 #: Thermal problems kept (least recently used dropped first).
 CACHE_SIZE = 64
-_PLANTS_PER_PROBLEM = 32
-_NODES_PER_PROBLEM = 32
+# memory: a plant of N ≤ 32 modes holds at most about 400 × 32 output-matrix entries (100 kB)
+_PLANTS_PER_PROBLEM = 8
+_PLANT_MODES_KEPT = 32  # larger plants (the radius search's) are built again when needed
+_NODES_PER_PROBLEM = 16
 _POOLS_KEPT = 64
 
 # Scene data that is not part of the thermal problem (paths of dataclass field names).
@@ -207,12 +210,14 @@ class ThermalProblem:
         tolerance).
         """
 
-        def make() -> tuple[Plant, NodeTerms]:
-            built = Plant.build(self.scene, n_modes, correction, points, basis=pool)
+        def make(owner: Scene) -> tuple[Plant, NodeTerms]:
+            built = Plant.build(owner, n_modes, correction, points, basis=pool)
             return built, NodeTerms(built, pool)
 
+        if n_modes > _PLANT_MODES_KEPT:
+            return make(scene)
         key = (int(n_modes), bool(correction), int(points), _pool_key(pool))
-        built, terms = self._plants.get(key, make)
+        built, terms = self._plants.get(key, lambda: make(self.scene))
         if built.scene is not scene:
             built = dataclasses.replace(built, scene=scene)
         return built, terms

@@ -153,3 +153,14 @@ def test_the_cache_is_bounded() -> None:
     info = fidelity_cache.fidelity_cache_info()
     assert info["size"] == info["max_size"] == fidelity_cache.CACHE_SIZE
     assert info["misses"] == fidelity_cache.CACHE_SIZE + 5
+
+
+def test_the_radius_driven_mode_search_is_the_same_warm() -> None:
+    """A tight radius tolerance makes the choice search more modes (plants beyond the cache's)."""
+    data: dict[str, Any] = plant.scene_to_dict(plant.load_scene("paper-printed-pulsed"))
+    data["simulation"].update(duration=26.0, dt=1e-3)
+    data["simulation"]["tolerance"] = {"temperature": 1.0, "radius": 1e-4}
+    sc = plant.load_scene(data)
+    cold = plant.simulate(sc)
+    assert "radius" in cold.info["fidelity"]["n_modes"]
+    _same(plant.simulate(sc), cold)
