@@ -35,6 +35,11 @@ _CHUNK_ELEMENTS = 1 << 21
 # of tile lengths [samples]
 _TILE_WORK = 1 << 17
 _TILE_RANGE = (256, 4096)
+# Up to this many samples the direct evaluation (one exponential per sample and mode, one product
+# for all rows) beats the uniform-grid tiles, whose cost per segment and tile dominates on short
+# grids (measured on paper-calibrated-pulsed: 76 samples 0.135 against 0.525 ms, 3001 samples
+# 0.52 against 0.95 ms, 6001 samples 1.93 against 1.00 ms)
+_DIRECT_MAX_SAMPLES = 2048
 # Samples per block of the peak bound (see _run_peak)
 _BLOCK = 64
 # Magnitudes below _TINY (decay factors, coefficients) are flushed to exact 0: see _decay_table
@@ -308,7 +313,8 @@ def modal_response(
 
     Notes
     -----
-    On a uniform grid the peak is found without evaluating every row at every sample, but it is
+    On a uniform grid of more than 2048 samples the peak is found without evaluating every row at
+    every sample (on shorter grids every row is evaluated directly), but it is
     still the exact maximum over all rows (to rounding): inside a segment each difference
     wᵢ − w_r to a reference row r is a constant plus a sum of decaying exponentials
     Σₙ aₙ e^{−μₙ τ}, so over a block of samples τ ∈ [τa, τb] it is bounded above by the constant
@@ -322,7 +328,7 @@ def modal_response(
         t,
     )
     x_start = segment_start_states(mu, b, s, u, x0)
-    if tt.size > 2:
+    if tt.size > _DIRECT_MAX_SAMPLES:
         steps = np.diff(tt)
         spacing = float(steps[0])
         if spacing > 0 and np.all(np.abs(steps - spacing) <= 1e-9 * max(spacing, float(tt[-1]))):
