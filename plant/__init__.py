@@ -30,6 +30,7 @@ from .export import (
     to_statespace,
 )
 from .fidelity import FidelityChoice, choose_fidelity, modal_error_bound
+from .fidelity_cache import clear_fidelity_cache, fidelity_cache_info
 from .jsonable import finite_or_none, jsonable
 from .layout import OutputGroups, OutputLayout
 from .model import Plant, response_time
@@ -107,11 +108,13 @@ __all__ = [
     "bundled_scenes",
     "calibrate",
     "choose_fidelity",
+    "clear_fidelity_cache",
     "curvature_from_resultants",
     "curvature_map",
     "design_sweep",
     "dump_scene_toml",
     "eigenstrain",
+    "fidelity_cache_info",
     "finite_or_none",
     "initial_condition",
     "jsonable",
