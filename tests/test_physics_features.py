@@ -557,5 +557,5 @@ def test_power_limit_with_two_face_ambients_meets_the_limit_exactly() -> None:
 def test_design_sweep_refuses_contact_resistance_in_base_and_grid() -> None:
     with pytest.raises(ValueError, match="contact_resistance"):
         plant.design_sweep(_variant(layer0={"contact_resistance": 1e-3}), {"h": [10.0, 12.0]})
-    with pytest.raises(ValueError, match="grid key 'layers.0.contact_resistance'"):
+    with pytest.raises(ValueError, match=r"grid key 'layers\.0\.contact_resistance'"):
         plant.design_sweep(_variant(), {"layers.0.contact_resistance": [0.0, 1e-3]})
