@@ -41,6 +41,8 @@ bench: $(STAMP)
 	$(BIN)/python -m experiments.bench_simulate
 	$(BIN)/python -m experiments.bench_control
 	$(BIN)/python -m experiments.bench_design_sweep
+	$(BIN)/python -m experiments.bench_sweep
+	$(BIN)/python -m experiments.bench_certify
 
 clean:
 	rm -rf $(VENV) docs/_build .pytest_cache .mypy_cache .ruff_cache
