@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from .key_paths import parse_key_path
 from .scene_control import Control, parse_control
+from .scene_geometry import StripGeometry, geometry_to_dict, parse_geometry, split_geometry
 from .scene_physics import (
     Environment,
     InitialState,
@@ -218,7 +219,8 @@ class Scene:
     ``uncertainty`` is the ``[uncertainty]`` table (:class:`plant.uncertainty.UncertaintySet`):
     the ranges a real strip's values may take, or None.  ``initial`` is the ``[initial]``
     table (:class:`plant.scene_physics.InitialState`), or None: the steady state with the heater
-    off.
+    off.  ``geometry`` (:class:`plant.scene_geometry.StripGeometry`) is what the strip declares
+    beyond the 1-D model (heater coverage, serpentine, end faces); its defaults are the 1-D model.
     """
 
     name: str
@@ -229,6 +231,7 @@ class Scene:
     control: Control | None = None
     uncertainty: UncertaintySet | None = None
     initial: InitialState | None = None
+    geometry: StripGeometry = field(default_factory=StripGeometry)  # coverage, serpentine, ends
 
     @property
     def boundaries(self) -> NDArray[np.float64]:
@@ -380,6 +383,7 @@ def _piecewise(tab: Mapping[str, Any], key: str) -> Schedule:
 
 
 def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
+    data, raw_geometry = split_geometry(data) if isinstance(data, Mapping) else (data, {})
     top = read_table(
         data, "", _SCENE_KEYS, {"name", "layers", "heater", "environment", "simulation"}
     )
@@ -449,7 +453,9 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
         )
         total = float(sum(layer.thickness for layer in layers))
         initial = parse_initial(top["initial"], len(layers), total, periodic)
-    scene = Scene(name, layers, heater, env, sim, control, initial=initial)
+    strip_length = None if control is None else control.strip_length
+    geometry = parse_geometry(raw_geometry, strip_length, (env.h_bottom, env.h_top))
+    scene = Scene(name, layers, heater, env, sim, control, initial=initial, geometry=geometry)
     if "uncertainty" not in top:
         return scene
     uncertainty = parse_uncertainty(
@@ -725,6 +731,7 @@ def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
             if value is not None:
                 control[key] = value
         out["control"] = control
+    geometry_to_dict(scene.geometry, out)
     if scene.initial is not None:
         out["initial"] = scene.initial.to_dict()
     if scene.uncertainty is not None:

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .drive import HeaterSegments, simulation_segments
 from .fidelity import FidelityChoice, choose_fidelity
+from .ladder_run import simulate_ladder
 from .result import Result
 from .scene import Scene, load_scene
 
@@ -49,10 +50,18 @@ def simulate(
     -------
     Result
         ``info`` reports the fidelity used, how it was chosen, the error estimates and the wall
-        time.
+        time.  A scene declaring a strip geometry beyond the 1-D model (``heater.coverage``, a
+        serpentine, convective ``environment.edges``) goes through the fidelity ladder
+        (:func:`plant.ladder_run.simulate_ladder`): 1-D or the 2-D model, ``info["ladder"]`` says
+        which and why.
     """
     start = time.perf_counter()
     scene = load_scene(scene)
+    if not scene.geometry.one_d:  # a declared strip geometry: the ladder picks 1-D or 2-D
+        return simulate_ladder(
+            scene, simulate, times=times, n_modes=n_modes,
+            static_correction=static_correction, quadrature_points=quadrature_points,
+        )  # fmt: skip
     t = _output_times(scene, times)
     segments = simulation_segments(scene, t)
     choice = choose_fidelity(
