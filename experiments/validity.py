@@ -13,9 +13,11 @@
   run on a mesh refined twice over), and the steady heater temperature against the end faces'
   convection coefficient (the paper's 86.8 °C vs the 1-D model's 87.41 °C);
 
-and writes ``validity.json`` and the figures ``validity_map.png``, ``validity_thermal.png`` into
-``--out`` (default ``out/validity/<scene>``).  The 1-D model does not depend on the strip's length
-(the flux P/A is kept), so every 2-D point is compared with one 1-D run.
+and writes ``validity.json``, ``ladder_tables.json`` (:func:`ladder_tables`, the tables of
+:data:`plant.ladder.VALIDITY_MAP`) and the figures ``validity_map.png``,
+``validity_thermal.png`` into ``--out`` (default ``out/validity/<scene>``).  The 1-D model does
+not depend on the strip's length (the flux P/A is kept), so every 2-D point is compared with one
+1-D run.
 
 The mean curvature is the length average of the 2-D curvature along the strip (what the issue
 asks for); the chord curvature 8δ/ℓ² from the end deflection δ is what a circle through the
@@ -40,6 +42,7 @@ import plant
 from plant.curvature import CURVATURE_FLOOR
 from plant.fem2d import fem2d_simulate, fem2d_steady
 from plant.fem2d_mesh import Fem2dSettings, StressState
+from plant.ladder import decide_model
 
 from .timing import progress
 
@@ -47,6 +50,7 @@ __all__ = [
     "COVERAGES",
     "RATIOS",
     "band_edges",
+    "ladder_tables",
     "main",
     "one_d_reference",
     "paper_strip",
@@ -211,6 +215,46 @@ def paper_strip(scene: plant.Scene, ref: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def ladder_tables(report: dict[str, Any]) -> dict[str, Any]:
+    """The tables of :data:`plant.ladder.VALIDITY_MAP` from a study's report (to refresh it).
+
+    Parameters
+    ----------
+    report : dict
+        As written to ``validity.json`` (``map`` rows; ``serpentine`` rows;
+        ``paper_strip.one_d_steady_T_heater`` [°C]).
+
+    Returns
+    -------
+    dict
+        ``coverage``, ``length_over_thickness``, ``patch_error_K`` (rows: L/H; the larger of the
+        steady and pulsed heater-temperature error magnitudes [K] at insulated ends, plane stress),
+        ``serpentine_pitch_over_thickness``, ``serpentine_error_K`` [K] and ``rise_K`` (the 1-D
+        steady rise over the ambient [K]).
+    """
+    rows = [
+        r for r in report["map"] if r["edges"] == "insulated" and r["stress_state"] == STATES[0]
+    ]
+    cov = sorted({float(r["coverage"]) for r in rows})
+    rat = sorted({float(r["ratio"]) for r in rows})
+    table = np.full((len(rat), len(cov)), np.nan)
+    for r in rows:
+        error = max(abs(r["steady_T_heater_err_K"]), abs(r["pulsed_T_heater_err_K"]))
+        table[rat.index(float(r["ratio"])), cov.index(float(r["coverage"]))] = error
+    serp = sorted(report.get("serpentine", []), key=lambda r: r["pitch_over_thickness"])
+    scene = plant.load_scene(report["scene"])
+    return {
+        "coverage": tuple(cov),
+        "length_over_thickness": tuple(rat),
+        "patch_error_K": tuple(tuple(float(v) for v in row) for row in table),
+        "serpentine_pitch_over_thickness": tuple(float(r["pitch_over_thickness"]) for r in serp),
+        "serpentine_error_K": tuple(
+            max(abs(r["steady_T_heater_err_K"]), abs(r["pulsed_T_heater_err_K"])) for r in serp
+        ),
+        "rise_K": report["paper_strip"]["one_d_steady_T_heater"] - scene.environment.ambient,
+    }
+
+
 def plot_maps(rows: list[dict[str, Any]], tolerance: plant.Tolerance, out: Path) -> list[Path]:
     """Contour maps of the 1-D errors over coverage × L/H; the scene's tolerance drawn bold."""
     import matplotlib
@@ -294,6 +338,8 @@ def _summary(report: dict[str, Any]) -> None:
     ]
     print(f"map points within the scene tolerance: {len(within)} of {len(report['map'])}")
     print(f"study wall time {report['wall_time_s']:.0f} s")
+    decision = decide_model(plant.load_scene(report["scene"]))
+    print(f"the ladder for {report['scene']}: {decision.model} ({decision.reason})")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -320,6 +366,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     report["wall_time_s"] = time.perf_counter() - start
     (out / "validity.json").write_text(json.dumps(plant.jsonable(report), indent=1))
+    (out / "ladder_tables.json").write_text(json.dumps(ladder_tables(report), indent=1))
     for path in plot_maps(report["map"], scene.simulation.tolerance, out):
         progress("validity", f"wrote {path}")
     _summary(report)

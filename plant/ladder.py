@@ -27,8 +27,9 @@ ModelKind = Literal["1d", "fem2d"]
 
 #: The validity map's measured numbers (docs/validity.md; ``python -m experiments.validity``,
 #: ``paper-calibrated-pulsed``, plane stress, mesh ~2 elements per thickness along and 16
-#: through, dt = 0.05 s).  Errors are the larger of the steady and the 75 s pulsed run's max
-#: |ΔT_heater| [K] at insulated ends; ``rise_K`` is the 1-D steady heater rise they refer to.
+#: through, dt = 0.05 s).  Errors are the larger of the steady and the 75 s pulsed run's largest
+#: heater-temperature error magnitude [K] at insulated ends; ``rise_K`` is the 1-D steady heater
+#: rise they refer to.
 VALIDITY_MAP: dict[str, Any] = {
     "source": "docs/validity.md (experiments.validity, paper-calibrated-pulsed, 599 s study)",
     "rise_K": 87.4124 - 25.0,

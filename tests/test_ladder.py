@@ -276,3 +276,44 @@ def test_without_scikit_fem_a_two_d_scene_names_the_extra(
         plant.simulate(_data(heater__coverage=0.6))
     kept = plant.simulate(_data(heater__coverage=0.9999))  # 1-D needs no extra
     assert kept.info["ladder"]["model"] == "1d"
+
+
+def test_ladder_tables_from_a_study_report() -> None:
+    from experiments.validity import ladder_tables
+
+    def row(ratio: float, coverage: float, steady: float, pulsed: float) -> dict[str, Any]:
+        return {
+            "edges": "insulated",
+            "stress_state": "plane_stress",
+            "ratio": ratio,
+            "coverage": coverage,
+            "steady_T_heater_err_K": steady,
+            "pulsed_T_heater_err_K": pulsed,
+        }
+
+    def serpentine(ratio: float, steady: float, pulsed: float) -> dict[str, Any]:
+        return {
+            "pitch_over_thickness": ratio,
+            "steady_T_heater_err_K": steady,
+            "pulsed_T_heater_err_K": pulsed,
+        }
+
+    other = {**row(5.0, 1.0, 9.0, 9.0), "edges": "convective"}
+    report = {
+        "scene": "paper-calibrated-pulsed",
+        "map": [
+            row(5.0, 0.5, -2.0, 1.5),
+            row(5.0, 1.0, 0.0, 0.01),
+            row(20.0, 0.5, -3.0, 4.0),
+            row(20.0, 1.0, 0.0, 0.02),
+            other,
+        ],
+        "serpentine": [serpentine(2.0, -0.5, 0.6), serpentine(1.0, -0.2, 0.1)],
+        "paper_strip": {"one_d_steady_T_heater": 87.5},
+    }
+    tables = ladder_tables(report)
+    assert tables["coverage"] == (0.5, 1.0) and tables["length_over_thickness"] == (5.0, 20.0)
+    assert tables["patch_error_K"] == ((2.0, 0.01), (4.0, 0.02))
+    assert tables["serpentine_pitch_over_thickness"] == (1.0, 2.0)
+    assert tables["serpentine_error_K"] == (0.2, 0.6)
+    assert tables["rise_K"] == 62.5
