@@ -43,6 +43,8 @@ from plant.curvature import CURVATURE_FLOOR
 from plant.fem2d import fem2d_simulate, fem2d_steady
 from plant.fem2d_mesh import Fem2dSettings, StressState
 from plant.ladder import decide_model
+from plant.ladder_run import require_fem
+from plant.scene_geometry import StripGeometry
 
 from .timing import progress
 
@@ -67,9 +69,13 @@ STATES: tuple[StressState, ...] = ("plane_stress", "plane_strain")
 
 
 def _scene(name: str) -> plant.Scene:
-    """The scene with the paper's pulsed horizon."""
+    """The scene's stack with the paper's pulsed horizon, its declared geometry set aside.
+
+    The study sweeps the geometry itself, and its 1-D reference must be the 1-D model.
+    """
     scene = plant.load_scene(name)
-    return replace(scene, simulation=replace(scene.simulation, duration=HORIZON))
+    simulation = replace(scene.simulation, duration=HORIZON)
+    return replace(scene, simulation=simulation, geometry=StripGeometry())
 
 
 def band_edges(
@@ -338,18 +344,24 @@ def _summary(report: dict[str, Any]) -> None:
     ]
     print(f"map points within the scene tolerance: {len(within)} of {len(report['map'])}")
     print(f"study wall time {report['wall_time_s']:.0f} s")
-    decision = decide_model(plant.load_scene(report["scene"]))
-    print(f"the ladder for {report['scene']}: {decision.model} ({decision.reason})")
+    ladder = report["ladder"]
+    print(f"the ladder for {report['scene']}: {ladder['model']} ({ladder['reason']})")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: run the study, write ``validity.json`` and the figures, print a summary."""
-    parser = argparse.ArgumentParser(prog="python -m experiments.validity", description=__doc__)
+def main(argv: Sequence[str] | None = None, prog: str = "python -m experiments.validity") -> int:
+    """Command line: run the study, write ``validity.json`` and the figures, print a summary.
+
+    ``prog`` names the command in the help (``lcegait validity`` from the CLI).  Without
+    scikit-fem it raises :class:`ModuleNotFoundError` naming ``pip install lcegait[fem]``.
+    """
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__)
     parser.add_argument("scene", nargs="?", default="paper-calibrated-pulsed")
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--quick", action="store_true", help="a 3 x 3 map (a smoke run)")
     args = parser.parse_args(argv)
+    require_fem("the validity study")
     start = time.perf_counter()
+    original = plant.load_scene(args.scene)
     scene = _scene(args.scene)
     out = args.out or Path("out/validity") / scene.name
     out.mkdir(parents=True, exist_ok=True)
@@ -358,6 +370,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ratios = (5.0, 31.0, 100.0) if args.quick else RATIOS
     report: dict[str, Any] = {
         "scene": scene.name,
+        "ladder": decide_model(original).to_info(),
         "tol_T": scene.simulation.tolerance.temperature,
         "tol_R": scene.simulation.tolerance.radius,
         "paper_strip": paper_strip(scene, ref),

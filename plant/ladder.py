@@ -21,7 +21,7 @@ import numpy as np
 
 from .scene import Scene
 
-__all__ = ["VALIDITY_MAP", "LadderDecision", "decide_model", "steady_rise"]
+__all__ = ["VALIDITY_MAP", "LadderDecision", "check_one_d", "decide_model", "steady_rise"]
 
 ModelKind = Literal["1d", "fem2d"]
 
@@ -253,3 +253,33 @@ def decide_model(scene: Scene) -> LadderDecision:
         True,
         tuple(checks),
     )
+
+
+def check_one_d(scene: Scene, where: str) -> None:
+    """Refuse a scene the ladder sends to the 2-D model, in a path that only has the 1-D model.
+
+    For the 1-D entry points other than :func:`plant.simulate` (a fidelity choice, a batched
+    sweep, the reference solver, a controller's plant): one call at their top keeps them from
+    silently running the 1-D model on a strip the validity map says it is wrong for.
+
+    Parameters
+    ----------
+    scene : Scene
+        Any scene; one without a declared geometry returns at once.
+    where : str
+        The caller, named in the message (``"plant.choose_fidelity"``).
+
+    Raises
+    ------
+    ValueError
+        Naming ``where``, the decision's reason and :func:`plant.simulate` (which runs the 2-D
+        model).
+    """
+    if scene.geometry.one_d:
+        return
+    decision = decide_model(scene)
+    if decision.model == "fem2d":
+        raise ValueError(
+            f"{where}: scene {scene.name!r} needs the 2-D model ({decision.reason}); "
+            "this path has only the 1-D model: use plant.simulate"
+        )

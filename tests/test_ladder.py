@@ -317,3 +317,12 @@ def test_ladder_tables_from_a_study_report() -> None:
     assert tables["serpentine_pitch_over_thickness"] == (1.0, 2.0)
     assert tables["serpentine_error_K"] == (0.2, 0.6)
     assert tables["rise_K"] == 62.5
+
+
+def test_check_one_d_refuses_only_scenes_that_need_two_d() -> None:
+    from plant.ladder import check_one_d
+
+    check_one_d(plant.load_scene("gait-default"), "here")
+    check_one_d(_scene(heater__coverage=0.9999), "here")  # the map keeps 1-D
+    with pytest.raises(ValueError, match=r"plant\.choose_fidelity: .*2-D model.*plant\.simulate"):
+        check_one_d(_scene(heater__coverage=0.6), "plant.choose_fidelity")
