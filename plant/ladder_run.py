@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import asdict, is_dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -94,10 +94,12 @@ def result_from_fem2d(run: Fem2dResult, decision: LadderDecision | None = None) 
         ``T_heater`` the mean over the heater's footprint [°C], ``T_max`` the hottest point [°C],
         ``curvature`` the mean over the strip's length [1/m]; ``info`` has ``model = "fem2d"``,
         ``end_deflection_m`` [m], ``chord_curvature`` 8δ/ℓ² [1/m], the curvature profile at the
-        last time, the mesh and wall time.
+        last time, the mesh, the settings (as a dict) and wall time.
     """
     length = float(run.info["length_m"])
     info: dict[str, Any] = dict(run.info)
+    if is_dataclass(info.get("settings")):
+        info["settings"] = asdict(info["settings"])  # plain values: info goes to JSON reports
     info.update(
         end_deflection_m=run.end_deflection.copy(),
         chord_curvature=8.0 * run.end_deflection / length**2,

@@ -7,6 +7,7 @@ the plain 1-D path of a scene without the keys.
 
 from __future__ import annotations
 
+import json
 import sys
 import tomllib
 from typing import Any
@@ -241,6 +242,8 @@ def test_coverage_six_tenths_runs_two_d_and_says_why() -> None:
     for name in ("t", "T_heater", "T_max", "curvature"):
         np.testing.assert_array_equal(getattr(result, name), getattr(direct, name))
     np.testing.assert_array_equal(result.info["end_deflection_m"], direct.end_deflection)
+    assert result.info["settings"]["length"] == PAPER_LENGTH
+    json.dumps(plant.jsonable(result.info), allow_nan=False)  # info goes to JSON reports
     assert np.all(result.T_max >= result.T_heater - 1e-12)
     # the partial heater runs hotter than the 1-D model's, as the map says
     one_d = plant.simulate(_data())
