@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bracketed_roots import refine_roots
+from .ladder import check_one_d
 from .modes import SingularPlantError, ThermalStack, _sin2_integral
 from .scene import Scene
 
@@ -49,6 +50,7 @@ def require_batchable(scene: Scene) -> None:
         Naming ``layers[i].contact_resistance`` or ``environment.ambient_bottom`` /
         ``environment.ambient_top``.
     """
+    check_one_d(scene, "the batched design sweep")
     for i, layer in enumerate(scene.layers):
         if layer.contact_resistance != 0.0:
             raise ValueError(

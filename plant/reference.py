@@ -61,6 +61,7 @@ from .curvature import (
     temperature_budget,
 )
 from .drive import schedule_segments
+from .ladder import check_one_d
 from .reference_boundary import FaceConditions, initial_nodes
 from .result import Result
 from .scene import Layer, Scene, load_scene
@@ -557,6 +558,7 @@ def reference_simulate(
     """
     wall0 = _time.perf_counter()
     scene = load_scene(scene)
+    check_one_d(scene, "plant.reference_simulate")
     if method not in ("Radau", "BDF"):
         raise ValueError(f"method must be 'Radau' or 'BDF', got {method!r}")
     t_out = scene.simulation.times if times is None else np.asarray(times, dtype=float)

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from .curvature import curvature_map
 from .drive import schedule_segments
 from .fidelity import choose_fidelity
+from .ladder import check_one_d
 from .model import Plant
 from .modes import ModalBasis, ThermalStack, modal_basis
 from .response import checked_inputs, lag_integral
@@ -223,6 +224,8 @@ def simulate_sweep(
         From :func:`~plant.scene.load_scene` for a member that is not a valid scene.
     """
     loaded = [load_scene(sc) for sc in scenes]
+    for sc in loaded:
+        check_one_d(sc, "plant.simulate_sweep")
     if not loaded:
         raise ValueError("simulate_sweep: scenes is empty")
     grids = [

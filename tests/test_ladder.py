@@ -329,3 +329,14 @@ def test_check_one_d_refuses_only_scenes_that_need_two_d() -> None:
     check_one_d(_scene(heater__coverage=0.9999), "here")  # the map keeps 1-D
     with pytest.raises(ValueError, match=r"plant\.choose_fidelity: .*2-D model.*plant\.simulate"):
         check_one_d(_scene(heater__coverage=0.6), "plant.choose_fidelity")
+
+
+def test_one_d_only_paths_refuse_a_scene_that_needs_2d() -> None:
+    # the reference solver, the scene sweep and the design sweep have only the 1-D model
+    data = _data(heater__coverage=0.6)
+    with pytest.raises(ValueError, match=r"plant\.reference_simulate: .* needs the 2-D model"):
+        plant.reference_simulate(data)
+    with pytest.raises(ValueError, match=r"plant\.simulate_sweep: .* needs the 2-D model"):
+        plant.simulate_sweep([data])
+    with pytest.raises(ValueError, match="batched design sweep: .* needs the 2-D model"):
+        plant.design_sweep(data, {"h": [10.0, 12.0]})
