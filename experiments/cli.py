@@ -151,8 +151,11 @@ def simulation_report(
         The simulation itself.
     """
     import plant
+    from plant.ladder import decide_model
 
     scene = plant.load_scene(scene_source)
+    if not scene.geometry.one_d and decide_model(scene).model == "fem2d" and not reference:
+        return _two_d_report(plant.simulate(scene))
     choice = plant.choose_fidelity(
         scene,
         n_modes=n_modes,
@@ -182,6 +185,27 @@ def simulation_report(
     return report, result
 
 
+def _two_d_report(result: Any) -> tuple[dict[str, Any], Any]:
+    """:func:`simulation_report` of a scene the fidelity ladder runs on the 2-D strip model.
+
+    ``steady`` and ``response_time`` are the 1-D model's quantities, which the ladder says are
+    wrong for this strip: they are ``null`` (``info["ladder"]`` says why).
+    """
+    import plant
+
+    report = {
+        "t": result.t.tolist(),
+        "T_heater": result.T_heater.tolist(),
+        "T_max": result.T_max.tolist(),
+        "curvature": result.curvature.tolist(),
+        "radius_mm": jsonable(np.asarray(plant.radius_mm(result.curvature), dtype=float)),
+        "steady": {"T_heater": None, "radius_mm": None},
+        "response_time": None,
+        "info": jsonable(result.info),
+    }
+    return report, result
+
+
 def _fmt(value: float | None) -> str:
     return "none" if value is None else f"{value:.4g}"
 
@@ -199,12 +223,19 @@ def _summary(scene_name: str, report: dict[str, Any]) -> str:
         f"T_heater  final  {report['T_heater'][-1]:.3f} °C   max {max(report['T_heater']):.3f} °C",
         f"T_max     max    {max(report['T_max']):.3f} °C",
         f"radius    min    {radius.min():.4g} mm   final {radius[-1]:.4g} mm",
-        f"steady (constant heating): T_heater {report['steady']['T_heater']:.3f} °C, "
+        f"steady (constant heating): T_heater {_fmt3(report['steady']['T_heater'])} °C, "
         f"radius {_fmt(report['steady']['radius_mm'])} mm, "
         f"response time {_fmt(report['response_time'])} s",
         f"wall time        {info.get('wall_time_s', float('nan')) * 1e3:.1f} ms",
     ]
+    ladder = info.get("ladder")
+    if isinstance(ladder, dict):
+        lines.insert(2, f"why this model   {ladder.get('reason')}")
     return "\n".join(lines)
+
+
+def _fmt3(value: float | None) -> str:
+    return "none" if value is None else f"{value:.3f}"
 
 
 def _plot_simulation(args: argparse.Namespace, result: Any, report: dict[str, Any]) -> None:
@@ -496,6 +527,9 @@ def build_parser() -> argparse.ArgumentParser:
     # these commands keep their own parsers (experiments.calibration.main, .tradeoff.main)
     sub.add_parser("calibrate", help="fit scene parameters to data", add_help=False)
     sub.add_parser("tradeoff", help="runtime vs error of every fidelity knob", add_help=False)
+    sub.add_parser(
+        "validity", help="when is 1-D enough: 1-D vs the 2-D strip (lcegait[fem])", add_help=False
+    )
 
     design = sub.add_parser("design", help="design and evaluate gait controllers")
     design.add_argument(
@@ -608,10 +642,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .tradeoff import main as tradeoff_main
 
         return int(tradeoff_main(argv[1:]))
+    if argv and argv[0] == "validity":
+        from .validity import main as validity_main
+
+        return int(validity_main(argv[1:], prog="lcegait validity"))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ValueError, FileNotFoundError, IsADirectoryError) as exc:
+    except (ValueError, FileNotFoundError, IsADirectoryError, ModuleNotFoundError) as exc:
+        # a missing extra (ModuleNotFoundError) names the pip install that provides it
         # scene errors are ValueErrors naming the key; one line, no traceback
         print(f"lcegait: error: {exc}", file=sys.stderr)
         return 2

@@ -1,4 +1,4 @@
-"""When is 1-D enough? The 1-D Wiener model's error against the 2-D section model (issue 14).
+"""When is 1-D enough? The 1-D Wiener model's error against the 2-D section model.
 
 ``python -m experiments.validity [SCENE] [--out DIR] [--quick]`` runs, for one scene's stack
 (default ``paper-calibrated-pulsed``; ``gait-default`` has the same stack, heater and environment):
@@ -19,8 +19,7 @@ and writes ``validity.json``, ``ladder_tables.json`` (:func:`ladder_tables`, the
 not depend on the strip's length (the flux P/A is kept), so every 2-D point is compared with one
 1-D run.
 
-The mean curvature is the length average of the 2-D curvature along the strip (what the issue
-asks for); the chord curvature 8δ/ℓ² from the end deflection δ is what a circle through the
+The mean curvature is the length average of the 2-D curvature along the strip; the chord curvature 8δ/ℓ² from the end deflection δ is what a circle through the
 strip's ends and middle would give, as a photograph is measured.
 """
 

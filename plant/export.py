@@ -42,7 +42,7 @@ __all__ = [
 PlantSource = Plant | Scene | str | dict[str, Any]
 
 # The modal rates span decades (the 8th mode decays ~100x faster than the 1st), so an explicit
-# RK45 crawls: 37.7 s against 1.9 s with LSODA on a 75 s pulsed gait (issue 13).
+# RK45 crawls: 37.7 s against 1.9 s with LSODA on a 75 s pulsed gait (measured).
 STIFF_METHOD = "LSODA"
 
 

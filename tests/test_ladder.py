@@ -340,3 +340,25 @@ def test_one_d_only_paths_refuse_a_scene_that_needs_2d() -> None:
         plant.simulate_sweep([data])
     with pytest.raises(ValueError, match="batched design sweep: .* needs the 2-D model"):
         plant.design_sweep(data, {"h": [10.0, 12.0]})
+
+
+@pytest.mark.fem
+def test_cli_simulate_runs_a_partial_heater_on_the_2d_model_and_says_why(
+    tmp_path: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from experiments import cli
+
+    data = _data(heater__coverage=0.6)
+    data["simulation"]["duration"] = 2.0
+    path = tmp_path / "partial.toml"
+    plant.dump_scene_toml(data, path)
+    assert cli.main(["simulate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "model            fem2d" in out and "why this model" in out
+    assert cli.main(["simulate", str(path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["info"]["ladder"]["model"] == "fem2d" and report["response_time"] is None
+    with pytest.raises(SystemExit) as help_exit:  # argparse's --help, as for calibrate
+        cli.main(["validity", "--help"])
+    assert help_exit.value.code == 0
+    assert "lcegait validity" in capsys.readouterr().out
