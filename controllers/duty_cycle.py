@@ -405,7 +405,9 @@ def optimal_periodic_gait(
     rate_weight : float
         Weight of the period in ``"mix"`` [-].
     settings : SolverSettings, optional
-        OCP model and IPOPT settings.
+        OCP model and solver settings (default: ``SolverSettings(method="ipopt")``: the
+        periodic energy problem is nearly a linear programme along curved constraints, where
+        IPOPT's exact Hessian converges in far fewer iterations than the Gauss–Newton SQP).
     max_backoff : int
         Re-solves with tightened margins if the exact check fails.
     spec : GaitSpec, optional
@@ -428,7 +430,7 @@ def optimal_periodic_gait(
     """
     if objective not in ("energy", "rate", "mix"):
         raise ValueError(f"objective must be 'energy', 'rate' or 'mix', got {objective!r}")
-    settings = settings or SolverSettings()
+    settings = settings or SolverSettings(method="ipopt")
     scene, model = _scene_and_model(model_or_scene)
     spec = GaitSpec.resolve(
         scene, spec, band_mm=band_mm, period=period, power_max=power_max,

@@ -41,9 +41,12 @@ and the first hold, which follow the heating from ambient, are skipped), ``learn
 ``ilc_gain`` after.
 
 The OCP tracks the reference curvature, with a small energy weight and the band (and the
-temperature limit) as soft constraints after start-up.  IPOPT is warm-started from the previous
-solution shifted one slot (primal and dual).  When a solve fails (``stats()['success']`` False)
-the previous plan, shifted, is applied instead and the failure is counted in ``info``.  The
+temperature limit) as soft constraints after start-up.  It is solved, warm-started from the
+previous solution shifted one slot, by the condensed Gauss–Newton SQP on qpOASES
+(:mod:`controllers.condensed_qp`: the dynamics are linear in the state, so the states are
+eliminated); when that does not converge IPOPT solves the step (counted as
+``ipopt_fallbacks``), and when IPOPT fails as well (``stats()['success']`` False) the previous
+plan, shifted, is applied instead and the failure is counted in ``info``.  The
 design (:class:`MPCDesign`, fixed) and what is learned while running (:class:`MPCState`) are
 kept apart.
 """
@@ -91,7 +94,9 @@ class MPCSettings:
         Time before which the band constraints are not imposed [s] (default: one gait period;
         the strip starts at ambient, outside the band).
     solver : SolverSettings
-        IPOPT settings (iteration limit kept low: a warm-started step needs a few iterations).
+        OCP solver settings: by default the condensed Gauss–Newton SQP on qpOASES
+        (``method="gauss-newton"``, IPOPT as its fallback); ``method="ipopt"`` for IPOPT only
+        (iteration limit kept low: a warm-started step needs a few iterations).
     estimator : EstimatorSettings
         Noise model of the Kalman filter (default: a low gain, see the module docstring).
     learning_gain : float
@@ -256,8 +261,10 @@ class MPCState:
     last_duty : float
         Duty applied in the previous slot [-].
     info : dict
-        ``solves``, ``failures`` (IPOPT not successful: previous plan used), ``fallbacks``,
-        ``step_times_s`` (wall time of each step), ``max_slack``.
+        ``solves``, ``failures`` (no solver succeeded: previous plan used), ``fallbacks``
+        (of those, the shifted previous plan applied), ``ipopt_fallbacks`` (the Gauss–Newton
+        SQP did not converge and IPOPT solved the step), ``step_times_s`` (wall time of each
+        step), ``max_slack``.
     """
 
     power_max: float
@@ -285,7 +292,14 @@ class MPCState:
             ilc=np.zeros(n),
             readings=np.full(n, np.nan),
             duties=np.full(n, np.nan),
-            info={"solves": 0, "failures": 0, "fallbacks": 0, "step_times_s": [], "max_slack": 0.0},
+            info={
+                "solves": 0,
+                "failures": 0,
+                "fallbacks": 0,
+                "ipopt_fallbacks": 0,
+                "step_times_s": [],
+                "max_slack": 0.0,
+            },
         )
 
 
@@ -560,6 +574,8 @@ class MPCController:
         else:
             sol = ocp.solve(params, None, s.warm)
         s.info["solves"] += 1
+        if sol.stats.get("fallback") is not None:
+            s.info["ipopt_fallbacks"] += 1
         if sol.success and np.all(np.isfinite(sol.duty)):
             s.warm = ocp.shifted(sol)
             s.plan = sol.duty.copy()

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,7 +37,7 @@ from numpy.typing import NDArray
 
 from plant import Plant
 
-from .design_model import ModalModel
+from .ocp_model import OCPModel, curvature_expression, slot_samples, smooth_curvature
 
 __all__ = [
     "SLACK_NAMES",
@@ -86,6 +85,17 @@ class SolverSettings:
         IPOPT verbosity (0 silent).
     linear_solver : str
         IPOPT linear solver.
+    method : {"gauss-newton", "ipopt"}
+        ``"gauss-newton"`` (default): the states eliminated and a Gauss–Newton SQP on
+        qpOASES QPs (:mod:`controllers.condensed_qp`), with IPOPT on the multiple-shooting NLP as
+        the fallback whenever it does not converge; ``"ipopt"``: IPOPT only.
+    gn_max_iter : int
+        Iteration limit of the Gauss–Newton SQP [-].
+    gn_step_tol : float
+        The SQP has converged when its step is below this in every duty [-].
+    gn_regularisation : float
+        Added to the diagonal of the Gauss–Newton Hessian (the slacks have no curvature of
+        their own) [-]; a proximal term, so the converged point does not depend on it.
     """
 
     smoothing_K: float = 1.0
@@ -100,6 +110,10 @@ class SolverSettings:
     slack_tolerance: float = 1e-5
     print_level: int = 0
     linear_solver: str = "mumps"
+    method: str = "gauss-newton"
+    gn_max_iter: int = 50
+    gn_step_tol: float = 1e-7
+    gn_regularisation: float = 1e-8
 
     def ipopt_options(self, warm: bool) -> dict[str, Any]:
         """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options)."""
@@ -126,192 +140,6 @@ class SolverSettings:
     def reduced_plant(self, scene: Any) -> Plant:
         """The reduced plant of the OCP model (:attr:`n_modes`, :attr:`quadrature_points`)."""
         return Plant.build(scene, n_modes=self.n_modes, quadrature_points=self.quadrature_points)
-
-
-# ----------------------------------------------------------------------------------------------
-# the model in OCP form
-
-
-#: Per layer with nodes: (node indices, s₀, knots Tⱼ [°C], slope changes Δⱼ [1/K], α [1/K]).
-ShrinkGroup = tuple[NDArray[np.int64], float, Array, Array, float]
-
-
-@dataclass(frozen=True)
-class OCPModel:
-    """The numbers of a plant's modal model in watts that the OCP needs.
-
-    All rows come from the plant's :class:`~plant.layout.OutputLayout` and its matrices per watt
-    (``Plant.output_matrix``, ``Plant.gain_per_watt``, ``Plant.feedthrough_per_watt``).
-
-    Attributes
-    ----------
-    rates : ndarray (n,)
-        Modal decay rates μ [1/s].
-    gain : ndarray (n,)
-        Input gain per watt [state units/(s W)].
-    c_heater, d_heater : ndarray (n,), float
-        Heater-plane row: temperature rise per state [K] and static-correction feedthrough [K/W].
-    c_profile, d_profile : ndarray (m, n), (m,)
-        The same for the heater plane and the profile points (the layout's ``profile`` group).
-    c_nodes, d_nodes : ndarray (q, n), (q,)
-        The same for the curvature quadrature nodes (the layout's ``nodes`` group).
-    ambient : float
-        Design ambient [°C].
-    kappa_weight : ndarray (q,)
-        aᵢ = Eᵢ wᵢ (z_b − zᵢ) / D [1/m per unit eigenstrain]: κ = Σ aᵢ ε⁰ᵢ.
-    groups : tuple
-        Per layer with nodes: (node indices, s₀, knots Tⱼ [°C], slope changes Δⱼ [1/K],
-        thermal expansion [1/K]); ε⁰ = −s(T) + α (T − ambient).
-    """
-
-    rates: Array
-    gain: Array
-    c_heater: Array
-    d_heater: float
-    c_profile: Array
-    d_profile: Array
-    c_nodes: Array
-    d_nodes: Array
-    ambient: float
-    kappa_weight: Array
-    groups: tuple[ShrinkGroup, ...]
-
-    @classmethod
-    def from_plant(cls, plant: Plant) -> OCPModel:
-        """Extract the OCP data from a plant (its layout and matrices per watt)."""
-        layout = plant.layout
-        c = np.asarray(plant.output_matrix, dtype=float)
-        d = np.asarray(plant.feedthrough_per_watt, dtype=float)
-        cmap = plant.curvature
-        sec = cmap.section
-        return cls(
-            rates=np.asarray(plant.basis.rates, dtype=float),
-            gain=np.asarray(plant.gain_per_watt, dtype=float),
-            c_heater=c[layout.heater],
-            d_heater=float(d[layout.heater]),
-            c_profile=c[layout.profile],
-            d_profile=d[layout.profile],
-            c_nodes=c[layout.nodes],
-            d_nodes=d[layout.nodes],
-            ambient=float(plant.scene.environment.ambient),
-            kappa_weight=np.asarray(
-                cmap.weights * (sec.neutral_axis - cmap.z) / sec.bending, dtype=float
-            ),
-            groups=_shrink_groups(cmap),
-        )
-
-    @classmethod
-    def from_modal(cls, model: ModalModel) -> OCPModel:
-        """Extract the OCP data from a modal model (that is, from its plant)."""
-        return cls.from_plant(model.plant)
-
-    @property
-    def n(self) -> int:
-        """Number of modal states."""
-        return int(self.rates.size)
-
-    def smoothing_error_bound(self, width: float) -> float:
-        """Upper bound of abs(κ_smooth − κ_exact) [1/m] for kink width ``width`` [K]."""
-        bound = 0.0
-        for idx, _s0, _knots, deltas, _alpha in self.groups:
-            bound += (
-                float(np.sum(np.abs(self.kappa_weight[idx])))
-                * 0.5
-                * width
-                * float(np.sum(np.abs(deltas)))
-            )
-        return bound
-
-
-def _shrink_groups(cmap: Any) -> tuple[ShrinkGroup, ...]:
-    """Each layer's shrink curve as s₀ + Σⱼ Δⱼ·max(0, T − Tⱼ) (see :class:`OCPModel`)."""
-    groups = []
-    for i, layer in enumerate(cmap.layers):
-        idx = np.flatnonzero(cmap.layer_of_node == i)
-        if idx.size == 0:
-            continue
-        if layer.shrink_strain is not None:
-            temps = np.asarray(layer.shrink_strain.temperature, dtype=float)
-            strain = np.asarray(layer.shrink_strain.strain, dtype=float)
-            slopes = np.diff(strain) / np.diff(temps)
-            padded = np.concatenate([[0.0], slopes, [0.0]])
-            deltas = np.diff(padded)
-            s0 = float(strain[0])
-        else:
-            temps, deltas, s0 = np.zeros(0), np.zeros(0), 0.0
-        groups.append((idx, s0, temps, deltas, float(layer.thermal_expansion)))
-    return tuple(groups)
-
-
-def _curvature(om: OCPModel, temps: Any, width: float, sqrt: Callable[[Any], Any]) -> Any:
-    """κ [1/m] from node temperatures [°C] (numpy arrays or CasADi expressions, via ``sqrt``)."""
-    kappa: Any = 0.0
-    for idx, s0, knots, deltas, alpha in om.groups:
-        for i in idx:
-            t = temps[int(i)]
-            shrink: Any = s0
-            for tj, dj in zip(knots, deltas, strict=True):
-                if dj == 0.0:
-                    continue
-                z = t - float(tj)
-                shrink = shrink + float(dj) * 0.5 * (z + sqrt(z * z + width * width))
-            strain = -shrink
-            if alpha != 0.0:
-                strain = strain + alpha * (t - om.ambient)
-            kappa = kappa + float(om.kappa_weight[int(i)]) * strain
-    return kappa
-
-
-def smooth_curvature(model: ModalModel, temperatures: Array, width: float) -> Array:
-    """The OCP's smoothed curvature [1/m] for node temperatures [°C], shape (..., q).
-
-    Used to measure the smoothing error against ``model.cmap`` on a trajectory; ``width`` is the
-    kink width w [K] (0: the exact piecewise-linear curve).
-    """
-    om = OCPModel.from_modal(model)
-    temps = np.moveaxis(np.asarray(temperatures, dtype=float), -1, 0)
-    return np.asarray(_curvature(om, temps, width, np.sqrt), dtype=float)
-
-
-def slot_samples(
-    x: Any, duty: Any, eq: Any, rates: Any, slot: float, exp: Callable[[Any], Any], *,
-    continuous: bool,
-) -> tuple[tuple[Any, Any], tuple[Any, Any], Any]:  # fmt: skip
-    """One slot of the exact modal map (numpy arrays or CasADi expressions, via ``exp``).
-
-    Parameters
-    ----------
-    x, eq : array or expression (n,)
-        Modal state at the slot start, and the equilibrium state x_eq at full power.
-    duty : float or expression
-        Duty d_k [-].
-    rates : array (n,)
-        Decay rates μ [1/s].
-    slot : float
-        Slot length T_s [s].
-    exp : callable
-        ``numpy.exp`` or ``casadi.exp``.
-    continuous : bool
-        A continuous heater (d_k·P_max over the slot) instead of PWM.
-
-    Returns
-    -------
-    hot, end : (state, power factor)
-        The slot's two output samples with the power's left limit as a fraction of P_max: the
-        switch-off instant and the slot end (PWM), or the slot's middle and its end
-        (continuous).  The heater plane is hottest at the first for PWM, at the second for
-        continuous power.
-    x_end : array or expression (n,)
-        State at the slot end.
-    """
-    if continuous:
-        eq_d = eq * duty
-        x_mid = eq_d + (x - eq_d) * exp(-rates * 0.5 * slot)
-        x_end = eq_d + (x - eq_d) * exp(-rates * slot)
-        return (x_mid, duty), (x_end, duty), x_end
-    x_on = eq + (x - eq) * exp(-rates * duty * slot)
-    x_end = x_on * exp(-rates * (1 - duty) * slot)
-    return (x_on, 1.0), (x_end, 0.0), x_end
 
 
 # ----------------------------------------------------------------------------------------------
@@ -457,7 +285,50 @@ class DutyOCP:
         self._build()
 
     def _build(self) -> None:
-        """Build the NLP (decision vector, cost, constraints) and its bounds."""
+        """Bounds of the multiple-shooting NLP; the NLP itself and the solvers are built lazily."""
+        om, N = self.om, self.n_slots
+        n = om.n
+        nsl = len(SLACK_NAMES)
+        self.n_w = N + nsl + n * (N + 1)
+        self.n_eq = n * (N + 1)
+        self.n_g = self.n_eq + 2 * (2 * N) + self.n_small + self.n_large + N
+        self._nlp: dict[str, Any] | None = None
+        self._eval: Any = None
+        self._solvers: dict[bool, Any] = {}
+        self._gn: Any = None
+        self.lbw = np.concatenate([np.zeros(N), np.zeros(nsl), np.full(n * (N + 1), -np.inf)])
+        self.ubw = np.concatenate([np.ones(N), np.full(nsl, np.inf), np.full(n * (N + 1), np.inf)])
+        self.lbg = np.concatenate([np.zeros(self.n_eq), np.full(self.n_g - self.n_eq, -np.inf)])
+        self.ubg = np.zeros(self.n_g)
+        # no temperature limit: the limit rows get an infinite upper bound (see solve)
+        self._ubg_unlimited = self.ubg.copy()
+        self._ubg_unlimited[self.n_g - N :] = np.inf
+
+    def par(self, P: Any, key: str) -> Any:
+        """The block ``key`` of the (symbolic or numeric) parameter vector ``P``."""
+        return P[self._slices[key]]
+
+    def soft_rows(self, P: Any, kappa: Any, t_heat: Any, s: Any) -> Any:
+        """The soft constraint rows (all ≤ 0): band, reach, temperature limit, less the slacks."""
+        import casadi as ca
+
+        S = 2 * self.n_slots
+        ks = self.par(P, "kappa_scale")
+        mask = self.par(P, "mask")
+        e_small = ca.reshape(self.par(P, "e_small"), S, self.n_small).T
+        e_large = ca.reshape(self.par(P, "e_large"), S, self.n_large).T
+        return ca.vertcat(
+            mask * (kappa - self.par(P, "kappa_hi")) / ks - s[0],
+            mask * (self.par(P, "kappa_lo") - kappa) / ks - s[1],
+            (self.par(P, "target_small") - e_small @ kappa) / ks - s[2],
+            (e_large @ kappa - self.par(P, "target_large")) / ks - s[3],
+            (t_heat - self.par(P, "t_limit")) / 10.0 - s[4],
+        )
+
+    def _build_nlp(self) -> dict[str, Any]:
+        """The multiple-shooting NLP (decision vector, cost, constraints), built on first use."""
+        if self._nlp is not None:
+            return self._nlp
         import casadi as ca
 
         om, N = self.om, self.n_slots
@@ -476,17 +347,8 @@ class DutyOCP:
         else:
             first = Xs[:, 0] - par("x0") / ca.DM(self.x_scale)
         ks = par("kappa_scale")
-        mask = par("mask")
-        e_small = ca.reshape(par("e_small"), S, self.n_small).T
-        e_large = ca.reshape(par("e_large"), S, self.n_large).T
         g_eq = ca.vertcat(*dyn, first)
-        g_in = ca.vertcat(
-            mask * (kappa - par("kappa_hi")) / ks - s[0],
-            mask * (par("kappa_lo") - kappa) / ks - s[1],
-            (par("target_small") - e_small @ kappa) / ks - s[2],
-            (e_large @ kappa - par("target_large")) / ks - s[3],
-            (t_heat - par("t_limit")) / 10.0 - s[4],
-        )
+        g_in = self.soft_rows(P, kappa, t_heat, s)
         energy = ca.sum1(d) / N
         track = ca.sumsqr((kappa - par("kappa_ref")) / ks) / S
         moves = ca.sumsqr(ca.diff(ca.vertcat(par("d_prev"), d)))
@@ -498,47 +360,54 @@ class DutyOCP:
         )
         w = ca.vertcat(d, s, ca.vec(Xs))
         g = ca.vertcat(g_eq, g_in)
-        self.n_w = int(w.shape[0])
-        self.n_eq = int(g_eq.shape[0])
-        self.n_g = int(g.shape[0])
+        assert int(w.shape[0]) == self.n_w and int(g.shape[0]) == self.n_g
         self._nlp = {"x": w, "p": P, "f": cost, "g": g}
-        self._solvers: dict[bool, Any] = {}
         x_start = Xs[:, 0] * ca.DM(self.x_scale)
         self._eval = ca.Function("duty_eval", [w, P], [kappa, t_heat, x_start])
-        nsl = len(SLACK_NAMES)
-        self.lbw = np.concatenate([np.zeros(N), np.zeros(nsl), np.full(n * (N + 1), -np.inf)])
-        self.ubw = np.concatenate([np.ones(N), np.full(nsl, np.inf), np.full(n * (N + 1), np.inf)])
-        self.lbg = np.concatenate([np.zeros(self.n_eq), np.full(self.n_g - self.n_eq, -np.inf)])
-        self.ubg = np.zeros(self.n_g)
-        # no temperature limit: the limit rows get an infinite upper bound (see solve)
-        self._ubg_unlimited = self.ubg.copy()
-        self._ubg_unlimited[self.n_g - N :] = np.inf
+        return self._nlp
 
     def _shooting(self, Xs: Any, d: Any, p_max: Any, offset: Any) -> tuple[Any, Any, Any]:
         """Slot-map defects, curvature at the 2N samples and heater-plane T at the hot ones."""
         import casadi as ca
 
-        om = self.om
         xsc = ca.DM(self.x_scale)
+        starts = [Xs[:, k] * xsc for k in range(self.n_slots)]
+        ends, kappa, t_heat = self._outputs(starts, d, p_max, offset)
+        dyn = [x_end / xsc - Xs[:, k + 1] for k, x_end in enumerate(ends)]
+        return dyn, kappa, t_heat
+
+    def _outputs(
+        self, starts: list[Any], d: Any, p_max: Any, offset: Any
+    ) -> tuple[list[Any], Any, Any]:
+        """Per slot from its start state: the end state, the two curvature samples, heater T."""
+        import casadi as ca
+
+        om = self.om
         rates = ca.DM(om.rates)
         eq = ca.DM(om.gain / om.rates) * p_max
         c_nodes, d_nodes = ca.DM(om.c_nodes), ca.DM(om.d_nodes)
         c_heat, d_heat = ca.DM(om.c_heater).T, om.d_heater
         amb = om.ambient + offset
-        width = self.settings.smoothing_K
-        dyn, kappas, theat = [], [], []
-        for k in range(self.n_slots):
-            x = Xs[:, k] * xsc
+        kappa_of = self._kappa_function()
+        ends, kappas, theat = [], [], []
+        for k, x in enumerate(starts):
             first, last, x_end = slot_samples(
                 x, d[k], eq, rates, self.slot, ca.exp, continuous=self.continuous
             )
-            dyn.append(x_end / xsc - Xs[:, k + 1])
+            ends.append(x_end)
             for xx, fraction in (first, last):
-                temps = c_nodes @ xx + d_nodes * (fraction * p_max) + amb
-                kappas.append(_curvature(om, temps, width, ca.sqrt))
+                kappas.append(kappa_of(c_nodes @ xx + d_nodes * (fraction * p_max) + amb))
             xh, fh = last if self.continuous else first
             theat.append(c_heat @ xh + d_heat * (fh * p_max) + amb)
-        return dyn, ca.vertcat(*kappas), ca.vertcat(*theat)
+        return ends, ca.vertcat(*kappas), ca.vertcat(*theat)
+
+    def _kappa_function(self) -> Any:
+        """The smoothed curvature [1/m] of the node temperatures [°C] as a CasADi function."""
+        import casadi as ca
+
+        temps = ca.SX.sym("T", self.om.c_nodes.shape[0])
+        kappa = curvature_expression(self.om, temps, self.settings.smoothing_K, ca.sqrt)
+        return ca.Function("duty_kappa", [temps], [kappa])
 
     def _solver(self, warm: bool) -> Any:
         """The IPOPT solver (cold or warm-start options), built on first use."""
@@ -548,7 +417,7 @@ class DutyOCP:
             self._solvers[warm] = ca.nlpsol(
                 f"duty_ocp_{'warm' if warm else 'cold'}",
                 "ipopt",
-                self._nlp,
+                self._build_nlp(),
                 self.settings.ipopt_options(warm),
             )
         return self._solvers[warm]
@@ -664,33 +533,87 @@ class DutyOCP:
         """Solve for the parameter vector ``params`` (from :meth:`parameters`).
 
         ``guess`` is a primal guess (from :meth:`initial_guess`; default: a periodic 0.5-duty
-        orbit); ``warm`` a previous solution whose multipliers seed IPOPT (its primal values are
-        used when ``guess`` is None).  The caller shifts both when the horizon moves.  An
-        infinite ``t_limit`` parameter means no temperature limit: IPOPT gets a finite placeholder
-        and an infinite upper bound on those rows.
+        orbit); ``warm`` a previous solution (its primal values are used when ``guess`` is None,
+        its multipliers seed IPOPT).  The caller shifts both when the horizon moves.  An
+        infinite ``t_limit`` parameter means no temperature limit: the solvers get a finite
+        placeholder and an infinite upper bound on those rows.
+
+        With ``settings.method == "gauss-newton"`` the condensed Gauss–Newton SQP
+        (:mod:`controllers.condensed_qp`) solves first; if it does not converge, IPOPT solves the
+        same problem from the same guess and ``stats["fallback"]`` names why the SQP failed.
+        ``stats["solver"]`` says which solver gave the result.
         """
         N = self.n_slots
         p_max = float(params[self._slices["p_max"]][0])
-        ubg = self.ubg
-        if not math.isfinite(float(params[self._slices["t_limit"]][0])):
+        unlimited = not math.isfinite(float(params[self._slices["t_limit"]][0]))
+        if unlimited:
             params = params.copy()
             params[self._slices["t_limit"]] = 0.0
-            ubg = self._ubg_unlimited
-        x0 = None if self.periodic else params[self._slices["x0"]]
-        use_warm = bool(warm is not None and self.settings.warm_start and warm.lam_g is not None)
         if guess is None:
+            x0 = None if self.periodic else params[self._slices["x0"]]
             guess = (
                 warm.w
                 if warm is not None and warm.w is not None
                 else self.initial_guess(np.full(N, 0.5), x0, p_max)
             )
+        method = self.settings.method
+        if method == "ipopt":
+            return self._solve_ipopt(params, guess, warm, unlimited)
+        if method != "gauss-newton":
+            raise ValueError(f"settings.method must be 'gauss-newton' or 'ipopt', got {method!r}")
+        sol = self._solve_gauss_newton(params, guess, unlimited)
+        if sol.success:
+            return sol
+        fallback = self._solve_ipopt(params, guess, warm, unlimited)
+        fallback.solve_time_s += sol.solve_time_s
+        fallback.stats["fallback"] = sol.status
+        return fallback
+
+    def _solve_gauss_newton(self, params: Array, guess: Array, unlimited: bool) -> OCPSolution:
+        """The condensed Gauss–Newton SQP from the duties and slacks of ``guess``."""
+        from .condensed_qp import GaussNewtonSQP
+
+        if self._gn is None:
+            self._gn = GaussNewtonSQP(self)
+        N, nsl = self.n_slots, len(SLACK_NAMES)
+        upper = np.zeros(self._gn.n_g)
+        if unlimited:
+            upper[-N:] = np.inf
+        res = self._gn.solve(params, np.asarray(guess, dtype=float)[: N + nsl], upper)
+        return OCPSolution(
+            duty=np.clip(res.z[:N], 0.0, 1.0),
+            slacks={name: float(v) for name, v in zip(SLACK_NAMES, res.z[N:], strict=True)},
+            objective=res.objective,
+            success=res.success,
+            status=res.status,
+            iterations=res.iterations,
+            solve_time_s=res.solve_time_s,
+            kappa=res.kappa,
+            T_max=res.T_max,
+            x0=res.x0,
+            stats={
+                "success": res.success,
+                "return_status": res.status,
+                "iter_count": res.iterations,
+                "t_wall_total": res.solve_time_s,
+                "solver": "gauss-newton",
+            },
+            w=np.concatenate([res.z, res.states]),
+        )
+
+    def _solve_ipopt(
+        self, params: Array, guess: Array, warm: OCPSolution | None, unlimited: bool
+    ) -> OCPSolution:
+        """The multiple-shooting NLP by IPOPT (warm multipliers from ``warm`` when it has them)."""
+        N = self.n_slots
+        use_warm = bool(warm is not None and self.settings.warm_start and warm.lam_g is not None)
         args: dict[str, Any] = {
             "x0": guess,
             "p": params,
             "lbx": self.lbw,
             "ubx": self.ubw,
             "lbg": self.lbg,
-            "ubg": ubg,
+            "ubg": self._ubg_unlimited if unlimited else self.ubg,
         }
         if use_warm and warm is not None:
             args["lam_x0"] = warm.lam_x
@@ -722,6 +645,7 @@ class DutyOCP:
                 "return_status": status,
                 "iter_count": int(stats.get("iter_count", -1)),
                 "t_wall_total": float(stats.get("t_wall_total", elapsed)),
+                "solver": "ipopt",
             },
             lam_x=np.asarray(sol["lam_x"], dtype=float).ravel(),
             lam_g=np.asarray(sol["lam_g"], dtype=float).ravel(),
@@ -732,7 +656,7 @@ class DutyOCP:
         """``sol`` moved ``steps`` slots forward (last duty/state repeated): an MPC warm start."""
         N, n = self.n_slots, self.om.n
         nsl = len(SLACK_NAMES)
-        assert sol.w is not None and sol.lam_x is not None and sol.lam_g is not None
+        assert sol.w is not None
 
         def shift_blocks(v: Array, head: int, width: int, count: int) -> Array:
             out = v.copy()
@@ -742,8 +666,10 @@ class DutyOCP:
             return out
 
         w = shift_blocks(shift_blocks(sol.w, 0, 1, N), N + nsl, n, N + 1)
-        lam_x = shift_blocks(shift_blocks(sol.lam_x, 0, 1, N), N + nsl, n, N + 1)
-        lam_g = shift_blocks(sol.lam_g, 0, n, N)
+        lam_x = lam_g = None
+        if sol.lam_x is not None and sol.lam_g is not None:  # IPOPT's multipliers
+            lam_x = shift_blocks(shift_blocks(sol.lam_x, 0, 1, N), N + nsl, n, N + 1)
+            lam_g = shift_blocks(sol.lam_g, 0, n, N)
         return OCPSolution(
             duty=w[:N].copy(),
             slacks=dict(sol.slacks),
@@ -755,6 +681,7 @@ class DutyOCP:
             kappa=np.concatenate([sol.kappa[2 * steps :], np.repeat(sol.kappa[-2:], steps)]),
             T_max=np.concatenate([sol.T_max[steps:], np.repeat(sol.T_max[-1:], steps)]),
             x0=sol.x0,
+            stats=dict(sol.stats),
             lam_x=lam_x,
             lam_g=lam_g,
             w=w,

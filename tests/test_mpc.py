@@ -9,6 +9,7 @@ import plant
 from controllers import band_check
 from controllers.actuators import Heater
 from controllers.mpc import MPCController, MPCSettings, design_mpc
+from controllers.ocp import SolverSettings
 from controllers.orbit import hold_core, orbit_peak_and_hold
 from experiments.gait_regulation import CASES, run_case
 
@@ -141,11 +142,46 @@ def test_peak_reach_row_is_imposed_inside_the_horizon(scene) -> None:
 
 def test_failed_solve_falls_back_to_the_shifted_plan(scene) -> None:
     # a solver that reports failure: the step must apply the previous plan shifted, and count it
-    ctl = design_mpc(scene, settings=MPCSettings(horizon=12))
+    # (IPOPT alone, as before the Gauss-Newton SQP became the default)
+    ipopt = SolverSettings(max_iter=60, tol=1e-6, acceptable_tol=1e-4, method="ipopt")
+    ctl = design_mpc(scene, settings=MPCSettings(horizon=12, solver=ipopt))
     ctl.step(0.0, 25.0)
     plan = ctl.state.plan.copy()
     ctl.ocp._solvers = {flag: _failing(ctl.ocp._solver(flag)) for flag in (False, True)}
     duty = ctl.step(0.5, 25.0)
+    assert ctl.info["failures"] == 1 and ctl.info["fallbacks"] == 1
+    assert duty == pytest.approx(plan[1])
+
+
+def _failing_sqp(gn):
+    # the condensed SQP of the OCP, reporting failure after doing its work
+    original = gn.solve
+
+    def solve(params, z0, upper):
+        res = original(params, z0, upper)
+        res.success, res.status = False, "max_iter"
+        return res
+
+    gn.solve = solve
+
+
+def test_failed_sqp_falls_back_to_ipopt_and_is_reported(scene) -> None:
+    # the default solver is the Gauss-Newton SQP; when it fails, IPOPT solves the same step
+    ctl = design_mpc(scene, settings=MPCSettings(horizon=12))
+    assert ctl.ocp.settings.method == "gauss-newton"
+    ctl.step(0.0, 25.0)
+    assert ctl.info["ipopt_fallbacks"] == 0 and ctl.info["failures"] == 0
+    _failing_sqp(ctl.ocp._gn)
+    duty = ctl.step(0.5, 25.0)
+    assert ctl.info["ipopt_fallbacks"] == 1 and ctl.info["failures"] == 0
+    assert ctl.state.warm is not None and ctl.state.warm.stats["solver"] == "ipopt"
+    assert ctl.state.warm.stats["fallback"] == "max_iter"
+    assert duty == pytest.approx(ctl.state.plan[0])
+    # both failing: the previous plan, shifted, is applied and counted as a failure
+    plan = ctl.state.plan.copy()
+    ctl.ocp._solvers = {flag: _failing(ctl.ocp._solver(flag)) for flag in (False, True)}
+    duty = ctl.step(1.0, 25.0)
+    assert ctl.info["ipopt_fallbacks"] == 2
     assert ctl.info["failures"] == 1 and ctl.info["fallbacks"] == 1
     assert duty == pytest.approx(plan[1])
 
