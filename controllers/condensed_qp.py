@@ -30,14 +30,33 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from .ocp import DutyOCP
-    from .ocp_model import OCPModel
+from .ocp_model import OCPModel
+
+#: Number of slack variables of the duty OCP (:data:`controllers.ocp.SLACK_NAMES`).
+N_SLACKS = 5
+
+
+class DutyProblem(Protocol):
+    """What the condensed solver reads of a :class:`~controllers.ocp.DutyOCP`."""
+
+    om: OCPModel
+    n_slots: int
+    slot: float
+    periodic: bool
+    continuous: bool
+    n_small: int
+    n_large: int
+    x_scale: Array
+    settings: Any
+
+    def par(self, P: Any, key: str) -> Any:
+        """The block ``key`` of the parameter vector ``P``."""
+
 
 __all__ = ["CondensedResult", "GaussNewtonSQP"]
 
@@ -145,11 +164,11 @@ class CondensedModel:
 
     Parameters
     ----------
-    ocp : DutyOCP
+    ocp : DutyProblem
         The problem whose model, slot, heater kind and periodicity are used.
     """
 
-    def __init__(self, ocp: DutyOCP) -> None:
+    def __init__(self, ocp: DutyProblem) -> None:
         self.ocp = ocp
         om, N = ocp.om, ocp.n_slots
         self.mu_T = om.rates * ocp.slot
@@ -237,19 +256,17 @@ class GaussNewtonSQP:
 
     Parameters
     ----------
-    ocp : DutyOCP
+    ocp : DutyProblem
         The problem (model, horizon, slot, periodicity, heater kind, parameter layout, settings).
     """
 
-    def __init__(self, ocp: DutyOCP) -> None:
+    def __init__(self, ocp: DutyProblem) -> None:
         import casadi as ca
-
-        from .ocp import SLACK_NAMES
 
         self.ocp = ocp
         self.model = CondensedModel(ocp)
         N = self.n_slots = ocp.n_slots
-        nz = N + len(SLACK_NAMES)
+        nz = N + N_SLACKS
         self.n_g = 2 * (2 * N) + ocp.n_small + ocp.n_large + N
         with _quiet_stdout():
             self._qp = ca.conic(

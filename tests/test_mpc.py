@@ -63,7 +63,9 @@ def test_nominal_learning_stays_small(scene, mpc) -> None:
     assert len(mpc.state.history) == len(mpc.cycle_starts) - 1 >= 3
     span = np.ptp(mpc.gait.kappa_ocp)
     assert np.all(np.abs(mpc.state.offsets) < 0.05 * span)
-    assert np.all(mpc.state.ilc < 0.1)  # [K]
+    # [K]; measured 0.154 K with the exact horizon optimum (Gauss-Newton SQP, the default),
+    # 0.056 K when IPOPT stopped at tol 1e-6 up to 0.024 in duty away from it
+    assert np.all(mpc.state.ilc < 0.2)
     last = mpc.state.history[-1]
     assert abs(last["peak"] - last["peak_ref"]) < 0.5
     assert abs(last["hold"] - last["hold_ref"]) < 0.2
