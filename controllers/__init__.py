@@ -7,7 +7,7 @@ optimal duty cycles and the MPC (:mod:`controllers.ocp`, :mod:`controllers.duty_
 :mod:`controllers.mpc`), so ``import controllers`` does not import CasADi.
 """
 
-from . import condensed_qp as condensed_qp  # the SQP module named in docs/api.md (no CasADi at import)
+from . import condensed_qp as condensed_qp  # named in docs/api.md; no CasADi at import
 from .actuators import Heater, HeaterSensor
 from .closed_loop import (
     BandCheck,
