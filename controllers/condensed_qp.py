@@ -243,7 +243,13 @@ class CondensedModel:
         if cont:
             dtemps += dfrac[..., None] * (p_max * om.d_nodes)
         out["dkappa"] = np.einsum("sjq,sq->sj", dtemps, dk_dT)
-        out["dtemps"], out["d2kappa_dT2"] = dtemps, d2k_dT2
+        out["dtemps"], out["d2kappa_dT2"], out["dkappa_dT"] = dtemps, d2k_dT2, dk_dT
+        if not cont:
+            # second derivatives of the states (PWM only: continuous power is linear in d)
+            sens2 = self.lags * (eq * self.mu_T**2 * e_off)[None]
+            if ocp.periodic:
+                sens2 = sens2 + self.powers[:, None, :] * (sens2[N] / scale)[None]
+            out.update(sens=sens, sens2=sens2, e_on=e_on, x_rel=X[:N] - eq)
         out["dt_heat"] = ss[hot] @ om.c_heater + om.d_heater * p_max * dfrac[hot]
         return out
 
@@ -350,7 +356,7 @@ class GaussNewtonSQP:
         multipliers ``lam`` (from the previous QP) of sample s.  Without multipliers, zero.
         """
         N, S = self.n_slots, 2 * self.n_slots
-        if lam is None or lam.size != self.n_g:
+        if lam is None or lam.size != self.n_g or not self.ocp.settings.gn_curvature:
             return np.zeros((N, N))
         ks, w_t, e_small, e_large = terms["scales"]
         ev = terms["ev"]
@@ -366,8 +372,29 @@ class GaussNewtonSQP:
         dtemps = ev["dtemps"]
         scaled = dtemps * (weight[:, None] * ev["d2kappa_dT2"])[:, None, :]
         curv = np.einsum("sjq,skq->jk", scaled, dtemps)
+        if "sens2" in ev:
+            curv += self._state_curvature(ev, weight, lam[2 * S + n_s + n_l :] / 10.0)
         vals, vecs = np.linalg.eigh(0.5 * (curv + curv.T))
         return np.asarray((vecs * np.maximum(vals, 0.0)) @ vecs.T)
+
+    def _state_curvature(self, ev: dict[str, Array], weight: Array, lam_t: Array) -> Array:
+        """Σₛ cₛ ∂κₛ/∂x · ∇²xₛ + Σₖ λ_T,k c_heater · ∇²x_hot,k: the slot map's curvature (PWM).
+
+        End samples: ∂²x_k/∂d_j² = L_kj b″_j (diagonal); hot samples x_on,k = x_eq +
+        (x_k − x_eq)e^{−μd_kT} add the cross terms with d_k.
+        """
+        om, N = self.ocp.om, self.n_slots
+        mu_t = self.model.mu_T
+        u = (weight[:, None] * ev["dkappa_dT"]) @ om.c_nodes
+        u_hot = u[0::2] + lam_t[:, None] * om.c_heater
+        u_end = u[1::2]
+        sens, sens2, e_on = ev["sens"], ev["sens2"], ev["e_on"]
+        diag = np.einsum("kn,kjn->j", u_end, sens2[1:]) + np.einsum(
+            "kn,kjn->j", u_hot * e_on, sens2[:N]
+        )
+        cross = np.einsum("kn,kjn->kj", u_hot * (-mu_t * e_on), sens[:N])
+        own = np.einsum("kn,kn->k", u_hot, ev["x_rel"] * mu_t**2 * e_on)
+        return np.asarray(np.diag(diag + own) + cross + cross.T)
 
     def _qp_step(
         self, z: Array, terms: dict[str, Any], upper: Array, prox: float,

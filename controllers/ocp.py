@@ -96,6 +96,10 @@ class SolverSettings:
     gn_regularisation : float
         Added to the diagonal of the Gauss–Newton Hessian (the slacks have no curvature of
         their own) [-]; a proximal term, so the converged point does not depend on it.
+    gn_curvature : bool
+        Add the constraints' and the tracking residual's curvature (rounded kinks and slot map,
+        weighted by the previous QP's multipliers, clipped to PSD) to the Gauss–Newton Hessian:
+        far fewer iterations where many curved constraints are active (the periodic gait).
     """
 
     smoothing_K: float = 1.0
@@ -114,6 +118,7 @@ class SolverSettings:
     gn_max_iter: int = 50
     gn_step_tol: float = 1e-7
     gn_regularisation: float = 1e-8
+    gn_curvature: bool = True
 
     def ipopt_options(self, warm: bool) -> dict[str, Any]:
         """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options)."""
