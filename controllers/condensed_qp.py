@@ -9,16 +9,22 @@ rounded shrink curve) and the switch instant are nonlinear.
 
 The cost is a sum of squares (tracking and duty moves) plus linear terms (energy, slacks), so
 the Gauss–Newton Hessian 2 JᵣᵀJᵣ of the squares is a good, positive semidefinite model; every
-constraint is linearised.  Each iteration solves one small dense QP with qpOASES (through
-``casadi.conic``; the QP is built once), then backtracks on the exact L1 merit function
-f + ν Σ max(0, gᵢ) (ν = 2 × the slack weight, above every multiplier the slacks allow).  A fixed
-point of the iteration is a KKT point of the OCP itself (the gradient is exact); the step
-converges linearly, fast because the residuals at the optimum are small.
+constraint is linearised.  With :attr:`~controllers.ocp.SolverSettings.gn_curvature` the
+curvature the Gauss–Newton model leaves out — of the rounded kinks and of the slot map, weighted
+by the previous QP's multipliers and the tracking residuals, clipped to positive semidefinite — is
+added (the periodic gait, with many curved constraints active, needs it).  Each iteration solves
+one small dense QP with qpOASES (through ``casadi.conic``; built once) and accepts the step when
+it achieves a fraction of the decrease the QP model predicts for the exact L1 merit
+f + ν Σ max(0, gᵢ) (ν above every multiplier seen); a rejected step is tried once more with a
+second-order correction (the rows linearised at the trial point), then shortened by a
+Levenberg–Marquardt term.  A fixed point is a KKT point of the OCP itself (the gradient is
+exact; the Hessian model only changes the path).
 
 Converged means a step below :attr:`~controllers.ocp.SolverSettings.gn_step_tol` in every duty
-within :attr:`~controllers.ocp.SolverSettings.gn_max_iter` iterations, every QP solved and every
-number finite; anything else is a failure, and :class:`~controllers.ocp.DutyOCP` falls back to
-IPOPT.  CasADi is imported only inside the functions that build and solve.
+without the Levenberg–Marquardt term (or nothing left to gain at round-off) within
+:attr:`~controllers.ocp.SolverSettings.gn_max_iter` iterations, every QP solved and every number
+finite; anything else is a failure, and :class:`~controllers.ocp.DutyOCP` falls back to IPOPT.
+CasADi is imported only inside the functions that build and solve.
 """
 
 from __future__ import annotations
@@ -349,33 +355,50 @@ class GaussNewtonSQP:
         return float(terms["f"]) + weight * float(np.sum(np.maximum(terms["g"] - upper, 0.0)))
 
     def _kink_curvature(self, terms: dict[str, Any], lam: Array | None) -> Array:
-        """The rounded kinks' share of the Lagrangian's Hessian by the duties, made PSD.
+        """The curvature the Gauss–Newton model leaves out, clipped to PSD (zero without it).
 
-        Σₛ cₛ ∇²κₛ with only the shrink curve's second derivative (the largest curvature the
-        Gauss–Newton model leaves out): cₛ collects the tracking residual and the row
-        multipliers ``lam`` (from the previous QP) of sample s.  Without multipliers, zero.
+        :meth:`curvature_weights` and :meth:`lagrangian_curvature`, with the multipliers
+        ``lam`` of the previous QP; zero when there are none or ``gn_curvature`` is off.
         """
-        N, S = self.n_slots, 2 * self.n_slots
+        N = self.n_slots
         if lam is None or lam.size != self.n_g or not self.ocp.settings.gn_curvature:
             return np.zeros((N, N))
+        weight, lam_t = self.curvature_weights(terms, lam)
+        curv = self.lagrangian_curvature(terms["ev"], weight, lam_t)
+        vals, vecs = np.linalg.eigh(0.5 * (curv + curv.T))
+        return np.asarray((vecs * np.maximum(vals, 0.0)) @ vecs.T)
+
+    def curvature_weights(self, terms: dict[str, Any], lam: Array) -> tuple[Array, Array]:
+        """Per-sample weight cₛ of ∇²κₛ and per-slot weight of ∇²T_heat in the Lagrangian.
+
+        cₛ collects the row multipliers ``lam`` (negative ones as zero) of the band and reach
+        rows of sample s and the tracking residual's 2 rₛ ∂rₛ/∂κₛ; the heater rows' weight is
+        λ_T / 10 K.
+        """
+        S = 2 * self.n_slots
         ks, w_t, e_small, e_large = terms["scales"]
-        ev = terms["ev"]
         lam = np.maximum(lam, 0.0)
         n_s, n_l = e_small.shape[0], e_large.shape[0]
-        mask = terms["mask"]
         weight = (
-            mask * (lam[:S] - lam[S : 2 * S]) / ks
+            terms["mask"] * (lam[:S] - lam[S : 2 * S]) / ks
             - e_small.T @ lam[2 * S : 2 * S + n_s] / ks
             + e_large.T @ lam[2 * S + n_s : 2 * S + n_s + n_l] / ks
             + 2.0 * w_t * terms["res"][:S]
         )
+        return weight, lam[2 * S + n_s + n_l :] / 10.0
+
+    def lagrangian_curvature(self, ev: dict[str, Array], weight: Array, lam_t: Array) -> Array:
+        """Σₛ cₛ ∇²κₛ + Σₖ λₖ ∇²T_heat,k by the duties (N, N), from :meth:`CondensedModel.evaluate`.
+
+        The rounded kinks' second derivative (through ∇Tₛ ∇Tₛᵀ) and, for PWM, the slot map's
+        (:meth:`_state_curvature`).
+        """
         dtemps = ev["dtemps"]
         scaled = dtemps * (weight[:, None] * ev["d2kappa_dT2"])[:, None, :]
         curv = np.einsum("sjq,skq->jk", scaled, dtemps)
         if "sens2" in ev:
-            curv += self._state_curvature(ev, weight, lam[2 * S + n_s + n_l :] / 10.0)
-        vals, vecs = np.linalg.eigh(0.5 * (curv + curv.T))
-        return np.asarray((vecs * np.maximum(vals, 0.0)) @ vecs.T)
+            curv = curv + self._state_curvature(ev, weight, lam_t)
+        return np.asarray(curv)
 
     def _state_curvature(self, ev: dict[str, Array], weight: Array, lam_t: Array) -> Array:
         """Σₛ cₛ ∂κₛ/∂x · ∇²xₛ + Σₖ λ_T,k c_heater · ∇²x_hot,k: the slot map's curvature (PWM).

@@ -1,4 +1,4 @@
-"""The duty-cycle optimal control problem (CasADi/IPOPT), shared by the gait design and the MPC.
+"""The duty-cycle optimal control problem (CasADi), shared by the gait design and the MPC.
 
 Decision: one duty d_k ∈ [0, 1] per control slot of length T_s.  A PWM heater is fully on for
 d_k·T_s at the start of the slot, then off (see :class:`~controllers.actuators.Heater`).  For the
@@ -21,8 +21,11 @@ curvature error at most Σᵢ|aᵢ|·(w/2)·Σⱼ|Δⱼ| (aᵢ the curvature wei
 :meth:`OCPModel.smoothing_error_bound`.
 
 All constraints are soft with non-negative slacks (an exact L1 penalty), so an unreachable band
-still gives a solution; the slacks say which constraint cannot be met.  CasADi is imported only
-inside the functions that build and solve the problem.
+still gives a solution; the slacks say which constraint cannot be met.  Two solvers
+(:attr:`SolverSettings.method`): the condensed Gauss–Newton SQP on qpOASES
+(:mod:`controllers.condensed_qp`, states eliminated; IPOPT its fallback) and IPOPT on the
+multiple-shooting NLP built here.  CasADi is imported only inside the functions that build and
+solve the problem.
 """
 
 from __future__ import annotations
@@ -57,7 +60,7 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """Settings of the CasADi/IPOPT duty-cycle problem.
+    """Settings of the duty-cycle problem and its solvers (SQP and IPOPT).
 
     Attributes
     ----------
@@ -164,12 +167,13 @@ class OCPSolution:
     objective : float
         Optimal cost [-].
     success : bool
-        ``stats()['success']`` of IPOPT.
+        The solver's success: the SQP converged, or ``stats()['success']`` of IPOPT.
     status : str
-        IPOPT return status.
+        Return status (the SQP's ``"converged"`` or IPOPT's).
     iterations : int
+        SQP iterations or IPOPT iterations [-].
     solve_time_s : float
-        Wall time of the solve [s].
+        Wall time of the solve [s] (a fallback's includes the SQP's attempt).
     kappa : ndarray (2N,)
         Predicted (smoothed-model) curvature at the samples [1/m].
     T_max : ndarray (N,)
@@ -177,9 +181,11 @@ class OCPSolution:
     x0 : ndarray (n,)
         Initial state used (the periodic one for a periodic problem).
     stats : dict
-        Selected IPOPT statistics.
+        ``success``, ``return_status``, ``iter_count``, ``t_wall_total`` [s], ``solver``
+        (``"gauss-newton"`` or ``"ipopt"``) and, after a fallback, ``fallback`` (why the SQP
+        failed).
     lam_x, lam_g, w : ndarray, optional
-        Multipliers and primal vector (for a warm start).
+        IPOPT's multipliers (None from the SQP) and the primal vector (for a warm start).
     """
 
     duty: Array
@@ -237,7 +243,7 @@ class DutyOCP:
     n_small, n_large : int
         Number of "reach the small-radius / large-radius edge" constraints (one per period).
     settings : SolverSettings
-        IPOPT settings and the kink width.
+        Solver choice and settings, and the kink width.
     power_scale : float
         Power [W] that sets the state scaling (the nominal capability).
     continuous : bool

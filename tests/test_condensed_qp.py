@@ -10,7 +10,7 @@ import pytest
 
 import plant
 from controllers import GaitSpec
-from controllers.condensed_qp import N_SLACKS, CondensedModel
+from controllers.condensed_qp import N_SLACKS, CondensedModel, GaussNewtonSQP
 from controllers.ocp import SLACK_NAMES, DutyOCP, OCPModel, SolverSettings
 
 TIGHT = {"method": "ipopt", "tol": 1e-10, "acceptable_tol": 1e-10, "max_iter": 3000}
@@ -79,6 +79,26 @@ def test_condensed_jacobians_match_central_differences(om, periodic, continuous)
             ev["dkappa"][:, j], fd_k, rtol=1e-5, atol=1e-5 * np.abs(fd_k).max()
         )
         np.testing.assert_allclose(ev["dt_heat"][:, j], fd_t, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_lagrangian_curvature_matches_differences_of_the_jacobians(om, periodic) -> None:
+    # Σ c_s ∇²κ_s + Σ λ_k ∇²T_k against central differences of Σ c_s ∇κ_s + Σ λ_k ∇T_k
+    ocp = DutyOCP(om, 8, 0.5, periodic=periodic, power_scale=0.4)
+    gn = GaussNewtonSQP(ocp)
+    rng = np.random.default_rng(7)
+    duty = rng.uniform(0.1, 0.9, 8)
+    weight, lam_t = rng.normal(size=16), rng.uniform(0.0, 1.0, 8)
+    params = ocp.parameters(p_max=0.4, kappa_band=(30.0, 240.0), t_limit=120.0, x0=np.zeros(om.n))
+
+    def gradient(d):
+        ev = gn.model.evaluate(d, params)
+        return weight @ ev["dkappa"] + lam_t @ ev["dt_heat"]
+
+    curv = gn.lagrangian_curvature(gn.model.evaluate(duty, params), weight, lam_t)
+    h = 1e-5
+    fd = np.array([(gradient(duty + h * e) - gradient(duty - h * e)) / (2 * h) for e in np.eye(8)])
+    np.testing.assert_allclose(curv, fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())
 
 
 def _without_slacks(sol) -> float:
