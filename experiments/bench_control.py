@@ -1,6 +1,6 @@
 """Benchmark of the duty-cycle OCP, the periodic-gait design and the MPC step (side by side).
 
-``python -m experiments.bench_control [--json] [--no-long]`` measures, in one run, on
+``python -m experiments.bench_control [--json] [--no-long] [--best-of K]`` measures, in one run, on
 ``gait-default``:
 
 * the MPC in closed loop (nominal strip, 1 start-up + 4 cycles, 250 steps) with the default
@@ -276,8 +276,14 @@ def _fill(template: Any, values: dict[str, np.ndarray], H: int) -> Any:
     return template
 
 
-def replay(ctl: MPCController, problems: list[Problem], every: int = 1) -> dict[str, Any]:
-    """Replay recorded MPC problems: SQP, IPOPT (MPC options), do-mpc, tight IPOPT reference."""
+def replay(
+    ctl: MPCController, problems: list[Problem], every: int = 1, best_of: int = 1
+) -> dict[str, Any]:
+    """Replay recorded MPC problems: SQP, IPOPT (MPC options), do-mpc, tight IPOPT reference.
+
+    The SQP and IPOPT solve each problem ``best_of`` times (the fastest counts: the machine's
+    other load); do-mpc once (a repeat would start from its own solution of the same problem).
+    """
     ocp = ctl.ocp
     st = ocp.settings
     build = {
@@ -301,15 +307,16 @@ def replay(ctl: MPCController, problems: list[Problem], every: int = 1) -> dict[
     for params, guess in problems[::every]:
         ref = ocps["tight"].solve(params, guess)
         for key in ("sqp", "ipopt"):
-            sol = ocps[key].solve(params, guess)
-            times[key].append(sol.solve_time_s)
+            runs = [ocps[key].solve(params, guess) for _ in range(max(1, best_of))]
+            sol = runs[0]
+            times[key].append(min(r.solve_time_s for r in runs))
             failed[key] += int(not sol.success or sol.stats.get("fallback") is not None)
             errors[key].append(float(np.max(np.abs(sol.duty - ref.duty))))
         if dompc is not None:
             first, wall = dompc(params)
             times["dompc"].append(wall)
             errors["dompc"].append(abs(first - float(ref.duty[0])))
-    stats: dict[str, Any] = {"problems": len(problems[::every])}
+    stats: dict[str, Any] = {"problems": len(problems[::every]), "best_of": best_of}
     for key in times:
         arr = np.asarray(times[key])
         stats[f"{key}_solve_median_s"] = float(np.median(arr)) if arr.size else None
@@ -332,10 +339,14 @@ def long_run(scene_name: str = "gait-default", cycles: int = 100) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Run the benchmarks; ``--json`` prints one flat object, ``--no-long`` skips 100 cycles."""
+    """Run the benchmarks; ``--json`` prints one flat object, ``--no-long`` skips 100 cycles.
+
+    ``--best-of K``: the replayed SQP and IPOPT solves are timed as the fastest of K.
+    """
     args = sys.argv[1:] if argv is None else argv
     closed, ctl, problems = bench_mpc()
-    rep = replay(ctl, problems)
+    best_of = int(args[args.index("--best-of") + 1]) if "--best-of" in args else 1
+    rep = replay(ctl, problems, best_of=best_of)
     design = bench_design()
     ocp = bench_ocp()
     long_s = None if "--no-long" in args else long_run()
@@ -355,6 +366,7 @@ def main(argv: list[str] | None = None) -> None:
         "ipopt_error_vs_tight_max": rep["ipopt_error_vs_tight_max"],
         "dompc_first_duty_error_vs_tight_max": rep["dompc_error_vs_tight_max"],
         "replayed_problems": rep["problems"],
+        "replay_best_of": best_of,
         "gait_design_s": design["wall_s"],
         "gait_design_solves": design["solves"],
         "mpc_100_cycles_s": long_s,
