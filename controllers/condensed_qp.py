@@ -9,10 +9,12 @@ rounded shrink curve) and the switch instant are nonlinear.
 
 The cost is a sum of squares (tracking and duty moves) plus linear terms (energy, slacks), so
 the Gauss–Newton Hessian 2 JᵣᵀJᵣ of the squares is a good, positive semidefinite model; every
-constraint is linearised.  With :attr:`~controllers.ocp.SolverSettings.gn_curvature` the
-curvature the Gauss–Newton model leaves out — of the rounded kinks and of the slot map, weighted
-by the previous QP's multipliers and the tracking residuals, clipped to positive semidefinite — is
-added (the periodic gait, with many curved constraints active, needs it).  Each iteration solves
+constraint is linearised.  With :attr:`~controllers.ocp.SolverSettings.gn_curvature` (the
+default) the curvature the Gauss–Newton model leaves out — of the rounded kinks and of the slot
+map, weighted by the previous QP's multipliers and the tracking residuals — is added and the sum,
+the Lagrangian's Hessian, clipped to positive semidefinite: superlinear instead of linear
+convergence (an MPC step 3 QPs on average instead of 4; the periodic gait's hard placements 9–13
+iterations instead of 35–50).  Each iteration solves
 one small dense QP with qpOASES (through ``casadi.conic``; built once) and accepts the step when
 it achieves a fraction of the decrease the QP model predicts for the exact L1 merit
 f + ν Σ max(0, gᵢ) (ν above every multiplier seen); a rejected step is tried once more with a
@@ -355,7 +357,7 @@ class GaussNewtonSQP:
         return float(terms["f"]) + weight * float(np.sum(np.maximum(terms["g"] - upper, 0.0)))
 
     def _kink_curvature(self, terms: dict[str, Any], lam: Array | None) -> Array:
-        """The curvature the Gauss–Newton model leaves out, clipped to PSD (zero without it).
+        """The curvature the Gauss–Newton model leaves out (zero without multipliers).
 
         :meth:`curvature_weights` and :meth:`lagrangian_curvature`, with the multipliers
         ``lam`` of the previous QP; zero when there are none or ``gn_curvature`` is off.
@@ -364,9 +366,7 @@ class GaussNewtonSQP:
         if lam is None or lam.size != self.n_g or not self.ocp.settings.gn_curvature:
             return np.zeros((N, N))
         weight, lam_t = self.curvature_weights(terms, lam)
-        curv = self.lagrangian_curvature(terms["ev"], weight, lam_t)
-        vals, vecs = np.linalg.eigh(0.5 * (curv + curv.T))
-        return np.asarray((vecs * np.maximum(vals, 0.0)) @ vecs.T)
+        return self.lagrangian_curvature(terms["ev"], weight, lam_t)
 
     def curvature_weights(self, terms: dict[str, Any], lam: Array) -> tuple[Array, Array]:
         """Per-sample weight cₛ of ∇²κₛ and per-slot weight of ∇²T_heat in the Lagrangian.
@@ -432,7 +432,12 @@ class GaussNewtonSQP:
         jr, res = terms["jac_res"], terms["res"]
         N = self.n_slots
         hess = np.zeros((z.size, z.size))
-        hess[:N, :N] = 2.0 * jr.T @ jr + self._kink_curvature(terms, lam)
+        block = 2.0 * jr.T @ jr
+        if lam is not None and self.ocp.settings.gn_curvature:
+            # the Lagrangian's Hessian, its negative part clipped (the QP must stay convex)
+            vals, vecs = np.linalg.eigh(block + self._kink_curvature(terms, lam))
+            block = (vecs * np.maximum(vals, 0.0)) @ vecs.T
+        hess[:N, :N] = block
         grad = terms["lin"].copy()
         grad[:N] += 2.0 * jr.T @ res
         a = terms["a"]

@@ -95,8 +95,7 @@ class MPCSettings:
         the strip starts at ambient, outside the band).
     solver : SolverSettings
         OCP solver settings: by default the condensed Gauss–Newton SQP on qpOASES
-        (``method="gauss-newton"``, IPOPT as its fallback; without the curvature terms, which
-        the tracking-dominated steps do not need); ``method="ipopt"`` for IPOPT only
+        (``method="gauss-newton"``, IPOPT as its fallback); ``method="ipopt"`` for IPOPT only
         (iteration limit kept low: a warm-started step needs a few iterations).
     estimator : EstimatorSettings
         Noise model of the Kalman filter (default: a low gain, see the module docstring).
@@ -144,9 +143,7 @@ class MPCSettings:
     w_energy: float = 0.02
     startup_s: float | None = None
     solver: SolverSettings = field(
-        default_factory=lambda: SolverSettings(
-            max_iter=60, tol=1e-6, acceptable_tol=1e-4, gn_curvature=False
-        )
+        default_factory=lambda: SolverSettings(max_iter=60, tol=1e-6, acceptable_tol=1e-4)
     )
     estimator: EstimatorSettings = field(
         default_factory=lambda: EstimatorSettings(model_error=1e-4)

@@ -44,6 +44,7 @@ from .ocp_model import OCPModel, curvature_expression, slot_samples, smooth_curv
 
 __all__ = [
     "SLACK_NAMES",
+    "SOLVER_METHODS",
     "DutyOCP",
     "OCPModel",
     "OCPSolution",
@@ -51,6 +52,9 @@ __all__ = [
     "slot_samples",
     "smooth_curvature",
 ]
+
+#: The solvers of :class:`DutyOCP` (:attr:`SolverSettings.method`).
+SOLVER_METHODS = ("gauss-newton", "ipopt")
 
 #: Order of the slack variables of :class:`DutyOCP` (all ≥ 0).
 SLACK_NAMES = ("band_small_radius", "band_large_radius", "reach_small", "reach_large", "T_max")
@@ -101,8 +105,9 @@ class SolverSettings:
         their own) [-]; a proximal term, so the converged point does not depend on it.
     gn_curvature : bool
         Add the constraints' and the tracking residual's curvature (rounded kinks and slot map,
-        weighted by the previous QP's multipliers, clipped to PSD) to the Gauss–Newton Hessian:
-        far fewer iterations where many curved constraints are active (the periodic gait).
+        weighted by the previous QP's multipliers) to the Gauss–Newton Hessian, the sum clipped
+        to positive semidefinite: fewer iterations, far fewer where many curved constraints
+        are active (the periodic gait).
     """
 
     smoothing_K: float = 1.0
@@ -122,6 +127,10 @@ class SolverSettings:
     gn_step_tol: float = 1e-7
     gn_regularisation: float = 1e-8
     gn_curvature: bool = True
+
+    def __post_init__(self) -> None:
+        if self.method not in SOLVER_METHODS:
+            raise ValueError(f"method must be one of {SOLVER_METHODS}, got {self.method!r}")
 
     def ipopt_options(self, warm: bool) -> dict[str, Any]:
         """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options)."""
@@ -567,11 +576,8 @@ class DutyOCP:
                 if warm is not None and warm.w is not None
                 else self.initial_guess(np.full(N, 0.5), x0, p_max)
             )
-        method = self.settings.method
-        if method == "ipopt":
+        if self.settings.method == "ipopt":
             return self._solve_ipopt(params, guess, warm, unlimited)
-        if method != "gauss-newton":
-            raise ValueError(f"settings.method must be 'gauss-newton' or 'ipopt', got {method!r}")
         sol = self._solve_gauss_newton(params, guess, unlimited)
         if sol.success:
             return sol

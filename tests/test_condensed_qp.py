@@ -172,7 +172,5 @@ def test_periodic_sqp_matches_tight_ipopt(scene, om, continuous) -> None:
 
 def test_unknown_method_is_rejected(om) -> None:
     assert N_SLACKS == len(SLACK_NAMES)
-    ocp = DutyOCP(om, 6, 0.5, periodic=True, settings=SolverSettings(method="osqp"))
-    params = ocp.parameters(p_max=0.4, kappa_band=(30.0, 240.0), t_limit=120.0)
-    with pytest.raises(ValueError, match="method"):
-        ocp.solve(params)
+    with pytest.raises(ValueError, match=r"method.*'osqp'"):
+        SolverSettings(method="osqp")
