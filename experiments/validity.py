@@ -19,7 +19,8 @@ and writes ``validity.json``, ``ladder_tables.json`` (:func:`ladder_tables`, the
 not depend on the strip's length (the flux P/A is kept), so every 2-D point is compared with one
 1-D run.
 
-The mean curvature is the length average of the 2-D curvature along the strip; the chord curvature 8δ/ℓ² from the end deflection δ is what a circle through the
+The mean curvature is the length average of the 2-D curvature along the strip; the chord
+curvature 8δ/ℓ² from the end deflection δ is what a circle through the
 strip's ends and middle would give, as a photograph is measured.
 """
 

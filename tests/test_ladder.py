@@ -338,7 +338,7 @@ def test_one_d_only_paths_refuse_a_scene_that_needs_2d() -> None:
         plant.reference_simulate(data)
     with pytest.raises(ValueError, match=r"plant\.simulate_sweep: .* needs the 2-D model"):
         plant.simulate_sweep([data])
-    with pytest.raises(ValueError, match="batched design sweep: .* needs the 2-D model"):
+    with pytest.raises(ValueError, match=r"batched design sweep: .* needs the 2-D model"):
         plant.design_sweep(data, {"h": [10.0, 12.0]})
 
 
