@@ -230,10 +230,10 @@ class CondensedModel:
             frac = self._pwm_frac
         xs = np.empty((2 * N, om.n))
         xs[0::2], xs[1::2] = x_hot, X[1:]
-        temps = xs @ om.c_nodes.T + np.outer(frac * p_max, om.d_nodes) + amb
+        temps = xs @ om.c_nodes.T + np.outer(frac * p_max, om.d_nodes) + amb + om.base_nodes
         kappa, dk_dT, d2k_dT2 = self.kinks.curvature(temps, ocp.settings.smoothing_K, om.ambient)
         hot = slice(1, None, 2) if cont else slice(0, None, 2)
-        t_heat = xs[hot] @ om.c_heater + om.d_heater * p_max * frac[hot] + amb
+        t_heat = xs[hot] @ om.c_heater + om.d_heater * p_max * frac[hot] + amb + om.base_heater
         out = {"kappa": kappa, "t_heat": t_heat, "states": X}
         if sens is None:
             return out

@@ -143,7 +143,7 @@ class ModalKalmanFilter:
         return float(
             self.c[: self.n] @ self.x[: self.n]
             + feedthrough * self.last_power
-            + m.ambient
+            + float(m.base_temperature[m.layout.heater])
             + self.x[-1]
         )
 

@@ -408,6 +408,7 @@ class DutyOCP:
         c_nodes, d_nodes = ca.DM(om.c_nodes), ca.DM(om.d_nodes)
         c_heat, d_heat = ca.DM(om.c_heater).T, om.d_heater
         amb = om.ambient + offset
+        base_nodes = ca.DM(om.base_nodes)  # heater-off state minus the ambient (two ambients)
         kappa_of = self._kappa_function()
         ends, kappas, theat = [], [], []
         for k, x in enumerate(starts):
@@ -416,9 +417,11 @@ class DutyOCP:
             )
             ends.append(x_end)
             for xx, fraction in (first, last):
-                kappas.append(kappa_of(c_nodes @ xx + d_nodes * (fraction * p_max) + amb))
+                kappas.append(
+                    kappa_of(c_nodes @ xx + d_nodes * (fraction * p_max) + amb + base_nodes)
+                )
             xh, fh = last if self.continuous else first
-            theat.append(c_heat @ xh + d_heat * (fh * p_max) + amb)
+            theat.append(c_heat @ xh + d_heat * (fh * p_max) + amb + om.base_heater)
         return ends, ca.vertcat(*kappas), ca.vertcat(*theat)
 
     def _kappa_function(self) -> Any:

@@ -9,7 +9,7 @@ bound: :mod:`controllers.ocp`).  No CasADi at import.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -58,6 +58,11 @@ class OCPModel:
     groups : tuple
         Per layer with nodes: (node indices, s₀, knots Tⱼ [°C], slope changes Δⱼ [1/K],
         thermal expansion [1/K]); ε⁰ = −s(T) + α (T − ambient).
+    base_heater : float
+        Heater-off temperature of the heater plane minus ``ambient`` [K] (0 with one ambient;
+        two face ambients make the heater-off state linear in z).
+    base_nodes : ndarray (q,)
+        The same at the curvature nodes [K] (empty: zeros).
     """
 
     rates: Array
@@ -71,6 +76,12 @@ class OCPModel:
     ambient: float
     kappa_weight: Array
     groups: tuple[ShrinkGroup, ...]
+    base_heater: float = 0.0
+    base_nodes: Array = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        if self.base_nodes.size == 0:
+            object.__setattr__(self, "base_nodes", np.zeros(self.c_nodes.shape[0]))
 
     @classmethod
     def from_plant(cls, plant: Plant) -> OCPModel:
@@ -80,6 +91,9 @@ class OCPModel:
         d = np.asarray(plant.feedthrough_per_watt, dtype=float)
         cmap = plant.curvature
         sec = cmap.section
+        ambient = float(plant.scene.environment.ambient)
+        base = np.asarray(plant.base_temperature, dtype=float)
+        base = base - ambient if base.size == c.shape[0] else np.zeros(c.shape[0])
         return cls(
             rates=np.asarray(plant.basis.rates, dtype=float),
             gain=np.asarray(plant.gain_per_watt, dtype=float),
@@ -89,11 +103,13 @@ class OCPModel:
             d_profile=d[layout.profile],
             c_nodes=c[layout.nodes],
             d_nodes=d[layout.nodes],
-            ambient=float(plant.scene.environment.ambient),
+            ambient=ambient,
             kappa_weight=np.asarray(
                 cmap.weights * (sec.neutral_axis - cmap.z) / sec.bending, dtype=float
             ),
             groups=_shrink_groups(cmap),
+            base_heater=float(base[layout.heater]),
+            base_nodes=base[layout.nodes],
         )
 
     @classmethod

@@ -246,9 +246,10 @@ def kappa_per_kelvin(model: ModalModel, duty: Array, heater: Heater, slot: float
     kap = np.asarray(model.cmap(layout.split(arr).nodes), dtype=float)
     out = []
     for i in (int(np.argmax(kap)), int(np.argmin(kap))):
-        rise = layout.split(arr[i] - model.ambient)
-        hi = model.ambient + rise.nodes * 1.02
-        lo = model.ambient + rise.nodes * 0.98
+        base = layout.split(model.base_temperature[None, :])
+        rise = layout.split(arr[i] - model.base_temperature)
+        hi = base.nodes[0] + rise.nodes * 1.02
+        lo = base.nodes[0] + rise.nodes * 0.98
         dk = float(model.cmap(hi[None, :])[0]) - float(model.cmap(lo[None, :])[0])
         out.append(dk / (0.04 * float(rise.heater)))
     return np.array(out)

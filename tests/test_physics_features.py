@@ -559,3 +559,22 @@ def test_design_sweep_refuses_contact_resistance_in_base_and_grid() -> None:
         plant.design_sweep(_variant(layer0={"contact_resistance": 1e-3}), {"h": [10.0, 12.0]})
     with pytest.raises(ValueError, match=r"grid key 'layers\.0\.contact_resistance'"):
         plant.design_sweep(_variant(), {"layers.0.contact_resistance": [0.0, 1e-3]})
+
+
+def test_ocp_model_carries_the_two_ambient_base_state() -> None:
+    # the CasADi OCP and the condensed SQP form node/heater temperatures from OCPModel: with a
+    # held top face at 40 °C over a 20 °C room they must equal ModalModel's per-row temperatures
+    from controllers import ModalModel, OCPModel
+
+    data = _variant(env={"h_top": "inf", "ambient_top": 40.0, "ambient_bottom": 20.0})
+    del data["environment"]["ambient"]
+    own = plant.Plant.build(data, n_modes=12, quadrature_points=8)
+    model, om = ModalModel(own), OCPModel.from_plant(own)
+    x = np.random.default_rng(3).normal(size=model.n_states)
+    power = 0.2
+    rows = own.layout.split(model.temperatures(x, power))
+    nodes = om.c_nodes @ x + om.d_nodes * power + om.ambient + om.base_nodes
+    heater = om.c_heater @ x + om.d_heater * power + om.ambient + om.base_heater
+    np.testing.assert_allclose(nodes, rows.nodes[0], rtol=0, atol=1e-9)
+    assert heater == pytest.approx(float(rows.heater[0]), abs=1e-9)
+    assert float(np.min(om.base_nodes)) > 5.0  # the nodes sit well above the scalar ambient
