@@ -191,12 +191,10 @@ def mpc_metrics(
 
 
 def _plot_duties(path: Path, gait: DutyCycleResult, paper: dict[str, Any], slot: float) -> None:
-    import matplotlib
+    from .plots import new_figure, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8.0, 3.0))
+    fig, grid = new_figure(1, 1, figsize=(8.0, 3.0))
+    ax = grid[0, 0]
     t = np.arange(len(gait.duty)) * slot
     ax.step(t, gait.duty, where="post", label=f"optimal ({gait.objective})")
     if paper.get("success"):
@@ -206,9 +204,7 @@ def _plot_duties(path: Path, gait: DutyCycleResult, paper: dict[str, Any], slot:
     ax.set_xlabel("time in period [s]")
     ax.set_ylabel("duty [-]")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def run_comparison(

@@ -469,13 +469,11 @@ def plot_tradeoff(
     Path
         The written file.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    floor = 1e-12
+    from .plots import new_figure, save_figure
+
+    floor, ceiling = 1e-12, 1e3  # errors outside are drawn on the edge and named in the title
     styles = {
         ("modes", True): ("o", "C0", "modes, static correction"),
         ("modes", False): ("s", "C1", "modes, no correction"),
@@ -485,14 +483,18 @@ def plot_tradeoff(
         ("auto", True): ("*", "k", "automatic choice"),
         ("auto", False): ("*", "k", "automatic choice"),
     }
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
+    fig, grid = new_figure(1, 2, figsize=(11, 4.4))
+    axes = grid[0]
     panels = (("err_T_heater_K", "max |ΔT_heater| [K]"), ("err_radius_rel", "max |ΔR| / R [-]"))
     for idx, (ax, (metric, ylabel)) in enumerate(zip(axes, panels, strict=True)):
         seen: set[str] = set()
+        off_scale = []
         for r in rows:
             marker, color, name = styles[(r.sweep, r.static_correction)]
             err = float(getattr(r, metric))
-            y = min(max(err, floor), 1e3) if math.isfinite(err) else 1e3
+            y = min(max(err, floor), ceiling) if math.isfinite(err) else ceiling
+            if not floor <= err <= ceiling:
+                off_scale.append(r.label)
             size = 160 if r.sweep == "auto" else 36
             ax.scatter(
                 r.time_s,
@@ -507,7 +509,7 @@ def plot_tradeoff(
         front = pareto_front(rows, metric)
         ax.step(
             [r.time_s for r in front],
-            [min(max(float(getattr(r, metric)), floor), 1e3) for r in front],
+            [min(max(float(getattr(r, metric)), floor), ceiling) for r in front],
             where="post",
             color="0.4",
             lw=1.0,
@@ -521,13 +523,16 @@ def plot_tradeoff(
         ax.set_xlabel("wall time [s]")
         ax.set_ylabel(ylabel)
         ax.grid(True, which="both", alpha=0.3)
+        if off_scale:
+            shown = ", ".join(off_scale[:3]) + (" …" if len(off_scale) > 3 else "")
+            ax.set_title(
+                f"{len(off_scale)} off scale (drawn at {floor:g} or {ceiling:g}): {shown}",
+                fontsize=7,
+            )
     axes[0].legend(fontsize=8, loc="best")
     if title:
         fig.suptitle(title)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    out = save_figure(fig, path)
     return out
 
 
