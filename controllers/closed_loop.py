@@ -28,6 +28,7 @@ from plant import Plant, Scene, load_scene, radius_mm
 from plant.scene import override
 
 from .actuators import Heater, HeaterSensor
+from .curvature_sensor import CurvatureSensor
 from .design_model import ModalModel
 from .goal import GaitSpec
 
@@ -50,6 +51,15 @@ class Controller(Protocol):
     :meth:`reset` once before a run, then :meth:`step` at the start of every slot of length
     ``sample_time``, and reads ``cycle_starts`` after the run to split it into gait cycles.
     docs/python-control.md builds one from a python-control design.
+
+    A controller that also has a method ``observe_curvature(t, radius_mm)`` is fed the frames of a
+    curvature sensor (:class:`~controllers.curvature_sensor.CurvatureSensor`: the harness's
+    ``curvature_sensor``, by default the scene's ``[sensor.curvature]``): at each slot start,
+    before :meth:`step`, it is called once per frame delivered since the last slot start, in the
+    order taken, with ``t`` the time the frame was *taken* [s] and ``radius_mm`` the measured
+    radius [mm] (``None``: a lost frame).  A frame is delivered its latency after it was taken,
+    so the controller sees it at the first slot start at or after that.  Controllers without
+    the method run exactly as without a curvature sensor.
 
     Attributes
     ----------
@@ -162,6 +172,9 @@ class ClosedLoopResult:
     cycles : list of CycleMetrics
     summary : dict
         Metrics over the cycles after start-up (see :func:`summarise`).
+    frames : ndarray, shape (n, 3), or None
+        Every frame a curvature sensor took during the run: time [s], true radius [mm],
+        measured radius [mm] (NaN: lost); None when no curvature sensor was in use.
     """
 
     t: NDArray[np.float64]
@@ -174,6 +187,7 @@ class ClosedLoopResult:
     duty: NDArray[np.float64]
     cycles: list[CycleMetrics]
     summary: dict[str, Any] = field(default_factory=dict)
+    frames: NDArray[np.float64] | None = None
 
     @property
     def radius_mm(self) -> NDArray[np.float64]:
@@ -270,12 +284,55 @@ class _Trace:
         self.power.append(power)
 
 
+class _Frames:
+    """A curvature sensor's frames during a run: taken from the true plant, delivered late."""
+
+    def __init__(self, sensor: CurvatureSensor, plant: Plant, controller: Any) -> None:
+        self.sensor = sensor
+        self.plant = plant
+        self.observe = controller.observe_curvature
+        self.next_index = 0
+        # frames taken, not yet delivered: (delivery time [s], time taken [s], curvature nodes)
+        self.pending: list[tuple[float, float, NDArray[np.float64]]] = []
+        #: every frame delivered: (time taken [s], true radius [mm], measured radius [mm] or NaN)
+        self.log: list[tuple[float, float, float]] = []
+
+    def advance(self, stepper: _ExactStepper, t0: float, length: float, power: float) -> None:
+        """Advance ``stepper`` over [t0, t0 + length) at ``power``, taking the frames inside."""
+        t_end = t0 + length
+        now = t0
+        while (t_f := self.sensor.frame_time(self.next_index)) < t_end - 1e-12:
+            if t_f > now:
+                stepper.advance(t_f - now, power)
+                now = t_f
+            self.pending.append((t_f + self.sensor.latency, t_f, stepper.outputs()[2]))
+            self.next_index += 1
+        if t_end > now:
+            stepper.advance(t_end - now, power)
+
+    def deliver(self, t: float) -> None:
+        """Hand the controller every frame delivered by ``t`` [s], in the order taken."""
+        n_ready = 0
+        while n_ready < len(self.pending) and self.pending[n_ready][0] <= t + 1e-9:
+            n_ready += 1
+        if not n_ready:
+            return
+        ready, self.pending = self.pending[:n_ready], self.pending[n_ready:]
+        # one vectorised curvature evaluation for the frames of the slot
+        true = radius_mm(self.plant.curvature(np.array([nodes for _, _, nodes in ready])))
+        for (_, taken, _), radius in zip(ready, np.asarray(true, dtype=float), strict=True):
+            measured = self.sensor.measure(float(radius))
+            self.log.append((taken, float(radius), math.nan if measured is None else measured))
+            self.observe(taken, measured)
+
+
 def _run_slots(
     stepper: _ExactStepper,
     controller: Controller,
     heater: Heater,
     sensor: HeaterSensor,
     n_slots: int,
+    frames: _Frames | None = None,
 ) -> _Trace:
     """Step the controller and the true plant slot by slot (exact within each slot)."""
     slot = float(controller.sample_time)
@@ -286,6 +343,8 @@ def _run_slots(
         reading = sensor.read(outputs[0])
         trace.t_measured[k] = t
         trace.measured[k] = np.nan if reading is None else reading
+        if frames is not None:
+            frames.deliver(t)
         duty = float(controller.step(t, reading))
         trace.duty[k] = duty
         elapsed = 0.0
@@ -293,7 +352,10 @@ def _run_slots(
             if elapsed > 0.0:
                 outputs = stepper.outputs()
             trace.sample(t + elapsed, outputs, power)
-            stepper.advance(length, power)
+            if frames is None:
+                stepper.advance(length, power)
+            else:
+                frames.advance(stepper, t + elapsed, length, power)
             elapsed += length
     trace.sample(n_slots * slot, stepper.outputs(), stepper.last_power)
     return trace
@@ -332,6 +394,7 @@ def simulate_closed_loop(
     startup_cycles: int = 3,
     n_modes: int = 24,
     spec: GaitSpec | None = None,
+    curvature_sensor: CurvatureSensor | None = None,
 ) -> ClosedLoopResult:
     """Run ``controller`` against the (possibly mismatched) true plant.
 
@@ -345,7 +408,8 @@ def simulate_closed_loop(
         Changes that make the true plant differ (see :func:`plant.scene.override`), e.g.
         ``{"h_top": 9.0, "h_bottom": 9.0, "power_max": 0.36}``.
     sensor : HeaterSensor, optional
-        Measurement model (default: ideal).
+        Measurement model of the heater-plane thermometer (default: the scene's ``[sensor]``
+        noise and bias, ideal without that table).
     duration : float, optional
         Simulated time [s]; default ``cycles`` × the gait period, or the scene duration.
     cycles : int, optional
@@ -358,10 +422,15 @@ def simulate_closed_loop(
         The control goal: gait period, heater capability and PWM period, band, strip length and
         temperature limit (default: the scene's, :meth:`GaitSpec.from_scene`; then the scene
         needs a ``[control]`` table).
+    curvature_sensor : CurvatureSensor, optional
+        Frames of the strip's radius for a controller with an ``observe_curvature`` method
+        (:class:`Controller`); default: the scene's ``[sensor.curvature]``, seeded with
+        ``sensor.seed`` (0 without a ``sensor``).  Ignored for a controller without that method.
 
     Returns
     -------
     ClosedLoopResult
+        With a curvature sensor in use, ``frames`` holds every frame it took.
     """
     scene = load_scene(scene)
     if spec is None:
@@ -370,14 +439,19 @@ def simulate_closed_loop(
         spec = GaitSpec.from_scene(scene)
     duration = _duration(spec, scene, duration, cycles)
     plant, power_max = true_plant(scene, plant_overrides, n_modes, spec=spec)
+    if sensor is None:
+        thermo = scene.sensor.thermometer if scene.sensor is not None else None
+        sensor = HeaterSensor(thermo.noise, thermo.bias) if thermo is not None else HeaterSensor()
+    frames = _frames(scene, controller, plant, curvature_sensor, sensor.seed)
     controller.reset()
     slot = float(controller.sample_time)
     trace = _run_slots(
         _ExactStepper(ModalModel(plant)),
         controller,
         spec.heater(power_max),
-        sensor if sensor is not None else HeaterSensor(),
+        sensor,
         math.ceil(duration / slot - 1e-9),
+        frames,
     )
     t_arr = np.asarray(trace.times)
     result = ClosedLoopResult(
@@ -397,7 +471,28 @@ def simulate_closed_loop(
     result.summary = summarise(result, spec.band_mm, startup_cycles, limit)
     result.summary["controller"] = controller.name
     result.summary["overrides"] = dict(plant_overrides or {})
+    if frames is not None:
+        result.frames = np.asarray(frames.log, dtype=float).reshape(-1, 3)
     return result
+
+
+def _frames(
+    scene: Scene,
+    controller: Controller,
+    plant: Plant,
+    camera: CurvatureSensor | None,
+    seed: int,
+) -> _Frames | None:
+    """The frame feed of a run, or None (no ``observe_curvature`` method, or no sensor)."""
+    if not callable(getattr(controller, "observe_curvature", None)):
+        return None
+    if camera is None:
+        settings = scene.sensor.curvature if scene.sensor is not None else None
+        if settings is None:
+            return None
+        camera = CurvatureSensor.from_settings(settings, seed)
+    camera.reset()
+    return _Frames(camera, plant, controller)
 
 
 def cycle_metrics(

@@ -115,6 +115,11 @@ class CycleRegulator:
         g of the integral law once the ``startup_cycles`` model-based re-plans are over.
     inverse_sensitivity : ndarray, shape (2, 2)
         S⁻¹ at the nominal orbit [(W, s) per K].
+    shift : ndarray, shape (2,)
+        What an outer loop (:meth:`retarget`) added to ``y_ref`` [K]; the targets in use are
+        :attr:`target`.
+    trough_error : (float, float) or None
+        The last cycle's (time [s], measured trough − ``y_ref[1]`` [K], without the shift).
     """
 
     gait: PulsedGait
@@ -136,12 +141,40 @@ class CycleRegulator:
     # six readings: the trough's noise, not its lag, limits the cold edge under 0.3 K noise
     cooling: CoolingLog = field(default_factory=lambda: CoolingLog(samples=6))
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+    shift: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+    trough_error: tuple[float, float] | None = None
     _startup: NDArray[np.float64] | None = field(default=None, repr=False)
     _errors: list[tuple[float, NDArray[np.float64]]] = field(default_factory=list, repr=False)
     _start_T: list[float] = field(default_factory=list, repr=False)
 
+    @property
+    def target(self) -> NDArray[np.float64]:
+        """The (peak, trough) targets in use [°C]: ``y_ref`` plus the outer loop's ``shift``."""
+        return self.y_ref + self.shift
+
+    @property
+    def heating_time(self) -> float:
+        """Heating length (on-time) of the current cycle [s]."""
+        return float(self.theta[1])
+
+    def retarget(self, hot: float, cold: float) -> None:
+        """Move the peak target by ``hot`` [K] and the trough target by ``cold`` [K], at once.
+
+        During start-up the next re-plan aims at the new targets; afterwards the knobs step by
+        S⁻¹·(hot, cold) at once (from the current slot on), so the integral law does not have to
+        learn the new targets.
+        """
+        delta = np.array([hot, cold])
+        self.shift = self.shift + delta
+        if len(self.cycle_starts) > self.startup_cycles:
+            lo, hi = self._knob_bounds()
+            self.theta = np.clip(self.theta + self.inverse_sensitivity @ delta, lo, hi)
+            self._load()
+
     def reset(self) -> None:
         """Start from ambient with the nominal knobs."""
+        self.shift = np.zeros(2)
+        self.trough_error = None
         self.estimator.reset()
         self.cycle_starts = []
         if self._startup is None:
@@ -225,7 +258,7 @@ class CycleRegulator:
         steps = np.array([1e-3 * self.heater.power_max, 1e-2])
         for _ in range(iterations):
             base = self.predict(x0, theta, offset)
-            residual = base + model_error - self.y_ref
+            residual = base + model_error - self.target
             jac = np.column_stack(
                 [
                     (self.predict(x0, theta + np.eye(2)[j] * steps[j], offset) - base) / steps[j]
@@ -260,9 +293,11 @@ class CycleRegulator:
         slope = np.clip((e1 - e0) / (s1 - s0), -0.2, 0.2)
         return error + slope * (now - s1)
 
-    def _learn(self, trough: float | None, x_now: NDArray[np.float64]) -> None:
+    def _learn(self, trough: float | None, x_now: NDArray[np.float64], t: float) -> None:
         y = np.array([self.peak, np.nan if trough is None else trough])
         k = len(self.cycle_starts)
+        if np.isfinite(y[1]):
+            self.trough_error = (t, float(y[1] - self.y_ref[1]))
         if np.all(np.isfinite(y)):
             if k <= self.startup_cycles:
                 # start-up: the strip is not on its orbit yet, so re-plan the coming cycle on the
@@ -271,7 +306,7 @@ class CycleRegulator:
             else:
                 # periodic regime: integral law on the cycle errors, pole 1 − g
                 lo, hi = self._knob_bounds()
-                step = self.learning_gain * self.inverse_sensitivity @ (y - self.y_ref)
+                step = self.learning_gain * self.inverse_sensitivity @ (y - self.target)
                 self.theta = np.clip(self.theta - step, lo, hi)
             self.history.append(
                 {
@@ -295,7 +330,7 @@ class CycleRegulator:
             self.cooling.record(self.estimator, measurement, slot)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + period - 1e-9:
             if self.cycle_starts:
-                self._learn(self.cooling.trough(), self.estimator.x[:-1])
+                self._learn(self.cooling.trough(), self.estimator.x[:-1], t)
             else:
                 self.predicted = self.y_ref.copy()  # the start-up knobs were solved for it
             self.cycle_starts.append(t)

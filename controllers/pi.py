@@ -281,9 +281,14 @@ class PIGait:
     ``cooling.samples`` cooling readings, default 6) is compared with its nominal value and
     ``heat_time`` is corrected by an integral law whose sensitivity is the design value refined
     by a secant estimate (kept within ×0.5…2), so slower or faster cooling of the real strip
-    moves the on/off split instead of the band edge.  The gain (1 during start-up, then
-    :attr:`trough_gain`) and the fit length trade how fast a mismatch is learnt against how much
+    moves the on/off split instead of the band edge.  The gain (1 for the first
+    :attr:`deadbeat_troughs` corrections, then :attr:`trough_gain`) and the fit length trade how fast a mismatch is learnt against how much
     of the sensor noise reaches the next cycle.
+
+    An outer loop (:class:`~controllers.curvature_loop.CurvatureLoop`) moves the aims with
+    :meth:`retarget`: ``shift_hot`` [K] is added to the hold setpoint and the boost threshold,
+    ``shift_cold`` [K] to the trough target; ``trough_error`` is the last cycle's (time [s],
+    measured trough − nominal target ``targets.T_trough`` [K], without the shift).
 
     Use :func:`design_pi_gait` to build it.
     """
@@ -297,6 +302,7 @@ class PIGait:
     heater: Heater
     sample_time: float = 0.5
     trough_gain: float = 0.2
+    deadbeat_troughs: int = 2
     name: str = "pi"
     cycle_starts: list[float] = field(default_factory=list)
     heat_time: float = 0.0
@@ -304,9 +310,39 @@ class PIGait:
     boosting: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
     cooling: CoolingLog = field(default_factory=lambda: CoolingLog(samples=6))
+    shift_hot: float = 0.0
+    shift_cold: float = 0.0
+    trough_error: tuple[float, float] | None = None  # (t [s], trough − targets.T_trough [K])
+    _retargeted: bool = False
+
+    @property
+    def heating_time(self) -> float:
+        """Heating length of the current cycle [s] (boost and hold)."""
+        return self.heat_time
+
+    def retarget(self, hot: float, cold: float) -> None:
+        """Move the hot aim by ``hot`` [K] and the trough target by ``cold`` [K], at once.
+
+        The hold setpoint and the boost threshold move by ``hot``; the heating time steps by
+        the change of the trough it needs — ``cold`` less the trough's nominal share of the hold
+        change, (T_trough − ambient) / (T_hot − ambient) of ``hot`` (the thermal part is linear in
+        the rise above ambient) — over the trough sensitivity, so the inner integral law does
+        not have to learn the new targets.
+        """
+        t = self.targets
+        share = (t.T_trough - self.model.ambient) / (t.T_hot - self.model.ambient)
+        self.shift_hot += hot
+        self.shift_cold += cold
+        self._retargeted = True
+        limit = self.period - 2 * self.sample_time
+        heat = self.heat_time + (cold - share * hot) / self.sensitivity
+        self.heat_time = float(min(limit, max(2 * self.sample_time, heat)))
 
     def reset(self) -> None:
         """Start a new run from ambient."""
+        self.shift_hot = self.shift_cold = 0.0
+        self.trough_error = None
+        self._retargeted = False
         self.estimator.reset()
         self.pi.reset()
         self.cycle_starts = []
@@ -320,14 +356,18 @@ class PIGait:
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
         trough = self.cooling.trough()
         if k >= 2 and trough is not None:
-            error = trough - self.targets.T_trough
+            self.trough_error = (t, trough - self.targets.T_trough)
+            error = trough - (self.targets.T_trough + self.shift_cold)
             last = self.history[-1] if self.history else None
+            if self._retargeted:
+                last = None  # the trough also moved with the aims: no secant through it
+                self._retargeted = False
             if last is not None and abs(self.heat_time - last["heat_time_before"]) > 0.05:
                 secant = (trough - last["trough"]) / (self.heat_time - last["heat_time_before"])
                 nominal = self.targets.trough_sensitivity
                 self.sensitivity = float(np.clip(secant, 0.5 * nominal, 2.0 * nominal))
             # full steps while the start-up error dominates, then a gain that averages noise
-            gain = 1.0 if k <= 3 else self.trough_gain
+            gain = 1.0 if k <= self.deadbeat_troughs + 1 else self.trough_gain
             before = self.heat_time
             limit = self.period - 2 * self.sample_time
             step = gain * error / self.sensitivity
@@ -357,8 +397,9 @@ class PIGait:
             m = self.model
             x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
             rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
-            if rise > 0 and reading + rise > hold.T_boost:
-                frac = min(1.0, max(0.0, (hold.T_boost - reading) / rise))
+            t_boost = hold.T_boost + self.shift_hot
+            if rise > 0 and reading + rise > t_boost:
+                frac = min(1.0, max(0.0, (t_boost - reading) / rise))
                 duty = frac + (1.0 - frac) * hold.power_hot / self.power_max
                 self.boosting = False
             else:
@@ -366,7 +407,7 @@ class PIGait:
         elif t < heat_end:
             # the hold regulates the sensor itself (integral action averages its noise); the
             # model-based estimate only stands in for a lost sample
-            power = self.pi.update(hold.T_hot, reading, hold.power_hot)
+            power = self.pi.update(hold.T_hot + self.shift_hot, reading, hold.power_hot)
             duty = power / self.power_max * min(1.0, (heat_end - t) / slot)
         else:
             duty = 0.0

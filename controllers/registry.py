@@ -25,6 +25,7 @@ __all__ = [
     "design_controller",
     "design_controllers",
     "design_plant",
+    "scene_controllers",
 ]
 
 
@@ -58,6 +59,16 @@ def _cycle(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
     return design_cycle_regulator(design, spec=spec)
 
 
+def _curvature(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
+    from .curvature_loop import design_curvature_loop
+
+    if scene.sensor is None or scene.sensor.curvature is None:
+        raise ValueError(
+            "controller 'curvature' needs a curvature sensor: the scene has no [sensor.curvature]"
+        )
+    return design_curvature_loop(design, "pi", spec=spec)
+
+
 def _mpc(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
     from .mpc import design_mpc  # CasADi only when an MPC is asked for
 
@@ -69,12 +80,32 @@ _DESIGNERS: dict[str, Callable[[Scene, GaitSpec, Plant], Controller]] = {
     "pi": _pi,
     "cycle": _cycle,
     "mpc": _mpc,
+    "curvature": _curvature,
 }
 
 #: Every controller name :func:`design_controller` knows, in the order tables list them.
 CONTROLLER_NAMES: tuple[str, ...] = tuple(_DESIGNERS)
-#: The controllers ``lcegait design`` evaluates when no ``--controller`` is given.
+#: The controllers ``lcegait design`` evaluates when no ``--controller`` is given (plus
+#: ``curvature`` when the scene has a curvature sensor: :func:`scene_controllers`).
 DEFAULT_CONTROLLERS: tuple[str, ...] = ("feedforward", "pi", "cycle")
+
+
+def scene_controllers(scene: Scene) -> tuple[str, ...]:
+    """The controllers to evaluate on ``scene`` by default.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene.
+
+    Returns
+    -------
+    tuple of str
+        :data:`DEFAULT_CONTROLLERS`, and ``"curvature"`` when the scene's ``[sensor]`` table has
+        a curvature sensor (the curvature loop needs its frames).
+    """
+    has_camera = scene.sensor is not None and scene.sensor.curvature is not None
+    return DEFAULT_CONTROLLERS + (("curvature",) if has_camera else ())
 
 
 def design_controller(scene: Scene, name: str, design: Plant | None = None) -> Controller:
@@ -98,7 +129,8 @@ def design_controller(scene: Scene, name: str, design: Plant | None = None) -> C
     Raises
     ------
     ValueError
-        If ``name`` is unknown (the message lists the known names) or the scene states no band.
+        If ``name`` is unknown (the message lists the known names), the scene states no band, or
+        ``name`` is ``"curvature"`` and the scene has no ``[sensor.curvature]``.
     Infeasible
         If the band cannot be reached with the scene's heater, temperature limit and period.
     """

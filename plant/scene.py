@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from .key_paths import parse_key_path
 from .scene_control import Control, parse_control
+from .scene_sensor import SensorSettings, parse_sensor, sensor_to_dict
 from .scene_values import SceneError, read_number, read_numbers, read_string, read_table
 from .uncertainty import UncertaintySet, parse_uncertainty
 
@@ -213,7 +214,8 @@ class Scene:
     """One validated situation: stack, heater, environment, horizon, tolerance, control goal.
 
     ``uncertainty`` is the ``[uncertainty]`` table (:class:`plant.uncertainty.UncertaintySet`):
-    the ranges a real strip's values may take, or None.
+    the ranges a real strip's values may take, or None.  ``sensor`` is the ``[sensor]`` table
+    (:class:`plant.scene_sensor.SensorSettings`: thermometer, curvature sensor), or None.
     """
 
     name: str
@@ -223,6 +225,7 @@ class Scene:
     simulation: Simulation
     control: Control | None = None
     uncertainty: UncertaintySet | None = None
+    sensor: SensorSettings | None = None
 
     @property
     def boundaries(self) -> NDArray[np.float64]:
@@ -243,7 +246,9 @@ class Scene:
 # Loading and validation
 # ---------------------------------------------------------------------------------------------
 
-_SCENE_KEYS = {"name", "layers", "heater", "environment", "simulation", "control", "uncertainty"}
+_SCENE_KEYS = {
+    "name", "layers", "heater", "environment", "simulation", "control", "uncertainty", "sensor",
+}  # fmt: skip
 _LAYER_KEYS = {
     "name",
     "thickness",
@@ -435,6 +440,8 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
     if "control" in top:
         control = parse_control(top["control"], "control", heater.power, env.ambient)
     scene = Scene(name, layers, heater, env, sim, control)
+    if "sensor" in top:
+        scene = replace(scene, sensor=parse_sensor(top["sensor"], "sensor"))
     if "uncertainty" not in top:
         return scene
     uncertainty = parse_uncertainty(
@@ -695,6 +702,8 @@ def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
             if value is not None:
                 control[key] = value
         out["control"] = control
+    if scene.sensor is not None:
+        out["sensor"] = sensor_to_dict(scene.sensor)
     if scene.uncertainty is not None:
         out["uncertainty"] = {r.key: r.as_toml() for r in scene.uncertainty.ranges}
     return out

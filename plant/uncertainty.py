@@ -3,7 +3,9 @@
 Each key is an :func:`plant.override` key (``h_top``, ``h_bottom``, ``ambient`` [°C], ``power``
 [W], ``power_max`` [W], ``layers.N.KEY``, ``layers.N.shrink_shift`` [K],
 ``layers.N.shrink_scale`` [-]) or a sensor key (:data:`SENSOR_KEYS`: ``sensor.noise`` [K RMS],
-``sensor.bias`` [K]).  Its value is an absolute range ``[low, high]`` or a relative one
+``sensor.bias`` [K] of the thermometer; ``sensor.curvature.rate`` [frames/s],
+``sensor.curvature.noise`` [-, relative to the radius], ``sensor.curvature.latency`` [s],
+``sensor.curvature.dropout`` [-] of the curvature sensor).  Its value is an absolute range ``[low, high]`` or a relative one
 ``{ factor = [low, high] }`` (times the scene's nominal value).  :func:`parse_uncertainty` reads
 and validates the table; the frozen :class:`UncertaintySet` gives the resolved bounds, the
 corners, a scrambled Sobol sample and the nominal point, all as override dicts.  The format is
@@ -33,9 +35,23 @@ __all__ = [
     "parse_uncertainty",
 ]
 
-#: Sensor keys and the smallest value each may take (None: any finite value).  Curvature-sensor
-#: keys join this table when that sensor exists.
-SENSOR_KEYS: dict[str, float | None] = {"sensor.noise": 0.0, "sensor.bias": None}
+#: Sensor keys and the smallest value each may take (None: any finite value).
+SENSOR_KEYS: dict[str, float | None] = {
+    "sensor.noise": 0.0,
+    "sensor.bias": None,
+    "sensor.curvature.rate": 0.0,
+    "sensor.curvature.noise": 0.0,
+    "sensor.curvature.latency": 0.0,
+    "sensor.curvature.dropout": 0.0,
+}
+
+# sensor keys whose range must stay strictly inside (floor, ceiling): a rate > 0, a relative noise
+# and a dropout probability < 1
+_SENSOR_OPEN: dict[str, tuple[float | None, float | None]] = {
+    "sensor.curvature.rate": (0.0, None),
+    "sensor.curvature.noise": (None, 1.0),
+    "sensor.curvature.dropout": (None, 1.0),
+}
 
 #: Most keys with a non-degenerate range for which :meth:`UncertaintySet.corners` lists all
 #: 2^d corners (4096).
@@ -187,7 +203,10 @@ class UncertaintySet:
         plant_overrides : dict
             The keys :func:`plant.override` accepts.
         sensor : dict
-            The sensor keys without their ``sensor.`` prefix (``noise`` [K RMS], ``bias`` [K]).
+            The sensor keys without their ``sensor.`` prefix: the thermometer's ``noise`` [K
+            RMS] and ``bias`` [K], and the curvature sensor's ``curvature.rate`` [frames/s],
+            ``curvature.noise`` [-], ``curvature.latency`` [s], ``curvature.dropout`` [-]
+            (:func:`controllers.sensor_models` builds both sensors from this dict).
         """
         plant_part = {k: float(v) for k, v in point.items() if k not in SENSOR_KEYS}
         sensor = {k.split(".", 1)[1]: float(v) for k, v in point.items() if k in SENSOR_KEYS}
@@ -306,6 +325,11 @@ def _check_domain(uset: UncertaintySet, check: Callable[[Mapping[str, float]], o
         if key in SENSOR_KEYS:
             if floor is not None and low < floor:
                 raise SceneError(f"uncertainty.{key}", f"must be >= {floor:g}, got {written!r}")
+            above, below = _SENSOR_OPEN.get(key, (None, None))
+            if above is not None and not low > above:
+                raise SceneError(f"uncertainty.{key}", f"must be > {above:g}, got {written!r}")
+            if below is not None and not high < below:
+                raise SceneError(f"uncertainty.{key}", f"must be < {below:g}, got {written!r}")
             continue
         if key.endswith(".shrink_scale") and not low > 0:
             raise SceneError(f"uncertainty.{key}", f"the scale must stay > 0, got {written!r}")

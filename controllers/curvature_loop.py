@@ -1,0 +1,583 @@
+"""Curvature feedback: an outer cycle-to-cycle loop on the measured extremes of each cycle.
+
+A loop that reads only the heater temperature cannot see a thermometer bias or a shift of the
+shrink curve: it holds the *measured* temperatures that give the band on the nominal strip.  A
+curvature sensor (:class:`~controllers.curvature_sensor.CurvatureSensor`, a camera) sees the
+result.  :class:`CurvatureLoop` wraps an inner temperature loop (the PI gait or the cycle
+regulator) and, once per cycle, compares the camera frames at each extreme of the cycle with the
+nominal closed-loop orbit (the inner loop on the nominal strip, recorded at design time by an
+ideal camera), and moves the inner loop's (hot, cold) temperature aims:
+
+* *hot window*: the last ``hot_span`` seconds of the heating (a whole number of control slots, so
+  the PWM ripple of the hold averages out), anchored at the heating's end (the hold's end for
+  the PI gait, the peak for the cycle regulator); many frames, so the camera noise averages;
+* *cold window*: the frame(s) within half a frame interval of the heating onset (the cycle
+  start), where the radius peaks: the turn is sharp (the radius falls by about 10 % in 0.1 s), so
+  a wider window would measure the turn's shape rather than its top;
+* the window's error is the mean over its frames of (measured − nominal) curvature at each
+  frame's phase (frame by frame, so a lost frame does not bias it), over the window's curvature
+  per kelvin of heater temperature.  That sensitivity is *measured* at design time the way the
+  loop uses it: the inner loop on the nominal strip with a thermometer reading 1 K high.
+
+Each edge is corrected in one of two ways.  *Direct*: the aim moves by −g × the camera's error
+(an integral law; the inner loop does not learn that edge itself — the PI gait's hold is exact
+within a cycle, and its trough law is switched off after its start-up).  *Unseen offset*: the
+camera's error less the thermometer's view of the same error (the hold readings against the
+nominal orbit's, or the inner loop's trough error) is what the thermometer cannot see (bias,
+shrink-curve shift, part of the ambient); its running mean, negated, is the aim shift, and the
+inner loop keeps learning that edge from its readings, so the loops do not count one error
+twice.  The PI inner loop uses the unseen offset for the cold edge during its start-up steps and
+direct laws otherwise; the cycle regulator (which learns both edges itself) the unseen offsets
+throughout.  The n-th update of an edge has gain max(``gain``, 1/n): deadbeat first, then a
+running mean that averages the camera noise.  The inner loop applies an aim change at once and
+steps its knobs by it (``retarget``).  Everything is designed on the nominal model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from plant import Plant
+
+from .actuators import HeaterSensor
+from .closed_loop import simulate_closed_loop
+from .curvature_sensor import CurvatureSensor
+from .cycle import design_cycle_regulator
+from .goal import GaitSpec
+from .pi import design_pi_gait
+
+__all__ = [
+    "CurvatureLoop",
+    "CurvatureLoopDesign",
+    "RetargetableController",
+    "design_curvature_loop",
+    "hot_level",
+    "window_offset",
+]
+
+Array = NDArray[np.float64]
+_NEVER = 1 << 30  # a cycle no run reaches
+
+
+class RetargetableController(Protocol):
+    """An inner temperature loop whose aims an outer loop can move (PI gait, cycle regulator)."""
+
+    name: str
+    sample_time: float
+    cycle_starts: list[float]
+
+    def reset(self) -> None:
+        """Forget all state (a new run)."""
+
+    def step(self, t: float, measurement: float | None) -> float:
+        """Duty [-] for the slot starting at ``t`` [s] from the heater reading [°C]."""
+
+    @property
+    def heating_time(self) -> float:
+        """Heating length of the current cycle [s]."""
+
+    @property
+    def trough_error(self) -> tuple[float, float] | None:
+        """The last cycle's (time [s], measured trough − nominal trough target [K])."""
+
+    def retarget(self, hot: float, cold: float) -> None:
+        """Move the hot and the cold aim by ``hot``, ``cold`` [K], at once."""
+
+
+@dataclass(frozen=True)
+class CurvatureLoopDesign:
+    """The fixed part of a :class:`CurvatureLoop` (built by :func:`design_curvature_loop`).
+
+    Attributes
+    ----------
+    period : float
+        Gait period [s].
+    phase, kappa : ndarray
+        The nominal orbit's curvature [1/m] at phases [s] from its cycle start, increasing, in
+        [0, period).
+    hot_halfwidth : float
+        Half-width of the hot window [s].
+    hot_level, hot_reading : float
+        The nominal orbit's hot level [1/m] (:func:`hot_level`) and its mean heater reading over
+        the same window [°C].
+    cold_window : (float, float)
+        Phase interval [s] of the cold window, relative to the cycle start.
+    kappa_per_K : (float, float)
+        d(curvature)/d(heater T) near the hot and the cold extreme [1/m/K].
+    gain : float
+        Floor of the gains [-], in (0, 1]: the n-th update of an edge has gain max(gain, 1/n).
+    direct_from : (int, int)
+        First cycle from which the camera drives the hot and the cold aim directly; before it
+        the edge is corrected by the unseen offset.
+    skip_cycles : int
+        Cycles at the start of a run not learned from (heating from ambient).
+    max_shift_K : float
+        Bound on each aim's total shift [K].
+    wait : float
+        How long after the cold window ends a cycle is evaluated [s] (latency headroom).
+    linear_K : float
+        Far from the orbit, where its curvature per kelvin does not hold (the first cycles from
+        ambient), errors beyond this [K] are not learned from by the unseen-offset law and
+        give steps of at most this by the direct law.
+    restart_K : float
+        An error beyond this [K] restarts an edge's gain schedule at 1 (a change of the strip or
+        the start-up, not noise to average).
+    """
+
+    period: float
+    phase: Array
+    kappa: Array
+    hot_halfwidth: float
+    hot_level: float
+    hot_reading: float
+    cold_window: tuple[float, float]
+    kappa_per_K: tuple[float, float]
+    gain: float = 0.3
+    direct_from: tuple[int, int] = (1, 2)
+    skip_cycles: int = 1
+    max_shift_K: float = 10.0
+    wait: float = 1.0
+    linear_K: float = 3.0
+    restart_K: float = 1.0
+
+    def nominal(self, phase: Array) -> Array:
+        """Nominal curvature [1/m] at ``phase`` [s] (periodic linear interpolation)."""
+        return np.asarray(np.interp(phase, self.phase, self.kappa, period=self.period))
+
+
+def hot_level(
+    samples: list[tuple[float, float | None]],
+    t0: float,
+    t1: float,
+    halfwidth: float,
+    min_samples: int = 3,
+) -> tuple[float, float] | None:
+    """Where and how high the samples peak: the largest mean over a sliding window.
+
+    Parameters
+    ----------
+    samples : list of (float, float or None)
+        (time [s], value or None for a lost sample), in time order.
+    t0, t1 : float
+        Centres are the sample times in [t0, t1] [s].
+    halfwidth : float
+        The window around a centre [s] (all samples within it, also outside [t0, t1]).
+    min_samples : int
+        Windows with fewer usable samples are not candidates.
+
+    Returns
+    -------
+    (float, float) or None
+        (centre [s], mean over its window) of the window with the largest mean; None without a
+        candidate.  Over a window of a few PWM periods the ripple and the sensor noise average
+        out, while the window still follows the extreme wherever in the heating it lies.
+    """
+    times = np.array([t for t, v in samples if v is not None and math.isfinite(v)])
+    values = np.array([v for _, v in samples if v is not None and math.isfinite(v)])
+    if times.size == 0:
+        return None
+    lo = np.searchsorted(times, times - halfwidth - 1e-9, side="left")
+    hi = np.searchsorted(times, times + halfwidth + 1e-9, side="right")
+    sums = np.concatenate([[0.0], np.cumsum(values)])
+    counts = hi - lo
+    means = (sums[hi] - sums[lo]) / np.maximum(counts, 1)
+    ok = (times >= t0 - 1e-9) & (times <= t1 + 1e-9) & (counts >= min_samples)
+    if not np.any(ok):
+        return None
+    j = int(np.flatnonzero(ok)[np.argmax(means[ok])])
+    return float(times[j]), float(means[j])
+
+
+def _window_mean(
+    samples: list[tuple[float, float | None]], lo: float, hi: float
+) -> float | None:
+    """Mean of the usable samples taken in [lo, hi] [s] (None without one)."""
+    vals = [v for t, v in samples if lo - 1e-9 <= t <= hi + 1e-9 and v is not None]
+    vals = [v for v in vals if math.isfinite(v)]
+    return float(np.mean(vals)) if vals else None
+
+
+def window_offset(
+    samples: list[tuple[float, float | None]],
+    window: tuple[float, float],
+    nominal: Callable[[Array], Array],
+    anchor: float,
+    nominal_anchor: float,
+    min_samples: int = 3,
+) -> float | None:
+    """Mean of (sample − nominal) over the samples taken in one window.
+
+    Parameters
+    ----------
+    samples : list of (float, float or None)
+        (time taken [s], value or None for a lost sample): camera frames as curvature [1/m], or
+        heater readings [°C].
+    window : (float, float)
+        Interval [s] relative to ``anchor``.
+    nominal : callable
+        The nominal value at a nominal phase [s].
+    anchor, nominal_anchor : float
+        The instant the window is relative to in this run [s] and on the nominal orbit [s
+        from its cycle start].
+    min_samples : int
+        Fewer usable samples give ``None``.
+
+    Returns
+    -------
+    float or None
+        In the samples' unit.
+    """
+    lo, hi = anchor + window[0], anchor + window[1]
+    times, values = [], []
+    for t, v in samples:
+        if lo - 1e-9 <= t <= hi + 1e-9 and v is not None and math.isfinite(v):
+            times.append(t - anchor + nominal_anchor)
+            values.append(v)
+    if len(values) < min_samples:
+        return None
+    return float(np.mean(np.asarray(values) - nominal(np.asarray(times))))
+
+
+@dataclass
+class CurvatureLoop:
+    """An inner temperature loop with an outer loop on the measured curvature extremes.
+
+    The :class:`~controllers.Controller` protocol plus ``observe_curvature`` (the harness feeds
+    it the curvature sensor's frames).  Build it with :func:`design_curvature_loop`.
+
+    Attributes
+    ----------
+    inner : RetargetableController
+        The temperature loop (its ``cycle_starts`` are this controller's).
+    design : CurvatureLoopDesign
+        Windows, nominal orbit, sensitivities and gains.
+    name : str
+        Label in reports.
+    shifts : ndarray (2,)
+        The (hot, cold) aim shifts given to the inner loop so far [K].
+    history : list of dict
+        Per evaluated cycle: ``t`` [s], ``cycle``, ``hot``, ``cold`` (the camera's errors [K of
+        heater temperature], NaN if not measured), ``shift_hot``, ``shift_cold`` [K].
+    """
+
+    inner: Any
+    design: CurvatureLoopDesign
+    name: str = "curvature"
+    shifts: Array = field(default_factory=lambda: np.zeros(2))
+    history: list[dict[str, float]] = field(default_factory=list)
+    _frames: list[tuple[float, float | None]] = field(default_factory=list, repr=False)
+    _readings: list[tuple[float, float | None]] = field(default_factory=list, repr=False)
+    _heat_end: list[float] = field(default_factory=list, repr=False)
+    _next: int = 0
+    _updates: list[int] = field(default_factory=lambda: [0, 0], repr=False)
+
+    @property
+    def sample_time(self) -> float:
+        """The inner loop's slot [s]."""
+        return float(self.inner.sample_time)
+
+    @property
+    def cycle_starts(self) -> list[float]:
+        """The inner loop's cycle starts [s]."""
+        return list(self.inner.cycle_starts)
+
+    def reset(self) -> None:
+        """Start a new run: the inner loop from ambient, nothing learned, no frames."""
+        self.inner.reset()
+        self.shifts = np.zeros(2)
+        self.history = []
+        self._frames, self._readings, self._heat_end = [], [], []
+        self._next = 0
+        self._updates = [0, 0]
+
+    def observe_curvature(self, t: float, radius_mm: float | None) -> None:
+        """Keep one frame: taken at ``t`` [s], radius ``radius_mm`` [mm] (None: lost)."""
+        kappa = None
+        if radius_mm is not None and math.isfinite(radius_mm) and radius_mm > 0:
+            kappa = 1e3 / float(radius_mm)
+        self._frames.append((float(t), kappa))
+
+    def _errors(self, i: int) -> tuple[Array, Array]:
+        """Cycle ``i``'s (hot, cold) errors [K]: the camera's, and the thermometer's view of them.
+
+        NaN where not measured (too few frames or readings, no trough of the inner loop).
+        """
+        d = self.design
+        starts = self.inner.cycle_starts
+        camera = np.full(2, np.nan)
+        thermo = np.full(2, np.nan)
+        peak = hot_level(self._frames, starts[i], self._heat_end[i], d.hot_halfwidth)
+        if peak is not None:
+            camera[0] = (peak[1] - d.hot_level) / d.kappa_per_K[0]
+            seen = _window_mean(
+                self._readings, peak[0] - d.hot_halfwidth, peak[0] + d.hot_halfwidth
+            )
+            if seen is not None:
+                thermo[0] = seen - d.hot_reading
+        cold = window_offset(self._frames, d.cold_window, d.nominal, starts[i + 1], 0.0, 1)
+        if cold is not None:
+            camera[1] = cold / d.kappa_per_K[1]
+        trough = self.inner.trough_error
+        if trough is not None and abs(trough[0] - starts[i + 1]) < 1e-6:
+            thermo[1] = trough[1]
+        return camera, thermo
+
+    def _update(self, i: int) -> None:
+        """Move the aims from cycle ``i``'s errors (direct or unseen-offset law, per edge)."""
+        d = self.design
+        camera, thermo = self._errors(i)
+        new = self.shifts.copy()
+        for edge in (0, 1):
+            direct = i >= d.direct_from[edge]
+            if not math.isfinite(camera[edge]) or not (direct or math.isfinite(thermo[edge])):
+                continue
+            far = abs(camera[edge]) > d.linear_K or abs(thermo[edge]) > d.linear_K
+            if far and not direct:
+                continue  # far from the orbit (start-up): the sensitivities do not hold
+            # a large error is a change, not noise: start the running mean afresh (deadbeat)
+            big = abs(camera[edge] if direct else thermo[edge] - camera[edge]) > d.restart_K
+            self._updates[edge] = 1 if big else self._updates[edge] + 1
+            g = max(d.gain, 1.0 / self._updates[edge])
+            if direct:  # far from the orbit a step of at most linear_K
+                new[edge] -= g * float(np.clip(camera[edge], -d.linear_K, d.linear_K))
+            else:  # running mean of the unseen offset camera − thermometer, negated
+                new[edge] += g * (thermo[edge] - camera[edge] - new[edge])
+        if self._updates[1] == 0 and self._updates[0] > 0:
+            # no cold turn measured yet: what the thermometer misses at the hot edge (a bias, a
+            # shift of the shrink curve) is the best guess of what it misses at the cold one
+            new[1] = new[0]
+        new = np.clip(new, -d.max_shift_K, d.max_shift_K)
+        delta = new - self.shifts
+        self.shifts = new
+        if np.any(delta != 0.0):
+            self.inner.retarget(float(delta[0]), float(delta[1]))
+        self.history.append(
+            {
+                "t": self.inner.cycle_starts[i + 1], "cycle": float(i),
+                "hot": float(camera[0]), "cold": float(camera[1]),
+                "shift_hot": float(new[0]), "shift_cold": float(new[1]),
+            }
+        )  # fmt: skip
+
+    def _learn(self, t: float) -> None:
+        """Evaluate every cycle whose cold turn ended ``design.wait`` before ``t`` [s]."""
+        d = self.design
+        starts = self.inner.cycle_starts
+        while self._next + 1 < len(starts):
+            if t < starts[self._next + 1] + d.cold_window[1] + d.wait:
+                break
+            i = self._next
+            self._next += 1
+            if i >= d.skip_cycles:
+                self._update(i)
+        # samples older than the next cycle to evaluate are no longer needed
+        if self._next < len(starts):
+            keep_from = starts[self._next] - d.period
+            self._frames = [f for f in self._frames if f[0] >= keep_from]
+            self._readings = [r for r in self._readings if r[0] >= keep_from]
+
+    def step(self, t: float, measurement: float | None) -> float:
+        """Duty [-] for the slot starting at ``t`` [s]: the inner loop's, then the learning."""
+        self._readings.append((float(t), measurement))
+        duty = float(self.inner.step(t, measurement))
+        starts = self.inner.cycle_starts
+        while len(self._heat_end) < len(starts):
+            self._heat_end.append(math.nan)
+        self._learn(t)
+        # the heating end of the current cycle, after any retarget of this slot
+        self._heat_end[-1] = starts[-1] + float(self.inner.heating_time)
+        return duty
+
+
+class _Recorder:
+    """The inner loop with a do-nothing ``observe_curvature``: the harness records its frames."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.name = str(inner.name)
+        self.sample_time = float(inner.sample_time)
+
+    @property
+    def cycle_starts(self) -> list[float]:
+        return list(self.inner.cycle_starts)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, t: float, measurement: float | None) -> float:
+        return float(self.inner.step(t, measurement))
+
+    def observe_curvature(self, t: float, radius_mm: float | None) -> None:
+        """Frames are kept by the harness (``ClosedLoopResult.frames``)."""
+
+
+def _nominal_profile(
+    plant: Plant, inner: Any, spec: GaitSpec, rate: float, cycles: int
+) -> dict[str, Any]:
+    """The inner loop's nominal orbit: curvature, readings, duties and heating time of a cycle.
+
+    The inner loop runs on the nominal strip (the design scene, the harness's 24-mode plant)
+    watched by an ideal camera at ``rate`` [frames/s]; the last complete cycle is the orbit.
+    """
+    camera = CurvatureSensor(rate=rate)
+    run = simulate_closed_loop(
+        plant.scene, _Recorder(inner), cycles=cycles, spec=spec, curvature_sensor=camera
+    )
+    last = run.cycles[-1]
+    assert run.frames is not None
+    t, r = run.frames[:, 0], run.frames[:, 1]
+    sel = (t >= last.start - 1e-9) & (t < last.start + last.period - 1e-9)
+    slots = (run.t_measured >= last.start - 1e-9) & (run.t_measured < last.start + last.period)
+    return {
+        "phase": t[sel] - last.start,
+        "kappa": 1e3 / r[sel],
+        "reading_phase": run.t_measured[slots] - last.start,
+        "reading": run.measured[slots],
+        "duty": run.duty[slots],
+        "heating_time": float(inner.heating_time),
+    }
+
+
+def design_curvature_loop(
+    plant: Plant,
+    inner: str = "pi",
+    *,
+    spec: GaitSpec | None = None,
+    hot_halfwidth: float = 1.0,
+    gain: float = 0.3,
+    profile_rate: float | None = None,
+    profile_cycles: int = 6,
+    max_shift_K: float = 10.0,
+) -> CurvatureLoop:
+    """Design the curvature loop around an inner temperature loop, on the nominal model.
+
+    Parameters
+    ----------
+    plant : Plant
+        Nominal design plant (12 modes are plenty); its scene is the nominal strip on which the
+        orbit is recorded.
+    inner : str
+        ``"pi"`` (:func:`design_pi_gait`) or ``"cycle"`` (:func:`design_cycle_regulator`).
+    spec : GaitSpec, optional
+        The control goal (default: the plant's scene, :meth:`GaitSpec.from_scene`).
+    hot_halfwidth : float
+        Half-width of the hot window [s] (a whole number of PWM periods, so the hold's ripple
+        averages out).
+    gain : float
+        Floor of the gains of the outer laws, in (0, 1] (the n-th update of an edge has gain
+        max(gain, 1/n)).
+    profile_rate : float, optional
+        Frame rate of the ideal camera that records the nominal orbit [frames/s] (default: the
+        scene's curvature sensor's, so the nominal windows hold the same frames; 10 without
+        one).
+    profile_cycles : int
+        Cycles of the nominal recording (the last one is the orbit).
+    max_shift_K : float
+        Bound on each aim's total shift [K].
+
+    Returns
+    -------
+    CurvatureLoop
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``inner``, a gain outside (0, 1] or a ``hot_halfwidth`` ≤ 0.
+    Infeasible
+        From the inner loop's design.
+    """
+    if not 0.0 < gain <= 1.0:
+        raise ValueError(f"gain must lie in (0, 1], got {gain!r}")
+    if not hot_halfwidth > 0.0:
+        raise ValueError(f"hot_halfwidth must be > 0 s, got {hot_halfwidth!r}")
+    resolved = GaitSpec.resolve(plant.scene, spec)
+    camera = plant.scene.sensor.curvature if plant.scene.sensor is not None else None
+    # the cold extreme is the radius at the heating onset (the cycle start): the frames within
+    # half a frame interval of it
+    rate = camera.rate if camera is not None else 10.0
+    cold_halfwidth = 0.499 / rate
+    if profile_rate is not None:
+        rate = profile_rate
+    if inner == "pi":
+        loop: Any = design_pi_gait(plant, spec=resolved)
+    elif inner == "cycle":
+        loop = design_cycle_regulator(plant, spec=resolved)
+    else:
+        raise ValueError(f"inner must be 'pi' or 'cycle', got {inner!r}")
+    orbit = _nominal_profile(plant, loop, resolved, rate, profile_cycles)
+    frames = list(zip(orbit["phase"], orbit["kappa"], strict=True))
+    readings = list(zip(orbit["reading_phase"], orbit["reading"], strict=True))
+    peak = hot_level(frames, 0.0, orbit["heating_time"], hot_halfwidth)
+    if peak is None:  # pragma: no cover - the nominal orbit always heats
+        raise ValueError("the nominal orbit has no heating phase to measure")
+    hot_reading = _window_mean(readings, peak[0] - hot_halfwidth, peak[0] + hot_halfwidth)
+    design = CurvatureLoopDesign(
+        period=resolved.period,
+        phase=orbit["phase"],
+        kappa=orbit["kappa"],
+        hot_halfwidth=hot_halfwidth,
+        hot_level=peak[1],
+        hot_reading=float("nan") if hot_reading is None else hot_reading,
+        cold_window=(-cold_halfwidth, cold_halfwidth),
+        kappa_per_K=(1.0, 1.0),
+        gain=gain,
+        max_shift_K=max_shift_K,
+    )
+    per_k = _calibrate(plant, loop, resolved, design, rate, profile_cycles)
+    direct_from = (_NEVER, _NEVER)
+    if inner == "pi":
+        # the camera drives both aims once the inner start-up steps are over: the thermometer's
+        # trough (0.3 K noise over six readings) would only add its noise to the heating time
+        loop.trough_gain = 0.0
+        loop.deadbeat_troughs = 1
+        direct_from = (1, 2)
+    design = dataclasses.replace(design, kappa_per_K=per_k, direct_from=direct_from)
+    return CurvatureLoop(loop, design)
+
+
+def _calibrate(
+    plant: Plant,
+    inner: Any,
+    spec: GaitSpec,
+    design: CurvatureLoopDesign,
+    rate: float,
+    cycles: int,
+    bias: float = 1.0,
+) -> tuple[float, float]:
+    """d(window curvature)/d(heater T) [1/m/K] of the hot and the cold window.
+
+    Measured the way the loop will use it: the inner loop on the nominal strip with a
+    thermometer reading ``bias`` [K] high holds the *reading* on its aims, so the strip runs
+    ``bias`` colder; the window offsets of the camera and of the thermometer against the nominal
+    orbit then give the curvature per kelvin at which the loop's unseen offset is exactly
+    −``bias``.
+    """
+    run = simulate_closed_loop(
+        plant.scene,
+        _Recorder(inner),
+        sensor=HeaterSensor(bias=bias),
+        cycles=cycles,
+        spec=spec,
+        curvature_sensor=CurvatureSensor(rate=rate),
+    )
+    assert run.frames is not None
+    frames = [(float(t), 1e3 / float(r)) for t, _, r in run.frames if math.isfinite(r) and r > 0]
+    readings = [(float(t), float(y)) for t, y in zip(run.t_measured, run.measured, strict=True)]
+    start = inner.cycle_starts[-1]
+    heat_end = start + float(inner.heating_time)
+    hw = design.hot_halfwidth
+    peak = hot_level(frames, start, heat_end, hw)
+    seen = None if peak is None else _window_mean(readings, peak[0] - hw, peak[0] + hw)
+    cold_k = window_offset(frames, design.cold_window, design.nominal, start, 0.0, 1)
+    trough = inner.trough_error
+    if peak is None or seen is None or cold_k is None or trough is None:
+        raise ValueError("the curvature loop's windows hold too few frames to calibrate")
+    hot_k, hot_t = peak[1] - design.hot_level, seen - design.hot_reading
+    return hot_k / (hot_t - bias), cold_k / (trough[1] - bias)
