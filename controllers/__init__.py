@@ -18,6 +18,8 @@ from .closed_loop import (
     simulate_closed_loop,
     true_plant,
 )
+from .curvature_loop import CurvatureLoop, design_curvature_loop
+from .curvature_sensor import CurvatureSensor, sensor_models
 from .cycle import CycleRegulator, cycle_outputs, cycle_sensitivity, design_cycle_regulator
 from .design_model import ModalModel
 from .duty_cycle import DutyCycleResult, optimal_periodic_gait
@@ -47,6 +49,8 @@ __all__ = [
     "ClosedLoopResult",
     "Controller",
     "CoolingLog",
+    "CurvatureLoop",
+    "CurvatureSensor",
     "CycleMetrics",
     "CycleRegulator",
     "DutyCycleResult",
@@ -78,6 +82,7 @@ __all__ = [
     "cycle_sensitivity",
     "design_controller",
     "design_controllers",
+    "design_curvature_loop",
     "design_cycle_regulator",
     "design_mpc",
     "design_pi",
@@ -90,6 +95,7 @@ __all__ = [
     "power_limit",
     "pulse_duties",
     "pulse_segments",
+    "sensor_models",
     "simulate_closed_loop",
     "static_inverse",
     "true_plant",

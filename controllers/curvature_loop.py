@@ -140,12 +140,12 @@ class CurvatureLoopDesign:
     cold_window: tuple[float, float]
     kappa_per_K: tuple[float, float]
     gain: float = 0.3
-    direct_from: tuple[int, int] = (1, 2)
+    direct_from: tuple[int, int] = (1, 3)
     skip_cycles: int = 1
     max_shift_K: float = 10.0
     wait: float = 1.0
     linear_K: float = 3.0
-    restart_K: float = 1.0
+    restart_K: float = 0.4
 
     def nominal(self, phase: Array) -> Array:
         """Nominal curvature [1/m] at ``phase`` [s] (periodic linear interpolation)."""
@@ -195,9 +195,7 @@ def hot_level(
     return float(times[j]), float(means[j])
 
 
-def _window_mean(
-    samples: list[tuple[float, float | None]], lo: float, hi: float
-) -> float | None:
+def _window_mean(samples: list[tuple[float, float | None]], lo: float, hi: float) -> float | None:
     """Mean of the usable samples taken in [lo, hi] [s] (None without one)."""
     vals = [v for t, v in samples if lo - 1e-9 <= t <= hi + 1e-9 and v is not None]
     vals = [v for v in vals if math.isfinite(v)]
@@ -277,16 +275,26 @@ class CurvatureLoop:
     _heat_end: list[float] = field(default_factory=list, repr=False)
     _next: int = 0
     _updates: list[int] = field(default_factory=lambda: [0, 0], repr=False)
+    _last: list[tuple[float, float] | None] = field(default_factory=lambda: [None, None])
+    _ratio: list[float] = field(default_factory=lambda: [1.0, 1.0], repr=False)
 
     @property
     def sample_time(self) -> float:
         """The inner loop's slot [s]."""
         return float(self.inner.sample_time)
 
+    @sample_time.setter
+    def sample_time(self, value: float) -> None:
+        self.inner.sample_time = value
+
     @property
     def cycle_starts(self) -> list[float]:
         """The inner loop's cycle starts [s]."""
         return list(self.inner.cycle_starts)
+
+    @cycle_starts.setter
+    def cycle_starts(self, value: list[float]) -> None:
+        self.inner.cycle_starts = value
 
     def reset(self) -> None:
         """Start a new run: the inner loop from ambient, nothing learned, no frames."""
@@ -296,6 +304,8 @@ class CurvatureLoop:
         self._frames, self._readings, self._heat_end = [], [], []
         self._next = 0
         self._updates = [0, 0]
+        self._last = [None, None]
+        self._ratio = [1.0, 1.0]
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
         """Keep one frame: taken at ``t`` [s], radius ``radius_mm`` [mm] (None: lost)."""
@@ -346,7 +356,8 @@ class CurvatureLoop:
             self._updates[edge] = 1 if big else self._updates[edge] + 1
             g = max(d.gain, 1.0 / self._updates[edge])
             if direct:  # far from the orbit a step of at most linear_K
-                new[edge] -= g * float(np.clip(camera[edge], -d.linear_K, d.linear_K))
+                error = float(np.clip(camera[edge], -d.linear_K, d.linear_K))
+                new[edge] -= g * error / self._response(edge, error)
             else:  # running mean of the unseen offset camera − thermometer, negated
                 new[edge] += g * (thermo[edge] - camera[edge] - new[edge])
         if self._updates[1] == 0 and self._updates[0] > 0:
@@ -365,6 +376,21 @@ class CurvatureLoop:
                 "shift_hot": float(new[0]), "shift_cold": float(new[1]),
             }
         )  # fmt: skip
+
+    def _response(self, edge: int, error: float) -> float:
+        """The strip's error change per kelvin of aim [-] (1 on the design), refined by secants.
+
+        A secant through the last two direct updates of ``edge`` (when the aim moved by more
+        than 0.3 K between them) refines it, kept within ×0.5…2.5 and averaged (weight 1/2), so
+        a strip whose extreme follows the aim more strongly than the design's is not overshot.
+        """
+        last = self._last[edge]
+        if last is not None and abs(self.shifts[edge] - last[0]) > 0.3:
+            secant = (error - last[1]) / (self.shifts[edge] - last[0])
+            ratio = float(np.clip(secant, 0.5, 2.5))
+            self._ratio[edge] = 0.5 * (self._ratio[edge] + ratio)
+        self._last[edge] = (float(self.shifts[edge]), error)
+        return self._ratio[edge]
 
     def _learn(self, t: float) -> None:
         """Evaluate every cycle whose cold turn ended ``design.wait`` before ``t`` [s]."""
@@ -399,17 +425,24 @@ class CurvatureLoop:
 class _Recorder:
     """The inner loop with a do-nothing ``observe_curvature``: the harness records its frames."""
 
-    def __init__(self, inner: Any) -> None:
+    def __init__(self, inner: Any, cold_shift: float = 0.0) -> None:
         self.inner = inner
         self.name = str(inner.name)
         self.sample_time = float(inner.sample_time)
+        self.cold_shift = cold_shift
 
     @property
     def cycle_starts(self) -> list[float]:
         return list(self.inner.cycle_starts)
 
+    @cycle_starts.setter
+    def cycle_starts(self, value: list[float]) -> None:
+        self.inner.cycle_starts = value
+
     def reset(self) -> None:
         self.inner.reset()
+        if self.cold_shift:
+            self.inner.retarget(0.0, self.cold_shift)
 
     def step(self, t: float, measurement: float | None) -> float:
         return float(self.inner.step(t, measurement))
@@ -451,7 +484,7 @@ def design_curvature_loop(
     *,
     spec: GaitSpec | None = None,
     hot_halfwidth: float = 1.0,
-    gain: float = 0.3,
+    gain: float = 0.5,
     profile_rate: float | None = None,
     profile_cycles: int = 6,
     max_shift_K: float = 10.0,
@@ -536,8 +569,7 @@ def design_curvature_loop(
         # the camera drives both aims once the inner start-up steps are over: the thermometer's
         # trough (0.3 K noise over six readings) would only add its noise to the heating time
         loop.trough_gain = 0.0
-        loop.deadbeat_troughs = 1
-        direct_from = (1, 2)
+        direct_from = (1, 3)
     design = dataclasses.replace(design, kappa_per_K=per_k, direct_from=direct_from)
     return CurvatureLoop(loop, design)
 
@@ -549,35 +581,44 @@ def _calibrate(
     design: CurvatureLoopDesign,
     rate: float,
     cycles: int,
-    bias: float = 1.0,
+    step: float = 1.0,
 ) -> tuple[float, float]:
     """d(window curvature)/d(heater T) [1/m/K] of the hot and the cold window.
 
-    Measured the way the loop will use it: the inner loop on the nominal strip with a
-    thermometer reading ``bias`` [K] high holds the *reading* on its aims, so the strip runs
-    ``bias`` colder; the window offsets of the camera and of the thermometer against the nominal
-    orbit then give the curvature per kelvin at which the loop's unseen offset is exactly
-    −``bias``.
+    Measured the way the loop moves each aim, with the inner loop on the nominal strip: hot —
+    with a thermometer reading ``step`` [K] high the loop holds the *reading* on its aim, so the
+    hold runs ``step`` colder; cold — with the trough target moved ``step`` up, the inner trough
+    law moves the measured trough there.  Each window's curvature change against the nominal
+    orbit, over the heater-temperature change the thermometer (less the bias) saw, is the
+    sensitivity.
     """
-    run = simulate_closed_loop(
-        plant.scene,
-        _Recorder(inner),
-        sensor=HeaterSensor(bias=bias),
-        cycles=cycles,
-        spec=spec,
-        curvature_sensor=CurvatureSensor(rate=rate),
-    )
-    assert run.frames is not None
-    frames = [(float(t), 1e3 / float(r)) for t, _, r in run.frames if math.isfinite(r) and r > 0]
-    readings = [(float(t), float(y)) for t, y in zip(run.t_measured, run.measured, strict=True)]
+
+    def run(sensor: HeaterSensor, cold_shift: float) -> tuple[list[Any], list[Any]]:
+        result = simulate_closed_loop(
+            plant.scene,
+            _Recorder(inner, cold_shift),
+            sensor=sensor,
+            cycles=cycles,
+            spec=spec,
+            curvature_sensor=CurvatureSensor(rate=rate),
+        )
+        assert result.frames is not None
+        frames = [(float(t), 1e3 / r) for t, _, r in result.frames if math.isfinite(r) and r > 0]
+        readings = list(
+            zip(map(float, result.t_measured), map(float, result.measured), strict=True)
+        )
+        return frames, readings
+
+    frames, readings = run(HeaterSensor(bias=step), 0.0)
     start = inner.cycle_starts[-1]
-    heat_end = start + float(inner.heating_time)
     hw = design.hot_halfwidth
-    peak = hot_level(frames, start, heat_end, hw)
+    peak = hot_level(frames, start, start + float(inner.heating_time), hw)
     seen = None if peak is None else _window_mean(readings, peak[0] - hw, peak[0] + hw)
+    frames, _ = run(HeaterSensor(), step)
+    start = inner.cycle_starts[-1]
     cold_k = window_offset(frames, design.cold_window, design.nominal, start, 0.0, 1)
     trough = inner.trough_error
     if peak is None or seen is None or cold_k is None or trough is None:
         raise ValueError("the curvature loop's windows hold too few frames to calibrate")
     hot_k, hot_t = peak[1] - design.hot_level, seen - design.hot_reading
-    return hot_k / (hot_t - bias), cold_k / (trough[1] - bias)
+    return hot_k / (hot_t - step), cold_k / trough[1]

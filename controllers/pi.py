@@ -282,7 +282,8 @@ class PIGait:
     ``heat_time`` is corrected by an integral law whose sensitivity is the design value refined
     by a secant estimate (kept within ×0.5…2), so slower or faster cooling of the real strip
     moves the on/off split instead of the band edge.  The gain (1 for the first
-    :attr:`deadbeat_troughs` corrections, then :attr:`trough_gain`) and the fit length trade how fast a mismatch is learnt against how much
+    :attr:`deadbeat_troughs` corrections, then :attr:`trough_gain`) and the fit length trade
+    how fast a mismatch is learnt against how much
     of the sensor noise reaches the next cycle.
 
     An outer loop (:class:`~controllers.curvature_loop.CurvatureLoop`) moves the aims with

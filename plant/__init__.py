@@ -53,6 +53,7 @@ from .scene import (
     override,
     scene_to_dict,
 )
+from .scene_sensor import CurvatureSensorSettings, SensorSettings, ThermometerSettings
 from .scene_toml import dump_scene_toml
 from .simulation import simulate, simulate_choice
 from .sweep import batched_outputs, simulate_sweep
@@ -63,6 +64,7 @@ __all__ = [
     "CalibrationReport",
     "Control",
     "CurvatureMap",
+    "CurvatureSensorSettings",
     "DesignSweep",
     "Environment",
     "FidelityChoice",
@@ -79,11 +81,13 @@ __all__ = [
     "SceneError",
     "Schedule",
     "SectionProperties",
+    "SensorSettings",
     "ShrinkCurve",
     "ShrinkCurveParameters",
     "Simulation",
     "SingularPlantError",
     "ThermalStack",
+    "ThermometerSettings",
     "Tolerance",
     "UncertainRange",
     "UncertaintySet",

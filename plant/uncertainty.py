@@ -5,11 +5,11 @@ Each key is an :func:`plant.override` key (``h_top``, ``h_bottom``, ``ambient`` 
 ``layers.N.shrink_scale`` [-]) or a sensor key (:data:`SENSOR_KEYS`: ``sensor.noise`` [K RMS],
 ``sensor.bias`` [K] of the thermometer; ``sensor.curvature.rate`` [frames/s],
 ``sensor.curvature.noise`` [-, relative to the radius], ``sensor.curvature.latency`` [s],
-``sensor.curvature.dropout`` [-] of the curvature sensor).  Its value is an absolute range ``[low, high]`` or a relative one
-``{ factor = [low, high] }`` (times the scene's nominal value).  :func:`parse_uncertainty` reads
-and validates the table; the frozen :class:`UncertaintySet` gives the resolved bounds, the
-corners, a scrambled Sobol sample and the nominal point, all as override dicts.  The format is
-described in docs/scenes.md.
+``sensor.curvature.dropout`` [-] of the curvature sensor).  Its value is an absolute range
+``[low, high]`` or a relative one ``{ factor = [low, high] }`` (times the scene's nominal value).
+:func:`parse_uncertainty` reads and validates the table; the frozen :class:`UncertaintySet`
+gives the resolved bounds, the corners, a scrambled Sobol sample and the nominal point, all as
+override dicts.  The format is described in docs/scenes.md.
 
 This module does not import the scene module: the scene passes in its nominal values and a
 check that a point lies in the validity domain (:func:`plant.override`).
