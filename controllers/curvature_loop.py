@@ -8,16 +8,19 @@ regulator) and, once per cycle, compares the camera frames at each extreme of th
 nominal closed-loop orbit (the inner loop on the nominal strip, recorded at design time by an
 ideal camera), and moves the inner loop's (hot, cold) temperature aims:
 
-* *hot window*: the last ``hot_span`` seconds of the heating (a whole number of control slots, so
-  the PWM ripple of the hold averages out), anchored at the heating's end (the hold's end for
-  the PI gait, the peak for the cycle regulator); many frames, so the camera noise averages;
+* *hot level*: the largest mean curvature over a sliding window of ``2 hot_halfwidth`` seconds
+  (a whole number of PWM periods, so the hold's ripple and the camera noise average out) during
+  the heating (:func:`hot_level`), against the same statistic of the nominal orbit; the window
+  follows the extreme wherever it lies (the end of the boost on a strip that overshoots, the
+  hold, the peak of the cycle regulator's heating);
 * *cold window*: the frame(s) within half a frame interval of the heating onset (the cycle
   start), where the radius peaks: the turn is sharp (the radius falls by about 10 % in 0.1 s), so
-  a wider window would measure the turn's shape rather than its top;
-* the window's error is the mean over its frames of (measured − nominal) curvature at each
-  frame's phase (frame by frame, so a lost frame does not bias it), over the window's curvature
-  per kelvin of heater temperature.  That sensitivity is *measured* at design time the way the
-  loop uses it: the inner loop on the nominal strip with a thermometer reading 1 K high.
+  a wider window would measure the turn's shape rather than its top; its error is the mean of
+  (measured − nominal) curvature frame by frame (:func:`window_offset`);
+* each error [1/m] is turned into kelvin of heater temperature by a sensitivity *measured* at
+  design time the way the loop moves that aim (the inner loop on the nominal strip with a
+  thermometer reading 1 K high for the hot aim, with the trough target moved 1 K for the cold
+  one), refined on the strip by secants through the direct updates (×0.5…2.5).
 
 Each edge is corrected in one of two ways.  *Direct*: the aim moves by −g × the camera's error
 (an integral law; the inner loop does not learn that edge itself — the PI gait's hold is exact
@@ -28,8 +31,10 @@ shrink-curve shift, part of the ambient); its running mean, negated, is the aim 
 inner loop keeps learning that edge from its readings, so the loops do not count one error
 twice.  The PI inner loop uses the unseen offset for the cold edge during its start-up steps and
 direct laws otherwise; the cycle regulator (which learns both edges itself) the unseen offsets
-throughout.  The n-th update of an edge has gain max(``gain``, 1/n): deadbeat first, then a
-running mean that averages the camera noise.  The inner loop applies an aim change at once and
+throughout; with no cold turn measured yet the cold aim takes the hot one's shift (a bias or a
+shrink-curve shift is common to both).  The n-th update of an edge has gain max(``gain``, 1/n),
+restarted at 1 after an error beyond ``restart_K``: deadbeat first, then a running mean that
+averages the camera noise.  The inner loop applies an aim change at once and
 steps its knobs by it (``retarget``).  Everything is designed on the nominal model.
 """
 
