@@ -489,7 +489,7 @@ def design_curvature_loop(
     *,
     spec: GaitSpec | None = None,
     hot_halfwidth: float = 1.0,
-    gain: float = 0.5,
+    gain: float = 0.25,
     profile_rate: float | None = None,
     profile_cycles: int = 6,
     max_shift_K: float = 10.0,
