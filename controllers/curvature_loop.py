@@ -131,9 +131,10 @@ class CurvatureLoopDesign:
         Far from the orbit, where its curvature per kelvin does not hold (the first cycles from
         ambient), errors beyond this [K] are not learned from by the unseen-offset law and
         give steps of at most this by the direct law.
-    restart_K : float
-        An error beyond this [K] restarts an edge's gain schedule at 1 (a change of the strip or
-        the start-up, not noise to average).
+    restart_K : (float, float)
+        An error beyond this [K] restarts the hot or the cold edge's gain schedule at 1 (a change
+        of the strip or the start-up, not noise to average; the hot level jitters more, by the
+        thermometer noise at the end of the boost, than the cold turn, by the camera's).
     """
 
     period: float
@@ -150,7 +151,7 @@ class CurvatureLoopDesign:
     max_shift_K: float = 10.0
     wait: float = 1.0
     linear_K: float = 3.0
-    restart_K: float = 0.4
+    restart_K: tuple[float, float] = (2.0, 0.4)
 
     def nominal(self, phase: Array) -> Array:
         """Nominal curvature [1/m] at ``phase`` [s] (periodic linear interpolation)."""
@@ -357,7 +358,7 @@ class CurvatureLoop:
             if far and not direct:
                 continue  # far from the orbit (start-up): the sensitivities do not hold
             # a large error is a change, not noise: start the running mean afresh (deadbeat)
-            big = abs(camera[edge] if direct else thermo[edge] - camera[edge]) > d.restart_K
+            big = abs(camera[edge] if direct else thermo[edge] - camera[edge]) > d.restart_K[edge]
             self._updates[edge] = 1 if big else self._updates[edge] + 1
             g = max(d.gain, 1.0 / self._updates[edge])
             if direct:  # far from the orbit a step of at most linear_K
