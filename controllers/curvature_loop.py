@@ -131,6 +131,15 @@ class CurvatureLoopDesign:
         Far from the orbit, where its curvature per kelvin does not hold (the first cycles from
         ambient), errors beyond this [K] are not learned from by the unseen-offset law and
         give steps of at most this by the direct law.
+    blend_tau : float
+        Time constant [s] of the hold's camera blend (0: off): during the hold the inner loop
+        reads the thermometer plus b, b the low-pass over the frames of (camera-implied heater
+        temperature − the reading), so below 1/``blend_tau`` the hold follows the camera.
+    blend_from : float
+        Phase [s] from which the frames of a hold update b (after the boost's transient).
+    hot_target : float
+        The inner loop's nominal hold reading [°C] (the camera-implied temperature is it plus
+        the frame's curvature error over ``kappa_per_K[0]``).
     restart_K : (float, float)
         An error beyond this [K] restarts the hot or the cold edge's gain schedule at 1 (a change
         of the strip or the start-up, not noise to average; the hot level jitters more, by the
@@ -150,8 +159,13 @@ class CurvatureLoopDesign:
     skip_cycles: int = 1
     max_shift_K: float = 10.0
     wait: float = 1.0
+    blend_tau: float = 0.0
+    blend_from: float = 6.0
+    hot_target: float = math.nan
     linear_K: float = 3.0
     restart_K: tuple[float, float] = (2.0, 0.4)
+
+    frame_rate: float = 10.0
 
     def nominal(self, phase: Array) -> Array:
         """Nominal curvature [1/m] at ``phase`` [s] (periodic linear interpolation)."""
@@ -281,8 +295,21 @@ class CurvatureLoop:
     _heat_end: list[float] = field(default_factory=list, repr=False)
     _next: int = 0
     _updates: list[int] = field(default_factory=lambda: [0, 0], repr=False)
+
+    @property
+    def period_s(self) -> float:
+        """Gait period [s]."""
+        return self.design.period
+
+    @property
+    def hot_correction(self) -> float:
+        """What the loop adds to the inner hold's aim [K]: the hot shift less the blend."""
+        return float(self.shifts[0]) - self.blend
+
     _last: list[tuple[float, float] | None] = field(default_factory=lambda: [None, None])
     _ratio: list[float] = field(default_factory=lambda: [1.0, 1.0], repr=False)
+    blend: float = 0.0
+    _last_reading: float | None = None
 
     @property
     def sample_time(self) -> float:
@@ -312,6 +339,8 @@ class CurvatureLoop:
         self._updates = [0, 0]
         self._last = [None, None]
         self._ratio = [1.0, 1.0]
+        self.blend = 0.0
+        self._last_reading = None
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
         """Keep one frame: taken at ``t`` [s], radius ``radius_mm`` [mm] (None: lost)."""
@@ -319,6 +348,15 @@ class CurvatureLoop:
         if radius_mm is not None and math.isfinite(radius_mm) and radius_mm > 0:
             kappa = 1e3 / float(radius_mm)
         self._frames.append((float(t), kappa))
+        d = self.design
+        starts = self.inner.cycle_starts
+        if d.blend_tau > 0 and kappa is not None and starts and self._last_reading is not None:
+            phase = t - starts[-1]
+            if d.blend_from <= phase <= float(self.inner.heating_time):
+                error = (kappa - float(d.nominal(np.array([phase]))[0])) / d.kappa_per_K[0]
+                implied = d.hot_target + error
+                rate = 1.0 / (d.blend_tau * d.frame_rate)
+                self.blend += rate * (implied - self._last_reading - self.blend)
 
     def _errors(self, i: int) -> tuple[Array, Array]:
         """Cycle ``i``'s (hot, cold) errors [K]: the camera's, and the thermometer's view of them.
@@ -351,6 +389,8 @@ class CurvatureLoop:
         camera, thermo = self._errors(i)
         new = self.shifts.copy()
         for edge in (0, 1):
+            if edge == 0 and d.blend_tau > 0:
+                continue  # the hold follows the camera itself
             direct = i >= d.direct_from[edge]
             if not math.isfinite(camera[edge]) or not (direct or math.isfinite(thermo[edge])):
                 continue
@@ -366,10 +406,10 @@ class CurvatureLoop:
                 new[edge] -= g * error / self._response(edge, error)
             else:  # running mean of the unseen offset camera − thermometer, negated
                 new[edge] += g * (thermo[edge] - camera[edge] - new[edge])
-        if self._updates[1] == 0 and self._updates[0] > 0:
+        if self._updates[1] == 0 and (self._updates[0] > 0 or d.blend_tau > 0):
             # no cold turn measured yet: what the thermometer misses at the hot edge (a bias, a
             # shift of the shrink curve) is the best guess of what it misses at the cold one
-            new[1] = new[0]
+            new[1] = -self.blend if d.blend_tau > 0 else new[0]
         new = np.clip(new, -d.max_shift_K, d.max_shift_K)
         delta = new - self.shifts
         self.shifts = new
@@ -418,7 +458,13 @@ class CurvatureLoop:
     def step(self, t: float, measurement: float | None) -> float:
         """Duty [-] for the slot starting at ``t`` [s]: the inner loop's, then the learning."""
         self._readings.append((float(t), measurement))
-        duty = float(self.inner.step(t, measurement))
+        self._last_reading = measurement
+        reading = measurement
+        starts = self.inner.cycle_starts
+        if self.design.blend_tau > 0 and measurement is not None and starts:
+            if t - starts[-1] < float(self.inner.heating_time) and t < starts[-1] + self.period_s:
+                reading = measurement + self.blend  # the hold follows the camera below 1/tau
+        duty = float(self.inner.step(t, reading))
         starts = self.inner.cycle_starts
         while len(self._heat_end) < len(starts):
             self._heat_end.append(math.nan)
@@ -494,6 +540,7 @@ def design_curvature_loop(
     profile_rate: float | None = None,
     profile_cycles: int = 6,
     max_shift_K: float = 10.0,
+    blend_tau: float = 6.0,
 ) -> CurvatureLoop:
     """Design the curvature loop around an inner temperature loop, on the nominal model.
 
@@ -520,6 +567,9 @@ def design_curvature_loop(
         Cycles of the nominal recording (the last one is the orbit).
     max_shift_K : float
         Bound on each aim's total shift [K].
+    blend_tau : float
+        Time constant [s] of the PI hold's camera blend (:class:`CurvatureLoopDesign`; 0: the
+        hold reads the thermometer alone and the hot aim follows the camera once per cycle).
 
     Returns
     -------
@@ -544,31 +594,13 @@ def design_curvature_loop(
     cold_halfwidth = 0.499 / rate
     if profile_rate is not None:
         rate = profile_rate
-    if inner == "pi":
-        loop: Any = design_pi_gait(plant, spec=resolved)
-    elif inner == "cycle":
-        loop = design_cycle_regulator(plant, spec=resolved)
-    else:
+    if inner not in ("pi", "cycle"):
         raise ValueError(f"inner must be 'pi' or 'cycle', got {inner!r}")
+    designer = design_pi_gait if inner == "pi" else design_cycle_regulator
+    loop: Any = designer(plant, spec=resolved)
     orbit = _nominal_profile(plant, loop, resolved, rate, profile_cycles)
-    frames = list(zip(orbit["phase"], orbit["kappa"], strict=True))
-    readings = list(zip(orbit["reading_phase"], orbit["reading"], strict=True))
-    peak = hot_level(frames, 0.0, orbit["heating_time"], hot_halfwidth)
-    if peak is None:  # pragma: no cover - the nominal orbit always heats
-        raise ValueError("the nominal orbit has no heating phase to measure")
-    hot_reading = _window_mean(readings, peak[0] - hot_halfwidth, peak[0] + hot_halfwidth)
-    design = CurvatureLoopDesign(
-        period=resolved.period,
-        phase=orbit["phase"],
-        kappa=orbit["kappa"],
-        hot_halfwidth=hot_halfwidth,
-        hot_level=peak[1],
-        hot_reading=float("nan") if hot_reading is None else hot_reading,
-        cold_window=(-cold_halfwidth, cold_halfwidth),
-        kappa_per_K=(1.0, 1.0),
-        gain=gain,
-        max_shift_K=max_shift_K,
-    )
+    design = _orbit_design(orbit, resolved.period, hot_halfwidth, cold_halfwidth)
+    design = dataclasses.replace(design, gain=gain, max_shift_K=max_shift_K)
     per_k = _calibrate(plant, loop, resolved, design, rate, profile_cycles)
     direct_from = (_NEVER, _NEVER)
     if inner == "pi":
@@ -576,8 +608,39 @@ def design_curvature_loop(
         # trough (0.3 K noise over six readings) would only add its noise to the heating time
         loop.trough_gain = 0.0
         direct_from = (1, 3)
-    design = dataclasses.replace(design, kappa_per_K=per_k, direct_from=direct_from)
+    pi_inner = inner == "pi"
+    design = dataclasses.replace(
+        design,
+        kappa_per_K=per_k,
+        direct_from=direct_from,
+        blend_tau=blend_tau if pi_inner else 0.0,
+        hot_target=float(loop.targets.T_hot) if pi_inner else math.nan,
+        frame_rate=rate,
+    )
     return CurvatureLoop(loop, design)
+
+
+def _orbit_design(
+    orbit: dict[str, Any], period: float, hot_halfwidth: float, cold_halfwidth: float
+) -> CurvatureLoopDesign:
+    """The design's nominal statistics from the recorded orbit (sensitivities still 1)."""
+    frames = list(zip(orbit["phase"], orbit["kappa"], strict=True))
+    readings = list(zip(orbit["reading_phase"], orbit["reading"], strict=True))
+    peak = hot_level(frames, 0.0, orbit["heating_time"], hot_halfwidth)
+    if peak is None:  # pragma: no cover - the nominal orbit always heats
+        raise ValueError("the nominal orbit has no heating phase to measure")
+    hot_reading = _window_mean(readings, peak[0] - hot_halfwidth, peak[0] + hot_halfwidth)
+    design = CurvatureLoopDesign(
+        period=period,
+        phase=orbit["phase"],
+        kappa=orbit["kappa"],
+        hot_halfwidth=hot_halfwidth,
+        hot_level=peak[1],
+        hot_reading=float("nan") if hot_reading is None else hot_reading,
+        cold_window=(-cold_halfwidth, cold_halfwidth),
+        kappa_per_K=(1.0, 1.0),
+    )
+    return design
 
 
 def _calibrate(

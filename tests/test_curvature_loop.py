@@ -99,7 +99,7 @@ def test_curvature_loop_corrects_what_the_thermometer_misses(
     # both aims moved by about the bias plus the shift (a reading 1 K low needs an aim 1 K
     # lower, a shrink curve 2 K later a strip 2 K warmer): what the thermometer cannot see
     expected = bias + overrides["layers.1.shrink_shift"]
-    assert loop.shifts == pytest.approx([expected, expected], abs=0.5)
+    assert [loop.hot_correction, loop.shifts[1]] == pytest.approx([expected, expected], abs=0.5)
 
 
 def test_curvature_loop_without_frames_is_its_inner_loop(scene, controllers) -> None:
