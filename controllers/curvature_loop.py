@@ -31,7 +31,11 @@ shrink-curve shift, part of the ambient); its running mean, negated, is the aim 
 inner loop keeps learning that edge from its readings, so the loops do not count one error
 twice.  The PI inner loop uses the unseen offset for the cold edge during its start-up steps and
 direct laws otherwise; the cycle regulator (which learns both edges itself) the unseen offsets
-throughout; with no cold turn measured yet the cold aim takes the hot one's shift (a bias or a
+throughout.  With ``blend_tau`` > 0 (an option for the PI) the hold itself follows the camera
+at low frequencies: the inner loop reads the thermometer plus b, b the low-pass over the hold's
+frames of (camera-implied heater temperature − reading) — a complementary filter, so neither the
+thermometer's low-frequency noise nor its bias sets the hold — and the hot aim's cycle law is
+off.  With no cold turn measured yet the cold aim takes the hot one's shift (or −b) (a bias or a
 shrink-curve shift is common to both).  The n-th update of an edge has gain max(``gain``, 1/n),
 restarted at 1 after an error beyond ``restart_K``: deadbeat first, then a running mean that
 averages the camera noise.  The inner loop applies an aim change at once and
@@ -540,7 +544,7 @@ def design_curvature_loop(
     profile_rate: float | None = None,
     profile_cycles: int = 6,
     max_shift_K: float = 10.0,
-    blend_tau: float = 6.0,
+    blend_tau: float = 0.0,
 ) -> CurvatureLoop:
     """Design the curvature loop around an inner temperature loop, on the nominal model.
 
@@ -568,8 +572,9 @@ def design_curvature_loop(
     max_shift_K : float
         Bound on each aim's total shift [K].
     blend_tau : float
-        Time constant [s] of the PI hold's camera blend (:class:`CurvatureLoopDesign`; 0: the
-        hold reads the thermometer alone and the hot aim follows the camera once per cycle).
+        Time constant [s] of the PI hold's camera blend (:class:`CurvatureLoopDesign`; 0, the
+        default: the hold reads the thermometer alone and the hot aim follows the camera once
+        per cycle; 6 s measured no better on the default set, docs/controllers.md).
 
     Returns
     -------
