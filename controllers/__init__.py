@@ -21,6 +21,8 @@ from .closed_loop import (
     simulate_closed_loop,
     true_plant,
 )
+from .curvature_loop import CurvatureLoop, design_curvature_loop
+from .curvature_sensor import CurvatureSensor, sensor_models
 from .cycle import CycleRegulator, cycle_outputs, cycle_sensitivity, design_cycle_regulator
 from .design_model import ModalModel
 from .duty_cycle import DutyCycleResult, optimal_periodic_gait
@@ -51,6 +53,8 @@ __all__ = [
     "ClosedLoopResult",
     "Controller",
     "CoolingLog",
+    "CurvatureLoop",
+    "CurvatureSensor",
     "CycleMetrics",
     "CycleRegulator",
     "DutyCycleResult",
@@ -86,6 +90,7 @@ __all__ = [
     "cycle_sensitivity",
     "design_controller",
     "design_controllers",
+    "design_curvature_loop",
     "design_cycle_regulator",
     "design_mpc",
     "design_pi",
@@ -99,6 +104,7 @@ __all__ = [
     "power_limit",
     "pulse_duties",
     "pulse_segments",
+    "sensor_models",
     "simulate_closed_loop",
     "static_inverse",
     "true_plant",

@@ -64,6 +64,7 @@ from .scene import (
     override,
     scene_to_dict,
 )
+from .scene_sensor import CurvatureSensorSettings, SensorSettings, ThermometerSettings
 from .scene_toml import dump_scene_toml
 from .simulation import simulate, simulate_choice
 from .sweep import batched_outputs, simulate_sweep
@@ -74,6 +75,7 @@ __all__ = [
     "CalibrationReport",
     "Control",
     "CurvatureMap",
+    "CurvatureSensorSettings",
     "DaskExecutor",
     "DesignSweep",
     "Environment",
@@ -94,12 +96,14 @@ __all__ = [
     "SceneError",
     "Schedule",
     "SectionProperties",
+    "SensorSettings",
     "SerialExecutor",
     "ShrinkCurve",
     "ShrinkCurveParameters",
     "Simulation",
     "SingularPlantError",
     "ThermalStack",
+    "ThermometerSettings",
     "Tolerance",
     "UncertainRange",
     "UncertaintySet",

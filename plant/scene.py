@@ -33,6 +33,7 @@ from .scene_physics import (
     parse_environment,
     parse_initial,
 )
+from .scene_sensor import SensorSettings, parse_sensor, sensor_to_dict
 from .scene_values import SceneError, read_number, read_numbers, read_string, read_table
 from .uncertainty import UncertaintySet, parse_uncertainty
 
@@ -221,6 +222,8 @@ class Scene:
     table (:class:`plant.scene_physics.InitialState`), or None: the steady state with the heater
     off.  ``geometry`` (:class:`plant.scene_geometry.StripGeometry`) is what the strip declares
     beyond the 1-D model (heater coverage, serpentine, end faces); its defaults are the 1-D model.
+    ``sensor`` is the ``[sensor]`` table (:class:`plant.scene_sensor.SensorSettings`:
+    thermometer, curvature sensor), or None.
     """
 
     name: str
@@ -232,6 +235,7 @@ class Scene:
     uncertainty: UncertaintySet | None = None
     initial: InitialState | None = None
     geometry: StripGeometry = field(default_factory=StripGeometry)  # coverage, serpentine, ends
+    sensor: SensorSettings | None = None
 
     @property
     def boundaries(self) -> NDArray[np.float64]:
@@ -253,7 +257,8 @@ class Scene:
 # ---------------------------------------------------------------------------------------------
 
 _SCENE_KEYS = {
-    "name", "layers", "heater", "environment", "simulation", "control", "uncertainty", "initial"
+    "name", "layers", "heater", "environment", "simulation", "control", "uncertainty", "initial",
+    "sensor",
 }  # fmt: skip
 _LAYER_KEYS = {
     "name",
@@ -456,6 +461,8 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
     strip_length = None if control is None else control.strip_length
     geometry = parse_geometry(raw_geometry, strip_length, (env.h_bottom, env.h_top))
     scene = Scene(name, layers, heater, env, sim, control, initial=initial, geometry=geometry)
+    if "sensor" in top:
+        scene = replace(scene, sensor=parse_sensor(top["sensor"], "sensor"))
     if "uncertainty" not in top:
         return scene
     uncertainty = parse_uncertainty(
@@ -734,6 +741,8 @@ def scene_to_dict(scene: Scene, *, defaults: bool = False) -> dict[str, Any]:
     geometry_to_dict(scene.geometry, out)
     if scene.initial is not None:
         out["initial"] = scene.initial.to_dict()
+    if scene.sensor is not None:
+        out["sensor"] = sensor_to_dict(scene.sensor)
     if scene.uncertainty is not None:
         out["uncertainty"] = {r.key: r.as_toml() for r in scene.uncertainty.ranges}
     return out
