@@ -25,8 +25,8 @@ import numpy as np
 
 from plant import Scene, load_scene
 
-from .actuators import HeaterSensor
 from .closed_loop import ClosedLoopResult, Controller, band_check, simulate_closed_loop
+from .curvature_sensor import sensor_models
 from .goal import GaitSpec
 from .registry import design_controller
 
@@ -143,9 +143,10 @@ def simulate_point(
     controller : Controller
         Designed on the nominal scene (reset before the run).
     point : mapping of str to float
-        Plant override keys and sensor keys (``sensor.noise`` [K RMS], ``sensor.bias`` [K]).
+        Plant override keys and sensor keys (``sensor.noise`` [K RMS], ``sensor.bias`` [K],
+        ``sensor.curvature.*``); sensor keys the point leaves out keep the scene's ``[sensor]``.
     seed : int
-        Seed of the sensor noise.
+        Seed of the sensor noise (thermometer and camera, independent streams).
     cycles, startup_cycles : int
         Gait periods in all, and the start-up periods left out of the summary.
 
@@ -155,11 +156,14 @@ def simulate_point(
     """
     assert scene.uncertainty is not None  # certify attaches the set before shipping
     overrides, sensor = scene.uncertainty.split(point)
+    # the scene's [sensor] table with the point's sensor values: thermometer and camera
+    thermometer, camera = sensor_models(scene, sensor, seed)
     return simulate_closed_loop(
         scene,
         controller,
         plant_overrides=overrides,
-        sensor=HeaterSensor(**sensor, seed=seed),
+        sensor=thermometer,
+        curvature_sensor=camera,
         cycles=cycles,
         startup_cycles=startup_cycles,
         spec=GaitSpec.from_scene(scene),

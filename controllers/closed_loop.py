@@ -247,10 +247,15 @@ class _ExactStepper:
 
     def __init__(self, model: ModalModel) -> None:
         self.model = model
-        self.x = np.zeros(model.n_states)
-        self.last_power = 0.0
+        plant = model.plant
+        start = np.asarray(plant.initial_state, dtype=float)
+        # the scene's [initial] state (zeros: the heater-off steady state); an orbit start also
+        # carries the schedule's power just before t = 0
+        self.x = start.copy() if start.size == model.n_states else np.zeros(model.n_states)
+        self.last_power = float(plant.input_before * plant.scene.heater.power)
         self._c_t = model.c.T
         self._d = model.d[None, :]
+        self._base = model.base_temperature[None, :]  # the heater-off state per output row
         rows = model.layout
         self._rows = (rows.heater, rows.profile, rows.nodes)
         self._decay: dict[float, NDArray[np.float64]] = {}
@@ -258,7 +263,7 @@ class _ExactStepper:
 
     def outputs(self) -> tuple[float, float, NDArray[np.float64]]:
         # left limit of the power: temperature is continuous across a switch
-        temps = (self.x[None, :] @ self._c_t + self.last_power * self._d + self.model.ambient)[0]
+        temps = (self.x[None, :] @ self._c_t + self.last_power * self._d + self._base)[0]
         heater, profile, nodes = self._rows
         return float(temps[heater]), float(temps[profile].max()), temps[nodes]
 

@@ -32,6 +32,7 @@ CasADi is imported only inside the functions that build and solve.
 from __future__ import annotations
 
 import contextlib
+import io
 import math
 import os
 import sys
@@ -73,20 +74,25 @@ Array = NDArray[np.float64]
 
 @contextlib.contextmanager
 def _quiet_stdout() -> Iterator[None]:
-    """Silence file descriptor 1 (qpOASES prints its copyright banner when a QP is built)."""
+    """Silence stdout (qpOASES prints its copyright banner when a QP is built).
+
+    Both levels: CasADi hands its C++ output to Python's ``sys.stdout`` when run from Python,
+    and file descriptor 1 catches anything printed below it.
+    """
     sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-    except OSError:  # no real stdout (e.g. a captured stream): nothing to silence
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
+    with contextlib.redirect_stdout(io.StringIO()):
+        try:
+            saved = os.dup(1)
+        except OSError:  # no real stdout (e.g. a captured stream): Python's level is enough
             yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+            return
+        try:
+            with open(os.devnull, "w") as null:
+                os.dup2(null.fileno(), 1)
+                yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
 @dataclass

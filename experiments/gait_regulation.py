@@ -17,6 +17,7 @@ from typing import Any
 import plant
 from controllers import CONTROLLER_NAMES, GaitSpec, Infeasible
 from controllers import design_controllers as named_designs
+from controllers.registry import scene_controllers
 
 from .cases import (
     CASES,
@@ -80,7 +81,8 @@ def design_report(
     -------
     dict
         ``{"feasible": True, "controllers": {name: metrics}}`` (names ``feedforward``, ``pi``,
-        ``cycle`` and ``mpc``, or ``names``; each with its ``holds`` flag) or, when the band
+        ``cycle``, ``curvature`` with a curvature sensor, and ``mpc``, or ``names``; each with
+        its ``holds`` flag) or, when the band
         cannot be reached, ``{"feasible": False, "reason": ..., "reachable_band_mm": [lo, hi]}``.
 
     Raises
@@ -94,7 +96,9 @@ def design_report(
         include_mpc = "mpc" in chosen
         others = [n for n in chosen if n != "mpc"]
     try:
-        controllers = design_controllers(scene) if names is None else named_designs(scene, others)
+        # by default every controller the scene can run (the curvature loop with a camera)
+        default = list(scene_controllers(scene))
+        controllers = named_designs(scene, default if names is None else others)
     except Infeasible as exc:
         lo, hi = exc.reachable_band_mm
         return {
@@ -123,13 +127,14 @@ def run_main_job(
     """Design the controllers, run every mismatch case, print tables and save plots.
 
     ``names`` (``--controller``) picks controllers of :data:`controllers.CONTROLLER_NAMES`
-    (default: feedforward, PI and cycle regulator).
+    (default: feedforward, PI, cycle regulator, and the curvature loop when the scene has a
+    curvature sensor: :func:`controllers.registry.scene_controllers`).
     """
     scene = plant.load_scene(scene_source)
     chosen = None if names is None else check_controller_names(names)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    controllers = design_controllers(scene) if chosen is None else named_designs(scene, chosen)
+    controllers = named_designs(scene, scene_controllers(scene) if chosen is None else chosen)
     lo, hi = GaitSpec.from_scene(scene).require_band()
 
     def title(index: int, case: str) -> str:

@@ -112,7 +112,8 @@ def test_design_json_contract(capsys) -> None:
     )
     data = json.loads(capsys.readouterr().out)
     assert data["feasible"] is True
-    assert set(data["controllers"]) == {"feedforward", "pi", "cycle", "mpc"}
+    # gait-default has a curvature sensor, so design also reports the curvature loop
+    assert set(data["controllers"]) == {"feedforward", "pi", "cycle", "curvature", "mpc"}
     # the documented contract (docs/cli.md), restated here rather than taken from the code
     keys = set(
         "holds band_violation_mm min_radius_mm max_radius_mm period_s stroke_mm speed_mm_s"

@@ -66,7 +66,8 @@ def test_holds_is_the_band_check_verdict(scene, controllers, capsys) -> None:
 def test_design_json_carries_holds() -> None:
     report = design_report(cycles=2, include_mpc=False)
     data = json.loads(json.dumps(plant.jsonable(report), allow_nan=False))
-    assert set(data["controllers"]) == {"feedforward", "pi", "cycle"}
+    # gait-default has a curvature sensor: design reports the curvature loop too
+    assert set(data["controllers"]) == {"feedforward", "pi", "cycle", "curvature"}
     for name, row in data["controllers"].items():
         assert isinstance(row["holds"], bool), name
         # the JSON verdict matches the criterion applied to the JSON's own radii (nominal strip)

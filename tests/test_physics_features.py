@@ -578,3 +578,17 @@ def test_ocp_model_carries_the_two_ambient_base_state() -> None:
     np.testing.assert_allclose(nodes, rows.nodes[0], rtol=0, atol=1e-9)
     assert heater == pytest.approx(float(rows.heater[0]), abs=1e-9)
     assert float(np.min(om.base_nodes)) > 5.0  # the nodes sit well above the scalar ambient
+
+
+def test_closed_loop_starts_from_the_scenes_initial_state() -> None:
+    # a strip resumed warm: the harness's true plant starts at [initial], not at the ambient
+    import controllers
+
+    scene = plant.load_scene("gait-default")
+    ctl = controllers.design_controller(scene, "feedforward")
+    data = plant.scene_to_dict(scene)
+    data["initial"] = {"temperature": 40.0}
+    warm = controllers.simulate_closed_loop(data, ctl, cycles=1, startup_cycles=0)
+    cold = controllers.simulate_closed_loop(scene, ctl, cycles=1, startup_cycles=0)
+    assert warm.T_heater[0] == pytest.approx(40.0, abs=1e-3)  # 24 modes of a uniform start
+    assert cold.T_heater[0] == pytest.approx(scene.environment.ambient, abs=1e-12)
