@@ -38,12 +38,13 @@ from .drive import HeaterSegments, output_horizon
 from .fidelity_cache import ThermalProblem, thermal_problem
 from .modal_error import (
     SwitchMemory,
+    initial_heater_bound,
     modal_error_bound,
     node_error_terms,
     sorted_times,
     switch_memory,
 )
-from .model import Plant
+from .model import Plant, initial_modes
 from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
 from .radius_bound import radius_error_bound
@@ -171,6 +172,10 @@ class _Chooser:
             else segments.until(horizon)
         )
         self.how: dict[str, str] = {}
+        # u(0⁻): the schedule's last level when the scene starts on its orbit
+        self.input_before = 0.0
+        if scene.initial is not None and scene.initial.kind == "orbit":
+            self.input_before = initial_modes(scene, self.problem.pool(1), np.ones(1))[1]
         self.memory: dict[int, SwitchMemory] = {}  # switch memory of each pool's rates
         self.big: ModalBasis  # the candidate pool (set by modes_for_temperature)
         self.bounds = np.zeros(0)
@@ -186,9 +191,18 @@ class _Chooser:
 
     def temperature_bounds(self) -> NDArray[np.float64]:
         """:func:`modal_error_bound` [K] on the current pool."""
-        return modal_error_bound(
-            self.big, self.scene, self.sorted_t, self.correction, segments=self.segments
+        bounds = modal_error_bound(
+            self.big,
+            self.scene,
+            self.sorted_t,
+            self.correction,
+            segments=self.segments,
+            input_before=self.input_before,
         )
+        if self.scene.initial is None:
+            return bounds
+        # the initial state's part, (3) of plant.modal_error.InitialError
+        return bounds + initial_heater_bound(self.big, self.scene, self.sorted_t, self.correction)
 
     def modes_for_temperature(self, n_modes: int | None) -> None:
         """N: the smallest count whose heater-temperature bound is ≤ tolerance / 2 (or forced)."""
@@ -256,7 +270,9 @@ class _Chooser:
         built, terms = self.problem.plant(self.scene, modes, self.correction, points, big)
         starts, levels = self.segments.starts, self.segments.levels
         if big.n_modes not in self.memory:
-            self.memory[big.n_modes] = SwitchMemory(starts, levels, big.rates)
+            self.memory[big.n_modes] = SwitchMemory(
+                starts, levels, big.rates, before=self.input_before
+            )
         bound = radius_error_bound(
             built, big, starts, levels, self.sorted_t, self.memory[big.n_modes], terms
         )

@@ -157,10 +157,15 @@ def thermal_key(scene: Scene) -> Hashable:
     Returns
     -------
     Hashable
-        An exact image of every scene field except the name, the schedule, the horizon, the
-        output spacing, the tolerance and the control and uncertainty tables.
+        An exact image of every scene field except the name, the schedule (unless the scene
+        starts on the schedule's orbit, ``[initial] orbit = true``), the horizon, the output
+        spacing, the tolerance and the control and uncertainty tables.
     """
-    return _canonical(scene, ())
+    key = _canonical(scene, ())
+    if scene.initial is not None and scene.initial.kind == "orbit":
+        # the start of the orbit depends on the schedule: part of the problem then
+        return (key, _canonical(scene.heater.schedule, ("orbit schedule",)))
+    return key
 
 
 def _stack_key(stack: ThermalStack) -> Hashable:

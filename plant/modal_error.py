@@ -29,15 +29,20 @@ follow switches closely (fast PWM, 1 ms output).
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .drive import HeaterSegments, output_horizon, schedule_segments
-from .modes import ModalBasis, ThermalStack, steady_profile
+from .initial_state import initial_rise, schedule_period
+from .modes import ModalBasis, ThermalStack, modal_rates, steady_profile
 from .scene import Scene
 
 __all__ = [
+    "InitialError",
     "SwitchMemory",
+    "initial_heater_bound",
     "modal_error_bound",
     "node_error_terms",
     "sorted_times",
@@ -53,10 +58,16 @@ def sorted_times(t: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _switch_timing(
-    starts: NDArray[np.float64], levels: NDArray[np.float64], t: NDArray[np.float64]
+    starts: NDArray[np.float64],
+    levels: NDArray[np.float64],
+    t: NDArray[np.float64],
+    before: float = 0.0,
 ) -> tuple[float, float, float]:
-    """(largest input jump, shortest switch→sample delay [s], shortest segment [s])."""
-    jumps = np.abs(np.diff(np.concatenate([[0.0], levels])))
+    """(largest input jump, shortest switch→sample delay [s], shortest segment [s]).
+
+    ``before`` is u(0⁻) (the orbit's last level on an orbit, else 0).
+    """
+    jumps = np.abs(np.diff(np.concatenate([[before], levels])))
     delays = []
     for s_k, jump in zip(starts, jumps, strict=True):
         if jump == 0.0:
@@ -76,6 +87,7 @@ def modal_error_bound(
     static_correction: bool = True,
     *,
     segments: HeaterSegments | None = None,
+    input_before: float = 0.0,
 ) -> NDArray[np.float64]:
     """Bound on the heater-temperature error [K] of the N-mode model, for N = 1 … basis.n_modes.
 
@@ -91,6 +103,9 @@ def modal_error_bound(
         Bound for the model with or without the static correction.
     segments : HeaterSegments, optional
         The scene's heater segments over at least the last output time (computed when absent).
+    input_before : float
+        u(0⁻): the input before t = 0 (the schedule's last level when the scene starts on its
+        orbit; the initial state's own error is :func:`initial_heater_bound`).
 
     Returns
     -------
@@ -119,7 +134,7 @@ def modal_error_bound(
     tail = np.maximum(exact - np.cumsum(beta), 0.0)
     if not static_correction:
         return tail * float(levels.max(initial=0.0))
-    jump, tau_min, gap = _switch_timing(starts, levels, t)
+    jump, tau_min, gap = _switch_timing(starts, levels, t, input_before)
     with np.errstate(over="ignore", under="ignore"):
         decay = np.exp(-basis.rates * tau_min)
         pile_up = 1.0 / -np.expm1(-basis.rates * gap) if np.isfinite(gap) else np.ones_like(decay)
@@ -215,11 +230,20 @@ class SwitchMemory:
         Decay rates μ [1/s], ≥ 0.
     signed : bool
         Keep the sign of the jumps (Mₙ) instead of their magnitude (Sₙ).
+    before : float
+        u(0⁻), the level before the first segment (default 0; the orbit's last level when a
+        scene starts on its orbit).
     """
 
     def __init__(
-        self, starts: ArrayLike, levels: ArrayLike, rates: ArrayLike, signed: bool = False
+        self,
+        starts: ArrayLike,
+        levels: ArrayLike,
+        rates: ArrayLike,
+        signed: bool = False,
+        before: float = 0.0,
     ) -> None:
+        u_before = float(before)
         s = np.asarray(starts, dtype=float)
         u = np.asarray(levels, dtype=float)
         mu = np.atleast_1d(np.asarray(rates, dtype=float))
@@ -228,14 +252,14 @@ class SwitchMemory:
         if mu.ndim != 1 or not np.all(np.isfinite(mu)) or np.any(mu < 0.0):
             raise ValueError("rates must be a 1-D array of finite decay rates >= 0 [1/s]")
         self.starts, self.rates, self.signed = s, mu, signed
-        jumps = np.diff(np.concatenate([[0.0], u]))
+        jumps = np.diff(np.concatenate([[u_before], u]))
         self.jumps = jumps if signed else np.abs(jumps)
-        before = np.zeros((s.size, mu.size))  # memory just before each switch
+        memo = np.zeros((s.size, mu.size))  # memory just before each switch
         carry = _decay(np.diff(s)[:, None] * mu[None, :])
         for k in range(1, s.size):
-            before[k] = (before[k - 1] + self.jumps[k - 1]) * carry[k - 1]
-        self.before = before
-        self.table = before + self.jumps[:, None]  # just after, that switch included
+            memo[k] = (memo[k - 1] + self.jumps[k - 1]) * carry[k - 1]
+        self.before = memo
+        self.table = memo + self.jumps[:, None]  # just after, that switch included
 
     def at(self, t: ArrayLike, columns: ArrayLike | None = None) -> NDArray[np.float64]:
         """The memory [-] at times ``t``, shape (len(t), len(columns)) (default: every rate)."""
@@ -272,3 +296,180 @@ def switch_memory(
         limit there, so the model is not yet wrong.
     """
     return SwitchMemory(starts, levels, rates).at(t)
+
+
+def _norm_squared(scene: Scene, stack: ThermalStack) -> float:
+    """Σᵢ ∫ ρcᵢ θ₀² dz [K² J/m²] of a given initial rise (θ₀ linear between layer edges and knots).
+
+    Two Gauss points per piece integrate the quadratic θ₀² exactly.
+    """
+    init = scene.initial
+    knots = np.asarray(init.z if init is not None and init.kind == "profile" else (), dtype=float)
+    nodes, weights = np.polynomial.legendre.leggauss(2)
+    edges = stack.boundaries
+    total = 0.0
+    for i in range(stack.n_layers):
+        inside = knots[(knots > edges[i]) & (knots < edges[i + 1])]
+        cuts = np.concatenate([[edges[i]], inside, [edges[i + 1]]])
+        for lo, hi in itertools.pairwise(cuts):
+            zq = lo + 0.5 * (hi - lo) * (nodes + 1.0)
+            theta = initial_rise(scene, stack, zq, np.full(zq.size, i))
+            total += stack.heat_capacity[i] * 0.5 * (hi - lo) * float(weights @ theta**2)
+    return total
+
+
+def _orbit_memory(scene: Scene, rate: float) -> float:
+    """Switch memory [-] at rate ``rate`` [1/s] just before t = 0 on the schedule's orbit."""
+    period = schedule_period(scene)
+    if period is None:
+        return 0.0
+    starts, levels = schedule_segments(scene.heater.schedule, period)
+    jumps = np.abs(np.diff(np.concatenate([[levels[-1]], levels])))
+    with np.errstate(over="ignore", under="ignore"):
+        ages = np.exp(-rate * (period - starts))
+        return float(jumps @ ages / -np.expm1(-rate * period))
+
+
+class InitialError:
+    """The part of the N-mode model's error that comes from the initial state (``[initial]``).
+
+    Dropped mode n > N starts with cₙ = xₙ(0) − bₙ u(0⁻)/μₙ (its departure from the static
+    correction's value; xₙ(0) for a given profile).  The plant keeps Σ_{n>N} Zₙ cₙ as one term
+    decaying at μ_{N+1} (the initial residual; on an orbit only the modes of its larger basis,
+    ``max(4N, N + 32)``), so the error at height z is exactly
+
+        e₀(z, t) = Σ_{n>N} Zₙ(z) cₙ (e^{−μₙ t} − mₙ e^{−μ_{N+1} t}),                        (3)
+
+    mₙ = 1 for the modes the residual holds (0 without the static correction: no residual).
+    The pool's modes N+1 … P are evaluated exactly; the rest is bounded.  For a given profile
+    ρ_P(z) = θ₀(z) − Σ_{n≤P} Zₙ(z) xₙ(0) is known, and by Cauchy–Schwarz
+    |Σ_{n>P} Zₙ(z) xₙ e^{−μₙ t}| ≤ √(R_P(z) C_P g(t)) with R_P(z) = Σ_{n>P} Zₙ(z)²/μₙ (as in (2)),
+    C_P = ‖θ₀‖²_ρc − Σ_{n≤P} xₙ² and g(t) = max_{μ≥μ_{P+1}} μ e^{−2μt}; so the rest is at most
+    |ρ_P(z)| e^{−μ_{N+1} t} + √(R_P C_P g(t)) for t > 0.  On an orbit
+    |cₙ| ≤ q |Zₙ(z_h)| S̃ₙ / μₙ with S̃ₙ the orbit's switch memory at 0⁻, and the rest is at most
+    2 r_P(z) S̃_P e^{−μ_{N+1} t} (r_P of (2)).  At t = 0 the model with the correction is exact.
+    Each part decays, so it bounds the error at any later time too.
+
+    Parameters
+    ----------
+    scene : Scene
+        With an ``[initial]`` table.
+    pool : ModalBasis
+        P modes of the scene's stack.
+    n_modes : int
+        N (< P for a pool part; = P leaves only the bounded rest).
+    correction : bool
+        Whether the model has the static correction (and hence the residual term).
+    """
+
+    def __init__(self, scene: Scene, pool: ModalBasis, n_modes: int, correction: bool) -> None:
+        from .model import initial_modes
+
+        if scene.initial is None:
+            raise ValueError("InitialError: the scene has no [initial] table")
+        self.scene, self.pool, self.n, self.correction = scene, pool, int(n_modes), correction
+        self.orbit = scene.initial.kind == "orbit"
+        stack, q = pool.stack, scene.heater.flux
+        gains = pool.shapes([scene.heater_z])[0] * q
+        x0, u0 = initial_modes(scene, pool, gains)
+        self.x0 = x0
+        self.c = (x0 - gains * u0 / pool.rates)[self.n :]
+        big = max(4 * self.n, self.n + 32) if self.orbit else pool.n_modes
+        kept = np.arange(self.n, pool.n_modes) < big
+        self.held = kept.astype(float) if correction else np.zeros(self.c.size)
+        rates = modal_rates(stack, pool.n_modes + 1)
+        self.next_rate = float(rates[self.n])  # μ_{N+1}
+        self.beyond_rate = float(rates[-1])  # μ_{P+1}
+        self.rates = pool.rates[self.n :]
+        if self.orbit:
+            self.memory = _orbit_memory(scene, float(pool.rates[-1]))
+            self.spread = 0.0
+        else:
+            self.memory = 0.0
+            self.spread = max(_norm_squared(scene, stack) - float(x0 @ x0), 0.0)
+            self.spread += 8.0 * pool.n_modes * np.finfo(float).eps * float(x0 @ x0)
+
+    def node_terms(self, z: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                 NDArray[np.float64]]:  # fmt: skip
+        """The terms of (3) at heights ``z`` [m].
+
+        Returns (Zₙ(zᵢ) cₙ of the pool's dropped modes (r, p) [K]; the rest's factor of
+        e^{−μ_{N+1} t} (p,) [K]; the rest's factor of √g(t) (p,) [K s^½]).
+        """
+        zz = np.atleast_1d(np.asarray(z, dtype=float))
+        pool, stack = self.pool, self.pool.stack
+        shapes = pool.shapes(zz)
+        explicit = (shapes[:, self.n :] * self.c).T
+        green = _green_diagonal(stack, zz)
+        rounding = 8.0 * pool.n_modes * np.finfo(float).eps * green
+        remainder = np.maximum(green - (shapes**2) @ (1.0 / pool.rates), 0.0) + rounding
+        if self.orbit:
+            z_h = np.array([self.scene.heater_z])
+            g_h = _green_diagonal(stack, z_h)
+            s_h = pool.shapes(z_h)
+            r_h = max(float(g_h[0] - ((s_h**2) @ (1.0 / pool.rates))[0]), 0.0)
+            r_h += float(rounding.max())
+            r_p = self.scene.heater.flux * np.sqrt(remainder * r_h)
+            return explicit, 2.0 * r_p * self.memory, np.zeros(zz.size)
+        rho = np.abs(initial_rise(self.scene, stack, zz) - shapes @ self.x0)
+        return explicit, rho, np.sqrt(remainder * self.spread)
+
+    def decay(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                           NDArray[np.float64]]:  # fmt: skip
+        """(e^{−μₙ t} − mₙ e^{−μ_{N+1} t} (m, r); e^{−μ_{N+1} t} (m,); √g(t) (m,)) at ``t`` [s].
+
+        At t ≤ 0 all three are 0 with the correction (the model is exact there); without it the
+        first is 1 and the second 1 (ρ_P, exact), the third 0.
+        """
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        pos = np.maximum(tt, 0.0)
+        fast = _decay(pos[:, None] * self.rates[None, :])
+        slow = _decay(pos * self.next_rate)
+        signed = fast - self.held[None, :] * slow[:, None]
+        with np.errstate(divide="ignore", over="ignore"):
+            peak = 1.0 / (2.0 * np.where(tt > 0.0, tt, np.inf))
+            mu = np.maximum(peak, self.beyond_rate)
+            root_g = np.sqrt(mu * _decay(2.0 * mu * pos))
+        root_g = np.where(tt > 0.0, root_g, 0.0)
+        if self.correction:
+            zero = tt <= 0.0
+            signed[zero], slow = 0.0, np.where(zero, 0.0, slow)
+        return signed, slow, root_g
+
+
+def initial_heater_bound(
+    pool: ModalBasis, scene: Scene, times: ArrayLike, static_correction: bool = True
+) -> NDArray[np.float64]:
+    """Bound on the heater-temperature error [K] from the initial state, for N = 1 … P.
+
+    From (3) of :class:`InitialError` at z_h: |e₀(z_h, t)| ≤ e^{−μ_{N+1} t₁}
+    (Σ_{N<n≤P} |Zₙ(z_h) cₙ| + rest) + √(R_P C_P g(t₁)) with t₁ the first output time > 0
+    (the model with the correction is exact at 0; without it t₁ = 0 when 0 is an output):
+    every part decays with t.  Zeros without ``[initial]``.
+
+    Parameters
+    ----------
+    pool : ModalBasis
+        The candidate pool (P modes).
+    scene : Scene
+    times : array_like
+        Output times [s].
+    static_correction : bool
+        Whether the model has the static correction.
+    """
+    t = np.asarray(times, dtype=float)
+    if scene.initial is None:
+        return np.zeros(pool.n_modes)
+    positive = t[t > 0.0]
+    at_zero = (not static_correction) and bool(np.any(t <= 0.0))
+    if not at_zero and positive.size == 0:
+        return np.zeros(pool.n_modes)
+    t1 = 0.0 if at_zero else float(positive.min())
+    whole = InitialError(scene, pool, 0, static_correction)
+    explicit, rest_e, rest_g = whole.node_terms([scene.heater_z])
+    _, _, root_g = whole.decay([t1])
+    a = np.abs(explicit[:, 0])
+    after = np.append(np.cumsum(a[::-1])[::-1][1:], 0.0)  # entry N−1: modes N+1 … P
+    next_rates = modal_rates(pool.stack, pool.n_modes + 1)[1:]  # μ_{N+1} for N = 1 … P
+    decay = _decay(next_rates * t1)
+    return np.asarray(decay * (after + rest_e[0]) + rest_g[0] * root_g[0], dtype=float)

@@ -24,31 +24,82 @@ from .response import modal_response
 from .result import Result
 from .scene import Scene, Schedule, load_scene
 
-__all__ = ["Plant", "profile_points", "response_time"]
+__all__ = ["Plant", "profile_points", "response_time", "tmax_spacing"]
 
 
 def profile_points(
-    basis: ModalBasis, per_half_wave: int = 4, cap: int = 200
+    basis: ModalBasis,
+    per_half_wave: int = 4,
+    cap: int = 200,
+    max_spacing: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """Heights [m] at which the profile maximum ``T_max`` is searched.
 
     Every layer boundary plus a uniform grid per layer that puts ``per_half_wave`` points on each
-    half-wavelength of the fastest retained mode (at least 3, at most ``cap`` per layer).  Below
-    an interface with a contact resistance (where θ jumps) the lower side is searched too, at
-    1e-9 of the layer's thickness under the boundary (which belongs to the layer above).
+    half-wavelength of the fastest retained mode (at least 3, at most ``cap`` per layer), and,
+    with ``max_spacing``, no two points of layer i further apart than ``max_spacing[i]`` [m]
+    (:func:`tmax_spacing`).  Below an interface with a contact resistance (where θ jumps) the
+    lower side is searched too, at 1e-9 of the layer's thickness under the boundary (which
+    belongs to the layer above).
     """
     stack = basis.stack
     edges = stack.boundaries
     fastest = basis.wavenumbers[-1]  # λ of the fastest mode in each layer [1/m]
+    spacing = (
+        np.full(stack.n_layers, np.inf)
+        if max_spacing is None
+        else np.asarray(max_spacing, dtype=float)
+    )
     pts: list[NDArray[np.float64]] = []
     for i in range(stack.n_layers):
         half_waves = fastest[i] * stack.thickness[i] / np.pi
-        n = int(np.clip(np.ceil(per_half_wave * half_waves) + 1, 3, cap))
-        pts.append(np.linspace(edges[i], edges[i + 1], n)[:-1])
+        n = np.ceil(per_half_wave * half_waves) + 1
+        if spacing[i] > 0.0 and np.isfinite(spacing[i]):
+            n = max(n, np.ceil(stack.thickness[i] / spacing[i]) + 1)
+        pts.append(np.linspace(edges[i], edges[i + 1], int(np.clip(n, 3, cap)))[:-1])
         if i < stack.n_layers - 1 and stack.contact[i] > 0.0:
             pts.append(np.array([edges[i + 1] - 1e-9 * stack.thickness[i]]))
     pts.append(edges[-1:])
     return np.concatenate(pts)
+
+
+def tmax_spacing(
+    basis: ModalBasis,
+    gains: ArrayLike,
+    x0: ArrayLike,
+    tolerance: float,
+    u_max: float = 1.0,
+) -> NDArray[np.float64]:
+    """Largest profile-point spacing per layer [m] that finds ``T_max`` within ``tolerance`` / 2.
+
+    Inside layer i the model's profile obeys θ'' = θ̇ / αᵢ (each mode: Zₙ'' = −(μₙ/αᵢ) Zₙ, and
+    the static correction's D'' = Σₙ Zₙ bₙ / αᵢ), so |θ''| ≤ Σₙ cₙᵢ (|bₙ| u_max + μₙ |xₙ(0)|) / αᵢ
+    with cₙᵢ = max |Zₙ| in layer i (forced: |ẋₙ| ≤ |bₙ| u_max for 0 ≤ u ≤ u_max; the initial
+    state adds μₙ |xₙ(0)|).  A maximum inside the layer lies within h/2 of a point, where the
+    profile is at most |θ''| h² / 8 lower, so h = √(4 tolerance / max|θ''|) keeps the miss
+    ≤ tolerance / 2.  The base state is linear (θ'' = 0); the initial residual term and the
+    modes beyond N are not covered (their error is the model's, not the search's).
+
+    Parameters
+    ----------
+    basis : ModalBasis
+        The retained modes.
+    gains : array_like, shape (n,)
+        Input gains bₙ per unit u [K/s].
+    x0 : array_like, shape (n,)
+        Modal state at t = 0.
+    tolerance : float
+        Temperature tolerance [K] (> 0).
+    u_max : float
+        Largest input (fraction of heater power).
+    """
+    if not (np.isfinite(tolerance) and tolerance > 0.0):
+        raise ValueError(f"tolerance must be finite and > 0 [K], got {tolerance!r}")
+    rate = np.abs(np.asarray(gains, dtype=float)) * abs(u_max)
+    rate = rate + basis.rates * np.abs(np.asarray(x0, dtype=float))
+    curvature = (np.abs(basis.coefficients) * rate[:, None]).sum(axis=0) / basis.stack.diffusivity
+    with np.errstate(divide="ignore"):
+        return np.asarray(np.sqrt(4.0 * tolerance / curvature), dtype=float)
 
 
 @dataclass(frozen=True)
@@ -148,11 +199,15 @@ class Plant:
             basis = basis.truncate(n_modes)
         cmap = curvature_map(scene.layers, scene.environment.ambient, quadrature_points)
         z_h = scene.heater_z
-        z_prof = profile_points(basis)
-        z_out = np.concatenate([[z_h], z_prof, cmap.z])
-        shapes = basis.shapes(z_out)  # (p, n)
         area = scene.heater.area
         gains = basis.shapes([z_h])[0] / area
+        x0, u_before = initial_modes(scene, basis, gains * scene.heater.power)
+        spacing = tmax_spacing(
+            basis, gains * scene.heater.power, x0, scene.simulation.tolerance.temperature
+        )
+        z_prof = profile_points(basis, max_spacing=spacing)
+        z_out = np.concatenate([[z_h], z_prof, cmap.z])
+        shapes = basis.shapes(z_out)  # (p, n)
         if static_correction:
             exact = steady_profile(stack, scene.heater.interface, z_out) / area
             feed = exact - shapes @ (gains / basis.rates)
@@ -160,8 +215,10 @@ class Plant:
             feed = np.zeros(z_out.size)
         layout = OutputLayout(n_profile=z_prof.size, n_nodes=cmap.z.size)
         base = base_profile(stack, scene.environment.face_ambients, z_out)
-        x0, residual, rate, u_before = _initial(scene, basis, gains * scene.heater.power, z_out,
-                                                feed if static_correction else None)  # fmt: skip
+        residual, rate = initial_residual(
+            scene, basis, x0, u_before, z_out,
+            feed if static_correction else None,
+        )  # fmt: skip
         return cls(
             scene, basis, static_correction, cmap, gains, feed, z_out, shapes, layout,
             base, x0, residual, rate, u_before,
@@ -353,38 +410,55 @@ class Plant:
         return Result(t, out["T_heater"], out["T_max"], out["curvature"], info)
 
 
-def _initial(
+def initial_modes(
+    scene: Scene, basis: ModalBasis, gains: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], float]:
+    """x(0) of the kept modes and u(0⁻) for the scene's ``[initial]`` (zeros and 0 without).
+
+    Parameters
+    ----------
+    scene : Scene
+    basis : ModalBasis
+        The kept modes.
+    gains : ndarray
+        Their input gains per unit u [K/s].
+    """
+    if scene.initial is None:
+        return np.zeros(basis.n_modes), 0.0
+    if scene.initial.kind == "orbit":
+        return orbit_modal_state(scene, basis.rates, gains)
+    return initial_modal_state(scene, basis), 0.0
+
+
+def initial_residual(
     scene: Scene,
     basis: ModalBasis,
-    gains: NDArray[np.float64],
-    z_out: NDArray[np.float64],
+    x0: NDArray[np.float64],
+    u_before: float,
+    z_out: ArrayLike,
     feed: NDArray[np.float64] | None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, float, float]:
-    """x(0), initial residual, its rate μ_{N+1} [1/s] and u(0⁻) of the scene's ``[initial]``.
+) -> tuple[NDArray[np.float64] | None, float]:
+    """The initial residual at heights ``z_out`` [K] and its rate μ_{N+1} [1/s].
 
-    The residual is taken at ``z_out`` with the static correction ``feed`` (None: off), see
-    :mod:`plant.initial_state`; ``gains`` are the kept modes' input gains per unit u [K/s].
+    What the kept modes (state ``x0``) and the static correction ``feed`` (per unit u at
+    ``z_out``; None: off, then there is no residual) miss of the initial rise, see
+    :mod:`plant.initial_state`; ``u_before`` is u(0⁻).
     """
     n, stack = basis.n_modes, basis.stack
-    if scene.initial is None:
-        return np.zeros(n), None, 0.0, 0.0
-    residual: NDArray[np.float64] | None = None
+    if scene.initial is None or feed is None:
+        return None, 0.0
+    z = np.asarray(z_out, dtype=float)
     if scene.initial.kind == "orbit":
-        x0, u_before = orbit_modal_state(scene, basis.rates, gains)
-        if feed is not None:
-            # the dropped modes' departure from their quasi-static value D·u(0⁻), from a
-            # larger basis (the modes beyond it have settled to e^{-μ Δ} of their values)
-            big = modal_basis(stack, max(4 * n, n + 32))
-            big_gains = big.shapes([scene.heater_z])[0] * scene.heater.flux
-            x_big, _ = orbit_modal_state(scene, big.rates, big_gains)
-            lag = x_big[n:] - big_gains[n:] * u_before / big.rates[n:]
-            residual = big.shapes(z_out)[:, n:] @ lag
+        # the dropped modes' departure from their quasi-static value D·u(0⁻), from a
+        # larger basis (the modes beyond it have settled to e^{-μ Δ} of their values)
+        big = modal_basis(stack, max(4 * n, n + 32))
+        big_gains = big.shapes([scene.heater_z])[0] * scene.heater.flux
+        x_big, _ = orbit_modal_state(scene, big.rates, big_gains)
+        lag = x_big[n:] - big_gains[n:] * u_before / big.rates[n:]
+        residual = big.shapes(z)[:, n:] @ lag
     else:
-        x0, u_before = initial_modal_state(scene, basis), 0.0
-        if feed is not None:
-            residual = initial_rise(scene, stack, z_out) - basis.shapes(z_out) @ x0
-    rate = float(modal_rates(stack, n + 1)[-1]) if residual is not None else 0.0
-    return x0, residual, rate, u_before
+        residual = initial_rise(scene, stack, z) - basis.shapes(z) @ x0
+    return residual, float(modal_rates(stack, n + 1)[-1])
 
 
 def response_time(plant: Plant, fraction: float = 0.8, u: float = 1.0) -> float | None:

@@ -14,13 +14,15 @@ missed (the refinement makes that unlikely).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map
 from .drive import HeaterSegments
-from .modes import ModalBasis, steady_profile
+from .initial_state import initial_rise
+from .modes import ModalBasis, base_profile, modal_rates, steady_profile
 from .response import modal_states
 from .scene import Scene
 
@@ -34,10 +36,23 @@ _QUADRATURE_ALLOWANCE = 32  # |κ₃₂ − κ₆₄| is added for the reference
 _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement
 _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 
-# (curvature map, mode shapes at its nodes, static correction per unit u or None, steady rise)
-_Nodes = tuple[CurvatureMap, NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64]]
-# (curvature map, the pool's mode shapes at its nodes, steady rise per unit u [K])
-PoolNodes = tuple[CurvatureMap, NDArray[np.float64], NDArray[np.float64]]
+
+class PoolNodes(NamedTuple):
+    """The schedule-independent node data of one Gauss count for a pool of modes."""
+
+    cmap: CurvatureMap  #: the curvature map
+    shapes: NDArray[np.float64]  #: the pool's mode shapes at its nodes (nodes, pool modes)
+    steady: NDArray[np.float64]  #: steady rise per unit u at its nodes [K]
+    base: NDArray[np.float64]  #: the heater-off base state at its nodes [°C]
+    rise: NDArray[np.float64] | None  #: a given initial rise θ₀ at its nodes [K] (else None)
+    x0: NDArray[np.float64]  #: the pool's modal state at t = 0 (zeros without ``[initial]``)
+    u_before: float  #: u(0⁻) (the orbit's last level, else 0)
+
+
+# (pool nodes, the N-mode shapes, static correction per unit u or None, initial residual or None)
+_Nodes = tuple[
+    PoolNodes, NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None
+]
 
 
 def quadrature_nodes(scene: Scene, pool: ModalBasis, points: int) -> PoolNodes:
@@ -46,7 +61,7 @@ def quadrature_nodes(scene: Scene, pool: ModalBasis, points: int) -> PoolNodes:
     Parameters
     ----------
     scene : Scene
-        Layers, ambient and heater (its schedule is not used).
+        Layers, ambients, heater and ``[initial]`` (its schedule is used only for an orbit).
     pool : ModalBasis
         The modes; a model of its first N modes uses the first N columns of the shapes.
     points : int
@@ -54,27 +69,36 @@ def quadrature_nodes(scene: Scene, pool: ModalBasis, points: int) -> PoolNodes:
 
     Returns
     -------
-    tuple
-        (curvature map, mode shapes at its nodes (nodes, pool modes), steady rise per unit u at
-        its nodes [K]).
+    PoolNodes
     """
+    from .model import initial_modes
+
     cmap = curvature_map(scene.layers, scene.environment.ambient, points)
     shapes = pool.shapes(cmap.z)
     steady = steady_profile(pool.stack, scene.heater.interface, cmap.z) * scene.heater.flux
-    return cmap, shapes, steady
+    base = base_profile(pool.stack, scene.environment.face_ambients, cmap.z)
+    gains = pool.shapes([scene.heater_z])[0] * scene.heater.flux
+    x0, u_before = initial_modes(scene, pool, gains)
+    init = scene.initial
+    rise = None
+    if init is not None and init.kind != "orbit":
+        rise = initial_rise(scene, pool.stack, cmap.z)
+    return PoolNodes(cmap, shapes, steady, base, rise, x0, u_before)
 
 
-def _quadrature_samples(t: NDArray[np.float64], starts: NDArray[np.float64]) -> NDArray[np.int64]:
+def _quadrature_samples(
+    t: NDArray[np.float64], starts: NDArray[np.float64], from_start: bool = False
+) -> NDArray[np.int64]:
     """Indices (into the time-sorted samples) the quadrature is first checked on.
 
     All samples up to ``_QUADRATURE_SAMPLES``; otherwise a uniform subset of that size plus
-    samples at geometrically growing offsets (0, 1, 3, 7, … samples) after each switch, at most
-    as many again.
+    samples at geometrically growing offsets (0, 1, 3, 7, … samples) after each switch (and,
+    with ``from_start``, after t = 0: an initial state relaxes there), at most as many again.
     """
     if t.size <= _QUADRATURE_SAMPLES:
         return np.arange(t.size, dtype=np.int64)
     uniform = np.linspace(0, t.size - 1, _QUADRATURE_SAMPLES).round().astype(np.int64)
-    first = np.searchsorted(t, starts[1:], side="right")
+    first = np.searchsorted(t, starts if from_start else starts[1:], side="right")
     offsets = 2 ** np.arange(int(np.log2(t.size)) + 1) - 1
     near = (first[:, None] + offsets[None, :]).ravel()
     near = np.unique(near[near < t.size])
@@ -93,9 +117,13 @@ class _Samples:
     def __init__(self, owner: QuadratureCheck, times: NDArray[np.float64], steady: bool) -> None:
         self.owner = owner
         basis = owner.basis
-        self.states = modal_states(basis.rates, owner.gains, owner.starts, owner.levels, times)
+        self.states = modal_states(
+            basis.rates, owner.gains, owner.starts, owner.levels, times, owner.x0
+        )
         left = np.searchsorted(owner.starts, times, side="left") - 1
-        self.u_left = np.where(left >= 0, owner.levels[np.maximum(left, 0)], 0.0)
+        self.u_left = np.where(left >= 0, owner.levels[np.maximum(left, 0)], owner.u_zero)
+        # the initial residual decays at μ_{N+1} (:class:`plant.Plant`)
+        self.residual_decay = np.exp(-owner.residual_rate * np.maximum(times, 0.0))
         self.steady = steady
         self.cache: dict[int, NDArray[np.float64]] = {}
         ref = self.kappa(QUADRATURE_REFERENCE)
@@ -106,13 +134,15 @@ class _Samples:
     def kappa(self, points: int) -> NDArray[np.float64]:
         """Curvature [1/m] with ``points`` Gauss points at the samples (then the steady state)."""
         if points not in self.cache:
-            cmap, shapes, feed, steady = self.owner.nodes(points)
+            pool_nodes, shapes, feed, residual = self.owner.nodes(points)
             theta = self.states @ shapes.T
             if feed is not None:
                 theta += self.u_left[:, None] * feed[None, :]
+            if residual is not None:
+                theta += self.residual_decay[:, None] * residual[None, :]
             if self.steady:
-                theta = np.vstack([theta, steady[None, :]])
-            self.cache[points] = cmap(theta + self.owner.scene.environment.ambient)
+                theta = np.vstack([theta, pool_nodes.steady[None, :]])
+            self.cache[points] = pool_nodes.cmap(theta + pool_nodes.base[None, :])
         return self.cache[points]
 
     def deviation(self, points: int) -> NDArray[np.float64]:
@@ -165,25 +195,45 @@ class QuadratureCheck:
         self.sorted_t = sorted_t
         self.pool = pool
         self.node_data = node_data
+        self.initial = scene.initial is not None
+        self.x0: NDArray[np.float64] | None = None
+        self.u_zero, self.residual_rate = 0.0, 0.0
+        if self.initial:
+            first = self.nodes_of(QUADRATURE_CANDIDATES[0])
+            self.x0 = first.x0[:n_modes]
+            self.u_zero = first.u_before
+            self.residual_rate = float(modal_rates(pool.stack, n_modes + 1)[-1])
         self._nodes: dict[int, _Nodes] = {}
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
         self._picked = np.zeros(0, dtype=np.int64)
 
-    def nodes(self, points: int) -> _Nodes:
-        """Curvature map and node data for ``points`` Gauss points (cached).
+    def nodes_of(self, points: int) -> PoolNodes:
+        """The pool's node data of ``points`` Gauss points (from the cache when given)."""
+        if self.node_data is None:
+            return quadrature_nodes(self.scene, self.pool, points)
+        return self.node_data(points)
 
-        Returns (curvature map, mode shapes at its nodes, static correction per unit u or None,
-        steady rise per unit u [K]).
+    def nodes(self, points: int) -> _Nodes:
+        """Node data of ``points`` Gauss points for the N-mode model (cached).
+
+        Returns (the pool's node data, the N-mode shapes at its nodes, static correction per
+        unit u or None, the initial residual or None, as in :func:`plant.model.initial_residual`).
         """
         if points not in self._nodes:
-            if self.node_data is None:
-                cmap, pool_shapes, steady = quadrature_nodes(self.scene, self.pool, points)
-            else:
-                cmap, pool_shapes, steady = self.node_data(points)
-            shapes = pool_shapes[:, : self.basis.n_modes]  # the same values as basis.shapes
-            feed = steady - shapes @ self.dc_gain if self.correction else None
-            self._nodes[points] = (cmap, shapes, feed, steady)
+            pool_nodes = self.nodes_of(points)
+            n = self.basis.n_modes
+            shapes = pool_nodes.shapes[:, :n]  # the same values as basis.shapes
+            feed = pool_nodes.steady - shapes @ self.dc_gain if self.correction else None
+            residual = None
+            if feed is not None and self.initial and self.x0 is not None:
+                if pool_nodes.rise is not None:
+                    residual = pool_nodes.rise - shapes @ self.x0
+                else:  # an orbit: the dropped modes' departure from D·u(0⁻), from the pool
+                    full = self.pool.shapes([self.scene.heater_z])[0] * self.scene.heater.flux
+                    lag = pool_nodes.x0[n:] - full[n:] * pool_nodes.u_before / self.pool.rates[n:]
+                    residual = pool_nodes.shapes[:, n:] @ lag
+            self._nodes[points] = (pool_nodes, shapes, feed, residual)
         return self._nodes[points]
 
     def deviation(self, points: int, budget: float = np.inf) -> float:
@@ -198,7 +248,7 @@ class QuadratureCheck:
             return self._devs[points]
         ts = self.sorted_t
         if self._coarse is None:
-            self._picked = _quadrature_samples(ts, self.starts)
+            self._picked = _quadrature_samples(ts, self.starts, self.initial)
             self._coarse = _Samples(self, ts[self._picked], steady=True)
         devs = self._coarse.deviation(points)
         dev = float(devs.max(initial=0.0))

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CURVATURE_FLOOR, CurvatureMap
-from .modal_error import SwitchMemory, node_error_terms, sorted_times
+from .modal_error import InitialError, SwitchMemory, node_error_terms, sorted_times
 from .model import Plant
 from .modes import ModalBasis
 from .response import modal_outputs
@@ -144,6 +144,21 @@ class NodeTerms:
         nodes = plant.layout.nodes
         self.rows = plant.output_matrix[nodes]
         self.feed = plant.feedthrough[nodes] if self.correction else None
+        self.base = plant.base_temperature[nodes]
+        residual = plant.initial_residual
+        self.residual = None if residual is None else residual[nodes]
+        self.initial: InitialError | None = None
+        self.init_terms = (np.zeros((0, cmap.z.size)), np.zeros(cmap.z.size), np.zeros(cmap.z.size))
+        self.init_weight = (0.0, 0.0)
+        if scene.initial is not None:  # the initial state's part (3) of the error
+            self.initial = InitialError(scene, pool, plant.n_modes, self.correction)
+            self.init_terms = self.initial.node_terms(cmap.z)
+            steep = self.c_abs * _steepest_slopes(self.tables, cmap.z.size)
+            explicit, rest_e, rest_g = self.init_terms
+            self.init_weight = (
+                float((np.abs(explicit).sum(axis=0) + rest_e) @ steep),
+                float(rest_g @ steep),
+            )
 
 
 class _NodeBound:
@@ -175,10 +190,16 @@ class _NodeBound:
         self.lever, self.c_abs, self.tables = fixed.lever, fixed.c_abs, fixed.tables
         self.group_modes, self.group_weight = fixed.group_modes, fixed.group_weight
         self.rows, self.feed = fixed.rows, fixed.feed
+        self.fixed = fixed
         rates = fixed.pool_rates
         if self.correction:
-            self.table = memory if memory is not None else SwitchMemory(starts, levels, rates)
-            self.signed = SwitchMemory(starts, levels, rates[self.modes[:-1]], signed=True)
+            before = plant.input_before  # u(0⁻) on an orbit, else 0
+            self.table = (
+                memory if memory is not None else SwitchMemory(starts, levels, rates, before=before)
+            )
+            self.signed = SwitchMemory(
+                starts, levels, rates[self.modes[:-1]], signed=True, before=before
+            )
         # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
         self.u_max = float(np.max(np.abs(levels), initial=0.0))
 
@@ -190,7 +211,13 @@ class _NodeBound:
 
     def cheap_kappa(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         """Cheap upper bound on |Δκ| [1/m] at ``t``."""
-        return self.memory(t, self.group_modes) @ self.group_weight
+        out = self.memory(t, self.group_modes) @ self.group_weight
+        initial = self.fixed.initial
+        if initial is not None:  # e^{−μ_{N+1}t} and √g(t) decay: still decreasing
+            _, _, root_g = initial.decay(t)
+            slow = np.exp(-np.maximum(t, 0.0) * initial.next_rate)
+            out = out + slow * self.fixed.init_weight[0] + root_g * self.fixed.init_weight[1]
+        return np.asarray(out, dtype=float)
 
     @staticmethod
     def cheap_rel(bound: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -201,18 +228,18 @@ class _NodeBound:
 
     def local(self, t_b: NDArray[np.float64]) -> float:
         """Largest per-sample bound on Δκ / |κ| over the scored samples among ``t_b``."""
-        plant, cmap, lever, terms = self.plant, self.plant.curvature, self.lever, self.terms
-        mu, gains = plant.basis.rates, plant.input_gains
-        temps = modal_outputs(mu, gains, self.rows, self.starts, self.levels, t_b, self.feed)
-        temps = temps + plant.scene.environment.ambient
+        cmap, lever, terms = self.plant.curvature, self.lever, self.terms
+        temps = self._temperatures(t_b)
         kappa = np.abs(cmap(temps))
         tail = self.memory(t_b, self.modes[-1:]) * terms[-1][None, :]  # beyond the pool
+        e_init, rest = self._initial_error(t_b)
+        tail = tail + rest
         if self.correction:
-            e_pool = self.signed.at(t_b) @ terms[:-1]  # exact error of the pool's dropped modes
+            e_pool = self.signed.at(t_b) @ terms[:-1] + e_init  # exact for the pool's modes
             spread = np.abs(e_pool) + tail  # Eᵢ(t) [K]
         else:
             e_pool = np.zeros(temps.shape)
-            spread = self.memory(t_b, self.modes) @ self.amp
+            spread = self.memory(t_b, self.modes) @ self.amp + np.abs(e_init) + rest
         s_lo, s_hi = _slope_ranges(self.tables, temps - spread, temps + spread)
         # every node at its steepest admissible slope
         plain = np.sum(np.maximum(np.abs(s_lo), np.abs(s_hi)) * self.c_abs * spread, axis=1)
@@ -230,6 +257,32 @@ class _NodeBound:
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = np.where(kappa[scored] > 0.0, d_kappa[scored] / kappa[scored], np.inf)
         return float(np.max(rel))
+
+    def _temperatures(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The plant's node temperatures [°C] at ``t_b``: initial state, residual, base state."""
+        plant, fixed = self.plant, self.fixed
+        mu, gains = plant.basis.rates, plant.input_gains
+        x0 = plant.initial_state if plant.scene.initial is not None else None
+        temps = modal_outputs(mu, gains, self.rows, self.starts, self.levels, t_b, self.feed, x0)
+        if fixed.residual is not None:
+            decay = np.exp(-plant.residual_rate * np.maximum(t_b, 0.0))
+            temps = temps + decay[:, None] * fixed.residual[None, :]
+        if self.feed is not None and plant.input_before != 0.0 and plant.scene.initial is not None:
+            temps = temps + np.where(t_b <= 0.0, plant.input_before, 0.0)[:, None] * self.feed
+        return np.asarray(temps + fixed.base[None, :], dtype=float)
+
+    def _initial_error(
+        self, t_b: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(Exact pool part, bound on the rest) of the initial state's error (3) [K] at ``t_b``."""
+        initial = self.fixed.initial
+        if initial is None:
+            zero = np.zeros((t_b.size, self.fixed.lever.size))
+            return zero, zero
+        explicit, rest_e, rest_g = self.fixed.init_terms
+        signed, slow, root_g = initial.decay(t_b)
+        rest = slow[:, None] * rest_e[None, :] + root_g[:, None] * rest_g[None, :]
+        return signed @ explicit, rest
 
 
 def radius_error_bound(
