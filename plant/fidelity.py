@@ -44,7 +44,7 @@ from .modal_error import (
     sorted_times,
     switch_memory,
 )
-from .model import Plant, initial_modes
+from .model import Plant, initial_modes, tmax_search_bound
 from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
 from .radius_bound import radius_error_bound
@@ -107,8 +107,10 @@ def choose_fidelity(
         The plant and ``info`` with keys ``n_modes``, ``static_correction``,
         ``quadrature_points``, ``fidelity`` (how each was chosen) and ``estimated_error``:
         ``T_heater_K`` [K], ``curvature_1_per_m`` [1/m], ``radius_rel`` [-] and its parts
-        ``radius_rel_modal`` and ``quadrature_rel`` (NaN when the quadrature is forced), and
-        ``radius_samples_evaluated``.
+        ``radius_rel_modal`` and ``quadrature_rel`` (NaN when the quadrature is forced),
+        ``radius_samples_evaluated`` and ``T_max_search_K`` [K] (how far the search for
+        ``T_max`` over the profile points can miss a maximum inside a layer,
+        :func:`plant.model.tmax_search_bound`).
 
     Raises
     ------
@@ -333,6 +335,7 @@ class _Chooser:
                 "radius_rel_modal": radius["radius_rel"],
                 "quadrature_rel": self.q_err,
                 "radius_samples_evaluated": int(radius["samples_evaluated"]),
+                "T_max_search_K": tmax_search_bound(self.plant),
             },
         }
         return FidelityChoice(self.plant, info)

@@ -24,7 +24,14 @@ from .response import modal_response
 from .result import Result
 from .scene import Scene, Schedule, load_scene
 
-__all__ = ["Plant", "profile_points", "response_time", "tmax_spacing"]
+__all__ = [
+    "TMAX_SEARCH_FRACTION",
+    "Plant",
+    "profile_points",
+    "response_time",
+    "tmax_search_bound",
+    "tmax_spacing",
+]
 
 
 def profile_points(
@@ -63,43 +70,80 @@ def profile_points(
     return np.concatenate(pts)
 
 
+#: The search for ``T_max`` misses a maximum inside a layer by at most this fraction of the
+#: steady heater-plane rise at full power (:func:`tmax_spacing`).
+TMAX_SEARCH_FRACTION = 2.5e-5
+
+
+def _profile_curvature(basis: ModalBasis, rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Σₙ cₙᵢ rateₙ / αᵢ: a bound on |θ''| in each layer [K/m²] given |ẋₙ| ≤ rateₙ."""
+    coefficients = np.abs(basis.coefficients) * rate[:, None]
+    return np.asarray(coefficients.sum(axis=0) / basis.stack.diffusivity, dtype=float)
+
+
 def tmax_spacing(
     basis: ModalBasis,
-    gains: ArrayLike,
-    x0: ArrayLike,
-    tolerance: float,
-    u_max: float = 1.0,
+    heater_shapes: ArrayLike,
+    rise_per_flux: float,
+    x0: ArrayLike | None = None,
+    tolerance: float = np.inf,
 ) -> NDArray[np.float64]:
-    """Largest profile-point spacing per layer [m] that finds ``T_max`` within ``tolerance`` / 2.
+    """Largest profile-point spacing per layer [m] for the ``T_max`` search.
 
     Inside layer i the model's profile obeys θ'' = θ̇ / αᵢ (each mode: Zₙ'' = −(μₙ/αᵢ) Zₙ, and
-    the static correction's D'' = Σₙ Zₙ bₙ / αᵢ), so |θ''| ≤ Σₙ cₙᵢ (|bₙ| u_max + μₙ |xₙ(0)|) / αᵢ
-    with cₙᵢ = max |Zₙ| in layer i (forced: |ẋₙ| ≤ |bₙ| u_max for 0 ≤ u ≤ u_max; the initial
-    state adds μₙ |xₙ(0)|).  A maximum inside the layer lies within h/2 of a point, where the
-    profile is at most |θ''| h² / 8 lower, so h = √(4 tolerance / max|θ''|) keeps the miss
-    ≤ tolerance / 2.  The base state is linear (θ'' = 0); the initial residual term and the
-    modes beyond N are not covered (their error is the model's, not the search's).
+    the static correction's D'' = Σₙ Zₙ bₙ / αᵢ), and |ẋₙ| ≤ |bₙ| for 0 ≤ u ≤ 1 (the forced
+    state lies between 0 and bₙ/μₙ), so |θ''| ≤ q Σₙ cₙᵢ |Zₙ(z_h)| / αᵢ with cₙᵢ = max |Zₙ| in
+    layer i.  A maximum inside the layer lies within h/2 of a point, where the profile is at
+    most |θ''| h² / 8 lower.  The spacing keeps that miss ≤ :data:`TMAX_SEARCH_FRACTION` of
+    the steady heater rise q·``rise_per_flux``: both scale with q, so the points depend only on
+    the stack and the heater plane (a scene sweep's members share them).  An initial state adds
+    μₙ |xₙ(0)| to |ẋₙ|; its part keeps the miss ≤ ``tolerance`` / 2 on its own.  The base state
+    is linear (θ'' = 0); the initial residual term is not covered.
 
     Parameters
     ----------
     basis : ModalBasis
         The retained modes.
-    gains : array_like, shape (n,)
-        Input gains bₙ per unit u [K/s].
-    x0 : array_like, shape (n,)
+    heater_shapes : array_like, shape (n,)
+        Zₙ(z_h), the shapes at the heater plane (in the basis' normalisation, :mod:`plant.modes`).
+    rise_per_flux : float
+        Steady heater-plane rise per unit flux [K m²/W] (> 0).
+    x0 : array_like, shape (n,), optional
         Modal state at t = 0.
     tolerance : float
-        Temperature tolerance [K] (> 0).
-    u_max : float
-        Largest input (fraction of heater power).
+        Temperature tolerance [K] for the initial state's part.
     """
-    if not (np.isfinite(tolerance) and tolerance > 0.0):
-        raise ValueError(f"tolerance must be finite and > 0 [K], got {tolerance!r}")
-    rate = np.abs(np.asarray(gains, dtype=float)) * abs(u_max)
-    rate = rate + basis.rates * np.abs(np.asarray(x0, dtype=float))
-    curvature = (np.abs(basis.coefficients) * rate[:, None]).sum(axis=0) / basis.stack.diffusivity
+    forced = _profile_curvature(basis, np.abs(np.asarray(heater_shapes, dtype=float)))
     with np.errstate(divide="ignore"):
-        return np.asarray(np.sqrt(4.0 * tolerance / curvature), dtype=float)
+        spacing = np.sqrt(8.0 * TMAX_SEARCH_FRACTION * rise_per_flux / forced)
+        if x0 is not None and np.any(x0):
+            relax = _profile_curvature(basis, basis.rates * np.abs(np.asarray(x0, dtype=float)))
+            spacing = np.minimum(spacing, np.sqrt(4.0 * tolerance / relax))
+    return np.asarray(spacing, dtype=float)
+
+
+def tmax_search_bound(plant: Plant) -> float:
+    """Bound on how far the ``T_max`` search can miss a maximum inside a layer [K].
+
+    max over layers of |θ''|ᵢ hᵢ² / 8 with the plant's profile spacing hᵢ and the bound on
+    |θ''| of :func:`tmax_spacing` (heater-driven, plus the initial state's relaxation).
+
+    Parameters
+    ----------
+    plant : Plant
+    """
+    basis, stack = plant.basis, plant.basis.stack
+    rate = np.abs(plant.input_gains) + basis.rates * np.abs(plant.initial_state)
+    curvature = _profile_curvature(basis, rate)
+    z = plant.z_outputs[plant.layout.profile]
+    edges = stack.boundaries
+    worst = 0.0
+    for i in range(stack.n_layers):
+        inside = np.sort(z[(z >= edges[i]) & (z <= edges[i + 1])])
+        inside = np.unique(np.concatenate([[edges[i]], inside, [edges[i + 1]]]))
+        h = float(np.max(np.diff(inside)))
+        worst = max(worst, float(curvature[i]) * h * h / 8.0)
+    return worst
 
 
 @dataclass(frozen=True)
@@ -202,8 +246,9 @@ class Plant:
         area = scene.heater.area
         gains = basis.shapes([z_h])[0] / area
         x0, u_before = initial_modes(scene, basis, gains * scene.heater.power)
+        rise = float(steady_profile(stack, scene.heater.interface, [z_h])[0])
         spacing = tmax_spacing(
-            basis, gains * scene.heater.power, x0, scene.simulation.tolerance.temperature
+            basis, gains * area, rise, x0, scene.simulation.tolerance.temperature
         )
         z_prof = profile_points(basis, max_spacing=spacing)
         z_out = np.concatenate([[z_h], z_prof, cmap.z])
