@@ -20,6 +20,15 @@ N grows until the sum fits (``info["fidelity"]["n_modes"]`` says which tolerance
 ``info["estimated_error"]["radius_rel"]`` is the sum of the modal radius bound
 (``radius_rel_modal``) and the quadrature estimate (``quadrature_rel``).
 
+The new physics enters every estimate: the quadrature check and the radius bound evaluate the
+plant's own node temperatures (the base state ``Plant.base_temperature`` per node, the initial
+modal state and the initial residual), the check's samples include t = 0 and samples right after
+it, and an ``[initial]`` state adds its part of the error to both bounds
+(:class:`plant.modal_error.InitialError`, :func:`plant.modal_error.initial_heater_bound`).  On
+an orbit the switch memory starts from u(0⁻).  ``T_max_search_K`` bounds how far the search for
+``T_max`` over the profile points can miss a maximum inside a layer
+(:func:`plant.model.tmax_search_bound`).
+
 What does not depend on the schedule or the output times (the candidate pools, the quadrature
 check's node data, the candidate plants and their radius-bound terms) is computed once per
 thermal problem and reused (:mod:`plant.fidelity_cache`); the choice is the same either way.

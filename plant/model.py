@@ -27,6 +27,8 @@ from .scene import Scene, Schedule, load_scene
 __all__ = [
     "TMAX_SEARCH_FRACTION",
     "Plant",
+    "initial_modes",
+    "initial_residual",
     "profile_points",
     "response_time",
     "tmax_search_bound",

@@ -168,3 +168,28 @@ def test_scenes_without_new_keys_keep_their_choice(row: tuple[Any, ...]) -> None
     assert est["radius_rel"] == pytest.approx(est_r, rel=1e-9)
     assert float(np.sum(res.T_heater)) == pytest.approx(heater_sum, rel=1e-13)
     assert float(np.sum(res.curvature)) == pytest.approx(curvature_sum, rel=1e-13)
+
+
+@pytest.mark.parametrize("name", ["paper-calibrated-pulsed", "paper-printed-pulsed"])
+def test_t_max_search_bound_holds_against_a_dense_profile(name: str) -> None:
+    """The reported T_max_search_K bounds the miss against the same model on 4000 heights."""
+    from plant.modes import steady_profile
+
+    scene = plant.load_scene(name)
+    t = np.linspace(0.0, scene.simulation.duration, 76)
+    res = plant.simulate(scene, times=t)
+    p = plant.Plant.build(
+        scene, res.info["n_modes"], quadrature_points=res.info["quadrature_points"]
+    )
+    z = np.linspace(0.0, p.basis.stack.boundaries[-1], 4000)
+    shapes = p.basis.shapes(z)
+    gains = p.input_gains
+    feed = steady_profile(p.basis.stack, scene.heater.interface, z) * scene.heater.flux
+    feed = feed - shapes @ (gains / p.basis.rates)
+    starts, levels = plant.schedule_segments(scene.heater.schedule, float(t[-1]))
+    dense = plant.modal_outputs(p.basis.rates, gains, shapes, starts, levels, t, feed)
+    dense_max = dense.max(axis=1) + scene.environment.ambient
+    miss = dense_max - res.T_max
+    bound = res.info["estimated_error"]["T_max_search_K"]
+    assert np.all(miss <= bound + 1e-9)
+    assert bound <= 0.5 * scene.simulation.tolerance.temperature
