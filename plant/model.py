@@ -88,7 +88,6 @@ def tmax_spacing(
     heater_shapes: ArrayLike,
     rise_per_flux: float,
     x0: ArrayLike | None = None,
-    tolerance: float = np.inf,
 ) -> NDArray[np.float64]:
     """Largest profile-point spacing per layer [m] for the ``T_max`` search.
 
@@ -99,8 +98,9 @@ def tmax_spacing(
     most |θ''| h² / 8 lower.  The spacing keeps that miss ≤ :data:`TMAX_SEARCH_FRACTION` of
     the steady heater rise q·``rise_per_flux``: both scale with q, so the points depend only on
     the stack and the heater plane (a scene sweep's members share them).  An initial state adds
-    μₙ |xₙ(0)| to |ẋₙ|; its part keeps the miss ≤ ``tolerance`` / 2 on its own.  The base state
-    is linear (θ'' = 0); the initial residual term is not covered.
+    μₙ |xₙ(0)| to |ẋₙ|; its part keeps the miss within the same fraction of Σₙ maxᵢ cₙᵢ |xₙ(0)|
+    (a bound on the initial rise the modes carry).  The base state is linear (θ'' = 0); the
+    initial residual term is not covered.
 
     Parameters
     ----------
@@ -112,15 +112,15 @@ def tmax_spacing(
         Steady heater-plane rise per unit flux [K m²/W] (> 0).
     x0 : array_like, shape (n,), optional
         Modal state at t = 0.
-    tolerance : float
-        Temperature tolerance [K] for the initial state's part.
     """
     forced = _profile_curvature(basis, np.abs(np.asarray(heater_shapes, dtype=float)))
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
         spacing = np.sqrt(8.0 * TMAX_SEARCH_FRACTION * rise_per_flux / forced)
         if x0 is not None and np.any(x0):
-            relax = _profile_curvature(basis, basis.rates * np.abs(np.asarray(x0, dtype=float)))
-            spacing = np.minimum(spacing, np.sqrt(4.0 * tolerance / relax))
+            state = np.abs(np.asarray(x0, dtype=float))
+            scale = float(np.abs(basis.coefficients).max(axis=1) @ state)  # ≥ |Σ Zₙ xₙ(0)| [K]
+            relax = _profile_curvature(basis, basis.rates * state)
+            spacing = np.minimum(spacing, np.sqrt(8.0 * TMAX_SEARCH_FRACTION * scale / relax))
     return np.asarray(spacing, dtype=float)
 
 
@@ -128,7 +128,8 @@ def tmax_search_bound(plant: Plant) -> float:
     """Bound on how far the ``T_max`` search can miss a maximum inside a layer [K].
 
     max over layers of |θ''|ᵢ hᵢ² / 8 with the plant's profile spacing hᵢ and the bound on
-    |θ''| of :func:`tmax_spacing` (heater-driven, plus the initial state's relaxation).
+    |θ''| of :func:`tmax_spacing` (heater-driven, plus the initial state's relaxation).  With
+    an initial state this is the bound at the start; it decays as the state relaxes.
 
     Parameters
     ----------
@@ -249,9 +250,7 @@ class Plant:
         gains = basis.shapes([z_h])[0] / area
         x0, u_before = initial_modes(scene, basis, gains * scene.heater.power)
         rise = float(steady_profile(stack, scene.heater.interface, [z_h])[0])
-        spacing = tmax_spacing(
-            basis, gains * area, rise, x0, scene.simulation.tolerance.temperature
-        )
+        spacing = tmax_spacing(basis, gains * area, rise, x0)
         z_prof = profile_points(basis, max_spacing=spacing)
         z_out = np.concatenate([[z_h], z_prof, cmap.z])
         shapes = basis.shapes(z_out)  # (p, n)

@@ -164,3 +164,26 @@ def test_the_radius_driven_mode_search_is_the_same_warm() -> None:
     cold = plant.simulate(sc)
     assert "radius" in cold.info["fidelity"]["n_modes"]
     _same(plant.simulate(sc), cold)
+
+
+@pytest.mark.parametrize(
+    "initial",
+    [
+        {"z": [0.0, 0.55e-3], "temperature": [50.0, 30.0]},
+        {"orbit": True},
+    ],
+)
+def test_new_physics_scenes_warm_equal_cold(initial: dict[str, Any]) -> None:
+    """Another tolerance or schedule of the same problem must not leak through the cache."""
+    data: dict[str, Any] = plant.scene_to_dict(plant.load_scene("paper-printed-pulsed"))
+    data["simulation"] = {"duration": 12.0, "dt": 0.05, "tolerance": {"temperature": 0.01}}
+    data["heater"]["schedule"] = {"kind": "pulsed", "period": 6.0, "on_time": 4.0}
+    data["environment"]["ambient_bottom"] = 35.0
+    data["initial"] = initial
+    first = plant.load_scene(data)
+    data["simulation"]["tolerance"] = {"temperature": 1e-3, "radius": 1e-4}
+    data["heater"]["schedule"] = {"kind": "pulsed", "period": 5.0, "on_time": 1.0}
+    second = plant.load_scene(data)
+    plant.simulate(first)
+    warm = plant.simulate(second)
+    _same(warm, _fresh(second))
