@@ -147,10 +147,13 @@ def modal_error_bound(
 def _green_diagonal(stack: ThermalStack, z: NDArray[np.float64]) -> NDArray[np.float64]:
     """G(z, z) = Σₙ Zₙ(z)² / μₙ [K m²/W]: steady rise at z per unit flux injected at z.
 
-    The heat leaves through the two resistances 1/h + ∫dz/k below and above z, in parallel.
+    The heat leaves through the two resistances 1/h + ∫dz/k (+ the contact resistances) below
+    and above z, in parallel; a contact at a layer's bottom boundary lies below it.
     """
     edges = stack.boundaries
     cum = np.concatenate([[0.0], np.cumsum(stack.thickness / stack.conductivity)])
+    cum[1:-1] += np.cumsum(stack.contact)  # the resistance up to each layer's bottom
+    cum[-1] += float(np.sum(stack.contact))
     layer = stack.layer_of(z)
     r_z = cum[layer] + (z - edges[layer]) / stack.conductivity[layer]
     g = np.zeros(z.shape)

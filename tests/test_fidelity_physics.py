@@ -193,3 +193,19 @@ def test_t_max_search_bound_holds_against_a_dense_profile(name: str) -> None:
     bound = res.info["estimated_error"]["T_max_search_K"]
     assert np.all(miss <= bound + 1e-9)
     assert bound <= 0.5 * scene.simulation.tolerance.temperature
+
+
+def test_green_diagonal_includes_contact_resistance() -> None:
+    """G(z, z) = Σ Zₙ(z)²/μₙ in closed form, against 2000 modes, with a contact resistance."""
+    from plant.modal_error import _green_diagonal
+    from plant.modes import ThermalStack, modal_basis
+
+    stack = ThermalStack(
+        [5e-5, 5e-4], [0.2, 0.3], [1e-7, 2e-7], 12.0, 30.0, contact_resistance=[5e-3]
+    )
+    z = np.array([1e-5, 4.9e-5, 6e-5, 3e-4, 5.5e-4])
+    basis = modal_basis(stack, 2000)
+    series = (basis.shapes(z) ** 2) @ (1.0 / basis.rates)
+    closed = _green_diagonal(stack, z)
+    assert np.all(closed >= series)  # the series converges from below
+    np.testing.assert_allclose(closed, series, rtol=2e-5)
