@@ -213,7 +213,10 @@ class _Chooser:
         if self.scene.initial is None:
             return bounds
         # the initial state's part, (3) of plant.modal_error.InitialError
-        return bounds + initial_heater_bound(self.big, self.scene, self.sorted_t, self.correction)
+        initial = self.problem.initial_error(self.big, 0, self.correction)
+        return bounds + initial_heater_bound(
+            self.big, self.scene, self.sorted_t, self.correction, initial
+        )
 
     def modes_for_temperature(self, n_modes: int | None) -> None:
         """N: the smallest count whose heater-temperature bound is ≤ tolerance / 2 (or forced)."""

@@ -12,7 +12,12 @@ here).  For one thermal problem :func:`thermal_problem` keeps, computed on first
   last 8 used) and the schedule-independent terms of their radius bounds
   (:class:`plant.radius_bound.NodeTerms`),
 - the node data of the quadrature check (:func:`plant.quadrature_check.quadrature_nodes`: the
-  curvature map, the pool's mode shapes and the steady rise at the Gauss nodes of each count).
+  curvature map, the pool's mode shapes, the steady rise, the base state and the initial rise at
+  the Gauss nodes of each count, and the pool's initial modal state),
+- the initial state's error terms (:class:`plant.modal_error.InitialError`).
+
+A scene that starts on its schedule's orbit (``[initial] orbit = true``) has the schedule in its
+key: the start of the orbit depends on it.
 
 The cache holds at most :data:`CACHE_SIZE` problems (least recently used dropped first) and is
 keyed by the exact values (no hash of them), so a result is never taken from another problem.
@@ -29,6 +34,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
+from .modal_error import InitialError
 from .model import Plant
 from .modes import ModalBasis, ThermalStack, modal_basis
 from .quadrature_check import PoolNodes, quadrature_nodes
@@ -200,6 +206,7 @@ class ThermalProblem:
             _PLANTS_PER_PROBLEM
         )
         self._nodes: _Lru[tuple[int, bytes], PoolNodes] = _Lru(_NODES_PER_PROBLEM)
+        self._initial: _Lru[tuple[int, bool, bytes], InitialError] = _Lru(_NODES_PER_PROBLEM)
 
     def pool(self, size: int) -> ModalBasis:
         """The first ``size`` modes of the stack (:func:`plant.modes.modal_basis`)."""
@@ -234,6 +241,14 @@ class ThermalProblem:
         """
         key = (int(points), _pool_key(pool))
         return self._nodes.get(key, lambda: quadrature_nodes(self.scene, pool, points))
+
+    def initial_error(self, pool: ModalBasis, n_modes: int, correction: bool) -> InitialError:
+        """:class:`plant.modal_error.InitialError` of ``n_modes`` on ``pool``, reused.
+
+        Schedule-independent except on an orbit, whose schedule is part of the problem's key.
+        """
+        key = (int(n_modes), bool(correction), _pool_key(pool))
+        return self._initial.get(key, lambda: InitialError(self.scene, pool, n_modes, correction))
 
 
 _PROBLEMS: _Lru[Hashable, ThermalProblem] = _Lru(CACHE_SIZE)

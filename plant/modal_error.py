@@ -380,10 +380,13 @@ class InitialError:
         big = max(4 * self.n, self.n + 32) if self.orbit else pool.n_modes
         kept = np.arange(self.n, pool.n_modes) < big
         self.held = kept.astype(float) if correction else np.zeros(self.c.size)
-        rates = modal_rates(stack, pool.n_modes + 1)
+        self.beyond_rate = float(modal_rates(stack, pool.n_modes + 1)[-1])  # μ_{P+1}
+        rates = np.append(pool.rates, self.beyond_rate)
         self.next_rate = float(rates[self.n])  # μ_{N+1}
-        self.beyond_rate = float(rates[-1])  # μ_{P+1}
         self.rates = pool.rates[self.n :]
+        self._terms: dict[
+            bytes, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+        ] = {}
         if self.orbit:
             self.memory = _orbit_memory(scene, float(pool.rates[-1]))
             self.spread = 0.0
@@ -400,6 +403,15 @@ class InitialError:
         e^{−μ_{N+1} t} (p,) [K]; the rest's factor of √g(t) (p,) [K s^½]).
         """
         zz = np.atleast_1d(np.asarray(z, dtype=float))
+        key = zz.tobytes()
+        if key not in self._terms:
+            self._terms[key] = self._node_terms(zz)
+        return self._terms[key]
+
+    def _node_terms(self, zz: NDArray[np.float64]) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
+    ]:  # fmt: skip
+        """:meth:`node_terms`, computed."""
         pool, stack = self.pool, self.pool.stack
         shapes = pool.shapes(zz)
         explicit = (shapes[:, self.n :] * self.c).T
@@ -441,7 +453,11 @@ class InitialError:
 
 
 def initial_heater_bound(
-    pool: ModalBasis, scene: Scene, times: ArrayLike, static_correction: bool = True
+    pool: ModalBasis,
+    scene: Scene,
+    times: ArrayLike,
+    static_correction: bool = True,
+    initial: InitialError | None = None,
 ) -> NDArray[np.float64]:
     """Bound on the heater-temperature error [K] from the initial state, for N = 1 … P.
 
@@ -459,6 +475,8 @@ def initial_heater_bound(
         Output times [s].
     static_correction : bool
         Whether the model has the static correction.
+    initial : InitialError, optional
+        ``InitialError(scene, pool, 0, static_correction)`` from a cache (built when absent).
     """
     t = np.asarray(times, dtype=float)
     if scene.initial is None:
@@ -468,11 +486,11 @@ def initial_heater_bound(
     if not at_zero and positive.size == 0:
         return np.zeros(pool.n_modes)
     t1 = 0.0 if at_zero else float(positive.min())
-    whole = InitialError(scene, pool, 0, static_correction)
+    whole = InitialError(scene, pool, 0, static_correction) if initial is None else initial
     explicit, rest_e, rest_g = whole.node_terms([scene.heater_z])
     _, _, root_g = whole.decay([t1])
     a = np.abs(explicit[:, 0])
     after = np.append(np.cumsum(a[::-1])[::-1][1:], 0.0)  # entry N−1: modes N+1 … P
-    next_rates = modal_rates(pool.stack, pool.n_modes + 1)[1:]  # μ_{N+1} for N = 1 … P
+    next_rates = np.append(pool.rates[1:], whole.beyond_rate)  # μ_{N+1} for N = 1 … P
     decay = _decay(next_rates * t1)
     return np.asarray(decay * (after + rest_e[0]) + rest_g[0] * root_g[0], dtype=float)

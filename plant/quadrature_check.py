@@ -202,7 +202,11 @@ class QuadratureCheck:
             first = self.nodes_of(QUADRATURE_CANDIDATES[0])
             self.x0 = first.x0[:n_modes]
             self.u_zero = first.u_before
-            self.residual_rate = float(modal_rates(pool.stack, n_modes + 1)[-1])
+            self.residual_rate = (
+                float(pool.rates[n_modes])
+                if n_modes < pool.n_modes
+                else float(modal_rates(pool.stack, n_modes + 1)[-1])
+            )
         self._nodes: dict[int, _Nodes] = {}
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
