@@ -333,6 +333,12 @@ def _orbit_memory(scene: Scene, rate: float) -> float:
         return float(jumps @ ages / -np.expm1(-rate * period))
 
 
+def _orbit_level(scene: Scene) -> float:
+    """The largest |u| over one period of the schedule's orbit [-]."""
+    period = schedule_period(scene) or 1.0
+    return float(np.max(np.abs(schedule_segments(scene.heater.schedule, period)[1])))
+
+
 class InitialError:
     """The part of the N-mode model's error that comes from the initial state (``[initial]``).
 
@@ -350,7 +356,9 @@ class InitialError:
     C_P = ‖θ₀‖²_ρc − Σ_{n≤P} xₙ² and g(t) = max_{μ≥μ_{P+1}} μ e^{−2μt}; so the rest is at most
     |ρ_P(z)| e^{−μ_{N+1} t} + √(R_P C_P g(t)) for t > 0.  On an orbit
     |cₙ| ≤ q |Zₙ(z_h)| S̃ₙ / μₙ with S̃ₙ the orbit's switch memory at 0⁻, and the rest is at most
-    2 r_P(z) S̃_P e^{−μ_{N+1} t} (r_P of (2)).  At t = 0 the model with the correction is exact.
+    2 r_P(z) S̃_P e^{−μ_{N+1} t} (r_P of (2)).  Without the correction there is no residual
+    (mₙ = 0), cₙ = xₙ(0), and on an orbit S̃ is replaced by max u.  At t = 0 the model with
+    the correction is exact.
     Each part decays, so it bounds the error at any later time too.
 
     Parameters
@@ -376,7 +384,9 @@ class InitialError:
         gains = pool.shapes([scene.heater_z])[0] * q
         x0, u0 = initial_modes(scene, pool, gains)
         self.x0 = x0
-        self.c = (x0 - gains * u0 / pool.rates)[self.n :]
+        # without the correction a dropped mode is missing altogether: its content is xₙ(0)
+        lag = x0 - gains * u0 / pool.rates if correction else x0
+        self.c = lag[self.n :]
         big = max(4 * self.n, self.n + 32) if self.orbit else pool.n_modes
         kept = np.arange(self.n, pool.n_modes) < big
         self.held = kept.astype(float) if correction else np.zeros(self.c.size)
@@ -388,7 +398,10 @@ class InitialError:
             bytes, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
         ] = {}
         if self.orbit:
-            self.memory = _orbit_memory(scene, float(pool.rates[-1]))
+            # |cₙ| ≤ q |Zₙ(z_h)| S̃ₙ / μₙ; without the correction |xₙ(0)| ≤ q |Zₙ(z_h)| max u / μₙ
+            self.memory = (
+                _orbit_memory(scene, float(pool.rates[-1])) if correction else _orbit_level(scene)
+            )
             self.spread = 0.0
         else:
             self.memory = 0.0

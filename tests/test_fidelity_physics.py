@@ -209,3 +209,17 @@ def test_green_diagonal_includes_contact_resistance() -> None:
     closed = _green_diagonal(stack, z)
     assert np.all(closed >= series)  # the series converges from below
     np.testing.assert_allclose(closed, series, rtol=2e-5)
+
+
+@pytest.mark.parametrize("name", ["initial_profile", "steep_hot_top", "initial_orbit"])
+def test_heater_bound_without_static_correction_covers_the_initial_state(name: str) -> None:
+    """No correction, no residual term: the dropped modes' initial content is missing at t = 0."""
+    scene = plant.load_scene(SCENES[name])
+    t = np.concatenate([[0.0], np.geomspace(1e-3, 12.0, 60)])
+    big = plant.Plant.build(scene, n_modes=96, quadrature_points=16).simulate(times=t)
+    for n_modes in (1, 2, 4):
+        res = plant.simulate(
+            scene, n_modes=n_modes, static_correction=False, quadrature_points=16, times=t
+        )
+        error = np.max(np.abs(res.T_heater - big.T_heater))
+        assert error <= res.info["estimated_error"]["T_heater_K"]
