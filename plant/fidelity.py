@@ -20,6 +20,15 @@ N grows until the sum fits (``info["fidelity"]["n_modes"]`` says which tolerance
 ``info["estimated_error"]["radius_rel"]`` is the sum of the modal radius bound
 (``radius_rel_modal``) and the quadrature estimate (``quadrature_rel``).
 
+The new physics enters every estimate: the quadrature check and the radius bound evaluate the
+plant's own node temperatures (the base state ``Plant.base_temperature`` per node, the initial
+modal state and the initial residual), the check's samples include t = 0 and samples right after
+it, and an ``[initial]`` state adds its part of the error to both bounds
+(:class:`plant.modal_error.InitialError`, :func:`plant.modal_error.initial_heater_bound`).  On
+an orbit the switch memory starts from u(0⁻).  ``T_max_search_K`` bounds how far the search for
+``T_max`` over the profile points can miss a maximum inside a layer
+(:func:`plant.model.tmax_search_bound`).
+
 What does not depend on the schedule or the output times (the candidate pools, the quadrature
 check's node data, the candidate plants and their radius-bound terms) is computed once per
 thermal problem and reused (:mod:`plant.fidelity_cache`); the choice is the same either way.
@@ -38,12 +47,13 @@ from .drive import HeaterSegments, output_horizon
 from .fidelity_cache import ThermalProblem, thermal_problem
 from .modal_error import (
     SwitchMemory,
+    initial_heater_bound,
     modal_error_bound,
     node_error_terms,
     sorted_times,
     switch_memory,
 )
-from .model import Plant
+from .model import Plant, initial_modes, tmax_search_bound
 from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
 from .radius_bound import radius_error_bound
@@ -106,8 +116,10 @@ def choose_fidelity(
         The plant and ``info`` with keys ``n_modes``, ``static_correction``,
         ``quadrature_points``, ``fidelity`` (how each was chosen) and ``estimated_error``:
         ``T_heater_K`` [K], ``curvature_1_per_m`` [1/m], ``radius_rel`` [-] and its parts
-        ``radius_rel_modal`` and ``quadrature_rel`` (NaN when the quadrature is forced), and
-        ``radius_samples_evaluated``.
+        ``radius_rel_modal`` and ``quadrature_rel`` (NaN when the quadrature is forced),
+        ``radius_samples_evaluated`` and ``T_max_search_K`` [K] (how far the search for
+        ``T_max`` over the profile points can miss a maximum inside a layer,
+        :func:`plant.model.tmax_search_bound`).
 
     Raises
     ------
@@ -171,6 +183,10 @@ class _Chooser:
             else segments.until(horizon)
         )
         self.how: dict[str, str] = {}
+        # u(0⁻): the schedule's last level when the scene starts on its orbit
+        self.input_before = 0.0
+        if scene.initial is not None and scene.initial.kind == "orbit":
+            self.input_before = initial_modes(scene, self.problem.pool(1), np.ones(1))[1]
         self.memory: dict[int, SwitchMemory] = {}  # switch memory of each pool's rates
         self.big: ModalBasis  # the candidate pool (set by modes_for_temperature)
         self.bounds = np.zeros(0)
@@ -186,8 +202,20 @@ class _Chooser:
 
     def temperature_bounds(self) -> NDArray[np.float64]:
         """:func:`modal_error_bound` [K] on the current pool."""
-        return modal_error_bound(
-            self.big, self.scene, self.sorted_t, self.correction, segments=self.segments
+        bounds = modal_error_bound(
+            self.big,
+            self.scene,
+            self.sorted_t,
+            self.correction,
+            segments=self.segments,
+            input_before=self.input_before,
+        )
+        if self.scene.initial is None:
+            return bounds
+        # the initial state's part, (3) of plant.modal_error.InitialError
+        initial = self.problem.initial_error(self.big, 0, self.correction)
+        return bounds + initial_heater_bound(
+            self.big, self.scene, self.sorted_t, self.correction, initial
         )
 
     def modes_for_temperature(self, n_modes: int | None) -> None:
@@ -256,7 +284,9 @@ class _Chooser:
         built, terms = self.problem.plant(self.scene, modes, self.correction, points, big)
         starts, levels = self.segments.starts, self.segments.levels
         if big.n_modes not in self.memory:
-            self.memory[big.n_modes] = SwitchMemory(starts, levels, big.rates)
+            self.memory[big.n_modes] = SwitchMemory(
+                starts, levels, big.rates, before=self.input_before
+            )
         bound = radius_error_bound(
             built, big, starts, levels, self.sorted_t, self.memory[big.n_modes], terms
         )
@@ -317,6 +347,7 @@ class _Chooser:
                 "radius_rel_modal": radius["radius_rel"],
                 "quadrature_rel": self.q_err,
                 "radius_samples_evaluated": int(radius["samples_evaluated"]),
+                "T_max_search_K": tmax_search_bound(self.plant),
             },
         }
         return FidelityChoice(self.plant, info)
