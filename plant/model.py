@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from .curvature import CurvatureMap, curvature_map
 from .drive import HeaterSegments, simulation_segments
 from .initial_state import initial_modal_state, initial_rise, orbit_modal_state
+from .ladder import check_one_d
 from .layout import OutputLayout
 from .modes import ModalBasis, ThermalStack, base_profile, modal_basis, modal_rates, steady_profile
 from .response import modal_response
@@ -232,6 +233,7 @@ class Plant:
             truncated; its stack is used, so the stack is not built again).
         """
         scene = load_scene(scene)
+        check_one_d(scene, "plant.Plant.build")  # a strip the 1-D model is wrong for
         if basis is None:
             stack = ThermalStack.from_scene(scene)
             basis = modal_basis(stack, n_modes)
