@@ -491,7 +491,7 @@ class GaussNewtonSQP:
         return (z_soc, ratio) if ratio >= 1e-4 else (None, ratio)
 
     def solve(self, params: Array, z0: Array, upper: Array) -> CondensedResult:
-        """Iterate from ``z0`` (duties, slacks) for ``params``; rows gᵢ ≤ ``upper``ᵢ.
+        """Iterate from ``z0`` (duties, slacks) for ``params``; rows gᵢ ≤ upperᵢ.
 
         ``upper`` is 0 on every constraint row but the temperature-limit rows without a limit
         (``inf``); band rows outside the mask get ``inf`` here (they are trivially met and would

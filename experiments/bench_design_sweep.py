@@ -65,7 +65,7 @@ def _max_rel_diff(
 
 
 def run_million(workers: int = 2, side: int = 100, checks: int = 50) -> dict[str, Any]:
-    """``side``³ scenes through a local Dask cluster; scenes/s and the per-scene check."""
+    """``side ** 3`` scenes through a local Dask cluster; scenes/s and the per-scene check."""
     base = plant.load_scene("paper-calibrated-pulsed")
     values = grid(side)
     with plant.DaskExecutor(workers=workers) as executor:

@@ -203,6 +203,9 @@ class ProcessExecutor:
 class DaskExecutor:
     """Runs chunks of tasks on a Dask distributed cluster (the ``lcegait[dask]`` extra).
 
+    Give exactly one of ``workers`` and ``scheduler``.  The local cluster (or the client
+    connection) is opened here and closed by :meth:`close`.
+
     Parameters
     ----------
     workers : int, optional
@@ -212,11 +215,8 @@ class DaskExecutor:
     chunk_size : int, optional
         Tasks per chunk (default: about 4 chunks per worker and call).
     processes : bool
-        Local cluster only: worker processes (True) or threads in this process (False, for
+        For a local cluster, worker processes (True) or threads in this process (False, for
         small tests).
-
-    Give exactly one of ``workers`` and ``scheduler``.  The local cluster (or the client
-    connection) is opened here and closed by :meth:`close`.
     """
 
     def __init__(

@@ -352,10 +352,10 @@ class InitialError:
     mₙ = 1 for the modes the residual holds (0 without the static correction: no residual).
     The pool's modes N+1 … P are evaluated exactly; the rest is bounded.  For a given profile
     ρ_P(z) = θ₀(z) − Σ_{n≤P} Zₙ(z) xₙ(0) is known, and by Cauchy–Schwarz
-    |Σ_{n>P} Zₙ(z) xₙ e^{−μₙ t}| ≤ √(R_P(z) C_P g(t)) with R_P(z) = Σ_{n>P} Zₙ(z)²/μₙ (as in (2)),
+    ∣Σ_{n>P} Zₙ(z) xₙ e^{−μₙ t}∣ ≤ √(R_P(z) C_P g(t)) with R_P(z) = Σ_{n>P} Zₙ(z)²/μₙ (as in (2)),
     C_P = ‖θ₀‖²_ρc − Σ_{n≤P} xₙ² and g(t) = max_{μ≥μ_{P+1}} μ e^{−2μt}; so the rest is at most
-    |ρ_P(z)| e^{−μ_{N+1} t} + √(R_P C_P g(t)) for t > 0.  On an orbit
-    |cₙ| ≤ q |Zₙ(z_h)| S̃ₙ / μₙ with S̃ₙ the orbit's switch memory at 0⁻, and the rest is at most
+    ∣ρ_P(z)∣ e^{−μ_{N+1} t} + √(R_P C_P g(t)) for t > 0.  On an orbit
+    ∣cₙ∣ ≤ q ∣Zₙ(z_h)∣ S̃ₙ / μₙ with S̃ₙ the orbit's switch memory at 0⁻, and the rest is at most
     2 r_P(z) S̃_P e^{−μ_{N+1} t} (r_P of (2)).  Without the correction there is no residual
     (mₙ = 0), cₙ = xₙ(0), and on an orbit S̃ is replaced by max u.  At t = 0 the model with
     the correction is exact.
@@ -474,8 +474,8 @@ def initial_heater_bound(
 ) -> NDArray[np.float64]:
     """Bound on the heater-temperature error [K] from the initial state, for N = 1 … P.
 
-    From (3) of :class:`InitialError` at z_h: |e₀(z_h, t)| ≤ e^{−μ_{N+1} t₁}
-    (Σ_{N<n≤P} |Zₙ(z_h) cₙ| + rest) + √(R_P C_P g(t₁)) with t₁ the first output time > 0
+    From (3) of :class:`InitialError` at z_h: ∣e₀(z_h, t)∣ ≤ e^{−μ_{N+1} t₁}
+    (Σ_{N<n≤P} ∣Zₙ(z_h) cₙ∣ + rest) + √(R_P C_P g(t₁)) with t₁ the first output time > 0
     (the model with the correction is exact at 0; without it t₁ = 0 when 0 is an output):
     every part decays with t.  Zeros without ``[initial]``.
 

@@ -93,13 +93,13 @@ def tmax_spacing(
     """Largest profile-point spacing per layer [m] for the ``T_max`` search.
 
     Inside layer i the model's profile obeys θ'' = θ̇ / αᵢ (each mode: Zₙ'' = −(μₙ/αᵢ) Zₙ, and
-    the static correction's D'' = Σₙ Zₙ bₙ / αᵢ), and |ẋₙ| ≤ |bₙ| for 0 ≤ u ≤ 1 (the forced
-    state lies between 0 and bₙ/μₙ), so |θ''| ≤ q Σₙ cₙᵢ |Zₙ(z_h)| / αᵢ with cₙᵢ = max |Zₙ| in
+    the static correction's D'' = Σₙ Zₙ bₙ / αᵢ), and ∣ẋₙ∣ ≤ ∣bₙ∣ for 0 ≤ u ≤ 1 (the forced
+    state lies between 0 and bₙ/μₙ), so ∣θ''∣ ≤ q Σₙ cₙᵢ ∣Zₙ(z_h)∣ / αᵢ with cₙᵢ = max ∣Zₙ∣ in
     layer i.  A maximum inside the layer lies within h/2 of a point, where the profile is at
-    most |θ''| h² / 8 lower.  The spacing keeps that miss ≤ :data:`TMAX_SEARCH_FRACTION` of
+    most ∣θ''∣ h² / 8 lower.  The spacing keeps that miss ≤ :data:`TMAX_SEARCH_FRACTION` of
     the steady heater rise q·``rise_per_flux``: both scale with q, so the points depend only on
     the stack and the heater plane (a scene sweep's members share them).  An initial state adds
-    μₙ |xₙ(0)| to |ẋₙ|; its part keeps the miss within the same fraction of Σₙ maxᵢ cₙᵢ |xₙ(0)|
+    μₙ ∣xₙ(0)∣ to ∣ẋₙ∣; its part keeps the miss within the same fraction of Σₙ maxᵢ cₙᵢ ∣xₙ(0)∣
     (a bound on the initial rise the modes carry).  The base state is linear (θ'' = 0); the
     initial residual term is not covered.
 
@@ -128,8 +128,8 @@ def tmax_spacing(
 def tmax_search_bound(plant: Plant) -> float:
     """Bound on how far the ``T_max`` search can miss a maximum inside a layer [K].
 
-    max over layers of |θ''|ᵢ hᵢ² / 8 with the plant's profile spacing hᵢ and the bound on
-    |θ''| of :func:`tmax_spacing` (heater-driven, plus the initial state's relaxation).  With
+    max over layers of ∣θ''∣ᵢ hᵢ² / 8 with the plant's profile spacing hᵢ and the bound on
+    ∣θ''∣ of :func:`tmax_spacing` (heater-driven, plus the initial state's relaxation).  With
     an initial state this is the bound at the start; it decays as the state relaxes.
 
     Parameters
