@@ -32,6 +32,8 @@ CasADi is imported only inside the functions that build and solve.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import functools
 import math
 import os
 import sys
@@ -87,6 +89,57 @@ def _quiet_stdout() -> Iterator[None]:
     finally:
         os.dup2(saved, 1)
         os.close(saved)
+
+
+@functools.cache
+def _blas_thread_controls() -> tuple[tuple[Any, Any], ...]:
+    """(get, set) thread-count functions of every OpenBLAS loaded in this process (Linux).
+
+    Found in ``/proc/self/maps``; empty where there is none or it cannot be read (then the
+    solver runs with whatever threading BLAS has).
+    """
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.lower()})
+    except OSError:
+        return ()
+    controls = []
+    for path in paths:
+        if not path.startswith("/") or ".so" not in path:
+            continue
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix, suffix in (("scipy_", "64_"), ("", "64_"), ("", "")):
+            try:
+                get = getattr(lib, f"{prefix}openblas_get_num_threads{suffix}")
+                put = getattr(lib, f"{prefix}openblas_set_num_threads{suffix}")
+            except AttributeError:
+                continue
+            get.restype, put.argtypes = ctypes.c_int, [ctypes.c_int]
+            controls.append((get, put))
+            break
+    return tuple(controls)
+
+
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """Run BLAS/LAPACK single-threaded inside the block, restoring the thread counts after.
+
+    The SQP's matrices are about 55 × 55: threads cannot speed them up, but waking them costs
+    milliseconds per ``eigh`` on a loaded machine (measured on the periodic gait: 2.4 s with
+    OpenBLAS's 2 threads against 0.75 s with one, at load 3 on 2 cores).
+    """
+    controls = _blas_thread_controls()
+    saved = [get() for get, _ in controls]
+    for _, put in controls:
+        put(1)
+    try:
+        yield
+    finally:
+        for (_, put), count in zip(controls, saved, strict=True):
+            put(count)
 
 
 @dataclass
@@ -489,8 +542,14 @@ class GaussNewtonSQP:
 
         ``upper`` is 0 on every constraint row but the temperature-limit rows without a limit
         (``inf``); band rows outside the mask get ``inf`` here (they are trivially met and would
-        only duplicate the slacks' bounds).
+        only duplicate the slacks' bounds).  BLAS runs single-threaded meanwhile
+        (:func:`_one_blas_thread`).
         """
+        with _one_blas_thread():
+            return self._iterate(params, z0, upper)
+
+    def _iterate(self, params: Array, z0: Array, upper: Array) -> CondensedResult:
+        """The SQP iteration of :meth:`solve`."""
         st = self.ocp.settings
         t0 = time.perf_counter()
         N, S = self.n_slots, 2 * self.n_slots

@@ -49,7 +49,8 @@ class DutyCycleResult:
     Attributes
     ----------
     success : bool
-        IPOPT succeeded, every slack is below tolerance and the exact-model check passed.
+        The OCP solver succeeded, every slack is below tolerance and the exact-model check
+        passed.
     objective : str
         ``"energy"``, ``"rate"`` or ``"mix"``.
     duty : list of float
@@ -178,7 +179,7 @@ class _GaitSearch:
         return self.spec.slot
 
     def feasible(self, sol: OCPSolution, chk: GaitCheck) -> bool:
-        """IPOPT succeeded, no slack above tolerance and the exact orbit spans the band."""
+        """The solver succeeded, no slack above tolerance and the exact orbit spans the band."""
         return (
             sol.success
             and max(sol.slacks.values()) <= self.settings.slack_tolerance
@@ -251,13 +252,13 @@ class _GaitSearch:
         first_guess = np.where(np.arange(n) < 0.7 * n, 0.6, 0.0)
         coarse = sorted({max(1, min(n - 2, round(f * n))) for f in np.linspace(0.2, 0.95, 6)})
         results = {j: self._solve(ocp, bias, 2 * j, first_guess) for j in coarse}
-        j_best = min(results, key=lambda j: results[j].objective)
+        j_best = _tie_broken_best(results, n)
         step = max(1, (coarse[1] - coarse[0]) // 2) if len(coarse) > 1 else 1
         while step >= 1:
             for j in (j_best - step, j_best + step):
                 if 1 <= j <= n - 2 and j not in results:
                     results[j] = self._solve(ocp, bias, 2 * j, results[j_best].duty)
-            j_new = min(results, key=lambda j: results[j].objective)
+            j_new = _tie_broken_best(results, n)
             if j_new == j_best:
                 step //= 2
             j_best = j_new
@@ -293,6 +294,29 @@ class _GaitSearch:
         ]
         k_best = min(scored)[1]
         return (*candidates[k_best], k_best)
+
+
+#: Placements whose objective is within this of the best (relative) tie [-].
+PLACEMENT_TIE = 1e-6
+
+#: Tied placements are broken toward this fraction of the period [-] (the small-radius edge's
+#: instant after the large-radius edge at the period's end).
+PLACEMENT_PHASE = 0.3
+
+
+def _tie_broken_best(results: Mapping[int, OCPSolution], n_slots: int) -> int:
+    """The best slot of ``results``; ties (:data:`PLACEMENT_TIE`) go to :data:`PLACEMENT_PHASE`.
+
+    The energy optimum is flat in the small edge's placement over most of the period (the
+    strip holds near the large-radius edge, and where the heating pulse sits in that hold is a
+    phase shift of the same orbit): left to ``min``, the solver's last digits would pick the
+    gait's phase.  Among the tied slots the one nearest PLACEMENT_PHASE · ``n_slots`` (the
+    earlier on equal distance) is a deterministic choice, near where the IPOPT-designed gait
+    had its small edge (slot 14 of 50 on ``gait-default``).
+    """
+    best = min(r.objective for r in results.values())
+    tied = [j for j, r in results.items() if r.objective <= best + PLACEMENT_TIE * abs(best)]
+    return min(tied, key=lambda j: (abs(j - PLACEMENT_PHASE * n_slots), j))
 
 
 _BINDING_TEXT = {
@@ -405,9 +429,9 @@ def optimal_periodic_gait(
     rate_weight : float
         Weight of the period in ``"mix"`` [-].
     settings : SolverSettings, optional
-        OCP model and solver settings (default: ``SolverSettings(method="ipopt")``: the
-        periodic energy problem is nearly a linear programme along curved constraints, where
-        IPOPT's exact Hessian converges in far fewer iterations than the Gauss–Newton SQP).
+        OCP model and solver settings (default: ``SolverSettings()``, the condensed
+        Gauss–Newton SQP with IPOPT as its fallback; ``method="ipopt"`` for IPOPT only).  Tied
+        small-edge placements go to a stated phase (:func:`_tie_broken_best`).
     max_backoff : int
         Re-solves with tightened margins if the exact check fails.
     spec : GaitSpec, optional
@@ -430,7 +454,7 @@ def optimal_periodic_gait(
     """
     if objective not in ("energy", "rate", "mix"):
         raise ValueError(f"objective must be 'energy', 'rate' or 'mix', got {objective!r}")
-    settings = settings or SolverSettings(method="ipopt")
+    settings = settings or SolverSettings()
     scene, model = _scene_and_model(model_or_scene)
     spec = GaitSpec.resolve(
         scene, spec, band_mm=band_mm, period=period, power_max=power_max,

@@ -84,11 +84,16 @@ def bench_ocp(scene_name: str = "gait-default", periods: int = 3) -> dict[str, A
     return out
 
 
-def bench_design(scene_name: str = "gait-default") -> dict[str, Any]:
-    """Wall time [s] of :func:`optimal_periodic_gait` (all solves and checks)."""
+def bench_design(scene_name: str = "gait-default", method: str | None = None) -> dict[str, Any]:
+    """Wall time [s] of :func:`optimal_periodic_gait` (all solves and checks).
+
+    ``method`` forces the OCP solver (``"ipopt"``: the gait's solver before the SQP);
+    default: the gait's own default.
+    """
     scene = plant.load_scene(scene_name)
+    settings = SolverSettings(method=method) if method else None
     t0 = time.perf_counter()
-    res = optimal_periodic_gait(scene)
+    res = optimal_periodic_gait(scene, settings=settings)
     return {
         "wall_s": time.perf_counter() - t0,
         "solve_s": res.solve_time_s,
@@ -348,6 +353,7 @@ def main(argv: list[str] | None = None) -> None:
     best_of = int(args[args.index("--best-of") + 1]) if "--best-of" in args else 1
     rep = replay(ctl, problems, best_of=best_of)
     design = bench_design()
+    design_ipopt = bench_design(method="ipopt")
     ocp = bench_ocp()
     long_s = None if "--no-long" in args else long_run()
     sqp, ipopt = closed["gauss-newton"], closed["ipopt"]
@@ -369,6 +375,9 @@ def main(argv: list[str] | None = None) -> None:
         "replay_best_of": best_of,
         "gait_design_s": design["wall_s"],
         "gait_design_solves": design["solves"],
+        "gait_design_energy_J": design["energy_per_cycle_J"],
+        "ipopt_gait_design_s": design_ipopt["wall_s"],
+        "ipopt_gait_design_energy_J": design_ipopt["energy_per_cycle_J"],
         "mpc_100_cycles_s": long_s,
     }
     if "--json" in args:
