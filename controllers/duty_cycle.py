@@ -221,7 +221,7 @@ class _GaitSearch:
             bias["hot"] = float(np.max(sol.kappa)) - 1e3 / chk.min_radius_mm
             bias["cold"] = float(np.min(sol.kappa)) - 1e3 / chk.max_radius_mm
             bias["T"] = max(0.0, chk.peak_T_C - float(np.max(sol.T_max)))
-            sol = self._solve(ocp, bias, row, sol.duty)
+            sol = self._solve(ocp, bias, row, _first_guess(n))
             chk = self.check(sol.duty)
         self.biases[n] = bias
         return sol, chk
@@ -249,7 +249,7 @@ class _GaitSearch:
     def _place_small_edge(self, ocp: DutyOCP, bias: dict[str, float]) -> tuple[int, OCPSolution]:
         """Best small-edge sample 2j (the hot sample of slot j): coarse scan, then refine."""
         n = ocp.n_slots
-        first_guess = np.where(np.arange(n) < 0.7 * n, 0.6, 0.0)
+        first_guess = _first_guess(n)
         coarse = sorted({max(1, min(n - 2, round(f * n))) for f in np.linspace(0.2, 0.95, 6)})
         results = {j: self._solve(ocp, bias, 2 * j, first_guess) for j in coarse}
         j_best = _tie_broken_best(results, n)
@@ -257,7 +257,7 @@ class _GaitSearch:
         while step >= 1:
             for j in (j_best - step, j_best + step):
                 if 1 <= j <= n - 2 and j not in results:
-                    results[j] = self._solve(ocp, bias, 2 * j, results[j_best].duty)
+                    results[j] = self._solve(ocp, bias, 2 * j, first_guess)
             j_new = _tie_broken_best(results, n)
             if j_new == j_best:
                 step //= 2
@@ -294,6 +294,17 @@ class _GaitSearch:
         ]
         k_best = min(scored)[1]
         return (*candidates[k_best], k_best)
+
+
+def _first_guess(n_slots: int) -> Array:
+    """The duties [-] every periodic solve starts from: 0.6 over the first 70 % of the period.
+
+    Every placement and back-off solve starts here rather than from a neighbour's solution:
+    warm-started from one, the Gauss–Newton SQP stops on nearby stationary points up to 1.3e-4
+    worse in objective (heating a slot too early), and the result would depend on the search's
+    path.  From this guess each solve takes 6 SQP iterations on ``gait-default``.
+    """
+    return np.where(np.arange(n_slots) < 0.7 * n_slots, 0.6, 0.0)
 
 
 #: Placements whose objective is within this of the best (relative) tie [-].
@@ -548,3 +559,4 @@ def _diagnose(
         )
     low = max(steady_r, chk.min_radius_mm)
     return False, binding, reason, (low, max(low, chk.max_radius_mm))
+
