@@ -559,4 +559,3 @@ def _diagnose(
         )
     low = max(steady_r, chk.min_radius_mm)
     return False, binding, reason, (low, max(low, chk.max_radius_mm))
-

@@ -174,3 +174,13 @@ def test_unknown_method_is_rejected(om) -> None:
     assert N_SLACKS == len(SLACK_NAMES)
     with pytest.raises(ValueError, match=r"method.*'osqp'"):
         SolverSettings(method="osqp")
+
+
+def test_blas_runs_single_threaded_inside_the_sqp_and_is_restored() -> None:
+    from controllers.condensed_qp import _blas_thread_controls, _one_blas_thread
+
+    controls = _blas_thread_controls()
+    before = [get() for get, _ in controls]
+    with _one_blas_thread():
+        assert all(get() == 1 for get, _ in controls)
+    assert [get() for get, _ in controls] == before

@@ -160,3 +160,36 @@ def test_no_temperature_limit_is_an_infinite_bound(model, monkeypatch) -> None:
 def test_zero_power_max_is_rejected(model) -> None:
     with pytest.raises(ValueError, match="power_max"):
         optimal_periodic_gait(model, BAND, power_max=0.0)
+
+
+def test_exact_check_does_not_depend_on_the_gait_phase(model, gait) -> None:
+    # the tie-break rests on this: a periodic gait rotated by whole slots is the same orbit
+    heater = Heater(gait.power_max, gait.pwm_period)
+    base = verify_periodic_duties(model, gait.duty, gait.slot_s, heater, 0.02)
+    for shift in (1, 7, 23):
+        rolled = verify_periodic_duties(model, np.roll(gait.duty, shift), gait.slot_s, heater, 0.02)
+        for field_name in ("min_radius_mm", "max_radius_mm", "peak_T_C", "energy_per_cycle_J"):
+            assert getattr(rolled, field_name) == pytest.approx(
+                getattr(base, field_name), rel=1e-9
+            ), field_name
+
+
+def _fake(objective: float):
+    return type("Fake", (), {"objective": objective})()
+
+
+def test_tied_placements_go_to_the_stated_phase() -> None:
+    from controllers.duty_cycle import PLACEMENT_TIE, _tie_broken_best
+
+    flat = {j: _fake(0.362 * (1 + 0.3 * PLACEMENT_TIE * (-1) ** j)) for j in (10, 14, 16, 25, 32)}
+    assert _tie_broken_best(flat, 50) == 14  # 14 and 16 are 1 slot from 15: the earlier
+    assert _tie_broken_best(flat, 60) == 16  # 18 is the stated phase of 60 slots
+    flat[32] = _fake(0.362 * (1 - 10 * PLACEMENT_TIE))  # a real improvement beats the phase
+    assert _tie_broken_best(flat, 50) == 32
+
+
+def test_gait_heats_where_the_tie_break_says(gait) -> None:
+    # gait-default: every placement ties, slot 15 is nearest 0.3 * 50; the pulse ends there
+    hot = [k for k, d in enumerate(gait.duty) if d > 0.99]
+    assert hot == list(range(hot[0], hot[0] + len(hot))) and hot[-1] == 14
+    assert int(np.argmax(gait.kappa_ocp)) == 30  # the reach sample: the switch-off of slot 15
