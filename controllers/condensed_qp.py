@@ -26,6 +26,8 @@ Converged means a step below :attr:`~controllers.ocp.SolverSettings.gn_step_tol`
 without the Levenberg–Marquardt term (or nothing left to gain at round-off) within
 :attr:`~controllers.ocp.SolverSettings.gn_max_iter` iterations, every QP solved and every number
 finite; anything else is a failure, and :class:`~controllers.ocp.DutyOCP` falls back to IPOPT.
+BLAS runs single-threaded while the SQP iterates (:func:`_one_blas_thread`: its 55 × 55
+matrices gain nothing from threads, and waking them costs milliseconds on a loaded machine).
 CasADi is imported only inside the functions that build and solve.
 """
 

@@ -77,7 +77,8 @@ class DutyCycleResult:
     solves : int
         Number of OCP solves (hot-edge placement search, back-off re-solves, period search).
     ipopt : dict
-        IPOPT statistics of the final solve.
+        Solver statistics of the final solve (the name is historical: ``stats["solver"]`` says
+        whether the SQP or IPOPT gave it).
     power_max, temperature_limit : float
         Limits used [W], [°C].
     pwm_period : float
@@ -555,7 +556,7 @@ def _diagnose(
         reason = (
             "the OCP solution fails the exact-model check "
             f"(radius {chk.min_radius_mm:.4g}–{chk.max_radius_mm:.4g} mm, "
-            f"peak {chk.peak_T_C:.1f} °C; IPOPT: {sol.status})"
+            f"peak {chk.peak_T_C:.1f} °C; {sol.stats.get('solver', 'solver')}: {sol.status})"
         )
     low = max(steady_r, chk.min_radius_mm)
     return False, binding, reason, (low, max(low, chk.max_radius_mm))
