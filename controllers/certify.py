@@ -125,8 +125,13 @@ class Certificate:
 
     @property
     def unreachable(self) -> tuple[PhysicsCheck, ...]:
-        """The checked points where no schedule spans the band."""
-        return tuple(c for c in self.physics if not c.reachable)
+        """The checked points where no schedule spans the band (the optimiser says so)."""
+        return tuple(c for c in self.physics if not c.reachable and c.binding != "error")
+
+    @property
+    def optimiser_errors(self) -> tuple[PhysicsCheck, ...]:
+        """The checked points where the optimiser stopped with an error: no verdict there."""
+        return tuple(c for c in self.physics if c.binding == "error")
 
     def same_result(self, other: Certificate) -> bool:
         """Equal in everything but the wall times (what every executor must give)."""
@@ -150,6 +155,7 @@ class Certificate:
                 "peak_T_C": self.peak_T_C,
                 "temperature_limit_C": self.temperature_limit_C,
                 "unreachable": [c.to_dict() for c in self.unreachable],
+                "optimiser_errors": [c.to_dict() for c in self.optimiser_errors],
                 "physics": [c.to_dict() for c in self.physics],
                 "method": self.method,
                 "samples": self.samples,

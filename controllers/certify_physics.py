@@ -85,8 +85,9 @@ def physics_check(
     Returns
     -------
     PhysicsCheck
-        An optimiser that stops with an error is reported as not reachable with that error as
-        the reason (never silent).
+        An optimiser that stops with an error is reported with ``binding = "error"`` and the
+        error as the reason (never silent); :attr:`Certificate.unreachable` leaves such points
+        out (no verdict), :attr:`Certificate.optimiser_errors` lists them.
     """
     changes = {k: float(v) for k, v in point.items() if k not in SENSOR_KEYS}
     params = dict(changes)

@@ -169,6 +169,10 @@ def _advice(best: Certificate, aim: tuple[float, float], what_if: Mapping[str, C
     unreachable = best.unreachable
     if unreachable:
         text.append(f"no schedule spans the band at {len(unreachable)} checked strips (physics)")
+    if best.optimiser_errors:
+        text.append(
+            f"the optimiser failed at {len(best.optimiser_errors)} checked strips (no verdict)"
+        )
     return "; ".join(text)
 
 

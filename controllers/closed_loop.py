@@ -251,7 +251,13 @@ class _ExactStepper:
         start = np.asarray(plant.initial_state, dtype=float)
         # the scene's [initial] state (zeros: the heater-off steady state); an orbit start also
         # carries the schedule's power just before t = 0
-        self.x = start.copy() if start.size == model.n_states else np.zeros(model.n_states)
+        if start.size not in (0, model.n_states):
+            raise ValueError(
+                f"initial state has {start.size} modes, the true plant {model.n_states}"
+            )
+        # the plant's initial residual (what the kept modes miss at t = 0) is left out: with the
+        # true plant's 24 modes a uniform 40 °C start reads 39.99997 °C at the heater
+        self.x = start.copy() if start.size else np.zeros(model.n_states)
         self.last_power = float(plant.input_before * plant.scene.heater.power)
         self._c_t = model.c.T
         self._d = model.d[None, :]
@@ -426,7 +432,8 @@ def simulate_closed_loop(
     Parameters
     ----------
     scene : Scene, str or dict
-        The design scene; the true plant is this scene after ``plant_overrides``.
+        The design scene; the true plant is this scene after ``plant_overrides``, started
+        from the scene's ``[initial]`` state (default: the heater-off steady state).
     controller : Controller
         Designed on the nominal model.
     plant_overrides : mapping, optional

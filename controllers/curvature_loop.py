@@ -347,9 +347,15 @@ class CurvatureLoop:
         self._last_reading = None
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
-        """Keep one frame: taken at ``t`` [s], radius ``radius_mm`` [mm] (None: lost)."""
+        """Keep one frame: taken at ``t`` [s], radius ``radius_mm`` [mm] (None: lost).
+
+        An infinite radius is a flat strip (curvature 0), a real frame: the cold edge fails
+        exactly that way, so it must reach the loop, not count as lost.
+        """
         kappa = None
-        if radius_mm is not None and math.isfinite(radius_mm) and radius_mm > 0:
+        if radius_mm is not None and math.isinf(radius_mm):
+            kappa = 0.0
+        elif radius_mm is not None and math.isfinite(radius_mm) and radius_mm > 0:
             kappa = 1e3 / float(radius_mm)
         self._frames.append((float(t), kappa))
         d = self.design

@@ -210,6 +210,8 @@ def power_limit(model: ModalModel, power_max: float, temperature_limit: float | 
     base = layout.split(model.base_temperature[None, :]).profile[0]
     rise = layout.split(model.temperatures(model.steady_state(1.0), 1.0)).profile[0] - base
     heated = rise > 0
+    if not heated.any():  # nothing the heater warms can reach the limit
+        return float(power_max)
     allowed = float(np.min((temperature_limit - base[heated]) / rise[heated]))
     return float(min(power_max, max(allowed, 0.0)))
 

@@ -154,8 +154,20 @@ def simulation_report(
     from plant.ladder import decide_model
 
     scene = plant.load_scene(scene_source)
-    if not scene.geometry.one_d and decide_model(scene).model == "fem2d" and not reference:
-        return _two_d_report(plant.simulate(scene))
+    if not scene.geometry.one_d and decide_model(scene).model == "fem2d":
+        if reference:
+            raise ValueError(
+                f"--reference: the reference solver is 1-D and scene {scene.name!r} needs the "
+                "2-D strip model (run it without --reference)"
+            )
+        # plant.simulate refuses 1-D fidelity options on the 2-D model, naming them
+        result = plant.simulate(
+            scene,
+            n_modes=n_modes,
+            static_correction=static_correction,
+            quadrature_points=quadrature_points,
+        )
+        return _two_d_report(result)
     choice = plant.choose_fidelity(
         scene,
         n_modes=n_modes,
@@ -223,9 +235,7 @@ def _summary(scene_name: str, report: dict[str, Any]) -> str:
         f"T_heater  final  {report['T_heater'][-1]:.3f} °C   max {max(report['T_heater']):.3f} °C",
         f"T_max     max    {max(report['T_max']):.3f} °C",
         f"radius    min    {radius.min():.4g} mm   final {radius[-1]:.4g} mm",
-        f"steady (constant heating): T_heater {_fmt3(report['steady']['T_heater'])} °C, "
-        f"radius {_fmt(report['steady']['radius_mm'])} mm, "
-        f"response time {_fmt(report['response_time'])} s",
+        _steady_line(report),
         f"wall time        {info.get('wall_time_s', float('nan')) * 1e3:.1f} ms",
     ]
     ladder = info.get("ladder")
@@ -234,8 +244,14 @@ def _summary(scene_name: str, report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _fmt3(value: float | None) -> str:
-    return "none" if value is None else f"{value:.3f}"
+def _steady_line(report: dict[str, Any]) -> str:
+    steady = report["steady"]
+    if steady["T_heater"] is None:  # a 2-D run: these are the 1-D model's quantities
+        return "steady (constant heating): n/a (1-D quantities; this scene ran on the 2-D model)"
+    return (
+        f"steady (constant heating): T_heater {steady['T_heater']:.3f} °C, "
+        f"radius {_fmt(steady['radius_mm'])} mm, response time {_fmt(report['response_time'])} s"
+    )
 
 
 def _plot_simulation(args: argparse.Namespace, result: Any, report: dict[str, Any]) -> None:
@@ -642,12 +658,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .tradeoff import main as tradeoff_main
 
         return int(tradeoff_main(argv[1:]))
-    if argv and argv[0] == "validity":
-        from .validity import main as validity_main
-
-        return int(validity_main(argv[1:], prog="lcegait validity"))
-    args = parser.parse_args(argv)
     try:
+        if argv and argv[0] == "validity":
+            from .validity import main as validity_main
+
+            return int(validity_main(argv[1:], prog="lcegait validity"))
+        args = parser.parse_args(argv)
         return int(args.func(args))
     except (ValueError, FileNotFoundError, IsADirectoryError, ModuleNotFoundError) as exc:
         # a missing extra (ModuleNotFoundError) names the pip install that provides it

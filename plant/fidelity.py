@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .drive import HeaterSegments, output_horizon
 from .fidelity_cache import ThermalProblem, thermal_problem
+from .ladder import check_one_d
 from .modal_error import (
     SwitchMemory,
     initial_heater_bound,
@@ -168,6 +169,8 @@ class _Chooser:
         basis: ModalBasis | None,
         segments: HeaterSegments | None,
     ) -> None:
+        # before the cache: a cached plant of the same thermal problem skips Plant.build's check
+        check_one_d(scene, "plant.choose_fidelity")
         self.scene, self.correction = scene, correction
         self.tol = scene.simulation.tolerance
         self.stack = ThermalStack.from_scene(scene)

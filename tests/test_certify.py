@@ -174,3 +174,20 @@ def test_a_scene_without_a_set_or_band_is_refused() -> None:
         certify(data, "pi", samples=2)
     with pytest.raises(ValueError, match="band_mm"):
         certify("paper-calibrated-pulsed", "pi", TINY_SET, samples=2)
+
+
+def test_an_optimiser_error_is_no_verdict_not_the_physics() -> None:
+    # a check that raised says binding "error": it must not be reported as "no schedule exists"
+    import dataclasses
+
+    from controllers.certify_physics import PhysicsCheck, physics_task
+
+    failed = physics_task(
+        (plant.scene_to_dict(plant.load_scene("gait-default")), {"h_top": -1.0}, None)
+    )
+    assert failed.binding == "error" and not failed.reachable and "h_top" in failed.reason
+    physics = PhysicsCheck({"ambient": 15.0}, False, "reach_small", "too weak", (4.3, 30.0))
+    cert = dataclasses.replace(_tiny(None), physics=(failed, physics))
+    assert cert.unreachable == (physics,)
+    assert cert.optimiser_errors == (failed,)
+    assert cert.to_dict()["optimiser_errors"][0]["binding"] == "error"

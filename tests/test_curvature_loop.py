@@ -111,3 +111,12 @@ def test_curvature_loop_without_frames_is_its_inner_loop(scene, controllers) -> 
     run = simulate_closed_loop(scene, loop, cycles=5, curvature_sensor=blind)
     assert not loop.history or all(math.isnan(h["cold"]) for h in loop.history)
     assert np.all(np.isnan(run.frames[:, 2]))
+
+
+def test_a_flat_strip_frame_is_curvature_zero_not_a_lost_frame() -> None:
+    scene = plant.load_scene("gait-default")
+    loop = design_controller(scene, "curvature")
+    loop.reset()
+    loop.observe_curvature(1.0, math.inf)
+    loop.observe_curvature(1.1, None)
+    assert loop._frames[-2:] == [(1.0, 0.0), (1.1, None)]

@@ -145,8 +145,8 @@ def test_plant_never_imports_controllers_or_experiments() -> None:
 @pytest.mark.parametrize(
     ("statement", "absent"),
     [
-        ("import plant", ("casadi", "matplotlib", "control", "skfem")),
-        ("import controllers", ("casadi", "matplotlib", "skfem")),
+        ("import plant", ("casadi", "matplotlib", "control", "skfem", "dask", "distributed")),
+        ("import controllers", ("casadi", "matplotlib", "skfem", "dask", "distributed")),
     ],
 )
 def test_packages_import_light(statement: str, absent: tuple[str, ...]) -> None:

@@ -362,3 +362,32 @@ def test_cli_simulate_runs_a_partial_heater_on_the_2d_model_and_says_why(
         cli.main(["validity", "--help"])
     assert help_exit.value.code == 0
     assert "lcegait validity" in capsys.readouterr().out
+
+
+def test_fidelity_cache_does_not_skip_the_2d_refusal() -> None:
+    # the cache key leaves out the tolerance the ladder decides on: a loose scene of the same
+    # thermal problem must not let a tight one through on a cached plant
+    plant.clear_fidelity_cache()
+    loose = _data(heater__coverage=0.97)
+    loose["simulation"]["tolerance"] = {"temperature": 5.0, "radius": 0.5}
+    tight = _data(heater__coverage=0.97)
+    assert decide_model(plant.load_scene(loose)).model == "1d"
+    assert decide_model(plant.load_scene(tight)).model == "fem2d"
+    plant.choose_fidelity(plant.load_scene(loose))
+    with pytest.raises(ValueError, match=r"plant\.choose_fidelity: .* needs the 2-D model"):
+        plant.choose_fidelity(plant.load_scene(tight))
+
+
+def test_cli_refuses_1d_options_and_the_reference_for_a_2d_scene(
+    tmp_path: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from experiments import cli
+
+    path = tmp_path / "partial.toml"
+    plant.dump_scene_toml(_data(heater__coverage=0.6), path)
+    assert cli.main(["simulate", str(path), "--reference"]) == 2
+    assert "--reference: the reference solver is 1-D" in capsys.readouterr().err
+    assert cli.main(["simulate", str(path), "--n-modes", "3"]) == 2
+    assert "n_modes" in capsys.readouterr().err
+    assert cli.main(["validity", "no-such-scene"]) == 2
+    assert "no-such-scene" in capsys.readouterr().err
