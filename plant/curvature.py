@@ -20,10 +20,13 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .scene import Layer
+from .scene import Layer, ShrinkCurve
 
 # Samples per tile of the resultant products (see _weighted_rows)
 _TILE = 4096
+# Samples per block of the piecewise-affine evaluation (see _blocked_resultants)
+_BLOCK = 512
+_MIN_BLOCKS = 16  # fewer samples than 16 blocks: every sample through np.interp
 
 __all__ = [
     "CURVATURE_FLOOR",
@@ -186,9 +189,21 @@ class CurvatureMap:
                 f"temperature_c has {temperature.shape[-1]} values per sample, expected "
                 f"{self.z.size} (one per quadrature node)"
             )
-        # work on (nodes, samples) rows: a contiguous block per layer when the caller's array is
-        # the transpose of a (nodes, samples) one, as Plant.respond passes it
-        rows = np.moveaxis(temperature, -1, 0)
+        # work on (nodes, samples) rows: contiguous when the caller's array is the transpose of a
+        # (nodes, samples) one, as Plant.respond passes it
+        lead = temperature.shape[:-1]
+        rows = np.moveaxis(temperature, -1, 0).reshape(self.z.size, -1)
+        out = _blocked_resultants(self, rows)
+        if out is None:  # non-finite temperatures or an unusual table: every sample
+            axial, moment = self._strain_resultants(rows)
+        else:
+            axial, moment = out[0], out[1]
+        return axial.reshape(lead), moment.reshape(lead)
+
+    def _strain_resultants(
+        self, rows: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(N, M) of (nodes, samples) rows through :func:`eigenstrain` at every sample."""
         ranges = self._layer_ranges()
         if len(ranges) == 1:  # one active layer (the usual bimorph): no copy
             strain = eigenstrain(self.layers[ranges[0][0]], rows, self.ambient)
@@ -196,10 +211,8 @@ class CurvatureMap:
             strain = np.empty(rows.shape)
             for i, first, stop in ranges:
                 strain[first:stop] = eigenstrain(self.layers[i], rows[first:stop], self.ambient)
-        flat = strain.reshape(self.z.size, -1)
-        lead = temperature.shape[:-1]
-        axial, moment = _weighted_rows(np.vstack([self.weights, self.weights * self.z]), flat)
-        return axial.reshape(lead), moment.reshape(lead)
+        out = _weighted_rows(np.vstack([self.weights, self.weights * self.z]), strain)
+        return out[0], out[1]
 
     def _layer_ranges(self) -> list[tuple[int, int, int]]:
         """(layer, first node, end node) for every layer with nodes (nodes are grouped by layer)."""
@@ -229,6 +242,125 @@ def _weighted_rows(weights: NDArray[np.float64], rows: NDArray[np.float64]) -> N
     for lo in range(0, rows.shape[1], _TILE):
         np.matmul(weights, rows[:, lo : lo + _TILE], out=out[:, lo : lo + _TILE])
     return out
+
+
+@lru_cache(maxsize=256)
+def _curve_pieces(
+    curve: ShrinkCurve,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
+    """(knots [°C], strains [-], slopes [1/K]) of a shrink table; None when not usable.
+
+    ``slopes[k + 1]`` is the slope of segment k (``k = -1`` below the first knot, ``k = K - 1``
+    above the last: both 0, the table is clamped), computed as :func:`numpy.interp` does.
+    """
+    knots = np.asarray(curve.temperature, dtype=float)
+    values = np.asarray(curve.strain, dtype=float)
+    usable = knots.size >= 1 and knots.size == values.size
+    if not usable or not (np.all(np.isfinite(knots)) and np.all(np.isfinite(values))):
+        return None
+    if np.any(np.diff(knots) <= 0.0):
+        return None
+    slopes = np.zeros(knots.size + 1)
+    slopes[1:-1] = np.diff(values) / np.diff(knots)
+    return knots, values, slopes
+
+
+def _block_pieces(
+    cmap: CurvatureMap, lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None:
+    """Per (node, block): eigenstrain slope [1/K] and offset [-] where it is affine, else a flag.
+
+    ``lo``/``hi`` are each node row's lowest/highest temperature [°C] in each block.  Where no
+    knot of the row's shrink table lies strictly inside (lo, hi), ε⁰ = slope·T + offset over the
+    whole block; elsewhere ``straddle`` is set (slope and offset 0).  None: a table not usable.
+    """
+    slope = np.empty(lo.shape)
+    offset = np.empty(lo.shape)
+    straddle = np.zeros(lo.shape, dtype=bool)
+    for i, first, stop in cmap._layer_ranges():
+        layer, sel = cmap.layers[i], slice(first, stop)
+        alpha = layer.thermal_expansion  # ε⁰ = −shrink(T) + α (T − ambient)
+        slope[sel] = alpha
+        offset[sel] = -alpha * cmap.ambient
+        if layer.shrink_strain is None:
+            continue
+        pieces = _curve_pieces(layer.shrink_strain)
+        if pieces is None:
+            return None
+        knots, values, slopes = pieces
+        seg = np.searchsorted(knots, lo[sel], side="right") - 1  # the segment holding lo
+        at = np.maximum(seg, 0)
+        rate = slopes[seg + 1]
+        slope[sel] -= rate
+        offset[sel] -= values[at] - rate * knots[at]
+        straddle[sel] = np.searchsorted(knots, hi[sel], side="left") > seg + 1
+    slope[straddle] = 0.0
+    offset[straddle] = 0.0
+    return slope, offset, straddle
+
+
+def _blocked_resultants(
+    cmap: CurvatureMap, rows: NDArray[np.float64]
+) -> NDArray[np.float64] | None:
+    """(N [N/m], M [N]) as a (2, samples) array of (nodes, samples) temperatures [°C].
+
+    The samples are cut into blocks of ``_BLOCK``; a node row whose temperatures in a block stay
+    within one segment of its shrink table has an affine eigenstrain there, so the block is one
+    small product with slope-scaled weights.  Only the (row, block) pairs a knot falls inside
+    are evaluated per sample (:func:`eigenstrain`).  None for non-finite temperatures or an
+    unusual table, or when most blocks hold a knot (the caller evaluates every sample then).
+    """
+    p, m = rows.shape
+    size = _BLOCK
+    if p == 0 or m < _MIN_BLOCKS * size:  # few samples: np.interp is as fast
+        return None
+    starts = np.arange(0, m, size)
+    lo = np.minimum.reduceat(rows, starts, axis=1)
+    hi = np.maximum.reduceat(rows, starts, axis=1)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return None
+    pieces = _block_pieces(cmap, lo, hi)
+    if pieces is None:
+        return None
+    slope, offset, straddle = pieces
+    if 2 * np.count_nonzero(straddle) > straddle.size:  # mostly kinked blocks: no gain
+        return None
+    basis = np.vstack([cmap.weights, cmap.weights * cmap.z])  # (2, nodes)
+    weights = basis[None, :, :] * slope.T[:, None, :]  # (blocks, 2, nodes)
+    constant = offset.T @ basis.T  # (blocks, 2)
+    out = np.empty((2, m))
+    full, cut = m // size, (m // size) * size
+    blocks = rows[:, :cut].reshape(p, full, size).transpose(1, 0, 2)
+    out_blocks = out[:, :cut].reshape(2, full, size).transpose(1, 0, 2)
+    np.matmul(weights[:full], blocks, out=out_blocks)
+    out_blocks += constant[:full, :, None]
+    block, node = np.nonzero(straddle[:, :full].T)  # sorted by block, then node
+    if block.size:  # the kinked (block, node) pairs, per sample
+        strain = _node_strain(cmap, node, blocks[block, node])
+        np.add.at(out_blocks, block, basis[:, node].T[:, :, None] * strain[:, None, :])
+    if cut < m:  # the last, shorter block
+        tail = slice(cut, m)
+        np.matmul(weights[full], rows[:, tail], out=out[:, tail])
+        out[:, tail] += constant[full][:, None]
+        nodes = np.flatnonzero(straddle[:, full])
+        if nodes.size:
+            out[:, tail] += basis[:, nodes] @ _node_strain(cmap, nodes, rows[nodes, tail])
+    return out
+
+
+def _node_strain(
+    cmap: CurvatureMap, nodes: NDArray[np.int64], temperature: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Eigenstrain [-] of rows ``temperature`` [°C], row k at node ``nodes[k]``."""
+    owner = cmap.layer_of_node[nodes]
+    first = int(owner[0])
+    if np.all(owner == first):
+        return eigenstrain(cmap.layers[first], temperature, cmap.ambient)
+    strain = np.empty(temperature.shape)
+    for i in np.unique(owner):
+        sel = owner == i
+        strain[sel] = eigenstrain(cmap.layers[int(i)], temperature[sel], cmap.ambient)
+    return strain
 
 
 @lru_cache(maxsize=64)
