@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -204,15 +204,25 @@ class CurvatureMap:
         self, rows: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(N, M) of (nodes, samples) rows through :func:`eigenstrain` at every sample."""
-        ranges = self._layer_ranges()
+        ranges = self._ranges
         if len(ranges) == 1:  # one active layer (the usual bimorph): no copy
             strain = eigenstrain(self.layers[ranges[0][0]], rows, self.ambient)
         else:
             strain = np.empty(rows.shape)
             for i, first, stop in ranges:
                 strain[first:stop] = eigenstrain(self.layers[i], rows[first:stop], self.ambient)
-        out = _weighted_rows(np.vstack([self.weights, self.weights * self.z]), strain)
+        out = _weighted_rows(self._basis, strain)
         return out[0], out[1]
+
+    @cached_property
+    def _ranges(self) -> list[tuple[int, int, int]]:
+        """:meth:`_layer_ranges`, computed once (it costs more than a short input's map)."""
+        return self._layer_ranges()
+
+    @cached_property
+    def _basis(self) -> NDArray[np.float64]:
+        """(2, nodes) weights of N and M: E·w and E·w·z."""
+        return np.vstack([self.weights, self.weights * self.z])
 
     def _layer_ranges(self) -> list[tuple[int, int, int]]:
         """(layer, first node, end node) for every layer with nodes (nodes are grouped by layer)."""
@@ -277,7 +287,7 @@ def _block_pieces(
     slope = np.empty(lo.shape)
     offset = np.empty(lo.shape)
     straddle = np.zeros(lo.shape, dtype=bool)
-    for i, first, stop in cmap._layer_ranges():
+    for i, first, stop in cmap._ranges:
         layer, sel = cmap.layers[i], slice(first, stop)
         alpha = layer.thermal_expansion  # ε⁰ = −shrink(T) + α (T − ambient)
         slope[sel] = alpha
@@ -325,7 +335,7 @@ def _blocked_resultants(
     slope, offset, straddle = pieces
     if 2 * np.count_nonzero(straddle) > straddle.size:  # mostly kinked blocks: no gain
         return None
-    basis = np.vstack([cmap.weights, cmap.weights * cmap.z])  # (2, nodes)
+    basis = cmap._basis  # (2, nodes)
     weights = basis[None, :, :] * slope.T[:, None, :]  # (blocks, 2, nodes)
     constant = offset.T @ basis.T  # (blocks, 2)
     out = np.empty((2, m))

@@ -117,14 +117,20 @@ class _Samples:
     def __init__(self, owner: QuadratureCheck, times: NDArray[np.float64], steady: bool) -> None:
         self.owner = owner
         basis = owner.basis
-        self.states = modal_states(
-            basis.rates, owner.gains, owner.starts, owner.levels, times, owner.x0
-        )
+        n, m = basis.n_modes, times.size
+        # one column per sample (then the steady state), rows: the modal states, u(t⁻), the
+        # initial residual's decay (it decays at μ_{N+1}, :class:`plant.Plant`), a steady flag
+        # and 1; the temperatures at any count's nodes are then one product with its columns
+        design = np.zeros((n + 4, m + int(steady)))
+        states = modal_states(basis.rates, owner.gains, owner.starts, owner.levels, times, owner.x0)
+        design[:n, :m] = states.T
         left = np.searchsorted(owner.starts, times, side="left") - 1
-        self.u_left = np.where(left >= 0, owner.levels[np.maximum(left, 0)], owner.u_zero)
-        # the initial residual decays at μ_{N+1} (:class:`plant.Plant`)
-        self.residual_decay = np.exp(-owner.residual_rate * np.maximum(times, 0.0))
-        self.steady = steady
+        design[n, :m] = np.where(left >= 0, owner.levels[np.maximum(left, 0)], owner.u_zero)
+        design[n + 1, :m] = np.exp(-owner.residual_rate * np.maximum(times, 0.0))
+        if steady:
+            design[n + 2, m] = 1.0
+        design[n + 3] = 1.0
+        self.design = design  # C order: a product with it is several times faster than with .T
         self.cache: dict[int, NDArray[np.float64]] = {}
         ref = self.kappa(QUADRATURE_REFERENCE)
         self.scored = np.abs(ref) >= CURVATURE_FLOOR
@@ -135,14 +141,17 @@ class _Samples:
         """Curvature [1/m] with ``points`` Gauss points at the samples (then the steady state)."""
         if points not in self.cache:
             pool_nodes, shapes, feed, residual = self.owner.nodes(points)
-            theta = self.states @ shapes.T
+            n = shapes.shape[1]
+            columns = np.zeros((shapes.shape[0], n + 4))  # (nodes, design columns)
+            columns[:, :n] = shapes
             if feed is not None:
-                theta += self.u_left[:, None] * feed[None, :]
+                columns[:, n] = feed
             if residual is not None:
-                theta += self.residual_decay[:, None] * residual[None, :]
-            if self.steady:
-                theta = np.vstack([theta, pool_nodes.steady[None, :]])
-            self.cache[points] = pool_nodes.cmap(theta + pool_nodes.base[None, :])
+                columns[:, n + 1] = residual
+            columns[:, n + 2] = pool_nodes.steady
+            columns[:, n + 3] = pool_nodes.base
+            rows = columns @ self.design  # (nodes, samples): each node's series contiguous
+            self.cache[points] = pool_nodes.cmap(rows.T)
         return self.cache[points]
 
     def deviation(self, points: int) -> NDArray[np.float64]:
