@@ -316,9 +316,10 @@ def _blocked_resultants(
 
     The samples are cut into blocks of ``_BLOCK``; a node row whose temperatures in a block stay
     within one segment of its shrink table has an affine eigenstrain there, so the block is one
-    small product with slope-scaled weights.  Only the (row, block) pairs a knot falls inside
-    are evaluated per sample (:func:`eigenstrain`).  None for non-finite temperatures or an
-    unusual table, or when most blocks hold a knot (the caller evaluates every sample then).
+    small product with slope-scaled weights.  Only the (block, node) pairs a knot falls inside
+    are evaluated per sample (:func:`eigenstrain`) and summed per block.  None for non-finite
+    temperatures, an unusual table, fewer than ``_MIN_BLOCKS`` blocks, or when most pairs hold
+    a knot (the caller evaluates every sample then).
     """
     p, m = rows.shape
     size = _BLOCK
@@ -347,7 +348,9 @@ def _blocked_resultants(
     block, node = np.nonzero(straddle[:, :full].T)  # sorted by block, then node
     if block.size:  # the kinked (block, node) pairs, per sample
         strain = _node_strain(cmap, node, blocks[block, node])
-        np.add.at(out_blocks, block, basis[:, node].T[:, :, None] * strain[:, None, :])
+        parts = basis[:, node].T[:, :, None] * strain[:, None, :]  # (pairs, 2, samples)
+        first = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])  # each block's first pair
+        out_blocks[block[first]] += np.add.reduceat(parts, first, axis=0)
     if cut < m:  # the last, shorter block
         tail = slice(cut, m)
         np.matmul(weights[full], rows[:, tail], out=out[:, tail])
