@@ -9,6 +9,10 @@ times, side by side in one run (best of ``repeats``):
   the choice (:func:`plant.choose_fidelity`) and the chosen model's run (``simulate_choice``);
 * the *floor*: a bare ``scipy.signal.lfilter`` recursion of the same retained modes that produces
   only T_heater, on the same grid;
+* at the chosen plant's own node temperatures (the run's, captured once), its curvature map
+  (``curvature_map_s``: block-affine for long inputs) beside the per-sample evaluation it
+  replaced (``curvature_map_per_sample_s``: np.interp at every sample), and their largest
+  difference relative to max(|κ|, 1 1/m);
 * a method-of-lines BDF solve (:func:`plant.reference_simulate` with ``method="BDF"``, 50 cells
   per layer, its tolerance-driven integrator tolerances: ``scipy.integrate.solve_ivp``), giving
   the same outputs (T_heater, T_max, curvature); their largest differences from ``simulate``
@@ -22,6 +26,7 @@ times, side by side in one run (best of ``repeats``):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from typing import Any
 
@@ -32,6 +37,7 @@ from scipy.signal import lfilter
 import plant
 from experiments.timing import best_time, progress
 from plant.curvature import CURVATURE_FLOOR
+from plant.drive import simulation_segments
 
 SPACINGS = (1e-3, 0.1, 1.0)
 BDF_CELLS = 50
@@ -56,6 +62,45 @@ def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, repeats: i
     return best_time(floor, repeats)[0]
 
 
+class _Capture:
+    """A curvature map that records its inputs (everything else is the wrapped map's)."""
+
+    def __init__(self, cmap: plant.CurvatureMap) -> None:
+        self.cmap = cmap
+        self.inputs: list[NDArray[np.float64]] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.cmap, name)
+
+    def __call__(self, temps: NDArray[np.float64]) -> NDArray[np.float64]:
+        self.inputs.append(temps)
+        return self.cmap(temps)
+
+
+def map_timing(
+    choice: plant.FidelityChoice, t: NDArray[np.float64], repeats: int
+) -> dict[str, float]:
+    """The chosen plant's curvature map on the run's node temperatures, both evaluations."""
+    cmap = choice.plant.curvature
+    capture = _Capture(cmap)
+    spy = dataclasses.replace(choice.plant, curvature=capture)  # type: ignore[arg-type]
+    spy.run(simulation_segments(choice.plant.scene, t), t)
+    temps = capture.inputs[0]  # (samples, nodes), the transpose of (nodes, samples) rows
+    rows = np.moveaxis(temps, -1, 0)
+
+    def per_sample() -> NDArray[np.float64]:
+        return plant.curvature_from_resultants(*cmap._strain_resultants(rows), cmap.section)
+
+    t_map, kappa = best_time(lambda: cmap(temps), repeats)
+    t_ref, ref = best_time(per_sample, repeats)
+    scale = np.maximum(np.abs(ref), CURVATURE_FLOOR)
+    return {
+        "curvature_map_s": t_map,
+        "curvature_map_per_sample_s": t_ref,
+        "curvature_map_max_rel_diff": float(np.max(np.abs(kappa - ref) / scale)),
+    }
+
+
 def _radius_diff(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """Max |R_a − R_b| / R_b over samples with |κ_b| ≥ 1 1/m [-]."""
     sel = np.abs(b) >= CURVATURE_FLOOR
@@ -76,6 +121,7 @@ def case(sc: plant.Scene, dt: float, repeats: int) -> dict[str, Any]:
     t_run = best_time(lambda: plant.simulate_choice(choice, t), repeats)[0]
     n = int(r.info["n_modes"])
     floor = bare_floor(sc, t, n, repeats)
+    maps = map_timing(choice, t, repeats)
     progress("bench_simulate", f"dt = {dt:g} s: BDF method of lines, {BDF_CELLS} cells per layer")
     t_bdf, bdf = best_time(
         lambda: plant.reference_simulate(sc, cells=BDF_CELLS, method="BDF", times=t),
@@ -101,6 +147,7 @@ def case(sc: plant.Scene, dt: float, repeats: int) -> dict[str, Any]:
         "max_dT_heater_vs_bdf_K": float(np.max(np.abs(r.T_heater - bdf.T_heater))),
         "max_dT_max_vs_bdf_K": float(np.max(np.abs(r.T_max - bdf.T_max))),
         "max_dR_rel_vs_bdf": _radius_diff(r.curvature, bdf.curvature),
+        **maps,
     }
 
 
@@ -143,7 +190,10 @@ def main(argv: list[str] | None = None) -> None:
             f"run {c['run_s'] * 1e3:6.2f})  floor {c['floor_s'] * 1e3:6.2f} ms  "
             f"ratio {c['simulate_over_floor']:5.2f}  BDF ({c['bdf_nodes']} nodes) "
             f"{c['bdf_s'] * 1e3:7.1f} ms = {c['bdf_over_simulate']:6.1f}x simulate; "
-            f"vs BDF {c['max_dT_heater_vs_bdf_K']:.1e} K, {c['max_dR_rel_vs_bdf']:.1e} rel"
+            f"vs BDF {c['max_dT_heater_vs_bdf_K']:.1e} K, {c['max_dR_rel_vs_bdf']:.1e} rel; "
+            f"map {c['curvature_map_s'] * 1e3:.2f} ms (per sample "
+            f"{c['curvature_map_per_sample_s'] * 1e3:.2f} ms, "
+            f"diff {c['curvature_map_max_rel_diff']:.0e})"
         )
     acc = out["acceptance"]
     print(
