@@ -183,6 +183,16 @@ class CurvatureMap:
 
         ``temperature_c`` has shape ``(..., len(z))``; the results have shape ``(...)``.
         """
+        rows, lead = self._rows(temperature_c)
+        out = _blocked_resultants(self, rows, self._basis)
+        if out is None:  # non-finite temperatures or an unusual table: every sample
+            axial, moment = self._strain_resultants(rows)
+        else:
+            axial, moment = out[0], out[1]
+        return axial.reshape(lead), moment.reshape(lead)
+
+    def _rows(self, temperature_c: ArrayLike) -> tuple[NDArray[np.float64], tuple[int, ...]]:
+        """(nodes, samples) rows of temperatures [°C] shaped ``(..., len(z))``, and ``...``."""
         temperature = np.asarray(temperature_c, dtype=float)
         if temperature.shape[-1] != self.z.size:
             raise ValueError(
@@ -191,14 +201,8 @@ class CurvatureMap:
             )
         # work on (nodes, samples) rows: contiguous when the caller's array is the transpose of a
         # (nodes, samples) one, as Plant.respond passes it
-        lead = temperature.shape[:-1]
         rows = np.moveaxis(temperature, -1, 0).reshape(self.z.size, -1)
-        out = _blocked_resultants(self, rows)
-        if out is None:  # non-finite temperatures or an unusual table: every sample
-            axial, moment = self._strain_resultants(rows)
-        else:
-            axial, moment = out[0], out[1]
-        return axial.reshape(lead), moment.reshape(lead)
+        return rows, temperature.shape[:-1]
 
     def _strain_resultants(
         self, rows: NDArray[np.float64]
@@ -224,6 +228,15 @@ class CurvatureMap:
         """(2, nodes) weights of N and M: E·w and E·w·z."""
         return np.vstack([self.weights, self.weights * self.z])
 
+    @cached_property
+    def _curvature_weights(self) -> NDArray[np.float64]:
+        """(1, nodes) weights of the curvature itself.
+
+        κ = (z_b N − M)/D_c = Σ E·w (z_b − z)/D_c ε⁰: one output row instead of two.
+        """
+        sec = self.section
+        return (self.weights * (sec.neutral_axis - self.z) / sec.bending)[None, :]
+
     def _layer_ranges(self) -> list[tuple[int, int, int]]:
         """(layer, first node, end node) for every layer with nodes (nodes are grouped by layer)."""
         owner = self.layer_of_node
@@ -238,8 +251,13 @@ class CurvatureMap:
         """Curvature [1/m] for temperatures [°C] at the nodes, shape ``(..., len(z))``."""
         if self.z.size == 0:
             return np.zeros(np.shape(temperature_c)[:-1])
-        n, m = self.resultants(temperature_c)
-        return curvature_from_resultants(n, m, self.section)
+        rows, lead = self._rows(temperature_c)
+        out = _blocked_resultants(self, rows, self._curvature_weights)
+        if out is None:
+            n, m = self._strain_resultants(rows)
+            return curvature_from_resultants(n, m, self.section).reshape(lead)
+        kappa: NDArray[np.float64] = out[0].reshape(lead)
+        return kappa
 
 
 def _weighted_rows(weights: NDArray[np.float64], rows: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -310,9 +328,12 @@ def _block_pieces(
 
 
 def _blocked_resultants(
-    cmap: CurvatureMap, rows: NDArray[np.float64]
+    cmap: CurvatureMap, rows: NDArray[np.float64], basis: NDArray[np.float64]
 ) -> NDArray[np.float64] | None:
-    """(N [N/m], M [N]) as a (2, samples) array of (nodes, samples) temperatures [°C].
+    """``basis @ eigenstrain`` of (nodes, samples) temperatures [°C], shape (len(basis), samples).
+
+    With ``basis`` the (2, nodes) E·w and E·w·z these are (N [N/m], M [N]); with the curvature
+    weights E·w (z_b − z)/D_c, the curvature [1/m].
 
     The samples are cut into blocks of ``_BLOCK``; a node row whose temperatures in a block stay
     within one segment of its shrink table has an affine eigenstrain there, so the block is one
@@ -336,19 +357,18 @@ def _blocked_resultants(
     slope, offset, straddle = pieces
     if 2 * np.count_nonzero(straddle) > straddle.size:  # mostly kinked blocks: no gain
         return None
-    basis = cmap._basis  # (2, nodes)
-    weights = basis[None, :, :] * slope.T[:, None, :]  # (blocks, 2, nodes)
-    constant = offset.T @ basis.T  # (blocks, 2)
-    out = np.empty((2, m))
+    weights = basis[None, :, :] * slope.T[:, None, :]  # (blocks, outputs, nodes)
+    constant = offset.T @ basis.T  # (blocks, outputs)
+    out = np.empty((basis.shape[0], m))
     full, cut = m // size, (m // size) * size
     blocks = rows[:, :cut].reshape(p, full, size).transpose(1, 0, 2)
-    out_blocks = out[:, :cut].reshape(2, full, size).transpose(1, 0, 2)
+    out_blocks = out[:, :cut].reshape(-1, full, size).transpose(1, 0, 2)
     np.matmul(weights[:full], blocks, out=out_blocks)
     out_blocks += constant[:full, :, None]
     block, node = np.nonzero(straddle[:, :full].T)  # sorted by block, then node
     if block.size:  # the kinked (block, node) pairs, per sample
         strain = _node_strain(cmap, node, blocks[block, node])
-        parts = basis[:, node].T[:, :, None] * strain[:, None, :]  # (pairs, 2, samples)
+        parts = basis[:, node].T[:, :, None] * strain[:, None, :]  # (pairs, outputs, samples)
         first = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])  # each block's first pair
         out_blocks[block[first]] += np.add.reduceat(parts, first, axis=0)
     if cut < m:  # the last, shorter block

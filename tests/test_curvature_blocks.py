@@ -26,8 +26,8 @@ SHRINK = ShrinkCurve((25.0, 43.8315, 58.095, 84.1714, 100.0), (0.0, 0.0, 0.026, 
 SAMPLES = 9001  # > 16 blocks of 512: the block path, with a shorter last block
 
 
-def per_sample_reference(cmap: CurvatureMap, temps: np.ndarray) -> np.ndarray:
-    """The previous map: eigenstrain by np.interp at every sample, then Σ w ε and Σ w z ε."""
+def per_sample_resultants(cmap: CurvatureMap, temps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The previous resultants: eigenstrain by np.interp at every sample, Σ w ε and Σ w z ε."""
     rows = np.moveaxis(np.asarray(temps, dtype=float), -1, 0).reshape(cmap.z.size, -1)
     strain = np.empty(rows.shape)
     for k in range(cmap.z.size):
@@ -37,8 +37,12 @@ def per_sample_reference(cmap: CurvatureMap, temps: np.ndarray) -> np.ndarray:
             c = layer.shrink_strain
             s = -np.interp(rows[k], c.temperature, c.strain)
         strain[k] = s + layer.thermal_expansion * (rows[k] - cmap.ambient)
-    n = cmap.weights @ strain
-    m = (cmap.weights * cmap.z) @ strain
+    return cmap.weights @ strain, (cmap.weights * cmap.z) @ strain
+
+
+def per_sample_reference(cmap: CurvatureMap, temps: np.ndarray) -> np.ndarray:
+    """The previous map: the per-sample resultants, then (z_b N − M)/D_c."""
+    n, m = per_sample_resultants(cmap, temps)
     return curvature_from_resultants(n, m, cmap.section).reshape(np.shape(temps)[:-1])
 
 
@@ -94,11 +98,17 @@ def pulsed_histories(z: np.ndarray, samples: int = SAMPLES) -> np.ndarray:
 def test_pulsed_histories_match_per_sample_map_and_brute_force(points: int) -> None:
     cmap = curvature_map(bimorph(), 25.0, points)
     rows = pulsed_histories(cmap.z)
-    assert _blocked_resultants(cmap, rows) is not None  # the block path is the one tested
+    assert (
+        _blocked_resultants(cmap, rows, cmap._basis) is not None
+    )  # the block path is the one tested
     kappa = cmap(rows.T)  # the (samples, nodes) transpose, as Plant.respond passes it
     assert_close(kappa, per_sample_reference(cmap, rows.T))
     assert_close(kappa, brute_force(cmap, rows.T))
     assert np.max(np.abs(kappa)) > 100.0  # the histories do bend the strip
+    n, m = cmap.resultants(rows.T)  # the resultants themselves, same path
+    n_ref, m_ref = per_sample_resultants(cmap, rows.T)
+    np.testing.assert_allclose(n, n_ref, rtol=0, atol=1e-12 * np.max(np.abs(n_ref)))
+    np.testing.assert_allclose(m, m_ref, rtol=0, atol=1e-12 * np.max(np.abs(m_ref)))
 
 
 def test_two_active_layers_with_expansion_and_a_c_ordered_input() -> None:
@@ -111,7 +121,7 @@ def test_two_active_layers_with_expansion_and_a_c_ordered_input() -> None:
     cmap = curvature_map(layers, 25.0, (3, 2, 4))
     temps = np.ascontiguousarray(pulsed_histories(cmap.z).T)  # (samples, nodes), C order
     rows = np.moveaxis(temps, -1, 0)
-    assert _blocked_resultants(cmap, rows) is not None
+    assert _blocked_resultants(cmap, rows, cmap._basis) is not None
     kappa = cmap(temps)
     assert_close(kappa, per_sample_reference(cmap, temps))
     assert_close(kappa, brute_force(cmap, temps))
@@ -124,7 +134,7 @@ def test_knots_hit_exactly_clamped_ends_and_a_leading_shape() -> None:
     rows[:, 2000:2600] = 140.0  # above the table: clamped
     rows[:, 3000:3600] = -5.0  # below it
     rows[1, 5000:5600] = 84.1714
-    assert _blocked_resultants(cmap, rows) is not None
+    assert _blocked_resultants(cmap, rows, cmap._basis) is not None
     temps = rows.T.reshape(3, 3000, cmap.z.size)
     kappa = cmap(temps)
     assert kappa.shape == (3, 3000)
@@ -136,17 +146,17 @@ def test_non_finite_and_rough_inputs_take_the_per_sample_path() -> None:
     cmap = curvature_map(bimorph(), 25.0, 3)
     rows = pulsed_histories(cmap.z)
     rows[1, 4321] = np.nan
-    assert _blocked_resultants(cmap, rows) is None
+    assert _blocked_resultants(cmap, rows, cmap._basis) is None
     kappa = cmap(rows.T)
     assert np.isnan(kappa[4321]) and np.isfinite(np.delete(kappa, 4321)).all()
     assert_close(np.delete(kappa, 4321), np.delete(per_sample_reference(cmap, rows.T), 4321))
     rough = np.random.default_rng(3).uniform(0.0, 120.0, rows.shape)  # every block kinked
-    assert _blocked_resultants(cmap, rough) is None
+    assert _blocked_resultants(cmap, rough, cmap._basis) is None
     assert_close(cmap(rough.T), per_sample_reference(cmap, rough.T))
 
 
 def test_below_the_onset_the_curvature_is_exactly_zero_on_long_inputs() -> None:
     cmap = curvature_map(bimorph(), 25.0, 3)
     rows = np.full((cmap.z.size, SAMPLES), 30.0)
-    assert _blocked_resultants(cmap, rows) is not None
+    assert _blocked_resultants(cmap, rows, cmap._basis) is not None
     np.testing.assert_array_equal(cmap(rows.T), 0.0)
