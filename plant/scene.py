@@ -33,9 +33,9 @@ from .scene_physics import (
     parse_environment,
     parse_initial,
 )
-from .scene_sensor import SensorSettings, parse_sensor, sensor_to_dict
+from .scene_sensor import MAX_FRAME_RATE, SensorSettings, parse_sensor, sensor_to_dict
 from .scene_values import SceneError, read_number, read_numbers, read_string, read_table
-from .uncertainty import UncertaintySet, parse_uncertainty
+from .uncertainty import UncertaintySet, check_sensor_targets, parse_uncertainty
 
 __all__ = [
     "Control",
@@ -468,6 +468,8 @@ def _scene_from_dict(data: Mapping[str, Any]) -> Scene:
     uncertainty = parse_uncertainty(
         top["uncertainty"], lambda key: _nominal_value(scene, key), lambda c: override(scene, c)
     )
+    has_camera = scene.sensor is not None and scene.sensor.curvature is not None
+    check_sensor_targets(uncertainty, has_camera, MAX_FRAME_RATE)
     return replace(scene, uncertainty=uncertainty)
 
 

@@ -16,6 +16,7 @@ from typing import Any
 from .scene_values import SceneError, read_number, read_table
 
 __all__ = [
+    "MAX_FRAME_RATE",
     "CurvatureSensorSettings",
     "SensorSettings",
     "ThermometerSettings",
@@ -81,15 +82,16 @@ class SensorSettings:
 _SENSOR_KEYS = {"noise", "bias", "curvature"}
 _CURVATURE_KEYS = {"rate", "noise", "latency", "dropout"}
 # sanity limits: a camera faster than 10 kHz or a frame delivered an hour late is a unit typo
-_MAX_RATE = 10_000.0  # [frames/s]
+#: Highest frame rate a curvature sensor may state [frames/s] (the harness samples each frame).
+MAX_FRAME_RATE = 10_000.0
 _MAX_LATENCY = 3600.0  # [s]
 
 
 def _curvature(value: Any, key: str) -> CurvatureSensorSettings:
     tab = read_table(value, key, _CURVATURE_KEYS, {"rate"})
     rate = read_number(tab["rate"], f"{key}.rate", positive=True)
-    if rate > _MAX_RATE:
-        raise SceneError(f"{key}.rate", f"{rate!r} frames/s exceeds {_MAX_RATE:g} frames/s")
+    if rate > MAX_FRAME_RATE:
+        raise SceneError(f"{key}.rate", f"{rate!r} frames/s exceeds {MAX_FRAME_RATE:g} frames/s")
     noise = read_number(tab.get("noise", 0.0), f"{key}.noise", nonnegative=True)
     if noise >= 1.0:
         raise SceneError(

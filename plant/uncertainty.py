@@ -32,6 +32,7 @@ __all__ = [
     "SENSOR_KEYS",
     "UncertainRange",
     "UncertaintySet",
+    "check_sensor_targets",
     "parse_uncertainty",
 ]
 
@@ -305,6 +306,42 @@ def parse_uncertainty(
     out = UncertaintySet(tuple(ranges), tuple(nominals))
     _check_domain(out, check)
     return out
+
+
+def check_sensor_targets(uset: UncertaintySet, has_camera: bool, max_rate: float) -> None:
+    """Refuse camera ranges that no run would use, and rates the harness cannot sample.
+
+    Parameters
+    ----------
+    uset : UncertaintySet
+        The parsed set.
+    has_camera : bool
+        Whether the scene's ``[sensor]`` table has a curvature sensor.
+    max_rate : float
+        Highest frame rate a scene may state [frames/s].
+
+    Raises
+    ------
+    SceneError
+        Naming ``uncertainty.sensor.curvature.KEY``: a camera key on a scene without a camera
+        (unless the set also gives ``sensor.curvature.rate``, which adds one), or a rate range
+        above ``max_rate``.
+    """
+    keys = set(uset.keys)
+    camera_keys = sorted(k for k in keys if k.startswith("sensor.curvature."))
+    if camera_keys and not has_camera and "sensor.curvature.rate" not in keys:
+        raise SceneError(
+            f"uncertainty.{camera_keys[0]}",
+            "the scene has no curvature sensor ([sensor.curvature]), so no run would use this "
+            "range; add the sensor or a sensor.curvature.rate range",
+        )
+    if "sensor.curvature.rate" in keys:
+        high = uset.bounds["sensor.curvature.rate"][1]
+        if high > max_rate:
+            raise SceneError(
+                "uncertainty.sensor.curvature.rate",
+                f"{high!r} frames/s exceeds {max_rate:g} frames/s",
+            )
 
 
 def _plant_nominal(key: str, raw: Any, nominal_of: Callable[[str], float | None]) -> float | None:

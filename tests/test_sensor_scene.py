@@ -151,3 +151,21 @@ def test_a_controller_without_observe_curvature_runs_bit_identically(scene, gait
     assert again.frames is None
     for name in ("t", "T_heater", "curvature", "power", "duty"):
         np.testing.assert_array_equal(getattr(plain, name), getattr(again, name))
+
+
+def test_camera_ranges_need_a_camera_and_a_sane_rate() -> None:
+    data = plant.scene_to_dict(plant.load_scene("gait-default"))
+    no_camera = dict(data)
+    no_camera["sensor"] = {"noise": 0.0, "bias": 0.0}
+    no_camera["uncertainty"] = {"sensor.curvature.noise": [0.0, 0.05]}
+    with pytest.raises(plant.SceneError, match=r"uncertainty\.sensor\.curvature\.noise"):
+        plant.load_scene(no_camera)
+    no_camera["uncertainty"] = {
+        "sensor.curvature.noise": [0.0, 0.05],
+        "sensor.curvature.rate": [5.0, 10.0],  # a rate range adds the camera
+    }
+    assert plant.load_scene(no_camera).uncertainty is not None
+    fast = dict(data)
+    fast["uncertainty"] = {"sensor.curvature.rate": [1.0, 1e6]}
+    with pytest.raises(plant.SceneError, match=r"uncertainty\.sensor\.curvature\.rate.*exceeds"):
+        plant.load_scene(fast)
