@@ -481,7 +481,7 @@ def _add_certify(sub: Any) -> None:
     cert = sub.add_parser("certify", help="certify a controller on the scene's uncertainty set")
     cert.add_argument("scene", help="nominal scene, TOML file or bundled name with a band")
     cert.add_argument(
-        "--controller", required=True, metavar="NAME", help="feedforward, pi, cycle, mpc, ..."
+        "--controller", required=True, metavar="NAME", help="feedforward, pi, cycle, mpc, curvature"
     )
     cert.add_argument(
         "--uncertainty", metavar="FILE", help="TOML file whose [uncertainty] replaces the scene's"
@@ -571,7 +571,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--controller",
         action="append",
         metavar="NAME",
-        help="evaluate only this controller (repeatable): feedforward, pi, cycle, mpc, ... "
+        help="evaluate only this controller (repeatable): feedforward, pi, cycle, mpc, curvature "
         "(controllers.CONTROLLER_NAMES)",
     )
     design.add_argument("--cycles", type=int, default=12, help="cycles after start-up")
