@@ -62,7 +62,7 @@ from .curvature import (
 )
 from .drive import schedule_segments
 from .ladder import check_one_d
-from .reference_boundary import FaceConditions, initial_nodes
+from .reference_boundary import FaceConditions, initial_nodes, initial_profile
 from .result import Result
 from .scene import Layer, Scene, load_scene
 
@@ -653,6 +653,9 @@ class _MethodOfLines:
         self.y = np.zeros(free.size)
         if np.any(self.held) or scene.initial is not None:
             self.y = initial_nodes(scene, mesh, self)
+        # with a held face the t = 0 output is the stated profile, not the state whose face node
+        # already sits at its ambient (the left limit the modal plant reports too)
+        self.start_profile = initial_profile(scene, mesh) if free.size < mesh.nodes else None
 
     def full(self, state: NDArray[np.float64]) -> NDArray[np.float64]:
         """Every node's θ [K] from the free nodes' ``state`` (n_free, ...)."""
@@ -668,6 +671,11 @@ class _MethodOfLines:
         """Store outputs for samples ``idx`` from θ [K] of shape (n_nodes, len(idx))."""
         ambient = self.ambient
         theta = self.full(theta)
+        if self.start_profile is not None:
+            at_start = self.t_out[idx] == 0.0
+            if at_start.any():
+                theta = theta.copy()
+                theta[:, at_start] = self.start_profile[:, None]
         self.t_heater[idx] = theta[self.mesh.heater_node] + ambient
         self.t_max[idx] = theta.max(axis=0) + ambient
         self.kappa[idx] = _curvature(theta.T + ambient, self.quad, ambient, self.section)

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from .drive import schedule_segments
 from .scene import Scene
 
-__all__ = ["FaceConditions", "initial_nodes"]
+__all__ = ["FaceConditions", "initial_nodes", "initial_profile"]
 
 
 class _System(Protocol):
@@ -144,12 +144,35 @@ def initial_nodes(scene: Scene, mesh: Any, system: _System) -> NDArray[np.float6
         return np.asarray(spla.spsolve(sp.csc_matrix(system.jac_csr), -system.held), dtype=float)
     if init.kind == "orbit":
         return _orbit(scene, system)
-    if init.kind == "uniform":
-        values = np.full(mesh.nodes, init.temperature[0] - scene.environment.ambient)
-    elif init.kind == "layers":
-        values = _layer_values(scene, mesh)
-    else:
-        values = np.asarray(np.interp(mesh.z, init.z, init.temperature), dtype=float)
-        values -= scene.environment.ambient
+    values = initial_profile(scene, mesh)
+    assert values is not None
     state: NDArray[np.float64] = values[free]
     return state
+
+
+def initial_profile(scene: Scene, mesh: Any) -> NDArray[np.float64] | None:
+    """θ [K] of every node at t = 0 as the scene's ``[initial]`` states it.
+
+    Parameters
+    ----------
+    scene : Scene
+        With a uniform, per-layer or profile ``[initial]`` table.
+    mesh : ReferenceMesh
+        The reference mesh (node heights ``z`` [m]).
+
+    Returns
+    -------
+    ndarray or None
+        One value per node, held-face nodes included (a held face jumps to its ambient at
+        t = 0⁺, so the t = 0 output is the stated profile); None without ``[initial]`` or for
+        ``orbit = true`` (the orbit's own state is already consistent with the faces).
+    """
+    init = scene.initial
+    if init is None or init.kind == "orbit":
+        return None
+    if init.kind == "uniform":
+        return np.full(mesh.nodes, init.temperature[0] - scene.environment.ambient)
+    if init.kind == "layers":
+        return _layer_values(scene, mesh)
+    values = np.asarray(np.interp(mesh.z, init.z, init.temperature), dtype=float)
+    return values - scene.environment.ambient

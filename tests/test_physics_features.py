@@ -592,3 +592,15 @@ def test_closed_loop_starts_from_the_scenes_initial_state() -> None:
     cold = controllers.simulate_closed_loop(scene, ctl, cycles=1, startup_cycles=0)
     assert warm.T_heater[0] == pytest.approx(40.0, abs=1e-3)  # 24 modes of a uniform start
     assert cold.T_heater[0] == pytest.approx(scene.environment.ambient, abs=1e-12)
+
+
+def test_reference_reports_the_stated_initial_profile_at_t0_with_a_held_face() -> None:
+    # a uniform 60 °C strip whose top face is held at 40 °C: at t = 0 (the left limit) every
+    # node is at 60 °C, so the curvature is the uniform-temperature one, exact in any quadrature
+    data = _variant(env={"h_top": "inf", "ambient_top": 40.0, "ambient_bottom": 25.0},
+                    initial={"temperature": 60.0})  # fmt: skip
+    del data["environment"]["ambient"]
+    ref = reference_simulate(data)
+    own = plant.simulate(data)
+    assert ref.t[0] == 0.0 and ref.T_heater[0] == pytest.approx(60.0, abs=1e-12)
+    assert ref.curvature[0] == pytest.approx(own.curvature[0], rel=1e-9)
