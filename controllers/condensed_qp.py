@@ -582,8 +582,12 @@ class GaussNewtonSQP:
                     # a short step may only be the proximal term's: test again without it
                     prox = 0.0
                     continue
-                z, status = z_new, "converged"
-                terms = self._terms(z, params, False)
+                trial = self._terms(z_new, params, False)
+                # a vanishing step only counts as converged on a (round-off) feasible point
+                if float(np.sum(np.maximum(trial["g"] - upper, 0.0))) <= 1e-8:
+                    z, status, terms = z_new, "converged", trial
+                    break
+                status = "infeasible_stationary"
                 break
             accepted, ratio = self._accept(z, z_new, terms, params, upper, nu, prox, lam)
             lam = lam_new

@@ -701,4 +701,15 @@ def _calibrate(
     if peak is None or seen is None or cold_k is None or trough is None:
         raise ValueError("the curvature loop's windows hold too few frames to calibrate")
     hot_k, hot_t = peak[1] - design.hot_level, seen - design.hot_reading
-    return hot_k / (hot_t - step), cold_k / trough[1]
+    sensitivities = {"hot": (hot_k, hot_t - step), "cold": (cold_k, trough[1])}
+    out = []
+    for window, (dk, dT) in sensitivities.items():
+        per_K = dk / dT if dT != 0.0 else math.nan
+        # a step that moves the curvature the wrong way (or not at all) cannot be inverted
+        if not (math.isfinite(per_K) and per_K > 0.0):
+            raise ValueError(
+                f"the curvature loop's {window} window: a {step:g} K step gave {dk:.3g} 1/m "
+                f"for {dT:.3g} K, no usable sensitivity (positive, finite) to correct with"
+            )
+        out.append(per_K)
+    return out[0], out[1]
