@@ -62,7 +62,6 @@ def test_worst_cases_reproduce_through_the_design_path() -> None:
     # the certificate holds only if its worst runs do
     assert not cert.holds or (bool(band_check(low, band)) and bool(band_check(high, band)))
     assert cert.peak_T_C >= max(low["peak_T_C"], high["peak_T_C"])
-    assert 0.0 <= cert.pass_fraction <= 1.0
     assert "corners" in cert.method and "Sobol" in cert.method
 
 

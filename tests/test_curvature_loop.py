@@ -103,7 +103,7 @@ def test_curvature_loop_corrects_what_the_thermometer_misses(
 
 
 def test_curvature_loop_without_frames_is_its_inner_loop(scene, controllers) -> None:
-    """No camera frames: no update, so the run is the inner PI's (trough law off) exactly."""
+    """No camera frames: no update, so the run is the inner PI's (trough law off)."""
     loop = controllers["curvature"]
     from controllers.curvature_sensor import CurvatureSensor
 
@@ -111,6 +111,12 @@ def test_curvature_loop_without_frames_is_its_inner_loop(scene, controllers) -> 
     run = simulate_closed_loop(scene, loop, cycles=5, curvature_sensor=blind)
     assert not loop.history or all(math.isnan(h["cold"]) for h in loop.history)
     assert np.all(np.isnan(run.frames[:, 2]))
+    # and the trace is the inner loop's own, run alone on the same strip (to round-off: the loop
+    # adds its zero corrections to the inner loop's aims)
+    alone = simulate_closed_loop(
+        scene, loop.inner, cycles=5, curvature_sensor=CurvatureSensor(10.0, dropout=0.999999)
+    )
+    np.testing.assert_allclose(run.radius_mm, alone.radius_mm, rtol=1e-12)
 
 
 def test_a_flat_strip_frame_is_curvature_zero_not_a_lost_frame() -> None:
