@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import inspect
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -66,6 +67,19 @@ class _Progress:
         progress_count(f"certify {stage}", done, total)
 
 
+def _check_options(controller: str, counts: dict[str, tuple[int, int]]) -> None:
+    """Refuse bad ``lcegait certify`` options, naming the option (``--samples``, not ``samples``).
+
+    ``counts`` maps an option to ``(value, smallest allowed)``.
+    """
+    from .gait_regulation import check_controller_name
+
+    check_controller_name(controller)
+    for option, (value, least) in counts.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"{option}: must be an integer >= {least}, got {value!r}")
+
+
 def certify_report(
     scene_source: str,
     controller: str,
@@ -109,12 +123,26 @@ def certify_report(
     Raises
     ------
     ValueError
-        Naming the bad option or key (a ``SceneError`` names ``uncertainty.KEY``).
+        Naming the bad option (``--controller``, ``--samples``, ``--seed``, ``--cycles``,
+        ``--search-steps``, ``--physics-checks``) or key (a ``SceneError`` names
+        ``uncertainty.KEY``).
     Infeasible
         If the controller cannot be designed for the nominal band.
     """
     from controllers import certify
 
+    # the run's start-up periods are certify's default, so --cycles must exceed them
+    startup = int(inspect.signature(certify).parameters["startup_cycles"].default)
+    _check_options(
+        controller,
+        {
+            "--samples": (samples, 1),
+            "--seed": (seed, 0),
+            "--cycles": (cycles, startup + 1),
+            "--search-steps": (search_steps, 0),
+            "--physics-checks": (physics_checks, 0),
+        },
+    )
     scene = plant.load_scene(scene_source)
     table = None if uncertainty_file is None else read_uncertainty_file(uncertainty_file)
     executor = plant.make_executor(workers, scheduler)

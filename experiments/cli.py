@@ -328,6 +328,20 @@ def _key_values(items: Sequence[str] | None, option: str) -> dict[str, float]:
 _SENSOR_KEYS = {"noise", "bias", "dropout", "seed"}
 
 
+def _check_sensor(sensor: dict[str, float]) -> None:
+    """Refuse bad ``--sensor`` values by the option's name (``--sensor noise: ...``)."""
+    import re
+
+    from controllers import HeaterSensor
+
+    settings = {key: value for key, value in sensor.items() if key != "seed"}
+    try:
+        HeaterSensor(**settings, seed=int(sensor.get("seed", 0)))
+    except ValueError as exc:
+        # HeaterSensor names its field ("HeaterSensor.noise must be ..."); the CLI names the option
+        raise ValueError(re.sub(r"^HeaterSensor\.(\w+) ", r"--sensor \1: ", str(exc))) from None
+
+
 def _cmd_design(args: argparse.Namespace) -> int:
     from .gait_regulation import check_controller_names, design_report, run_main_job
 
@@ -339,6 +353,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         raise ValueError(
             f"--sensor {unknown[0]}: unknown key (allowed: {', '.join(sorted(_SENSOR_KEYS))})"
         )
+    _check_sensor(sensor)
     if args.json or overrides or sensor:
         count = 4 if names is None else len(names)
         with _heartbeat("design", f"designing and running {count} controllers on {args.scene}"):

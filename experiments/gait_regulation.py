@@ -34,6 +34,7 @@ __all__ = [
     "CASES",
     "DEFAULT_SCENE",
     "METRIC_KEYS",
+    "check_controller_name",
     "check_controller_names",
     "design_controllers",
     "design_report",
@@ -42,21 +43,55 @@ __all__ = [
 ]
 
 
-def check_controller_names(names: Sequence[str]) -> list[str]:
-    """``names`` without repeats, each checked against :data:`controllers.CONTROLLER_NAMES`.
+def check_controller_name(name: str) -> str:
+    """``name`` if it is one of :data:`controllers.CONTROLLER_NAMES` (``--controller NAME``).
+
+    The one wording of an unknown ``--controller`` for ``lcegait design`` and ``certify``.
+
+    Parameters
+    ----------
+    name : str
+        The value given to ``--controller``.
+
+    Returns
+    -------
+    str
+        ``name``, unchanged.
 
     Raises
     ------
     ValueError
-        ``--controller NAME: unknown ...`` for the first unknown name (lists the known ones).
+        ``--controller 'NAME': unknown controller; choose from ...`` (lists the known ones).
+    """
+    if name not in CONTROLLER_NAMES:
+        raise ValueError(
+            f"--controller {name!r}: unknown controller; choose from {', '.join(CONTROLLER_NAMES)}"
+        )
+    return name
+
+
+def check_controller_names(names: Sequence[str]) -> list[str]:
+    """``names`` without repeats, each checked against :data:`controllers.CONTROLLER_NAMES`.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The ``--controller`` values, in the order given.
+
+    Returns
+    -------
+    list of str
+        The names in first-seen order, repeats dropped.
+
+    Raises
+    ------
+    ValueError
+        ``--controller 'NAME': unknown ...`` for the first unknown name
+        (:func:`check_controller_name`).
     """
     out: list[str] = []
     for name in names:
-        if name not in CONTROLLER_NAMES:
-            raise ValueError(
-                f"--controller {name!r}: unknown controller; choose from "
-                f"{', '.join(CONTROLLER_NAMES)}"
-            )
+        check_controller_name(name)
         if name not in out:
             out.append(name)
     return out

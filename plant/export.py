@@ -127,8 +127,8 @@ def initial_condition(
     ndarray
         The modal amplitudes at t = 0 (:attr:`plant.Plant.initial_state`: the projection of the
         scene's ``[initial]`` on the kept modes, zeros without one) and, strictly proper and
-        DC-matched, ``x_residual`` = the power just before t = 0 [W] (nonzero only on an orbit
-        that ends heated).  What the kept modes miss of the initial profile decays at the first
+        DC-matched, ``x_residual`` = the power just before t = 0 [W] (the lagged power state
+        of :func:`to_statespace`; nonzero only on an orbit that ends heated).  What the kept modes miss of the initial profile decays at the first
         dropped rate μ_{N+1}; the ``Plant`` keeps it, the exported systems do not.
     """
     reduced = _as_plant(plant, n_modes)
@@ -211,8 +211,10 @@ def to_statespace(
         Input ``power`` [W]; outputs ``T_heater``, ``T_q0``, … as temperature rises [K] above
         the heater-off steady state (:func:`output_offsets`; the ambient unless the faces have
         their own ambients); start it from :func:`initial_condition`; states ``x0``, ``x1``, …
-        (modal amplitudes) and, strictly proper and DC-matched,
-        ``x_residual`` [K].
+        (modal amplitudes) and, strictly proper and DC-matched, ``x_residual`` [W]: the power
+        lagged at μ_{n+1} (``dx/dt = μ_{n+1} (power − x)``), which enters each output through
+        ``plant.feedthrough_per_watt`` [K/W]; :func:`initial_condition` starts it at the power
+        just before t = 0.
     """
     import control
 

@@ -70,7 +70,7 @@ def test_certify_text_summary(tiny_set: Path, capsys: pytest.CaptureFixture[str]
         (["--controller", "pi", "--samples", "0"], "samples"),
         (["--controller", "pi", "--cycles", "3"], "cycles"),
         (["--controller", "pi", "--workers", "0"], "--workers"),
-        (["--controller", "pi", "--physics-checks", "-1"], "physics_checks"),
+        (["--controller", "pi", "--physics-checks", "-1"], "--physics-checks"),
         (["--controller", "pi", "--uncertainty", "missing.toml"], "--uncertainty"),
     ],
 )
@@ -118,6 +118,37 @@ def test_design_unknown_controller_exits_2(capsys: pytest.CaptureFixture[str]) -
     code, out, err = _run(["design", "--controller", "pid", "--json"], capsys)
     lines = err.strip().splitlines()
     assert code == 2 and out == "" and len(lines) == 1 and "'pid'" in lines[0]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--samples", "0"], "--samples: must be an integer >= 1, got 0"),
+        (["--seed", "-1"], "--seed: must be an integer >= 0, got -1"),
+        (["--cycles", "3"], "--cycles: must be an integer >= 4, got 3"),
+        (["--search-steps", "-1"], "--search-steps: must be an integer >= 0, got -1"),
+        (["--physics-checks", "-2"], "--physics-checks: must be an integer >= 0, got -2"),
+    ],
+)
+def test_certify_count_errors_name_the_option(
+    extra: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """docs/cli.md: errors name the option as typed, not the Python argument."""
+    code, out, err = _run(["certify", "gait-default", "--controller", "pi", *extra], capsys)
+    assert code == 2 and out == ""
+    assert err.strip().splitlines() == [f"lcegait: error: {message}"], err
+
+
+def test_unknown_controller_wording_is_the_same_in_certify_and_design(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from controllers import CONTROLLER_NAMES
+
+    expected = f"--controller 'nope': unknown controller; choose from {', '.join(CONTROLLER_NAMES)}"
+    code_c, _, err_c = _run(["certify", "gait-default", "--controller", "nope"], capsys)
+    code_d, _, err_d = _run(["design", "--controller", "nope", "--json"], capsys)
+    assert code_c == code_d == 2
+    assert err_c.strip() == err_d.strip() == f"lcegait: error: {expected}"
 
 
 def test_text_summary_of_a_flat_strip() -> None:

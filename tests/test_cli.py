@@ -130,3 +130,20 @@ def test_design_bad_override_is_one_line(capsys) -> None:
     assert err.count("\n") == 1 and "h_sideways" in err
     assert main(["design", "--json", "--sensor", "noise=abc"]) == 2
     assert "noise" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("setting", "message"),
+    [
+        ("noise=-1", "--sensor noise: must be >= 0 K, got -1.0"),
+        ("dropout=1", "--sensor dropout: must lie in [0, 1), got 1.0"),
+    ],
+)
+def test_design_bad_sensor_value_names_the_option(
+    setting: str, message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sensor value HeaterSensor refuses is reported as the ``--sensor KEY`` option."""
+    assert main(["design", "--json", "--sensor", setting]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.strip().splitlines() == [f"lcegait: error: {message}"]
