@@ -61,7 +61,8 @@ __all__ = [
     "validity_map",
 ]
 
-#: Heater coverages of the map: fraction of the length under the centred heater patch [-] (``--quick``: 0.4, 0.7, 1.0).
+#: Heater coverages of the map: fraction of the length under the centred heater patch [-]
+#: (``--quick``: 0.4, 0.7, 1.0).
 COVERAGES = (0.4, 0.55, 0.7, 0.85, 1.0)
 #: Length/thickness ratios of the map [-] (``--quick``: 5, 31, 100).
 RATIOS = (5.0, 10.0, 20.0, 31.0, 50.0, 100.0)
