@@ -111,5 +111,16 @@ def physics_check(
 def physics_task(
     task: tuple[dict[str, Any], dict[str, float], tuple[float, float] | None],
 ) -> PhysicsCheck:
-    """:func:`physics_check` of a shipped ``(scene dict, point, band)`` (what executors map)."""
+    """:func:`physics_check` of a shipped ``(scene dict, point, band)`` (what executors map).
+
+    Parameters
+    ----------
+    task : (dict, dict of str to float, (float, float) or None)
+        ``scene_dict``, ``point`` and ``band_mm`` [mm] of :func:`physics_check`.
+
+    Returns
+    -------
+    PhysicsCheck
+        As :func:`physics_check`.
+    """
     return physics_check(*task)

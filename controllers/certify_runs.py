@@ -213,7 +213,19 @@ def run_point(
 
 
 def run_task(task: RunTask) -> RunOutcome:
-    """:func:`run_point` of a shipped task (the function executors map)."""
+    """:func:`run_point` of a shipped task (the function executors map).
+
+    Parameters
+    ----------
+    task : RunTask
+        The nominal scene dict, controller name, point, noise seed, cycles and band [mm]; the
+        controller is designed once per worker process (:func:`designed`).
+
+    Returns
+    -------
+    RunOutcome
+        The run's radius extremes [mm], peak temperature [°C] and whether it holds the band.
+    """
     scene, controller = designed(task.scene, task.controller)
     return run_point(
         scene,

@@ -23,7 +23,20 @@ EDGES = ("low", "high")
 
 
 def edge_score(run: RunOutcome, edge: str) -> float:
-    """How bad ``run`` is for ``edge`` (lower is worse): min radius, or −max radius [mm]."""
+    """How bad ``run`` is for ``edge`` (lower is worse): min radius, or −max radius [mm].
+
+    Parameters
+    ----------
+    run : RunOutcome
+        A finished run (its ``min_radius_mm``, ``max_radius_mm`` [mm]).
+    edge : {"low", "high"}
+        One of :data:`EDGES`.
+
+    Returns
+    -------
+    float
+        ``run.min_radius_mm`` for ``low``, ``-run.max_radius_mm`` for ``high`` [mm].
+    """
     return run.min_radius_mm if edge == "low" else -run.max_radius_mm
 
 

@@ -160,6 +160,23 @@ def curvature_expression(om: OCPModel, temps: Any, width: float, sqrt: Callable[
 
     ``temps`` is indexed by node (numpy arrays or CasADi expressions, ``sqrt`` the matching
     square root).
+
+    Parameters
+    ----------
+    om : OCPModel
+        The curvature map's groups (shrink knots [°C], slope changes [1/K], expansion α [1/K]) and
+        per-node weights [1/m].
+    temps : array_like or casadi.SX or casadi.MX
+        Node temperatures [°C], node first.
+    width : float
+        The kink width w [K]: each kink max(0, z) becomes (z + √(z² + w²)) / 2 (0: exact).
+    sqrt : callable
+        The square root of ``temps``' kind (``numpy.sqrt`` or ``casadi.sqrt``).
+
+    Returns
+    -------
+    float, ndarray or CasADi expression
+        κ [1/m], of the kind and trailing shape of ``temps[0]``.
     """
     kappa: Any = 0.0
     for idx, s0, knots, deltas, alpha in om.groups:
@@ -183,6 +200,20 @@ def smooth_curvature(model: ModalModel, temperatures: Array, width: float) -> Ar
 
     Used to measure the smoothing error against ``model.cmap`` on a trajectory; ``width`` is the
     kink width w [K] (0: the exact piecewise-linear curve).
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model (its curvature map).
+    temperatures : array_like
+        Node temperatures [°C], shape (..., q) with the q quadrature nodes last.
+    width : float
+        The kink width w [K].
+
+    Returns
+    -------
+    ndarray
+        κ [1/m], shape (...).
     """
     om = OCPModel.from_modal(model)
     temps = np.moveaxis(np.asarray(temperatures, dtype=float), -1, 0)

@@ -90,7 +90,20 @@ def chunked(tasks: Sequence[T], size: int) -> list[list[T]]:
 
 
 def run_chunk(fn: Callable[[Any], R], chunk: Sequence[Any]) -> list[R]:
-    """``[fn(task) for task in chunk]``: what one worker does with one chunk."""
+    """``[fn(task) for task in chunk]``: what one worker does with one chunk.
+
+    Parameters
+    ----------
+    fn : callable
+        The task function (picklable: it is shipped to the worker).
+    chunk : sequence
+        The tasks of this chunk, in order.
+
+    Returns
+    -------
+    list
+        ``fn(task)`` of each task, in the chunk's order.
+    """
     return [fn(task) for task in chunk]
 
 

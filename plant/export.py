@@ -128,8 +128,9 @@ def initial_condition(
         The modal amplitudes at t = 0 (:attr:`plant.Plant.initial_state`: the projection of the
         scene's ``[initial]`` on the kept modes, zeros without one) and, strictly proper and
         DC-matched, ``x_residual`` = the power just before t = 0 [W] (the lagged power state
-        of :func:`to_statespace`; nonzero only on an orbit that ends heated).  What the kept modes miss of the initial profile decays at the first
-        dropped rate μ_{N+1}; the ``Plant`` keeps it, the exported systems do not.
+        of :func:`to_statespace`; nonzero only on an orbit that ends heated).  What the kept
+        modes miss of the initial profile decays at the first dropped rate μ_{N+1}; the
+        ``Plant`` keeps it, the exported systems do not.
     """
     reduced = _as_plant(plant, n_modes)
     x0 = np.array(reduced.initial_state, dtype=float)

@@ -38,6 +38,18 @@ def scikit_fem() -> tuple[Any, Any]:
 
     The one place the extra is imported: ``import plant`` never loads it, and the package
     (which ships no type information) is typed ``Any`` here once.
+
+    Returns
+    -------
+    skfem : module
+        ``skfem``.
+    helpers : module
+        ``skfem.helpers``.
+
+    Raises
+    ------
+    ImportError
+        Without the extra (:func:`plant.ladder_run.require_fem` words it).
     """
     return importlib.import_module("skfem"), importlib.import_module("skfem.helpers")
 
@@ -173,7 +185,25 @@ class Fem2dSettings:
 
 
 def strip_length(scene: Scene, settings: Fem2dSettings) -> float:
-    """The strip length ℓ [m]: ``settings.length``, else the scene's ``control.strip_length``."""
+    """The strip length ℓ [m]: ``settings.length``, else the scene's ``control.strip_length``.
+
+    Parameters
+    ----------
+    scene : Scene
+        Its ``control.strip_length`` [m] is the fallback.
+    settings : Fem2dSettings
+        Its ``length`` [m], when given, wins.
+
+    Returns
+    -------
+    float
+        ℓ [m].
+
+    Raises
+    ------
+    ValueError
+        Naming ``control.strip_length`` when neither gives a length.
+    """
     if settings.length is not None:
         return float(settings.length)
     if scene.control is not None and scene.control.strip_length is not None:
@@ -254,6 +284,22 @@ def node_lines(
     ``x`` has nodes at 0, ℓ/2, ℓ and every footprint edge, graded toward the edges and the ends;
     ``z`` has nodes on every layer boundary, graded toward the heater plane in the layers next to
     it.
+
+    Parameters
+    ----------
+    scene : Scene
+        The layer boundaries [m] and the heater's interface.
+    settings : Fem2dSettings
+        Length [m], elements along and through, grading and refinement.
+    pattern : HeaterPattern
+        The heater's footprint along the length (coverage [-], trace width and pitch [m]).
+
+    Returns
+    -------
+    x : ndarray
+        Increasing node positions along the strip, 0 … ℓ [m].
+    z : ndarray
+        Increasing node heights, bottom face … top face [m].
     """
     length = strip_length(scene, settings)
     foot = heater_footprint(length, pattern)

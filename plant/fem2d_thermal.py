@@ -63,7 +63,20 @@ def _layer_of(scene: Scene, z: NDArray[np.float64]) -> NDArray[np.int64]:
 
 
 def element_layers(scene: Scene, mesh: Any) -> NDArray[np.int64]:
-    """Layer index of every element of a scikit-fem mesh of the section."""
+    """Layer index of every element of a scikit-fem mesh of the section.
+
+    Parameters
+    ----------
+    scene : Scene
+        The layer boundaries [m].
+    mesh : skfem.Mesh
+        A mesh of the section (node coordinates ``mesh.p`` [m], x along, z through).
+
+    Returns
+    -------
+    ndarray of int
+        The layer (0 = bottom) holding each element's centre, shape ``(n_elements,)``.
+    """
     centres = mesh.p[:, mesh.t].mean(axis=1)
     return _layer_of(scene, centres[1])
 

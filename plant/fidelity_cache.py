@@ -260,14 +260,29 @@ def thermal_problem(scene: Scene, stack: ThermalStack | None = None) -> ThermalP
     Parameters
     ----------
     scene : Scene
+        The scene; its thermal content (stack, heater, environment) is the cache key.
     stack : ThermalStack, optional
         The scene's stack, if the caller has it (used on a miss).
+
+    Returns
+    -------
+    ThermalProblem
+        The same object for every scene with the same thermal content (least recently used
+        dropped beyond :data:`CACHE_SIZE`).
     """
     return _PROBLEMS.get(_key_of(scene), lambda: ThermalProblem(scene, stack))
 
 
 def fidelity_cache_info() -> dict[str, int]:
-    """Counts of the thermal-problem cache: ``hits``, ``misses``, ``size``, ``max_size``."""
+    """Counts of the thermal-problem cache: ``hits``, ``misses``, ``size``, ``max_size``.
+
+    Returns
+    -------
+    dict of str to int
+        ``hits`` and ``misses`` of :func:`thermal_problem` since the last
+        :func:`plant.clear_fidelity_cache`, ``size`` problems held now, ``max_size`` the most kept
+        (:data:`CACHE_SIZE`).
+    """
     with _PROBLEMS.lock:
         return {
             "hits": _PROBLEMS.hits,

@@ -35,7 +35,24 @@ __all__ = ["initial_modal_state", "initial_rise", "orbit_modal_state", "schedule
 
 
 def schedule_period(scene: Scene) -> float | None:
-    """Period [s] of the heater schedule's orbit (None for a constant schedule)."""
+    """Period [s] of the heater schedule's orbit (None for a constant schedule).
+
+    Parameters
+    ----------
+    scene : Scene
+        Its ``heater.schedule`` is read.
+
+    Returns
+    -------
+    float or None
+        The pulsed period [s], or a repeating duty schedule's period times its number of duty
+        values [s]; None for a constant schedule.
+
+    Raises
+    ------
+    ValueError
+        ``initial.orbit: ...`` for a schedule that does not repeat.
+    """
     schedule = scene.heater.schedule
     if schedule.kind == "constant":
         return None
@@ -61,6 +78,16 @@ def initial_rise(
         Heights [m].
     layer : array_like of int, optional
         The layer of each height (default: a boundary belongs to the layer above it).
+
+    Returns
+    -------
+    ndarray
+        The initial rise above the heater-off base profile at each height [K], shaped as ``z``.
+
+    Raises
+    ------
+    ValueError
+        For ``orbit = true`` (no given profile; :func:`plant.initial_state.orbit_modal_state`).
     """
     zz = np.asarray(z, dtype=float)
     init = scene.initial
@@ -98,6 +125,11 @@ def initial_modal_state(scene: Scene, basis: ModalBasis) -> NDArray[np.float64]:
         With an ``[initial]`` of kind uniform, layers or profile (None: zeros).
     basis : ModalBasis
         The modes (of the scene's stack).
+
+    Returns
+    -------
+    ndarray
+        One amplitude per mode [K·J^½/m], shape ``(basis.n_modes,)``.
     """
     if scene.initial is None:
         return np.zeros(basis.n_modes)

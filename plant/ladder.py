@@ -103,6 +103,17 @@ def steady_rise(scene: Scene) -> float:
     The heat q = P/A leaves through the layers below the heater and the bottom face, and through
     the layers above and the top face, in parallel (contact resistances included; a face with
     h = inf adds no resistance).  Used to scale the map's errors to another stack.
+
+    Parameters
+    ----------
+    scene : Scene
+        Its layers (thickness [m], conductivity [W/(m K)], contact resistance [m² K/W]), heater
+        flux [W/m²] and face coefficients [W/(m² K)].
+
+    Returns
+    -------
+    float
+        The steady rise of the heater plane at full power [K].
     """
     below = scene.layers[: scene.heater.interface]
     above = scene.layers[scene.heater.interface :]

@@ -36,7 +36,18 @@ __all__ = [
 
 
 def require_fem(reason: str) -> None:
-    """Raise :class:`ModuleNotFoundError` naming ``pip install lcegait[fem]`` without scikit-fem."""
+    """Raise :class:`ModuleNotFoundError` naming ``pip install lcegait[fem]`` without scikit-fem.
+
+    Parameters
+    ----------
+    reason : str
+        Why the scene needs the 2-D model, quoted in the message.
+
+    Raises
+    ------
+    ModuleNotFoundError
+        When scikit-fem (the ``lcegait[fem]`` extra) cannot be imported.
+    """
     try:
         scikit_fem()
     except ImportError as exc:
@@ -47,7 +58,19 @@ def require_fem(reason: str) -> None:
 
 
 def unsupported_2d(scene: Scene) -> list[str]:
-    """What in ``scene`` the 2-D section model does not represent (empty: it represents all)."""
+    """What in ``scene`` the 2-D section model does not represent (empty: it represents all).
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+
+    Returns
+    -------
+    list of str
+        One phrase per feature the 2-D model leaves out (an ``[initial]`` table, separate face
+        ambients, a face with h = inf, contact resistances); empty when it represents the scene.
+    """
     env = scene.environment
     out = []
     if scene.initial is not None:
@@ -66,6 +89,16 @@ def fem2d_settings(scene: Scene) -> Fem2dSettings:
 
     At least the default 64 elements along the length (the study's mesh was ~2 per thickness,
     at least 32; its discretisation error on the paper's strip was below 0.001 K).
+
+    Parameters
+    ----------
+    scene : Scene
+        With ``control.strip_length`` [m] (the 2-D rungs are chosen only then).
+
+    Returns
+    -------
+    Fem2dSettings
+        The length [m], elements along it, the end faces' kind and ``h_edge`` [W/(m² K)].
     """
     assert scene.control is not None and scene.control.strip_length is not None
     length = float(scene.control.strip_length)

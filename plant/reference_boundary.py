@@ -134,9 +134,17 @@ def initial_nodes(scene: Scene, mesh: Any, system: _System) -> NDArray[np.float6
     Parameters
     ----------
     scene : Scene
+        Its ``[initial]`` (None: the heater-off steady state; ``orbit``: the periodic orbit's
+        start).
     mesh : ReferenceMesh
+        The reference mesh (node heights [m]).
     system : _MethodOfLines
         The reference ODE system (its Jacobian, heater forcing, held loads and free nodes).
+
+    Returns
+    -------
+    ndarray
+        The rise over the ambient at each free node [K], shape ``(len(system.boundary.free),)``.
     """
     init = scene.initial
     free = system.boundary.free

@@ -82,6 +82,18 @@ def split_geometry(data: Mapping[str, Any]) -> tuple[Mapping[str, Any], dict[str
     """The scene data without the geometry keys, and those keys by path (``"heater.coverage"``).
 
     Tables that are not mappings are left alone, so that their own validation reports them.
+
+    Parameters
+    ----------
+    data : mapping
+        The scene's TOML-structured data.
+
+    Returns
+    -------
+    rest : mapping
+        ``data`` with the keys of :data:`GEOMETRY_KEYS` removed from their tables.
+    found : dict
+        Key path -> raw value of each geometry key given (read by :func:`parse_geometry`).
     """
     found: dict[str, Any] = {}
     top = dict(data)
@@ -147,6 +159,12 @@ def parse_geometry(
     h_faces : tuple of float
         ``h_bottom``, ``h_top`` [W/(m² K)].
 
+    Returns
+    -------
+    StripGeometry
+        Heater coverage [-], serpentine trace width and pitch [m] (or None), edge kind and edge
+        coefficient [W/(m² K)] (or None); the 1-D defaults for keys not given.
+
     Raises
     ------
     SceneError
@@ -187,7 +205,16 @@ def parse_geometry(
 
 
 def geometry_to_dict(geometry: StripGeometry, out: dict[str, Any]) -> None:
-    """Write the non-default geometry keys into ``out["heater"]`` / ``out["environment"]``."""
+    """Write the non-default geometry keys into ``out["heater"]`` / ``out["environment"]``.
+
+    Parameters
+    ----------
+    geometry : StripGeometry
+        The geometry: coverage [-], trace width and pitch [m], edges, ``h_edge`` [W/(m² K)].
+    out : dict
+        A scene's TOML-structured dict with ``heater`` and ``environment`` tables; changed in
+        place (keys at their 1-D defaults are not written).
+    """
     heater, env = out["heater"], out["environment"]
     if geometry.coverage != 1.0:
         heater["coverage"] = geometry.coverage

@@ -73,7 +73,25 @@ class Environment:
 
 
 def read_face_h(value: Any, key: str) -> float:
-    """A face coefficient [W/(m² K)]: a number ≥ 0, or ``"inf"`` / ``inf`` (Dirichlet face)."""
+    """A face coefficient [W/(m² K)]: a number ≥ 0, or ``"inf"`` / ``inf`` (Dirichlet face).
+
+    Parameters
+    ----------
+    value : Any
+        The TOML value.
+    key : str
+        Its path in the scene (``"environment.h_top"``), for the error.
+
+    Returns
+    -------
+    float
+        The coefficient [W/(m² K)]; ``math.inf`` for a Dirichlet face.
+
+    Raises
+    ------
+    SceneError
+        Naming ``key``: not a number ≥ 0 nor ``"inf"``.
+    """
     if isinstance(value, str):
         if value.strip().lower() in ("inf", "+inf", "infinity"):
             return math.inf
@@ -85,6 +103,17 @@ def read_face_h(value: Any, key: str) -> float:
 
 def parse_environment(value: Any) -> Environment:
     """The ``[environment]`` table (module docstring), validated.
+
+    Parameters
+    ----------
+    value : Any
+        The table: ``ambient`` [°C] and/or ``ambient_bottom``, ``ambient_top`` [°C], ``h_bottom``,
+        ``h_top`` [W/(m² K)].
+
+    Returns
+    -------
+    Environment
+        With ``ambient`` the mean of the face ambients [°C] when only those are given.
 
     Raises
     ------
@@ -128,7 +157,20 @@ def parse_environment(value: Any) -> Environment:
 
 
 def environment_to_dict(env: Environment) -> dict[str, Any]:
-    """The ``[environment]`` table of ``env`` (only the keys a scene file would give)."""
+    """The ``[environment]`` table of ``env`` (only the keys a scene file would give).
+
+    Parameters
+    ----------
+    env : Environment
+        The environment.
+
+    Returns
+    -------
+    dict
+        ``ambient`` [°C] unless both faces have their own, the face ambients given [°C], and
+        ``h_bottom``, ``h_top`` [W/(m² K)] (``"inf"`` for a Dirichlet face);
+        :func:`parse_environment` reads it back.
+    """
     out: dict[str, Any] = {}
     if env.ambient_bottom is None or env.ambient_top is None:
         out["ambient"] = env.ambient
@@ -187,6 +229,12 @@ def parse_initial(
         Stack thickness [m] (profile heights must lie in [0, it]).
     periodic : bool
         Whether the heater schedule repeats (``orbit = true`` needs it).
+
+    Returns
+    -------
+    InitialState
+        The form given (``uniform``, ``layers``, ``profile`` or ``orbit``), temperatures [°C]
+        and profile heights [m].
 
     Raises
     ------

@@ -107,6 +107,20 @@ def _curvature(value: Any, key: str) -> CurvatureSensorSettings:
 def parse_sensor(value: Any, key: str = "sensor") -> SensorSettings:
     """Validate a scene's ``[sensor]`` table (``key`` is its path) into :class:`SensorSettings`.
 
+    Parameters
+    ----------
+    value : Any
+        The table: ``noise`` [K RMS], ``bias`` [K] of the heater thermometer and an optional
+        ``curvature`` sub-table (``rate`` [1/s], relative ``noise`` [-], ``latency`` [s],
+        ``dropout`` [-]).
+    key : str
+        The table's path in the scene, for the errors.
+
+    Returns
+    -------
+    SensorSettings
+        The thermometer settings and the curvature sensor (None without a ``curvature`` table).
+
     Raises
     ------
     SceneError
@@ -123,7 +137,19 @@ def parse_sensor(value: Any, key: str = "sensor") -> SensorSettings:
 
 
 def sensor_to_dict(settings: SensorSettings) -> dict[str, Any]:
-    """The TOML-structured dict of a ``[sensor]`` table (``parse_sensor`` reads it back)."""
+    """The TOML-structured dict of a ``[sensor]`` table (``parse_sensor`` reads it back).
+
+    Parameters
+    ----------
+    settings : SensorSettings
+        The sensor settings.
+
+    Returns
+    -------
+    dict
+        ``noise`` [K RMS], ``bias`` [K] and, with a curvature sensor, ``curvature`` =
+        {``rate`` [1/s], ``noise`` [-], ``latency`` [s], ``dropout`` [-]}.
+    """
     out: dict[str, Any] = {"noise": settings.thermometer.noise, "bias": settings.thermometer.bias}
     c = settings.curvature
     if c is not None:
