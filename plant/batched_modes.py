@@ -44,6 +44,11 @@ def require_batchable(scene: Scene) -> None:
     (``[initial]`` does not enter the sweep's columns: steady values and the response time from
     the heater-off state.)
 
+    Parameters
+    ----------
+    scene : Scene
+        The scene to sweep (1-D: no 2-D geometry keys).
+
     Raises
     ------
     ValueError

@@ -213,6 +213,19 @@ def weighted_residuals(
     """Residual of every observation divided by its sigma [-].
 
     ``ln(R_model / R_measured) / sigma`` for a radius, ``(model − measured) / sigma`` otherwise.
+
+    Parameters
+    ----------
+    observations : sequence of Observation
+        The data (``value`` in its quantity's unit: [mm], [°C] or [1/m]; ``uncertainty`` the
+        resolved 1-σ: relative [-] for a radius, [K] or [1/m] otherwise).
+    model : ndarray
+        The model's value of each observation, same order and units.
+
+    Returns
+    -------
+    ndarray
+        One weighted residual per observation [-].
     """
     r = np.empty(len(observations))
     for i, obs in enumerate(observations):

@@ -465,7 +465,25 @@ def _start_knots(
 
 
 def make_block(spec: Parameter | str, data: Mapping[str, Any]) -> ParameterBlock:
-    """The block of one parameter specification (a bare string is a :class:`ScalarParameter`)."""
+    """The block of one parameter specification (a bare string is a :class:`ScalarParameter`).
+
+    Parameters
+    ----------
+    spec : ScalarParameter, ShrinkCurveParameters or str
+        The parameter to fit (a string is a scene key path, fitted as a scalar).
+    data : mapping
+        The scene's TOML-structured data (the starting values and their units).
+
+    Returns
+    -------
+    ParameterBlock
+        The block mapping the parameter to its slice of the internal vector.
+
+    Raises
+    ------
+    TypeError
+        For any other kind of specification.
+    """
     if isinstance(spec, ScalarParameter):
         return _ScalarBlock(spec, data)
     if isinstance(spec, ShrinkCurveParameters):
@@ -476,7 +494,19 @@ def make_block(spec: Parameter | str, data: Mapping[str, Any]) -> ParameterBlock
 
 
 def internal_names(blocks: Sequence[ParameterBlock]) -> list[str]:
-    """Names of the internal (optimiser) coordinates of every block, in vector order."""
+    """Names of the internal (optimiser) coordinates of every block, in vector order.
+
+    Parameters
+    ----------
+    blocks : sequence of ParameterBlock
+        The blocks, in vector order.
+
+    Returns
+    -------
+    list of str
+        One name per coordinate: a scalar's key (``ln(key)`` when fitted in logarithm), a shrink
+        curve's ``f_onset``, ``f_knee*``, ``g_knee*`` and ``ln(strain_end)``.
+    """
     out: list[str] = []
     for b in blocks:
         if isinstance(b, _ScalarBlock):

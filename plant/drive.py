@@ -129,7 +129,18 @@ class HeaterSegments:
 
 
 def output_horizon(t: NDArray[np.float64]) -> float:
-    """Horizon [s] of the fidelity choice: the last output time (a tiny positive one at t = 0)."""
+    """Horizon [s] of the fidelity choice: the last output time (a tiny positive one at t = 0).
+
+    Parameters
+    ----------
+    t : ndarray
+        Output times [s], not empty.
+
+    Returns
+    -------
+    float
+        ``max(t)`` [s], at least 1e-300 s.
+    """
     return max(float(t.max()), 1e-300)
 
 

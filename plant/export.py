@@ -80,6 +80,16 @@ def output_points(plant: Plant) -> dict[str, float]:
     """Heights [m] of the named temperature outputs: ``T_heater`` and ``T_q0``, ``T_q1``, ….
 
     The ``T_q*`` outputs are the curvature quadrature nodes, bottom to top.
+
+    Parameters
+    ----------
+    plant : Plant
+        The Wiener plant.
+
+    Returns
+    -------
+    dict of str to float
+        Output name -> height above the bottom face [m], in output order.
     """
     return {name: float(plant.z_outputs[row]) for name, row in _output_rows(plant).items()}
 
@@ -96,6 +106,16 @@ def output_offsets(plant: PlantSource, outputs: Sequence[str] | None = None) -> 
         As in :func:`to_statespace`.
     outputs : sequence of str, optional
         Output names from :func:`output_points` (default: all of them).
+
+    Returns
+    -------
+    dict of str to float
+        Output name -> heater-off temperature [°C].
+
+    Raises
+    ------
+    ValueError
+        Naming an unknown output (and listing the available ones).
     """
     built = _as_plant(plant, None)
     rows_of = _output_rows(built)

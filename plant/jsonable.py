@@ -15,7 +15,18 @@ __all__ = ["finite_or_none", "jsonable"]
 
 
 def finite_or_none(value: float | None) -> float | None:
-    """``float(value)``, or ``None`` for ``None``, ``inf`` and ``nan``."""
+    """``float(value)``, or ``None`` for ``None``, ``inf`` and ``nan``.
+
+    Parameters
+    ----------
+    value : float or None
+        Any number (its unit is kept).
+
+    Returns
+    -------
+    float or None
+        The finite value as a Python float, else ``None`` (JSON ``null``).
+    """
     if value is None:
         return None
     v = float(value)
@@ -27,6 +38,16 @@ def jsonable(obj: Any) -> Any:
 
     Mappings become dicts with string keys, sequences and arrays lists, numpy scalars Python
     scalars, and non-finite floats ``None``.
+
+    Parameters
+    ----------
+    obj : Any
+        Dicts, lists, tuples, numpy arrays and scalars, and JSON scalars, nested.
+
+    Returns
+    -------
+    Any
+        The converted copy (values keep their units).
     """
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}

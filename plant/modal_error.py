@@ -53,7 +53,18 @@ _EXPONENT_CAP = 600.0
 
 
 def sorted_times(t: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``t`` in increasing order (output grids usually are: no copy then)."""
+    """``t`` in increasing order (output grids usually are: no copy then).
+
+    Parameters
+    ----------
+    t : ndarray
+        Times [s].
+
+    Returns
+    -------
+    ndarray
+        ``t`` itself when already non-decreasing, else a sorted copy [s].
+    """
     return t if t.size < 2 or bool(np.all(t[1:] >= t[:-1])) else np.sort(t)
 
 
@@ -484,12 +495,18 @@ def initial_heater_bound(
     pool : ModalBasis
         The candidate pool (P modes).
     scene : Scene
+        Its ``[initial]`` and heater height z_h [m].
     times : array_like
         Output times [s].
     static_correction : bool
         Whether the model has the static correction.
     initial : InitialError, optional
         ``InitialError(scene, pool, 0, static_correction)`` from a cache (built when absent).
+
+    Returns
+    -------
+    ndarray
+        Entry N − 1: the bound [K] for a model of the first N modes, shape ``(P,)``.
     """
     t = np.asarray(times, dtype=float)
     if scene.initial is None:

@@ -51,6 +51,22 @@ def profile_points(
     (:func:`tmax_spacing`).  Below an interface with a contact resistance (where θ jumps) the
     lower side is searched too, at 1e-9 of the layer's thickness under the boundary (which
     belongs to the layer above).
+
+    Parameters
+    ----------
+    basis : ModalBasis
+        The retained modes (their fastest wavenumber per layer [1/m]) and stack.
+    per_half_wave : int
+        Points per half-wavelength of the fastest mode.
+    cap : int
+        Most points per layer.
+    max_spacing : array_like, optional
+        Largest spacing per layer [m] (non-finite or ≤ 0: no limit).
+
+    Returns
+    -------
+    ndarray
+        Increasing heights from the bottom to the top face [m].
     """
     stack = basis.stack
     edges = stack.boundaries
@@ -113,6 +129,11 @@ def tmax_spacing(
         Steady heater-plane rise per unit flux [K m²/W] (> 0).
     x0 : array_like, shape (n,), optional
         Modal state at t = 0.
+
+    Returns
+    -------
+    ndarray
+        One spacing per layer [m] (``inf`` where the profile cannot curve).
     """
     forced = _profile_curvature(basis, np.abs(np.asarray(heater_shapes, dtype=float)))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -135,6 +156,12 @@ def tmax_search_bound(plant: Plant) -> float:
     Parameters
     ----------
     plant : Plant
+        The Wiener plant (its profile points, input gains and initial state).
+
+    Returns
+    -------
+    float
+        The largest possible miss of ``T_max`` [K].
     """
     basis, stack = plant.basis, plant.basis.stack
     rate = np.abs(plant.input_gains) + basis.rates * np.abs(plant.initial_state)
@@ -466,10 +493,18 @@ def initial_modes(
     Parameters
     ----------
     scene : Scene
+        Its ``[initial]`` (``orbit``: the start of the heater schedule's periodic orbit).
     basis : ModalBasis
         The kept modes.
     gains : ndarray
         Their input gains per unit u [K/s].
+
+    Returns
+    -------
+    x0 : ndarray
+        Modal amplitudes at t = 0, shape ``(basis.n_modes,)``.
+    u_before : float
+        The drive just before t = 0 [-] (nonzero only on an orbit that ends heated).
     """
     if scene.initial is None:
         return np.zeros(basis.n_modes), 0.0
@@ -491,6 +526,28 @@ def initial_residual(
     What the kept modes (state ``x0``) and the static correction ``feed`` (per unit u at
     ``z_out``; None: off, then there is no residual) miss of the initial rise, see
     :mod:`plant.initial_state`; ``u_before`` is u(0⁻).
+
+    Parameters
+    ----------
+    scene : Scene
+        Its ``[initial]`` and heater.
+    basis : ModalBasis
+        The kept modes (N of them).
+    x0 : ndarray
+        Their state at t = 0 (:func:`initial_modes`).
+    u_before : float
+        The drive just before t = 0 [-].
+    z_out : array_like
+        Output heights [m].
+    feed : ndarray or None
+        The static correction per unit u at ``z_out`` [K]; None when it is off.
+
+    Returns
+    -------
+    residual : ndarray or None
+        The missed rise at t = 0 at each height [K]; None without ``[initial]`` or correction.
+    rate : float
+        μ_{N+1}, the rate it decays at [1/s] (0 with no residual).
     """
     n, stack = basis.n_modes, basis.stack
     if scene.initial is None or feed is None:

@@ -484,7 +484,13 @@ def _check_heater_face(heater: Heater, env: Environment, n_layers: int) -> None:
 
 
 def bundled_scenes() -> list[str]:
-    """Names of the scenes shipped with the package (usable in :func:`load_scene`)."""
+    """Names of the scenes shipped with the package (usable in :func:`load_scene`).
+
+    Returns
+    -------
+    list of str
+        The names, sorted (``gait-default``, ...), without ``.toml``.
+    """
     folder = resources.files("plant") / "scenes"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 

@@ -85,6 +85,29 @@ def parse_control(value: Any, key: str, heater_power: float, ambient: float) -> 
 
     ``heater_power`` [W] and ``ambient`` [°C] are the scene's: ``power_max`` must not be below
     the nominal power and ``temperature_limit`` must exceed the ambient temperature.
+
+    Parameters
+    ----------
+    value : Any
+        The table: ``band_mm`` [mm], ``period`` [s], ``power_max`` [W], ``temperature_limit``
+        [°C], ``pwm_period`` [s], ``strip_length`` [m], all optional.
+    key : str
+        Its path in the scene, for the errors.
+    heater_power : float
+        The scene's nominal heater power [W].
+    ambient : float
+        The scene's ambient [°C].
+
+    Returns
+    -------
+    Control
+        The validated settings (None for each key not given).
+
+    Raises
+    ------
+    SceneError
+        Naming the key: a bad band, a non-positive value, a ``power_max`` below the nominal
+        power, a limit not above the ambient, or a value beyond its plausible maximum.
     """
     tab = read_table(value, key, _CONTROL_KEYS, set())
     band = _control_band(tab["band_mm"], f"{key}.band_mm") if "band_mm" in tab else None

@@ -35,6 +35,20 @@ class SceneError(ValueError):
 def read_table(value: Any, key: str, allowed: set[str], required: set[str]) -> Mapping[str, Any]:
     """``value`` as a table whose keys are all in ``allowed`` and include ``required``.
 
+    Parameters
+    ----------
+    value : Any
+        The TOML value.
+    key : str
+        Its path (empty at the top level), for the errors.
+    allowed, required : set of str
+        The keys it may have, and those it must have.
+
+    Returns
+    -------
+    mapping
+        ``value`` itself.
+
     Raises
     ------
     SceneError
@@ -65,6 +79,20 @@ def read_number(
 ) -> float:
     """``value`` as a finite float, optionally > 0, >= 0 or an integer.
 
+    Parameters
+    ----------
+    value : Any
+        The TOML value (in the unit the key's documentation gives).
+    key : str
+        Its path, for the errors.
+    positive, nonnegative, integer : bool
+        Require > 0, ≥ 0, or an integer.
+
+    Returns
+    -------
+    float
+        The value, in the key's unit.
+
     Raises
     ------
     SceneError
@@ -86,7 +114,27 @@ def read_number(
 
 
 def read_numbers(value: Any, key: str, *, min_len: int = 1) -> tuple[float, ...]:
-    """``value`` as a tuple of at least ``min_len`` finite floats (entries named ``key[i]``)."""
+    """``value`` as a tuple of at least ``min_len`` finite floats (entries named ``key[i]``).
+
+    Parameters
+    ----------
+    value : Any
+        The TOML list (in the unit the key's documentation gives).
+    key : str
+        Its path, for the errors.
+    min_len : int
+        Fewest entries.
+
+    Returns
+    -------
+    tuple of float
+        The entries, in the key's unit.
+
+    Raises
+    ------
+    SceneError
+        Naming ``key`` (not a list, too short) or ``key[i]`` (an entry not a finite number).
+    """
     if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
         raise SceneError(key, f"expected a list of numbers, got {type(value).__name__} {value!r}")
     out = tuple(read_number(v, f"{key}[{i}]") for i, v in enumerate(value))
@@ -96,7 +144,20 @@ def read_numbers(value: Any, key: str, *, min_len: int = 1) -> tuple[float, ...]
 
 
 def read_string(value: Any, key: str) -> str:
-    """``value`` as a non-empty string (:class:`SceneError` naming ``key`` otherwise)."""
+    """``value`` as a non-empty string (:class:`SceneError` naming ``key`` otherwise).
+
+    Parameters
+    ----------
+    value : Any
+        The TOML value.
+    key : str
+        Its path, for the error.
+
+    Returns
+    -------
+    str
+        ``value`` itself.
+    """
     if not isinstance(value, str) or not value:
         raise SceneError(key, f"expected a non-empty string, got {value!r}")
     return value
