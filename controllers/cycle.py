@@ -66,7 +66,26 @@ def _segments_until(segments: list[tuple[float, float]], t_end: float) -> list[t
 def cycle_outputs(
     model: ModalModel, power: float, on_time: float, period: float, heater: Heater
 ) -> NDArray[np.float64]:
-    """(heater T at the end of heating, heater T at the period end) on the periodic orbit [°C]."""
+    """(heater T at the end of heating, heater T at the period end) on the periodic orbit [°C].
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    power : float
+        Heater power while on [W].
+    on_time : float
+        Heating time per period [s].
+    period : float
+        Gait period [s].
+    heater : Heater
+        Heater capability and PWM period [s] (how the pulse is laid out in slots).
+
+    Returns
+    -------
+    ndarray
+        ``[peak, trough]`` heater-plane temperatures [°C].
+    """
     segments = pulse_segments(power, on_time, period, heater)
     x0 = model.periodic_start(segments)
     heat = _segments_until(segments, on_time)
@@ -80,7 +99,26 @@ def cycle_outputs(
 def cycle_sensitivity(
     model: ModalModel, power: float, on_time: float, period: float, heater: Heater
 ) -> NDArray[np.float64]:
-    """∂(peak, trough)/∂(P, t_on) [K/W, K/s] by central differences on the periodic orbit."""
+    """∂(peak, trough)/∂(P, t_on) [K/W, K/s] by central differences on the periodic orbit.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    power : float
+        Heater power while on [W].
+    on_time : float
+        Heating time per period [s].
+    period : float
+        Gait period [s].
+    heater : Heater
+        Heater capability and PWM period [s].
+
+    Returns
+    -------
+    ndarray, shape (2, 2)
+        Rows peak, trough; columns ∂/∂P [K/W] and ∂/∂t_on [K/s] of :func:`cycle_outputs`.
+    """
     steps = (1e-3 * power, 1e-3 * heater.pwm_period if heater.pwm_period else 1e-3)
     cols = []
     for j, h in enumerate(steps):
@@ -363,6 +401,16 @@ def learning_noise_gain(gain: float) -> float:
     Computed as the stationary variance of the first-order discrete system with
     ``control.dlyap`` (python-control), so the noise cost of a learning gain is explicit:
     √(g / (2 − g)).
+
+    Parameters
+    ----------
+    gain : float
+        The learning gain g in (0, 1] [-].
+
+    Returns
+    -------
+    float
+        The RMS gain from measurement noise to the learned correction [-].
     """
     import control
 
@@ -407,6 +455,12 @@ def design_cycle_regulator(
     **goal
         Fields of the goal to override (``period``, ``power_max``, ``pwm_period``,
         ``temperature_limit``; see :meth:`~controllers.GaitSpec.resolve`).
+
+    Returns
+    -------
+    CycleRegulator
+        The nominal pulsed gait as first knobs (power [W], on-time [s]), the target (peak,
+        trough) [°C] and S⁻¹ [(W, s) per K].
 
     Raises
     ------

@@ -57,10 +57,19 @@ def offset_augmented(
     through A); C [K per state] reads the heater plane: its row of the output matrix, plus the
     offset.
 
+    Parameters
+    ----------
+    model : ModalModel
+        The design model (n modes).
+    sample_time : float
+        The slot Ts [s].
+
     Returns
     -------
     a : ndarray, shape (n + 1, n + 1)
+        The per-slot transition [-].
     c : ndarray, shape (1, n + 1)
+        The heater-plane output row [K per state].
     """
     row, _ = model.heater_output
     a = np.diag(np.append(model.decay(sample_time), 1.0))
@@ -159,7 +168,17 @@ def fit_trough(
 ) -> float | None:
     """Temperature at the end of a cooling phase from its readings [°C] (see :func:`fit_cooling`).
 
-    ``None`` with fewer than three readings.
+    Parameters
+    ----------
+    readings : list of (float or None, float)
+        (sensor reading [°C] or ``None`` when dropped, model temperature [°C]) per slot start.
+    slope : float, optional
+        β fixed [-] (only the offset is fitted).
+
+    Returns
+    -------
+    float or None
+        α [°C], ``None`` with fewer than three readings.
     """
     fit = fit_cooling(readings, slope)
     return None if fit is None else fit[0]
@@ -175,8 +194,19 @@ def fit_cooling(
     from the state at which cooling began.  The readings are fitted as α + β·(m − m_end): the model
     supplies the shape, α and β absorb an offset and a cooling rate that differ from the design,
     and the fit averages the sensor noise over every sample.  With ``slope`` given, β is fixed to
-    it and only α is fitted (half the noise of the two-parameter fit on a short phase).  Returns
-    (α [°C], β), or ``None`` with fewer than three readings.
+    it and only α is fitted (half the noise of the two-parameter fit on a short phase).
+
+    Parameters
+    ----------
+    readings : list of (float or None, float)
+        (sensor reading [°C] or ``None`` when dropped, model temperature [°C]) per slot start.
+    slope : float, optional
+        β fixed [-] (only α is fitted).
+
+    Returns
+    -------
+    (float, float) or None
+        (α [°C], β [-]), or ``None`` with fewer than three readings.
     """
     pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
     if len(pairs) < 3:

@@ -661,6 +661,12 @@ def design_mpc(
     spec : GaitSpec, optional
         The control goal (default: ``GaitSpec.from_scene`` of the plant's scene).
 
+    Returns
+    -------
+    MPCController
+        The controller: its fixed :class:`MPCDesign` (reference gait, horizon, weights), with
+        a fresh :class:`MPCState`.
+
     Raises
     ------
     ValueError
