@@ -42,7 +42,22 @@ Segments = list[tuple[float, float]]
 
 
 def duty_segments(duty: Sequence[float] | Array, heater: Heater, slot: float) -> list[Segments]:
-    """The (duration [s], power [W]) segments of each slot's duty [-], as ``heater`` realises it."""
+    """The (duration [s], power [W]) segments of each slot's duty [-], as ``heater`` realises it.
+
+    Parameters
+    ----------
+    duty : sequence of float or ndarray
+        Duty per slot [-].
+    heater : Heater
+        Capability [W] and PWM period [s].
+    slot : float
+        Slot length [s].
+
+    Returns
+    -------
+    list of Segments
+        One list of (duration [s], power [W]) per slot.
+    """
     return [heater.segments(float(d), slot) for d in duty]
 
 
@@ -161,6 +176,18 @@ def hold_core(hold: NDArray[np.bool_], trim: tuple[int, int]) -> NDArray[np.bool
     """The hold slots at least ``trim[0]`` slots after and ``trim[1]`` before its edges.
 
     ``hold`` is cyclic (phase within the period).  A hold that would vanish is returned whole.
+
+    Parameters
+    ----------
+    hold : ndarray of bool
+        The hold slots of one period (:func:`orbit_hold`).
+    trim : (int, int)
+        Slots left out after the hold's start and before its end.
+
+    Returns
+    -------
+    ndarray of bool
+        The trimmed hold (``hold`` itself, copied, when fewer than 3 slots would remain).
     """
     n = hold.size
     core = hold.copy()
@@ -179,6 +206,26 @@ def orbit_profile(
     Also returns the peak: the highest heater temperature at the end of the first segment of a
     slot with duty > 0 (PWM: the switch-off instant) [°C].  The orbit is the one of ``duty``
     (quantised by ``heater``) [-] in slots of ``slot`` [s] on ``model``.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    duty : ndarray
+        Duty per slot [-].
+    heater : Heater
+        Capability [W] and PWM period [s].
+    slot : float
+        Slot length [s].
+
+    Returns
+    -------
+    temperature : ndarray
+        Heater temperature at each slot start [°C].
+    curvature : ndarray
+        Curvature at each slot start [1/m].
+    peak : float
+        The peak heater temperature [°C] (``-inf`` when no slot heats).
     """
     duty = np.asarray([heater.quantise(float(d)) for d in duty])
     per_slot = duty_segments(duty, heater, slot)
@@ -197,7 +244,20 @@ def orbit_profile(
 
 
 def orbit_hold(kappa: Array, hold_fraction: float = 0.05) -> NDArray[np.bool_]:
-    """Slots whose curvature [1/m] lies within ``hold_fraction`` [-] of the span above the min."""
+    """Slots whose curvature [1/m] lies within ``hold_fraction`` [-] of the span above the min.
+
+    Parameters
+    ----------
+    kappa : ndarray
+        Curvature at each slot start [1/m] (:func:`orbit_profile`).
+    hold_fraction : float
+        Fraction of the curvature span above its minimum [-].
+
+    Returns
+    -------
+    ndarray of bool
+        True for the slots of the cold hold.
+    """
     return np.asarray(kappa <= kappa.min() + hold_fraction * (kappa.max() - kappa.min()))
 
 
@@ -220,6 +280,28 @@ def orbit_peak_and_hold(
     the large-radius extreme (and averages the sensor noise over many readings) — without the
     ``trim`` slots at the hold's edges (:func:`hold_core`).  (Not to be confused with
     :func:`controllers.feedforward.orbit_extremes`, the radius extremes of a pulsed gait.)
+
+    Parameters
+    ----------
+    model : ModalModel
+        The nominal design model.
+    duty : ndarray
+        Duty per slot [-].
+    heater : Heater
+        Capability [W] and PWM period [s].
+    slot : float
+        Slot length [s].
+    hold_fraction : float
+        As :func:`orbit_hold` [-].
+    trim : (int, int)
+        As :func:`hold_core` [slots].
+
+    Returns
+    -------
+    y : ndarray, shape (2,)
+        (peak, hold level) heater temperature [°C].
+    hold : ndarray of bool
+        The slots of the (trimmed) cold hold.
     """
     t_start, k_start, peak = orbit_profile(model, duty, heater, slot)
     hold = hold_core(orbit_hold(k_start, hold_fraction), trim)
@@ -232,6 +314,22 @@ def kappa_per_kelvin(model: ModalModel, duty: Array, heater: Heater, slot: float
     The profile above ambient is scaled by ±2 % at the orbit's states of largest and smallest
     curvature; returns (hot, cold).  ``duty`` [-] in slots of ``slot`` [s], realised by
     ``heater``.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    duty : ndarray
+        Duty per slot [-].
+    heater : Heater
+        Capability [W] and PWM period [s].
+    slot : float
+        Slot length [s].
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        (hot, cold) secants [1/(m K)].
     """
     duty = np.asarray([heater.quantise(float(d)) for d in duty])
     per_slot = duty_segments(duty, heater, slot)

@@ -493,6 +493,24 @@ def pi_gait_targets(
 ) -> PIGaitTargets:
     """The nominal orbit of the PI gait whose extremes sit on ``radii`` (small, large) [mm].
 
+    Parameters
+    ----------
+    model : ModalModel
+        The nominal design model.
+    goal : GaitSpec
+        Gait period and slot [s], heater capability [W], PWM period [s], temperature limit [°C].
+    radii : (float, float)
+        The small (hot) and large (cold) radius the orbit's extremes sit on [mm].
+    boost_fraction : float
+        The boost ends when the slowest mode has covered this fraction of its way to its value
+        at the hold power [-].
+
+    Returns
+    -------
+    PIGaitTargets
+        Hold temperature [°C] and power [W], boost threshold and trough temperature [°C], the
+        trough temperature's sensitivity to the heat time [K/s] and the heat time per period [s].
+
     Raises
     ------
     Infeasible
@@ -578,6 +596,12 @@ def design_pi_gait(
     **goal
         ``period``, ``power_max``, ``pwm_period`` or ``temperature_limit`` in place of the
         goal's (:meth:`~controllers.GaitSpec.resolve`).
+
+    Returns
+    -------
+    PIGait
+        The controller: the nominal orbit's targets (:func:`pi_gait_targets`: [°C], [W], [s]),
+        the hold's PI controller and the Kalman filter on the design model.
 
     Raises
     ------
