@@ -50,7 +50,13 @@ class PhysicsCheck:
     reachable_band_mm: tuple[float, float] | None
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready fields (``inf`` as ``None``)."""
+        """JSON-ready fields (``inf`` as ``None``).
+
+        Returns
+        -------
+        dict
+            ``params``, ``reachable``, ``binding``, ``reason``, ``reachable_band_mm`` [mm].
+        """
         from plant import jsonable
 
         out: dict[str, Any] = jsonable(

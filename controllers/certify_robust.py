@@ -61,7 +61,14 @@ class RobustDesign:
     advice: str
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready fields (certificates as :meth:`Certificate.to_dict`)."""
+        """JSON-ready fields (certificates as :meth:`Certificate.to_dict`).
+
+        Returns
+        -------
+        dict
+            ``controller``, ``holds``, ``aim_band_mm`` [mm], ``certificate``, ``tried``,
+            ``what_if``, ``advice``.
+        """
         return {
             "controller": self.controller,
             "holds": self.holds,

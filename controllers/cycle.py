@@ -264,6 +264,11 @@ class CycleRegulator:
         Heating from ambient needs more energy than a periodic cycle; this cycle is solved by
         Newton steps on the exact model so that the gait enters its periodic orbit after one
         cycle, and later errors are model errors only.
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            (power [W], on-time [s]) of the first cycle.
         """
         x0 = np.zeros(self.estimator.model.n_states)
         theta = np.array([self.gait.power, self.gait.on_time])

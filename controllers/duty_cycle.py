@@ -112,7 +112,15 @@ class DutyCycleResult:
     model_bias: dict[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (inf/nan as None, :func:`plant.finite_or_none`)."""
+        """JSON-ready summary (inf/nan as None, :func:`plant.finite_or_none`).
+
+        Returns
+        -------
+        dict
+            ``success``, ``objective``, ``period_s`` [s], ``slot_s`` [s], ``duty`` [-], radii
+            [mm], ``peak_T_C`` [°C], energies [J], ``speed_mm_s`` [mm/s], ``solve_time_s`` [s],
+            and further keys.
+        """
         fin = finite_or_none
         c = self.check
         return {

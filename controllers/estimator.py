@@ -157,7 +157,13 @@ class ModalKalmanFilter:
         )
 
     def curvature(self) -> float:
-        """Estimated curvature [1/m], treating the offset as an ambient shift of every layer."""
+        """Estimated curvature [1/m], treating the offset as an ambient shift of every layer.
+
+        Returns
+        -------
+        float
+            κ [1/m].
+        """
         m = self.model
         temps = m.temperatures(self.x[: self.n], self.last_power)[0] + self.x[-1]
         return float(m.cmap(m.layout.split(temps).nodes))
@@ -274,6 +280,11 @@ class CoolingLog:
         """Fitted temperature at the last recorded reading [°C] (``None`` if too few).
 
         Call once per cooling phase: each call adds the phase's slope to the running average.
+
+        Returns
+        -------
+        float or None
+            The trough temperature [°C], ``None`` with fewer than three readings.
         """
         window = self.readings[-self.samples :]
         free = fit_cooling(window)

@@ -109,6 +109,11 @@ class GaitSpec:
             Field values that replace the scene's (``band_mm``, ``period``, ``power_max``,
             ``temperature_limit``, ``pwm_period``, ``strip_length``); ``None`` keeps the scene's.
 
+        Returns
+        -------
+        GaitSpec
+            The resolved goal.
+
         Raises
         ------
         ValueError
@@ -160,6 +165,11 @@ class GaitSpec:
             (``inf``: none), ``pwm_period`` [s] (0: continuous), ``strip_length`` [m];
             ``None`` keeps the value.
 
+        Returns
+        -------
+        GaitSpec
+            The resolved goal.
+
         Raises
         ------
         ValueError
@@ -190,7 +200,18 @@ class GaitSpec:
         return math.isfinite(self.temperature_limit)
 
     def require_band(self) -> tuple[float, float]:
-        """The band [mm], or a ``ValueError`` saying the scene must state one."""
+        """The band [mm], or a ``ValueError`` saying the scene must state one.
+
+        Returns
+        -------
+        (float, float)
+            (low, high) radius [mm].
+
+        Raises
+        ------
+        ValueError
+            Naming ``control.band_mm`` when the goal has no band.
+        """
         if self.band_mm is None:
             raise ValueError(
                 "control.band_mm: this design needs a radius band [mm]; add band_mm = [low, high]"

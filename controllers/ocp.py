@@ -514,6 +514,11 @@ class DutyOCP:
             Weights of tracking and normalised energy [-].
         d_prev : float
             Duty applied before the horizon (for the move regulariser).
+
+        Returns
+        -------
+        ndarray
+            The parameter vector, in the order the built problem reads it.
         """
         n, S = self.om.n, 2 * self.n_slots
         p = np.zeros(self.n_params)

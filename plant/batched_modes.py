@@ -112,6 +112,17 @@ class StackBatch:
     def from_stacks(cls, stacks: Sequence[ThermalStack]) -> StackBatch:
         """The batch of some :class:`~plant.modes.ThermalStack` (all with the same layer count).
 
+        Parameters
+        ----------
+        stacks : sequence of ThermalStack
+            The stacks, S of them, each with the same number of layers.
+
+        Returns
+        -------
+        StackBatch
+            Thicknesses [m], conductivities [W/(m K)], diffusivities [m²/s] as (S, L) arrays and the
+            face coefficients [W/(m² K)] as (S,) arrays.
+
         Raises
         ------
         ValueError
@@ -256,6 +267,11 @@ class BatchedBasis:
             The layer of each point (the same in every stack).
         local : ndarray, shape (S, J)
             Height of each point above the bottom of its layer [m].
+
+        Returns
+        -------
+        ndarray, shape (S, J, n)
+            The mode shapes at each point (unit ρc-weighted norm, as :mod:`plant.modes`).
         """
         idx = np.asarray(layer, dtype=np.intp)
         arg = self.phases[:, :, idx] + self.wavenumbers[:, :, idx] * local[:, None, :]

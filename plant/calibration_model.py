@@ -109,7 +109,18 @@ class ObservationModel:
         self.maps: dict[tuple[Any, ...], CurvatureMap] = {}
 
     def curvature(self, scene: Scene) -> CurvatureMap:
-        """Curvature map of the scene; the quadrature geometry is reused when it is unchanged."""
+        """Curvature map of the scene; the quadrature geometry is reused when it is unchanged.
+
+        Parameters
+        ----------
+        scene : Scene
+            The scene at the current parameter values.
+
+        Returns
+        -------
+        CurvatureMap
+            κ [1/m] as a function of the node temperatures [°C].
+        """
         layers = scene.layers
         ambient = scene.environment.ambient
         key = (
@@ -126,7 +137,25 @@ class ObservationModel:
         return replace(cmap, layers=tuple(layers))
 
     def thermal(self, scene: Scene, node_z: NDArray[np.float64]) -> ThermalSolution:
-        """The (cached) thermal solution of ``scene`` with curvature nodes at ``node_z`` [m]."""
+        """The (cached) thermal solution of ``scene`` with curvature nodes at ``node_z`` [m].
+
+        Parameters
+        ----------
+        scene : Scene
+            The scene at the current parameter values (without ``[initial]``).
+        node_z : ndarray
+            Curvature quadrature node heights [m].
+
+        Returns
+        -------
+        ThermalSolution
+            Its plant, the steady rises [K] and the transients already computed.
+
+        Raises
+        ------
+        ValueError
+            Naming ``initial`` when the scene has an ``[initial]`` table.
+        """
         key = _thermal_key(scene, node_z)
         if scene.initial is not None:
             # the observations' transients are rises from the heater-off state
@@ -153,7 +182,18 @@ class ObservationModel:
         return entry
 
     def values(self, scene: Scene) -> NDArray[np.float64]:
-        """Model value of every observation (radius [mm], temperatures [°C], curvature [1/m])."""
+        """Model value of every observation (radius [mm], temperatures [°C], curvature [1/m]).
+
+        Parameters
+        ----------
+        scene : Scene
+            The scene at the current parameter values.
+
+        Returns
+        -------
+        ndarray
+            One value per observation, in the observations' order and units.
+        """
         cmap = self.curvature(scene)
         thermal = self.thermal(scene, cmap.z)
         layout = thermal.plant.layout
@@ -186,7 +226,22 @@ class ObservationModel:
     def transient(
         thermal: ThermalSolution, schedule: Schedule, times: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """Rises [K] at every output row at ``times`` [s] under ``schedule`` (cached)."""
+        """Rises [K] at every output row at ``times`` [s] under ``schedule`` (cached).
+
+        Parameters
+        ----------
+        thermal : ThermalSolution
+            The scene's thermal solution (its cache of transients is extended).
+        schedule : Schedule
+            The heater schedule.
+        times : ndarray
+            Output times [s].
+
+        Returns
+        -------
+        ndarray
+            Rises above the heater-off state [K], shape (len(times), output rows).
+        """
         table = thermal.by_schedule.get(schedule)
         if table is None or not np.all(np.isin(times, table[:, 0])):
             plant = thermal.plant

@@ -208,23 +208,70 @@ class ParameterBlock:
     scale: NDArray[np.float64]
 
     def apply(self, data: dict[str, Any], x: NDArray[np.float64]) -> None:  # pragma: no cover
-        """Write the block's internal values ``x`` into the scene dict ``data``."""
+        """Write the block's internal values ``x`` into the scene dict ``data``.
+
+        Parameters
+        ----------
+        data : dict
+            The scene's TOML-structured data, changed in place.
+        x : ndarray
+            The block's internal values.
+        """
         raise NotImplementedError
 
     def physical(self, x: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
-        """The block's physical parameter values for internal values ``x``."""
+        """The block's physical parameter values for internal values ``x``.
+
+        Parameters
+        ----------
+        x : ndarray
+            The block's internal values.
+
+        Returns
+        -------
+        ndarray
+            The physical values, in the parameter's unit (:attr:`units`).
+        """
         raise NotImplementedError
 
     def physical_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Bounds [unit] of the physical values (may be ±inf)."""
+        """Bounds [unit] of the physical values (may be ±inf).
+
+        Returns
+        -------
+        lower, upper : ndarray
+            Bounds of each physical value, in the parameter's unit (±inf: none).
+        """
         raise NotImplementedError  # pragma: no cover
 
     def penalty(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Extra (prior / tie-break) residuals; none by default."""
+        """Extra (prior / tie-break) residuals; none by default.
+
+        Parameters
+        ----------
+        x : ndarray
+            The block's internal values.
+
+        Returns
+        -------
+        ndarray
+            The extra weighted residuals [-] (empty by default).
+        """
         return np.zeros(0)
 
     def jacobian(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """D physical / d x by central differences kept inside the bounds."""
+        """D physical / d x by central differences kept inside the bounds.
+
+        Parameters
+        ----------
+        x : ndarray
+            The block's internal values.
+
+        Returns
+        -------
+        ndarray, shape (n_physical, n_internal)
+            ∂(physical value)/∂x, in the physical unit per internal unit.
+        """
         return central_jacobian(self.physical, x, self.lower, self.upper, rel_step=1e-7)
 
     @property

@@ -151,7 +151,13 @@ class CalibrationReport:
         return self.success and not any(d.flagged for d in self.data)
 
     def to_text(self) -> str:
-        """Human-readable tables: parameters, data, diagnostics, warnings."""
+        """Human-readable tables: parameters, data, diagnostics, warnings.
+
+        Returns
+        -------
+        str
+            The report, lines joined by newlines.
+        """
         lines = [
             f"calibration of scene {self.scene.name!r}: "
             f"{'converged' if self.success else 'FAILED'} (status {self.status}: {self.message})",
@@ -188,7 +194,15 @@ class CalibrationReport:
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable summary (non-finite numbers become ``None``)."""
+        """JSON-serialisable summary (non-finite numbers become ``None``).
+
+        Returns
+        -------
+        dict
+            ``success``, ``status``, ``message``, ``cost`` [-], ``nfev``, ``wall_time_s`` [s],
+            ``condition_number``, ``parameters`` and ``data`` (values in their units), and
+            further keys.
+        """
         num = finite_or_none
         return {
             "success": self.success,

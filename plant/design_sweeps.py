@@ -75,7 +75,13 @@ class DesignSweep:
         return self.columns[key]
 
     def to_dict(self) -> dict[str, Any]:
-        """The columns as JSON-ready lists (``inf`` and NaN become ``None``)."""
+        """The columns as JSON-ready lists (``inf`` and NaN become ``None``).
+
+        Returns
+        -------
+        dict
+            Column name -> list of values (units in the column names).
+        """
         out: dict[str, Any] = jsonable(self.columns)
         return out
 
@@ -100,7 +106,13 @@ class DesignSweep:
             writer.writerow([repr(float(v)) for v in row])
 
     def csv_text(self) -> str:
-        """The CSV of :meth:`to_csv` as a string."""
+        """The CSV of :meth:`to_csv` as a string.
+
+        Returns
+        -------
+        str
+            A header row and one row per scene.
+        """
         buffer = io.StringIO()
         self._write_csv(buffer)
         return buffer.getvalue()

@@ -106,7 +106,20 @@ class HeaterSegments:
 
     @classmethod
     def of(cls, schedule: Schedule, horizon: float) -> HeaterSegments:
-        """The segments of ``schedule`` over [0, ``horizon``] [s]."""
+        """The segments of ``schedule`` over [0, ``horizon``] [s].
+
+        Parameters
+        ----------
+        schedule : Schedule
+            The heater schedule.
+        horizon : float
+            End of the window [s].
+
+        Returns
+        -------
+        HeaterSegments
+            Starts [s] and levels u [-] of the piecewise-constant drive, and ``horizon`` [s].
+        """
         return cls(*schedule_segments(schedule, horizon), horizon)
 
     def until(self, horizon: float) -> HeaterSegments:
@@ -114,6 +127,16 @@ class HeaterSegments:
 
         Equal to ``schedule_segments(schedule, horizon)`` for any positive horizon up to
         :attr:`horizon`.
+
+        Parameters
+        ----------
+        horizon : float
+            End of the window [s] (≤ :attr:`horizon`).
+
+        Returns
+        -------
+        HeaterSegments
+            The leading segments, with ``horizon`` as their horizon [s].
 
         Raises
         ------

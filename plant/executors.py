@@ -131,7 +131,22 @@ class SerialExecutor:
     def map(
         self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
     ) -> list[R]:
-        """``[fn(task) for task in tasks]`` (see :meth:`Executor.map`)."""
+        """``[fn(task) for task in tasks]`` (see :meth:`Executor.map`).
+
+        Parameters
+        ----------
+        fn : callable
+            The task function.
+        tasks : sequence
+            The tasks.
+        progress : callable, optional
+            ``progress(done, total)`` after each chunk.
+
+        Returns
+        -------
+        list
+            ``fn(task)`` of each task, in the tasks' order.
+        """
         size = self.chunk_size or max(1, len(tasks) // 100)
         out: list[R] = []
         for chunk in chunked(tasks, size):
@@ -182,7 +197,22 @@ class ProcessExecutor:
     def map(
         self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
     ) -> list[R]:
-        """``[fn(task) for task in tasks]`` in the worker processes (see :meth:`Executor.map`)."""
+        """``[fn(task) for task in tasks]`` in the worker processes (see :meth:`Executor.map`).
+
+        Parameters
+        ----------
+        fn : callable
+            The task function (picklable).
+        tasks : sequence
+            The tasks (picklable).
+        progress : callable, optional
+            ``progress(done, total)`` as chunks finish.
+
+        Returns
+        -------
+        list
+            ``fn(task)`` of each task, in the tasks' order.
+        """
         from concurrent.futures import as_completed
 
         if not tasks:
@@ -262,7 +292,22 @@ class DaskExecutor:
     def map(
         self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
     ) -> list[R]:
-        """``[fn(task) for task in tasks]`` on the cluster (see :meth:`Executor.map`)."""
+        """``[fn(task) for task in tasks]`` on the cluster (see :meth:`Executor.map`).
+
+        Parameters
+        ----------
+        fn : callable
+            The task function (picklable).
+        tasks : sequence
+            The tasks (picklable).
+        progress : callable, optional
+            ``progress(done, total)`` as chunks finish.
+
+        Returns
+        -------
+        list
+            ``fn(task)`` of each task, in the tasks' order.
+        """
         if not tasks:
             return []
         as_completed = _distributed().as_completed

@@ -116,6 +116,16 @@ class ElasticSystem:
         """(σ⁰_xx, σ⁰_zz) at the quadrature points, shape (2, elements, points) [Pa].
 
         ``theta_nodes`` is θ = T − T_air at the thermal nodes [K].
+
+        Parameters
+        ----------
+        theta_nodes : ndarray
+            θ = T − T_air at the thermal nodes [K].
+
+        Returns
+        -------
+        ndarray, shape (2, elements, points)
+            (σ⁰_xx, σ⁰_zz) [Pa].
         """
         n_el, n_q = self.basis.dx.shape
         theta = (self.interpolation @ theta_nodes).reshape(n_el, n_q)
@@ -129,14 +139,38 @@ class ElasticSystem:
         return out
 
     def outputs(self, theta_nodes: NDArray[np.float64]) -> tuple[float, float]:
-        """Mean curvature [1/m] and end deflection [m] for θ at the thermal nodes [K]."""
+        """Mean curvature [1/m] and end deflection [m] for θ at the thermal nodes [K].
+
+        Parameters
+        ----------
+        theta_nodes : ndarray
+            θ at the thermal nodes [K].
+
+        Returns
+        -------
+        curvature : float
+            Mean curvature over the strip [1/m].
+        deflection : float
+            End deflection [m].
+        """
         stress = self.eigenstress(theta_nodes)
         return float(np.sum(self.mean_weights * stress)), float(
             np.sum(self.deflection_weights * stress)
         )
 
     def displacement(self, theta_nodes: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Displacement DOFs [m] for θ at the thermal nodes [K] (a full solve)."""
+        """Displacement DOFs [m] for θ at the thermal nodes [K] (a full solve).
+
+        Parameters
+        ----------
+        theta_nodes : ndarray
+            θ at the thermal nodes [K].
+
+        Returns
+        -------
+        ndarray
+            The displacement degrees of freedom [m] (clamped ones 0).
+        """
         fem, _ = scikit_fem()
 
         stress = self.eigenstress(theta_nodes)
@@ -152,7 +186,20 @@ class ElasticSystem:
     def curvature_profile(
         self, theta_nodes: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Element centres along the strip [m] and the curvature there [1/m]."""
+        """Element centres along the strip [m] and the curvature there [1/m].
+
+        Parameters
+        ----------
+        theta_nodes : ndarray
+            θ at the thermal nodes [K].
+
+        Returns
+        -------
+        x : ndarray
+            Element centres along the strip [m].
+        curvature : ndarray
+            The curvature there [1/m].
+        """
         return self.profile_x, np.asarray(self.profile @ self.displacement(theta_nodes))
 
 

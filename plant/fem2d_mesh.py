@@ -177,7 +177,23 @@ class Fem2dSettings:
             raise ValueError(f"length must be positive [m], got {self.length!r}")
 
     def poisson(self, n_layers: int) -> NDArray[np.float64]:
-        """Poisson's ratio of each of ``n_layers`` layers [-]."""
+        """Poisson's ratio of each of ``n_layers`` layers [-].
+
+        Parameters
+        ----------
+        n_layers : int
+            Layers of the stack.
+
+        Returns
+        -------
+        ndarray
+            ν of each layer [-].
+
+        Raises
+        ------
+        ValueError
+            Naming ``poisson_ratio`` outside (−1, 0.5).
+        """
         nu = np.broadcast_to(np.asarray(self.poisson_ratio, dtype=float), (n_layers,)).copy()
         if np.any(nu <= -1.0) or np.any(nu >= 0.5):
             raise ValueError(f"poisson_ratio must lie in (-1, 0.5), got {self.poisson_ratio!r}")

@@ -209,7 +209,18 @@ class ThermalProblem:
         self._initial: _Lru[tuple[int, bool, bytes], InitialError] = _Lru(_NODES_PER_PROBLEM)
 
     def pool(self, size: int) -> ModalBasis:
-        """The first ``size`` modes of the stack (:func:`plant.modes.modal_basis`)."""
+        """The first ``size`` modes of the stack (:func:`plant.modes.modal_basis`).
+
+        Parameters
+        ----------
+        size : int
+            Modes in the pool.
+
+        Returns
+        -------
+        ModalBasis
+            The pool (shared between problems of the same stack).
+        """
         return _POOLS.get((self._stack_key, int(size)), lambda: modal_basis(self.stack, size))
 
     def plant(
@@ -220,6 +231,26 @@ class ThermalProblem:
         Reused for the same pool values (a pool of this problem's stack, e.g. :meth:`pool` or a
         shared basis of a scene sweep).  The plant carries ``scene`` (the caller's schedule and
         tolerance).
+
+        Parameters
+        ----------
+        scene : Scene
+            The caller's scene (of this problem).
+        n_modes : int
+            Modes kept.
+        correction : bool
+            The static correction.
+        points : int
+            Gauss points per active layer.
+        pool : ModalBasis
+            A pool of this problem's stack with at least ``n_modes`` modes.
+
+        Returns
+        -------
+        plant : Plant
+            The Wiener plant.
+        terms : NodeTerms
+            Its radius-bound terms at the curvature nodes.
         """
 
         def make(owner: Scene) -> tuple[Plant, NodeTerms]:
@@ -238,6 +269,18 @@ class ThermalProblem:
         """:func:`plant.quadrature_check.quadrature_nodes` of ``points`` on ``pool``, reused.
 
         ``pool``: a pool of this problem's stack (keyed by its values).
+
+        Parameters
+        ----------
+        points : int
+            Gauss points per active layer.
+        pool : ModalBasis
+            The pool.
+
+        Returns
+        -------
+        PoolNodes
+            The nodes [m] and the pool's shapes there.
         """
         key = (int(points), _pool_key(pool))
         return self._nodes.get(key, lambda: quadrature_nodes(self.scene, pool, points))
@@ -246,6 +289,20 @@ class ThermalProblem:
         """:class:`plant.modal_error.InitialError` of ``n_modes`` on ``pool``, reused.
 
         Schedule-independent except on an orbit, whose schedule is part of the problem's key.
+
+        Parameters
+        ----------
+        pool : ModalBasis
+            The pool.
+        n_modes : int
+            Modes kept.
+        correction : bool
+            The static correction.
+
+        Returns
+        -------
+        InitialError
+            The initial-state error terms.
         """
         key = (int(n_modes), bool(correction), _pool_key(pool))
         return self._initial.get(key, lambda: InitialError(self.scene, pool, n_modes, correction))

@@ -85,7 +85,14 @@ class LadderDecision:
     checks: tuple[dict[str, Any], ...] = field(default_factory=tuple)
 
     def to_info(self) -> dict[str, Any]:
-        """The record that goes into ``Result.info["ladder"]`` (plain values)."""
+        """The record that goes into ``Result.info["ladder"]`` (plain values).
+
+        Returns
+        -------
+        dict
+            ``model``, ``reason``, ``temperature_error_K`` [K], ``curvature_end_effect`` [-],
+            ``inside_map``, ``checks`` and ``map_source``.
+        """
         return {
             "model": self.model,
             "reason": self.reason,

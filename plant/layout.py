@@ -91,14 +91,48 @@ class OutputLayout:
         return rows
 
     def split(self, temps: ArrayLike) -> OutputGroups:
-        """Split temperatures over all rows (last axis of length :attr:`size`) into groups."""
+        """Split temperatures over all rows (last axis of length :attr:`size`) into groups.
+
+        Parameters
+        ----------
+        temps : array_like
+            Temperatures [°C] (or rises [K]), last axis of length :attr:`size`.
+
+        Returns
+        -------
+        OutputGroups
+            ``heater`` (...), ``profile`` (..., m) and ``nodes`` (..., q), in the unit of ``temps``.
+
+        Raises
+        ------
+        ValueError
+            If the last axis is not :attr:`size` long.
+        """
         arr = np.asarray(temps, dtype=float)
         if arr.shape[-1] != self.size:
             raise ValueError(f"expected {self.size} output rows on the last axis, got {arr.shape}")
         return OutputGroups(arr[..., self.heater], arr[..., self.profile], arr[..., self.nodes])
 
     def split_dense(self, temps: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Split temperatures over the :attr:`dense` rows (last axis) into (heater, nodes)."""
+        """Split temperatures over the :attr:`dense` rows (last axis) into (heater, nodes).
+
+        Parameters
+        ----------
+        temps : array_like
+            Temperatures [°C] (or rises [K]), last axis of length 1 + :attr:`n_nodes`.
+
+        Returns
+        -------
+        heater : ndarray
+            Shape (...), in the unit of ``temps``.
+        nodes : ndarray
+            Shape (..., q).
+
+        Raises
+        ------
+        ValueError
+            If the last axis is not 1 + :attr:`n_nodes` long.
+        """
         arr = np.asarray(temps, dtype=float)
         if arr.shape[-1] != 1 + self.n_nodes:
             raise ValueError(

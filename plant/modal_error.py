@@ -276,7 +276,20 @@ class SwitchMemory:
         self.table = memo + self.jumps[:, None]  # just after, that switch included
 
     def at(self, t: ArrayLike, columns: ArrayLike | None = None) -> NDArray[np.float64]:
-        """The memory [-] at times ``t``, shape (len(t), len(columns)) (default: every rate)."""
+        """The memory [-] at times ``t``, shape (len(t), len(columns)) (default: every rate).
+
+        Parameters
+        ----------
+        t : array_like
+            Times [s].
+        columns : array_like of int, optional
+            Which rates.
+
+        Returns
+        -------
+        ndarray, shape (len(t), len(columns))
+            The memory [-].
+        """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         cols = np.arange(self.rates.size) if columns is None else np.asarray(columns, dtype=int)
         s = self.starts
@@ -425,6 +438,20 @@ class InitialError:
 
         Returns (Zₙ(zᵢ) cₙ of the pool's dropped modes (r, p) [K]; the rest's factor of
         e^{−μ_{N+1} t} (p,) [K]; the rest's factor of √g(t) (p,) [K s^½]).
+
+        Parameters
+        ----------
+        z : array_like
+            Heights [m].
+
+        Returns
+        -------
+        explicit : ndarray, shape (r, p)
+            Zₙ(zᵢ) cₙ of the pool's dropped modes [K].
+        rest_exp : ndarray, shape (p,)
+            The rest's factor of e^{−μ_{N+1} t} [K].
+        rest_sqrt : ndarray, shape (p,)
+            The rest's factor of √g(t) [K s^-½].
         """
         zz = np.atleast_1d(np.asarray(z, dtype=float))
         key = zz.tobytes()
@@ -459,6 +486,20 @@ class InitialError:
 
         At t ≤ 0 all three are 0 with the correction (the model is exact there); without it the
         first is 1 and the second 1 (ρ_P, exact), the third 0.
+
+        Parameters
+        ----------
+        t : array_like
+            Times [s].
+
+        Returns
+        -------
+        signed : ndarray, shape (m, r)
+            e^{−μₙ t} − mₙ e^{−μ_{N+1} t} [-].
+        slow : ndarray, shape (m,)
+            e^{−μ_{N+1} t} [-].
+        root_g : ndarray, shape (m,)
+            √g(t) [s^½].
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         pos = np.maximum(tt, 0.0)

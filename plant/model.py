@@ -258,6 +258,11 @@ class Plant:
         basis : ModalBasis, optional
             A precomputed basis of the scene's stack with at least ``n_modes`` modes (it is
             truncated; its stack is used, so the stack is not built again).
+
+        Returns
+        -------
+        Plant
+            The modal Wiener plant of ``scene``.
         """
         scene = load_scene(scene)
         check_one_d(scene, "plant.Plant.build")  # a strip the 1-D model is wrong for
@@ -331,6 +336,11 @@ class Plant:
         ----------
         temps : array_like, shape (m, p)
             Absolute temperatures [°C] at all ``z_outputs`` rows for m samples.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``T_heater`` [°C], ``T_max`` [°C] and ``curvature`` [1/m], each shape (m,).
         """
         groups = self.layout.split(np.atleast_2d(np.asarray(temps, dtype=float)))
         return {
@@ -358,6 +368,11 @@ class Plant:
         from_initial : bool
             Start from the scene's ``[initial]`` state (default); False starts from the
             heater-off steady state (what :func:`response_time` measures from).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``T_heater`` [°C], ``T_max`` [°C] and ``curvature`` [1/m] at each time of ``t``.
         """
         feed = self.feedthrough if self.static_correction else None
         profile = self.layout.profile
@@ -441,6 +456,16 @@ class Plant:
         """Steady heater temperature [°C], ``T_max`` [°C] and curvature [1/m] at constant u.
 
         Uses the exact steady profile (independent of the truncation).
+
+        Parameters
+        ----------
+        u : float
+            Heater level, fraction of ``heater.power`` [-].
+
+        Returns
+        -------
+        dict of str to float
+            ``T_heater`` [°C], ``T_max`` [°C], ``curvature`` [1/m].
         """
         stack = self.basis.stack
         theta = steady_profile(stack, self.scene.heater.interface, self.z_outputs)
@@ -449,7 +474,20 @@ class Plant:
         return {key: float(val[0]) for key, val in out.items()}
 
     def simulate(self, schedule: Schedule | None = None, times: ArrayLike | None = None) -> Result:
-        """Simulate a schedule (default: the scene's) at ``times`` (default: the scene's grid)."""
+        """Simulate a schedule (default: the scene's) at ``times`` (default: the scene's grid).
+
+        Parameters
+        ----------
+        schedule : Schedule, optional
+            The heater schedule (default: the scene's).
+        times : array_like, optional
+            Output times [s] (default: ``scene.simulation.times``).
+
+        Returns
+        -------
+        Result
+            ``T_heater``, ``T_max`` [°C] and ``curvature`` [1/m] at the times, and ``info``.
+        """
         start = time.perf_counter()
         t = self.scene.simulation.times if times is None else np.asarray(times, dtype=float)
         return self.run(simulation_segments(self.scene, t, schedule), t, start)
@@ -469,6 +507,11 @@ class Plant:
         start : float, optional
             ``time.perf_counter()`` at which the call began (``info["wall_time_s"]`` counts
             from there; default now).
+
+        Returns
+        -------
+        Result
+            The outputs at ``t`` (``T_heater``, ``T_max`` [°C], ``curvature`` [1/m]) and ``info``.
         """
         begun = time.perf_counter() if start is None else start
         out = self.respond(segments.starts, segments.levels, t)

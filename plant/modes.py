@@ -103,7 +103,21 @@ class ThermalStack:
 
     @classmethod
     def from_layers(cls, layers: Sequence[Layer], environment: Environment) -> ThermalStack:
-        """Stack from scene layers and environment."""
+        """Stack from scene layers and environment.
+
+        Parameters
+        ----------
+        layers : sequence of Layer
+            Bottom to top: thickness [m], conductivity [W/(m K)], diffusivity [m²/s], contact
+            resistance [m² K/W].
+        environment : Environment
+            Face coefficients [W/(m² K)].
+
+        Returns
+        -------
+        ThermalStack
+            The stack.
+        """
         return cls(
             thickness=np.array([layer.thickness for layer in layers]),
             conductivity=np.array([layer.conductivity for layer in layers]),
@@ -115,7 +129,18 @@ class ThermalStack:
 
     @classmethod
     def from_scene(cls, scene: Scene) -> ThermalStack:
-        """Stack of a :class:`~plant.scene.Scene`."""
+        """Stack of a :class:`~plant.scene.Scene`.
+
+        Parameters
+        ----------
+        scene : Scene
+            The scene.
+
+        Returns
+        -------
+        ThermalStack
+            :meth:`from_layers` of its layers and environment.
+        """
         return cls.from_layers(scene.layers, scene.environment)
 
     @property
@@ -150,7 +175,23 @@ class ThermalStack:
         return float(np.sum(self.thickness / np.sqrt(self.diffusivity)))
 
     def layer_of(self, z: ArrayLike) -> NDArray[np.int64]:
-        """Index of the layer containing each z (a boundary belongs to the layer above it)."""
+        """Index of the layer containing each z (a boundary belongs to the layer above it).
+
+        Parameters
+        ----------
+        z : array_like
+            Heights [m] in [0, total thickness].
+
+        Returns
+        -------
+        ndarray of int
+            The layer of each height (0 = bottom), shaped as ``z``.
+
+        Raises
+        ------
+        ValueError
+            If a height lies outside the stack.
+        """
         zz = np.asarray(z, dtype=float)
         edges = self.boundaries
         if np.any(zz < -1e-12 * edges[-1]) or np.any(zz > edges[-1] * (1 + 1e-12)):
@@ -334,7 +375,18 @@ class ModalBasis:
         return int(self.rates.size)
 
     def shapes(self, z: ArrayLike) -> NDArray[np.float64]:
-        """Zₙ(z) at heights ``z`` [m]; shape ``(len(z), n_modes)``."""
+        """Zₙ(z) at heights ``z`` [m]; shape ``(len(z), n_modes)``.
+
+        Parameters
+        ----------
+        z : array_like
+            Heights [m].
+
+        Returns
+        -------
+        ndarray, shape (len(z), n_modes)
+            The shapes (unit ρc-weighted norm).
+        """
         zz = np.atleast_1d(np.asarray(z, dtype=float))
         layer = self.stack.layer_of(zz)
         local = zz - self.stack.boundaries[layer]
@@ -342,7 +394,23 @@ class ModalBasis:
         return (self.coefficients[:, layer] * np.sin(arg)).T
 
     def truncate(self, n_modes: int) -> ModalBasis:
-        """The first ``n_modes`` modes of this basis."""
+        """The first ``n_modes`` modes of this basis.
+
+        Parameters
+        ----------
+        n_modes : int
+            Modes kept, 1 … :attr:`n_modes`.
+
+        Returns
+        -------
+        ModalBasis
+            The truncated basis (same stack).
+
+        Raises
+        ------
+        ValueError
+            If ``n_modes`` is out of range.
+        """
         if not 1 <= n_modes <= self.n_modes:
             raise ValueError(f"n_modes must lie in 1..{self.n_modes}, got {n_modes}")
         return ModalBasis(

@@ -143,6 +143,11 @@ class ReferenceMesh:
         ----------
         h_bottom, h_top : float
             Convection coefficients of the bottom and top faces [W/(m² K)].
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix
+            K [W/(m² K)], one row per node.
         """
         g = self.conductance
         diag = np.zeros(self.nodes)

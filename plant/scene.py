@@ -248,7 +248,18 @@ class Scene:
         return float(self.boundaries[self.heater.interface])
 
     def with_schedule(self, schedule: Schedule) -> Scene:
-        """A copy of the scene with another heater schedule."""
+        """A copy of the scene with another heater schedule.
+
+        Parameters
+        ----------
+        schedule : Schedule
+            The new heater schedule.
+
+        Returns
+        -------
+        Scene
+            The copy.
+        """
         return replace(self, heater=replace(self.heater, schedule=schedule))
 
 

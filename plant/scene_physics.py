@@ -204,7 +204,14 @@ class InitialState:
     z: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``[initial]`` table of this state."""
+        """The ``[initial]`` table of this state.
+
+        Returns
+        -------
+        dict
+            ``{"orbit": True}``, ``{"temperature": T}``, ``{"layers": [...]}`` or ``{"z": [...],
+            "temperature": [...]}`` (temperatures [°C], heights [m]).
+        """
         if self.kind == "orbit":
             return {"orbit": True}
         if self.kind == "uniform":

@@ -52,7 +52,18 @@ class LayerFields:
     shrink_scale: NDArray[np.float64]
 
     def take(self, rows: NDArray[np.intp] | slice) -> LayerFields:
-        """The fields of stacks ``rows``."""
+        """The fields of stacks ``rows``.
+
+        Parameters
+        ----------
+        rows : ndarray of int or slice
+            Which stacks.
+
+        Returns
+        -------
+        LayerFields
+            The same fields (their units) for those stacks.
+        """
         return LayerFields(*(np.asarray(getattr(self, f))[rows] for f in self.__dataclass_fields__))
 
 

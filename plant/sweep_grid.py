@@ -225,7 +225,18 @@ class SceneTable:
         return int(self.power.size)
 
     def take(self, rows: slice) -> SceneTable:
-        """The table of scenes ``rows``."""
+        """The table of scenes ``rows``.
+
+        Parameters
+        ----------
+        rows : slice
+            Which scenes.
+
+        Returns
+        -------
+        SceneTable
+            The same columns (their units) for those scenes.
+        """
         return SceneTable(
             self.base,
             self.fields.take(rows),

@@ -66,6 +66,18 @@ class HeatingResponse:
         """T [°C] at the nodes of scenes ``rows`` at times ``t`` (shape (len(rows), m)) [s].
 
         Returns shape (len(rows), m, J).
+
+        Parameters
+        ----------
+        t : ndarray, shape (len(rows), m)
+            Times of each scene [s].
+        rows : ndarray of int
+            Which scenes.
+
+        Returns
+        -------
+        ndarray, shape (len(rows), m, J)
+            T [°C] at the J nodes.
         """
         rates = self.rates[rows]
         # a mode whose e^{-μ t} is below e^{-40} at every requested time adds less than 1e-17

@@ -83,7 +83,13 @@ class UncertainRange:
     relative: bool = False
 
     def as_toml(self) -> list[float] | dict[str, list[float]]:
-        """The TOML value of this entry (``[low, high]`` or ``{ factor = [low, high] }``)."""
+        """The TOML value of this entry (``[low, high]`` or ``{ factor = [low, high] }``).
+
+        Returns
+        -------
+        list of float or dict
+            ``[low, high]`` in the key's unit, or ``{"factor": [low, high]}`` [-].
+        """
         pair = [self.low, self.high]
         return {"factor": pair} if self.relative else pair
 
