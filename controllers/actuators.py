@@ -44,14 +44,38 @@ class Heater:
             raise ValueError(f"Heater.resolution must be >= 0, got {self.resolution!r}")
 
     def quantise(self, duty: float) -> float:
-        """Clip a duty to [0, 1] and round it to the PWM resolution."""
+        """Clip a duty to [0, 1] and round it to the PWM resolution.
+
+        Parameters
+        ----------
+        duty : float
+            The asked duty [-] (non-finite: 0).
+
+        Returns
+        -------
+        float
+            The duty in [0, 1] on the PWM grid [-].
+        """
         d = min(1.0, max(0.0, float(duty))) if math.isfinite(duty) else 0.0
         if self.resolution:
             d = round(d * self.resolution) / self.resolution
         return d
 
     def segments(self, duty: float, slot: float) -> list[tuple[float, float]]:
-        """Power segments (duration [s], power [W]) that realise ``duty`` over one slot."""
+        """Power segments (duration [s], power [W]) that realise ``duty`` over one slot.
+
+        Parameters
+        ----------
+        duty : float
+            Duty of the slot [-] (quantised first).
+        slot : float
+            Slot length [s].
+
+        Returns
+        -------
+        list of (float, float)
+            (duration [s], power [W]) pieces, zero-length ones left out.
+        """
         d = self.quantise(duty)
         if self.pwm_period == 0.0:
             return [(slot, d * self.power_max)]
@@ -92,7 +116,18 @@ class HeaterSensor:
         self._rng = np.random.default_rng(self.seed)
 
     def read(self, true_temperature: float) -> float | None:
-        """One sample [°C] of the true heater-plane temperature, or ``None`` if dropped."""
+        """One sample [°C] of the true heater-plane temperature, or ``None`` if dropped.
+
+        Parameters
+        ----------
+        true_temperature : float
+            The heater-plane temperature [°C].
+
+        Returns
+        -------
+        float or None
+            The reading [°C] (bias and noise added), ``None`` when the sample is lost.
+        """
         if self.dropout and self._rng.random() < self.dropout:
             return None
         return float(true_temperature + self.bias + self.noise * self._rng.standard_normal())

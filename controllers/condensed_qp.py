@@ -68,7 +68,20 @@ class DutyProblem(Protocol):
     settings: Any
 
     def par(self, P: Any, key: str) -> Any:
-        """The block ``key`` of the parameter vector ``P``."""
+        """The block ``key`` of the parameter vector ``P``.
+
+        Parameters
+        ----------
+        P : array_like
+            The parameter vector (:meth:`controllers.ocp.DutyOCP.parameters`).
+        key : str
+            The block's name.
+
+        Returns
+        -------
+        ndarray
+            That block of ``P`` (its unit).
+        """
 
 
 __all__ = ["CondensedResult", "GaussNewtonSQP"]
@@ -258,6 +271,20 @@ class CondensedModel:
 
         Keys: ``kappa`` (2N,) [1/m], ``t_heat`` (N,) [°C], ``states`` (N + 1, n) and, with
         ``jacobians``, ``dkappa`` (2N, N) [1/m] and ``dt_heat`` (N, N) [K] by the duties.
+
+        Parameters
+        ----------
+        d : ndarray
+            Duties of the N slots [-].
+        P : ndarray
+            The parameter vector.
+        jacobians : bool
+            Also the derivatives by the duties.
+
+        Returns
+        -------
+        dict of str to ndarray
+            The keys above (and the intermediate terms the Lagrangian's curvature needs).
         """
         ocp, om, N = self.ocp, self.ocp.om, self.ocp.n_slots
         p_max = float(ocp.par(P, "p_max")[0])
@@ -435,6 +462,20 @@ class GaussNewtonSQP:
         cₛ collects the row multipliers ``lam`` (negative ones as zero) of the band and reach
         rows of sample s and the tracking residual's 2 rₛ ∂rₛ/∂κₛ; the heater rows' weight is
         λ_T / 10 K.
+
+        Parameters
+        ----------
+        terms : dict
+            The problem's scaled terms (``scales``: κ scale [1/m], tracking weight, reach rows).
+        lam : ndarray
+            Row multipliers of the last QP.
+
+        Returns
+        -------
+        curvature_weight : ndarray, shape (2N,)
+            cₛ per sample.
+        heater_weight : ndarray, shape (N,)
+            The weight of each slot's heater-temperature row [1/K].
         """
         S = 2 * self.n_slots
         ks, w_t, e_small, e_large = terms["scales"]
@@ -453,6 +494,20 @@ class GaussNewtonSQP:
 
         The rounded kinks' second derivative (through ∇Tₛ ∇Tₛᵀ) and, for PWM, the slot map's
         (:meth:`_state_curvature`).
+
+        Parameters
+        ----------
+        ev : dict of str to ndarray
+            :meth:`CondensedModel.evaluate` at the current duties.
+        weight : ndarray, shape (2N,)
+            cₛ (:meth:`curvature_weights`).
+        lam_t : ndarray, shape (N,)
+            Heater-row weights.
+
+        Returns
+        -------
+        ndarray, shape (N, N)
+            The curvature term of the Lagrangian's Hessian by the duties.
         """
         dtemps = ev["dtemps"]
         scaled = dtemps * (weight[:, None] * ev["d2kappa_dT2"])[:, None, :]
@@ -552,6 +607,20 @@ class GaussNewtonSQP:
         (``inf``); band rows outside the mask get ``inf`` here (they are trivially met and would
         only duplicate the slacks' bounds).  BLAS runs single-threaded meanwhile
         (:func:`_one_blas_thread`).
+
+        Parameters
+        ----------
+        params : ndarray
+            The parameter vector.
+        z0 : ndarray
+            Start: duties [-] and slacks.
+        upper : ndarray
+            Upper bound of each constraint row (0 or ``inf``).
+
+        Returns
+        -------
+        CondensedResult
+            Duties, slacks, status and iteration counts.
         """
         with _one_blas_thread():
             return self._iterate(params, z0, upper)

@@ -201,6 +201,11 @@ class CycleRegulator:
         During start-up the next re-plan aims at the new targets; afterwards the knobs step by
         S⁻¹·(hot, cold) at once (from the current slot on), so the integral law does not have to
         learn the new targets.
+
+        Parameters
+        ----------
+        hot, cold : float
+            Added to the peak and the trough target [K].
         """
         delta = np.array([hot, cold])
         self.shift = self.shift + delta
@@ -242,6 +247,20 @@ class CycleRegulator:
         """Model prediction of (peak, trough) [°C] for one cycle from modal state ``x0``.
 
         ``offset`` [K] is added to both (default: the filter's current offset estimate).
+
+        Parameters
+        ----------
+        x0 : ndarray
+            Modal state at the cycle's start.
+        theta : ndarray, shape (2,)
+            Knobs (power [W], on-time [s]).
+        offset : float, optional
+            Temperature offset [K].
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            (peak, trough) heater temperature [°C].
         """
         model = self.estimator.model
         power, on_time = float(theta[0]), float(theta[1])
@@ -366,7 +385,20 @@ class CycleRegulator:
         self.predicted = self.predict(x_now, self.theta)
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty for the slot starting at ``t`` [s]."""
+        """Duty for the slot starting at ``t`` [s].
+
+        Parameters
+        ----------
+        t : float
+            Slot start [s].
+        measurement : float or None
+            Heater reading [°C] at ``t`` (``None``: lost).
+
+        Returns
+        -------
+        float
+            Duty for the slot [-].
+        """
         self.estimator.correct(measurement)
         period, slot = self.gait.period, self.sample_time
         if self.cycle_starts and t >= self.cycle_starts[-1] + float(self.theta[1]) + slot:

@@ -63,7 +63,18 @@ class ModalModel:
         return int(self.rates.size)
 
     def decay(self, duration: float) -> NDArray[np.float64]:
-        """Diagonal of the state transition over ``duration`` [s]: e^(−μ·duration) per mode."""
+        """Diagonal of the state transition over ``duration`` [s]: e^(−μ·duration) per mode.
+
+        Parameters
+        ----------
+        duration : float
+            Time [s].
+
+        Returns
+        -------
+        ndarray
+            e^(−μₙ·duration) per mode [-].
+        """
         return np.exp(-self.rates * duration)
 
     @property
@@ -73,7 +84,22 @@ class ModalModel:
         return self.c[row], float(self.d[row])
 
     def advance(self, x: NDArray[np.float64], duration: float, power: float) -> NDArray[np.float64]:
-        """State after ``duration`` [s] at constant ``power`` [W] (exact)."""
+        """State after ``duration`` [s] at constant ``power`` [W] (exact).
+
+        Parameters
+        ----------
+        x : ndarray
+            Modal state.
+        duration : float
+            Time [s].
+        power : float
+            Heater power [W].
+
+        Returns
+        -------
+        ndarray
+            The modal state after ``duration``.
+        """
         decay = self.decay(duration)
         equilibrium = self.gain_per_watt * power / self.rates
         return equilibrium + (x - equilibrium) * decay
@@ -81,7 +107,20 @@ class ModalModel:
     def run(
         self, x: NDArray[np.float64], segments: Sequence[tuple[float, float]]
     ) -> NDArray[np.float64]:
-        """State after a sequence of (duration [s], power [W]) segments."""
+        """State after a sequence of (duration [s], power [W]) segments.
+
+        Parameters
+        ----------
+        x : ndarray
+            Modal state at the start.
+        segments : sequence of (float, float)
+            (duration [s], power [W]) pieces.
+
+        Returns
+        -------
+        ndarray
+            The modal state at the end.
+        """
         for duration, power in segments:
             x = self.advance(x, duration, power)
         return x
@@ -92,6 +131,18 @@ class ModalModel:
         """Temperatures [°C] at the plant's output heights for state(s) ``x`` (..., n).
 
         ``power`` is the input's left limit (feedthrough of the static correction).
+
+        Parameters
+        ----------
+        x : ndarray
+            Modal state(s), shape (n,) or (m, n).
+        power : float or ndarray
+            Heater power just before [W], per state.
+
+        Returns
+        -------
+        ndarray, shape (m, rows)
+            Temperatures [°C] at the output rows.
         """
         xs = np.atleast_2d(x)
         p = np.broadcast_to(np.asarray(power, dtype=float), xs.shape[:1])
@@ -103,20 +154,67 @@ class ModalModel:
         """Heater-plane temperature [°C] for state(s) ``x`` (..., n), shape (m,).
 
         ``power`` [W] is the input's left limit, as in :meth:`temperatures`.
+
+        Parameters
+        ----------
+        x : ndarray
+            Modal state(s), shape (n,) or (m, n).
+        power : float or ndarray
+            Heater power just before [W].
+
+        Returns
+        -------
+        ndarray, shape (m,)
+            Heater-plane temperature [°C].
         """
         return self.layout.split(self.temperatures(x, power)).heater
 
     def outputs(self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0) -> Outputs:
-        """Heater temperature, maximum temperature and curvature for state(s) ``x``."""
+        """Heater temperature, maximum temperature and curvature for state(s) ``x``.
+
+        Parameters
+        ----------
+        x : ndarray
+            Modal state(s), shape (n,) or (m, n).
+        power : float or ndarray
+            Heater power just before [W].
+
+        Returns
+        -------
+        Outputs
+            ``T_heater``, ``T_max`` [°C] and ``curvature`` [1/m], each shape (m,).
+        """
         out = self.plant.outputs(self.temperatures(x, power))
         return Outputs(T_heater=out["T_heater"], T_max=out["T_max"], curvature=out["curvature"])
 
     def steady_state(self, power: float) -> NDArray[np.float64]:
-        """Modal state at steady state under constant ``power`` [W]."""
+        """Modal state at steady state under constant ``power`` [W].
+
+        Parameters
+        ----------
+        power : float
+            Heater power [W].
+
+        Returns
+        -------
+        ndarray
+            The steady modal state bₙ P / μₙ.
+        """
         return self.gain_per_watt * power / self.rates
 
     def periodic_start(self, segments: Sequence[tuple[float, float]]) -> NDArray[np.float64]:
-        """State at the start of the periodic steady state of a repeated segment sequence."""
+        """State at the start of the periodic steady state of a repeated segment sequence.
+
+        Parameters
+        ----------
+        segments : sequence of (float, float)
+            (duration [s], power [W]) pieces of one period.
+
+        Returns
+        -------
+        ndarray
+            The modal state at the start of each period on the periodic orbit.
+        """
         period = sum(length for length, _ in segments)
         forced = self.run(np.zeros(self.n_states), segments)
         return forced / -np.expm1(-self.rates * period)

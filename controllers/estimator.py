@@ -131,6 +131,16 @@ class ModalKalmanFilter:
         """Measurement update with a heater-plane reading [°C] (``None``: dropped, skip).
 
         Returns the innovation (reading minus prediction) [K], or ``None`` for a lost sample.
+
+        Parameters
+        ----------
+        measurement : float or None
+            Heater-plane reading [°C].
+
+        Returns
+        -------
+        float or None
+            The innovation [K], ``None`` for a lost sample.
         """
         if measurement is None or not np.isfinite(measurement):
             return None
@@ -139,7 +149,13 @@ class ModalKalmanFilter:
         return innovation
 
     def predict(self, segments: Sequence[tuple[float, float]]) -> None:
-        """Time update over the (duration [s], power [W]) segments applied during the slot."""
+        """Time update over the (duration [s], power [W]) segments applied during the slot.
+
+        Parameters
+        ----------
+        segments : sequence of (float, float)
+            (duration [s], power [W]) pieces of the slot.
+        """
         self.x[: self.n] = self.model.run(self.x[: self.n], segments)
         if segments:
             self.last_power = float(segments[-1][1])
@@ -267,7 +283,17 @@ class CoolingLog:
         self.phases = 0
 
     def record(self, estimator: ModalKalmanFilter, measurement: float | None, slot: float) -> None:
-        """Add the reading at a slot start of the cooling phase [°C] (``None`` if lost)."""
+        """Add the reading at a slot start of the cooling phase [°C] (``None`` if lost).
+
+        Parameters
+        ----------
+        estimator : ModalKalmanFilter
+            The filter (its state when cooling began, its model).
+        measurement : float or None
+            The reading [°C].
+        slot : float
+            Slot length [s].
+        """
         model = estimator.model
         if self._state is None:
             self._state = estimator.x[:-1].copy()

@@ -180,7 +180,23 @@ class GaitSpec:
         return spec.replace(**overrides)
 
     def replace(self, **changes: Any) -> GaitSpec:
-        """A copy with the non-None ``changes`` applied (validated like the constructor)."""
+        """A copy with the non-None ``changes`` applied (validated like the constructor).
+
+        Parameters
+        ----------
+        **changes
+            Field values (``None``: keep).
+
+        Returns
+        -------
+        GaitSpec
+            The copy (``self`` when nothing changes).
+
+        Raises
+        ------
+        ValueError
+            An unknown field, or a value out of range (naming the field).
+        """
         given = {name: value for name, value in changes.items() if value is not None}
         unknown = sorted(set(given) - _FIELDS)
         if unknown:
@@ -220,7 +236,18 @@ class GaitSpec:
         return self.band_mm
 
     def heater(self, power_max: float | None = None) -> Heater:
-        """The heater this goal drives (``power_max`` [W] overrides the capability)."""
+        """The heater this goal drives (``power_max`` [W] overrides the capability).
+
+        Parameters
+        ----------
+        power_max : float, optional
+            Heater capability [W] (default: the goal's).
+
+        Returns
+        -------
+        Heater
+            Capability [W] and PWM period [s].
+        """
         return Heater(self.power_max if power_max is None else power_max, self.pwm_period)
 
 

@@ -284,7 +284,18 @@ class MPCState:
 
     @classmethod
     def start(cls, design: MPCDesign) -> MPCState:
-        """The state at the start of a run: ambient, nothing learned, no warm start."""
+        """The state at the start of a run: ambient, nothing learned, no warm start.
+
+        Parameters
+        ----------
+        design : MPCDesign
+            The fixed design.
+
+        Returns
+        -------
+        MPCState
+            Capability [W] from the design, zero offsets [K] and learning, no readings.
+        """
         n = design.hold_slots.size
         return cls(
             power_max=design.heater.power_max,
@@ -388,7 +399,18 @@ class MPCController:
         self.state = MPCState.start(self.design)
 
     def set_power_max(self, power_max: float) -> None:
-        """Update the measured heater capability [W] used from the next step on."""
+        """Update the measured heater capability [W] used from the next step on.
+
+        Parameters
+        ----------
+        power_max : float
+            The heater capability [W] (> 0).
+
+        Raises
+        ------
+        ValueError
+            Naming ``power_max`` when not finite and > 0.
+        """
         if not (math.isfinite(power_max) and power_max > 0):
             raise ValueError(f"power_max must be > 0 W, got {power_max!r}")
         self.state.power_max = float(power_max)
@@ -613,7 +635,20 @@ class MPCController:
                 s.peak = t_on
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty for the slot starting at ``t`` [s] from the heater reading [°C] (None: lost)."""
+        """Duty for the slot starting at ``t`` [s] from the heater reading [°C] (None: lost).
+
+        Parameters
+        ----------
+        t : float
+            Slot start [s].
+        measurement : float or None
+            Heater reading [°C] at ``t``.
+
+        Returns
+        -------
+        float
+            Duty for the slot [-].
+        """
         t_wall = time.perf_counter()
         s = self.state
         self.estimator.correct(measurement)

@@ -133,7 +133,18 @@ class SolverSettings:
             raise ValueError(f"method must be one of {SOLVER_METHODS}, got {self.method!r}")
 
     def ipopt_options(self, warm: bool) -> dict[str, Any]:
-        """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options)."""
+        """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options).
+
+        Parameters
+        ----------
+        warm : bool
+            Add IPOPT's warm-start options.
+
+        Returns
+        -------
+        dict
+            The options.
+        """
         opts: dict[str, Any] = {
             "ipopt.print_level": self.print_level,
             "ipopt.max_iter": self.max_iter,
@@ -155,7 +166,18 @@ class SolverSettings:
         return opts
 
     def reduced_plant(self, scene: Any) -> Plant:
-        """The reduced plant of the OCP model (:attr:`n_modes`, :attr:`quadrature_points`)."""
+        """The reduced plant of the OCP model (:attr:`n_modes`, :attr:`quadrature_points`).
+
+        Parameters
+        ----------
+        scene : Scene, str or dict
+            The scene.
+
+        Returns
+        -------
+        Plant
+            The reduced plant.
+        """
         return Plant.build(scene, n_modes=self.n_modes, quadrature_points=self.quadrature_points)
 
 
@@ -325,11 +347,41 @@ class DutyOCP:
         self._ubg_unlimited[self.n_g - N :] = np.inf
 
     def par(self, P: Any, key: str) -> Any:
-        """The block ``key`` of the (symbolic or numeric) parameter vector ``P``."""
+        """The block ``key`` of the (symbolic or numeric) parameter vector ``P``.
+
+        Parameters
+        ----------
+        P : array_like or casadi.MX
+            The parameter vector.
+        key : str
+            The block's name.
+
+        Returns
+        -------
+        array_like or casadi.MX
+            That block (its unit).
+        """
         return P[self._slices[key]]
 
     def soft_rows(self, P: Any, kappa: Any, t_heat: Any, s: Any) -> Any:
-        """The soft constraint rows (all ≤ 0): band, reach, temperature limit, less the slacks."""
+        """The soft constraint rows (all ≤ 0): band, reach, temperature limit, less the slacks.
+
+        Parameters
+        ----------
+        P : casadi.MX
+            The parameter vector.
+        kappa : casadi.MX
+            Curvature at the 2N samples [1/m].
+        t_heat : casadi.MX
+            Heater temperature at the hot samples [°C].
+        s : casadi.MX
+            The slacks.
+
+        Returns
+        -------
+        casadi.MX
+            The soft rows (scaled, [-]).
+        """
         import casadi as ca
 
         S = 2 * self.n_slots
@@ -446,7 +498,22 @@ class DutyOCP:
         return self._solvers[warm]
 
     def initial_guess(self, duty: Array, x0: Array | None, p_max: float) -> Array:
-        """Primal guess: ``duty`` and the states it gives from ``x0`` (periodic if None)."""
+        """Primal guess: ``duty`` and the states it gives from ``x0`` (periodic if None).
+
+        Parameters
+        ----------
+        duty : ndarray
+            Duties of the N slots [-].
+        x0 : ndarray or None
+            Modal state at the start (None: the periodic orbit).
+        p_max : float
+            Heater capability [W].
+
+        Returns
+        -------
+        ndarray
+            The primal vector (duties, states, slacks).
+        """
         om, N = self.om, self.n_slots
         duty = np.clip(np.asarray(duty, dtype=float), 0.0, 1.0)
         eq = om.gain / om.rates * p_max
@@ -678,7 +745,20 @@ class DutyOCP:
         )
 
     def shifted(self, sol: OCPSolution, steps: int = 1) -> OCPSolution:
-        """``sol`` moved ``steps`` slots forward (last duty/state repeated): an MPC warm start."""
+        """``sol`` moved ``steps`` slots forward (last duty/state repeated): an MPC warm start.
+
+        Parameters
+        ----------
+        sol : OCPSolution
+            A solution.
+        steps : int
+            Slots to shift.
+
+        Returns
+        -------
+        OCPSolution
+            The shifted copy (primal values and multipliers).
+        """
         N, n = self.n_slots, self.om.n
         nsl = len(SLACK_NAMES)
         assert sol.w is not None

@@ -85,7 +85,18 @@ class OCPModel:
 
     @classmethod
     def from_plant(cls, plant: Plant) -> OCPModel:
-        """Extract the OCP data from a plant (its layout and matrices per watt)."""
+        """Extract the OCP data from a plant (its layout and matrices per watt).
+
+        Parameters
+        ----------
+        plant : Plant
+            The reduced plant.
+
+        Returns
+        -------
+        OCPModel
+            Rates [1/s], gains [K/(s W)], output rows [K], curvature weights [1/m] and groups.
+        """
         layout = plant.layout
         c = np.asarray(plant.output_matrix, dtype=float)
         d = np.asarray(plant.feedthrough_per_watt, dtype=float)
@@ -114,7 +125,18 @@ class OCPModel:
 
     @classmethod
     def from_modal(cls, model: ModalModel) -> OCPModel:
-        """Extract the OCP data from a modal model (that is, from its plant)."""
+        """Extract the OCP data from a modal model (that is, from its plant).
+
+        Parameters
+        ----------
+        model : ModalModel
+            The design model.
+
+        Returns
+        -------
+        OCPModel
+            :meth:`from_plant` of its plant.
+        """
         return cls.from_plant(model.plant)
 
     @property
@@ -123,7 +145,18 @@ class OCPModel:
         return int(self.rates.size)
 
     def smoothing_error_bound(self, width: float) -> float:
-        """Upper bound of abs(κ_smooth − κ_exact) [1/m] for kink width ``width`` [K]."""
+        """Upper bound of abs(κ_smooth − κ_exact) [1/m] for kink width ``width`` [K].
+
+        Parameters
+        ----------
+        width : float
+            Kink width w [K].
+
+        Returns
+        -------
+        float
+            The bound [1/m].
+        """
         bound = 0.0
         for idx, _s0, _knots, deltas, _alpha in self.groups:
             bound += (

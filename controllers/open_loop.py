@@ -40,7 +40,20 @@ class OpenLoopGait:
         self.cycle_starts = []
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty for the slot [t, t + sample_time) (the measurement is ignored)."""
+        """Duty for the slot [t, t + sample_time) (the measurement is ignored).
+
+        Parameters
+        ----------
+        t : float
+            Slot start [s].
+        measurement : float or None
+            Ignored.
+
+        Returns
+        -------
+        float
+            Duty for the slot [-].
+        """
         period = self.gait.period
         k = int((t + 1e-9) // period)
         if not self.cycle_starts or self.cycle_starts[-1] < k * period - 1e-9:

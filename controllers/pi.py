@@ -219,11 +219,32 @@ class PIController:
     integral: float = 0.0
 
     def reset(self, integral: float = 0.0) -> None:
-        """Set the integrator state [W]."""
+        """Set the integrator state [W].
+
+        Parameters
+        ----------
+        integral : float
+            Integrator state [W].
+        """
         self.integral = integral
 
     def update(self, reference: float, measurement: float, feedforward: float = 0.0) -> float:
-        """One sample: the saturated actuator command [W]."""
+        """One sample: the saturated actuator command [W].
+
+        Parameters
+        ----------
+        reference : float
+            Setpoint [°C].
+        measurement : float
+            Reading [°C].
+        feedforward : float
+            Feedforward power [W].
+
+        Returns
+        -------
+        float
+            The command [W], clipped to [u_min, u_max].
+        """
         g = self.gains
         error = reference - measurement
         v = feedforward + g.kp * (self.setpoint_weight * reference - measurement) + self.integral
@@ -329,6 +350,11 @@ class PIGait:
         change, (T_trough − ambient) / (T_hot − ambient) of ``hot`` (the thermal part is linear in
         the rise above ambient) — over the trough sensitivity, so the inner integral law does
         not have to learn the new targets.
+
+        Parameters
+        ----------
+        hot, cold : float
+            Added to the hot aim and the trough target [K].
         """
         t = self.targets
         share = (t.T_trough - self.model.ambient) / (t.T_hot - self.model.ambient)
@@ -381,7 +407,20 @@ class PIGait:
         self.cooling.clear()
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty for the slot starting at ``t`` [s]."""
+        """Duty for the slot starting at ``t`` [s].
+
+        Parameters
+        ----------
+        t : float
+            Slot start [s].
+        measurement : float or None
+            Heater reading [°C] at ``t`` (``None``: lost).
+
+        Returns
+        -------
+        float
+            Duty for the slot [-].
+        """
         self.estimator.correct(measurement)
         slot = self.sample_time
         if self.cycle_starts and t >= self.cycle_starts[-1] + self.heat_time + slot:
