@@ -78,7 +78,7 @@ def cycle_outputs(
         Heating time per period [s].
     period : float
         Gait period [s].
-    heater : Heater
+    heater : controllers.Heater
         Heater capability and PWM period [s] (how the pulse is laid out in slots).
 
     Returns
@@ -111,7 +111,7 @@ def cycle_sensitivity(
         Heating time per period [s].
     period : float
         Gait period [s].
-    heater : Heater
+    heater : controllers.Heater
         Heater capability and PWM period [s].
 
     Returns
@@ -145,7 +145,7 @@ class CycleRegulator:
     y_ref : ndarray
         Target (peak, trough) heater temperatures [°C].
     estimator : ModalKalmanFilter
-    heater : Heater
+    heater : controllers.Heater
         Nominal heater (the design's view of the actuator).
     power_bounds, on_time_bounds : (float, float)
         Limits of the knobs [W], [s].

@@ -230,6 +230,17 @@ class ModalModel:
 
         ``power_before`` is the power just before t = 0 (the left limit there).
 
+        Parameters
+        ----------
+        x0 : ndarray
+            Modal state at t = 0.
+        segments : sequence of (float, float)
+            (duration [s], power [W]) pieces.
+        samples_per_segment : int
+            Samples inside each piece (its end included).
+        power_before : float
+            Heater power just before t = 0 [W].
+
         Returns
         -------
         t : ndarray

@@ -245,7 +245,7 @@ class GaitSpec:
 
         Returns
         -------
-        Heater
+        controllers.Heater
             Capability [W] and PWM period [s].
         """
         return Heater(self.power_max if power_max is None else power_max, self.pwm_period)

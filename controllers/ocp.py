@@ -637,6 +637,21 @@ class DutyOCP:
         (:mod:`controllers.condensed_qp`) solves first; if it does not converge, IPOPT solves the
         same problem from the same guess and ``stats["fallback"]`` names why the SQP failed.
         ``stats["solver"]`` says which solver gave the result.
+
+        Parameters
+        ----------
+        params : ndarray
+            The parameter vector (:meth:`parameters`).
+        guess : ndarray, optional
+            Primal guess (duties [-], states, slacks).
+        warm : OCPSolution, optional
+            A previous solution to warm-start from.
+
+        Returns
+        -------
+        OCPSolution
+            Duties [-], slacks, objective, ``success``, status, solve time [s], curvature
+            samples [1/m] and ``stats``.
         """
         N = self.n_slots
         p_max = float(params[self._slices["p_max"]][0])

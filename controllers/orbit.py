@@ -48,7 +48,7 @@ def duty_segments(duty: Sequence[float] | Array, heater: Heater, slot: float) ->
     ----------
     duty : sequence of float or ndarray
         Duty per slot [-].
-    heater : Heater
+    heater : controllers.Heater
         Capability [W] and PWM period [s].
     slot : float
         Slot length [s].
@@ -213,7 +213,7 @@ def orbit_profile(
         The design model.
     duty : ndarray
         Duty per slot [-].
-    heater : Heater
+    heater : controllers.Heater
         Capability [W] and PWM period [s].
     slot : float
         Slot length [s].
@@ -287,7 +287,7 @@ def orbit_peak_and_hold(
         The nominal design model.
     duty : ndarray
         Duty per slot [-].
-    heater : Heater
+    heater : controllers.Heater
         Capability [W] and PWM period [s].
     slot : float
         Slot length [s].
@@ -321,7 +321,7 @@ def kappa_per_kelvin(model: ModalModel, duty: Array, heater: Heater, slot: float
         The design model.
     duty : ndarray
         Duty per slot [-].
-    heater : Heater
+    heater : controllers.Heater
         Capability [W] and PWM period [s].
     slot : float
         Slot length [s].
