@@ -72,8 +72,7 @@ class SolverSettings:
         Width w of the kink rounding ½(z + √(z² + w²)) of the shrink curve [K]; 0 keeps the kinks
         sharp (not recommended: IPOPT stalls on them).
     n_modes, quadrature_points : int
-        Modes (static correction always on) and Gauss points across the LCE of the reduced OCP
-        model [-].
+        Modes (static correction always on) and Gauss points across the LCE of the OCP model [-].
     max_iter : int
         IPOPT iteration limit [-].
     tol, acceptable_tol : float
@@ -368,14 +367,10 @@ class DutyOCP:
 
         Parameters
         ----------
-        P : casadi.MX
-            The parameter vector.
-        kappa : casadi.MX
-            Curvature at the 2N samples [1/m].
-        t_heat : casadi.MX
-            Heater temperature at the hot samples [°C].
-        s : casadi.MX
-            The slacks.
+        P, s : casadi.MX
+            The parameter vector and the slacks.
+        kappa, t_heat : casadi.MX
+            Curvature at the 2N samples [1/m], heater temperature at the hot samples [°C].
 
         Returns
         -------
@@ -512,7 +507,7 @@ class DutyOCP:
         Returns
         -------
         ndarray
-            The primal vector (duties, states, slacks).
+            The primal vector (duties [-], slacks, scaled states).
         """
         om, N = self.om, self.n_slots
         duty = np.clip(np.asarray(duty, dtype=float), 0.0, 1.0)
@@ -627,11 +622,9 @@ class DutyOCP:
     ) -> OCPSolution:
         """Solve for the parameter vector ``params`` (from :meth:`parameters`).
 
-        ``guess`` is a primal guess (from :meth:`initial_guess`; default: a periodic 0.5-duty
-        orbit); ``warm`` a previous solution (its primal values are used when ``guess`` is None,
-        its multipliers seed IPOPT).  The caller shifts both when the horizon moves.  An
-        infinite ``t_limit`` parameter means no temperature limit: the solvers get a finite
-        placeholder and an infinite upper bound on those rows.
+        The caller shifts ``guess`` and ``warm`` when the horizon moves.  An infinite
+        ``t_limit`` parameter means no temperature limit: the solvers get a finite placeholder
+        and an infinite upper bound on those rows.
 
         With ``settings.method == "gauss-newton"`` the condensed Gauss–Newton SQP
         (:mod:`controllers.condensed_qp`) solves first; if it does not converge, IPOPT solves the
@@ -641,17 +634,16 @@ class DutyOCP:
         Parameters
         ----------
         params : ndarray
-            The parameter vector (:meth:`parameters`).
+            The parameter vector.
         guess : ndarray, optional
-            Primal guess (duties [-], states, slacks).
+            Primal guess (:meth:`initial_guess`; default: a periodic 0.5-duty orbit).
         warm : OCPSolution, optional
-            A previous solution to warm-start from.
+            A previous solution (primal values when ``guess`` is None; multipliers seed IPOPT).
 
         Returns
         -------
         OCPSolution
-            Duties [-], slacks, objective, ``success``, status, solve time [s], curvature
-            samples [1/m] and ``stats``.
+            Duties [-], slacks, objective, ``success``, solve time [s], κ samples [1/m], stats.
         """
         N = self.n_slots
         p_max = float(params[self._slices["p_max"]][0])
