@@ -66,7 +66,26 @@ def _segments_until(segments: list[tuple[float, float]], t_end: float) -> list[t
 def cycle_outputs(
     model: ModalModel, power: float, on_time: float, period: float, heater: Heater
 ) -> NDArray[np.float64]:
-    """(heater T at the end of heating, heater T at the period end) on the periodic orbit [°C]."""
+    """(heater T at the end of heating, heater T at the period end) on the periodic orbit [°C].
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    power : float
+        Heater power while on [W].
+    on_time : float
+        Heating time per period [s].
+    period : float
+        Gait period [s].
+    heater : controllers.Heater
+        Heater capability and PWM period [s] (how the pulse is laid out in slots).
+
+    Returns
+    -------
+    ndarray
+        ``[peak, trough]`` heater-plane temperatures [°C].
+    """
     segments = pulse_segments(power, on_time, period, heater)
     x0 = model.periodic_start(segments)
     heat = _segments_until(segments, on_time)
@@ -80,7 +99,26 @@ def cycle_outputs(
 def cycle_sensitivity(
     model: ModalModel, power: float, on_time: float, period: float, heater: Heater
 ) -> NDArray[np.float64]:
-    """∂(peak, trough)/∂(P, t_on) [K/W, K/s] by central differences on the periodic orbit."""
+    """∂(peak, trough)/∂(P, t_on) [K/W, K/s] by central differences on the periodic orbit.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    power : float
+        Heater power while on [W].
+    on_time : float
+        Heating time per period [s].
+    period : float
+        Gait period [s].
+    heater : controllers.Heater
+        Heater capability and PWM period [s].
+
+    Returns
+    -------
+    ndarray, shape (2, 2)
+        Rows peak, trough; columns ∂/∂P [K/W] and ∂/∂t_on [K/s] of :func:`cycle_outputs`.
+    """
     steps = (1e-3 * power, 1e-3 * heater.pwm_period if heater.pwm_period else 1e-3)
     cols = []
     for j, h in enumerate(steps):
@@ -107,7 +145,7 @@ class CycleRegulator:
     y_ref : ndarray
         Target (peak, trough) heater temperatures [°C].
     estimator : ModalKalmanFilter
-    heater : Heater
+    heater : controllers.Heater
         Nominal heater (the design's view of the actuator).
     power_bounds, on_time_bounds : (float, float)
         Limits of the knobs [W], [s].
@@ -163,6 +201,11 @@ class CycleRegulator:
         During start-up the next re-plan aims at the new targets; afterwards the knobs step by
         S⁻¹·(hot, cold) at once (from the current slot on), so the integral law does not have to
         learn the new targets.
+
+        Parameters
+        ----------
+        hot, cold : float
+            Added to the peak and the trough target [K].
         """
         delta = np.array([hot, cold])
         self.shift = self.shift + delta
@@ -204,6 +247,20 @@ class CycleRegulator:
         """Model prediction of (peak, trough) [°C] for one cycle from modal state ``x0``.
 
         ``offset`` [K] is added to both (default: the filter's current offset estimate).
+
+        Parameters
+        ----------
+        x0 : ndarray
+            Modal state at the cycle's start.
+        theta : ndarray, shape (2,)
+            Knobs (power [W], on-time [s]).
+        offset : float, optional
+            Temperature offset [K].
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            (peak, trough) heater temperature [°C].
         """
         model = self.estimator.model
         power, on_time = float(theta[0]), float(theta[1])
@@ -226,6 +283,11 @@ class CycleRegulator:
         Heating from ambient needs more energy than a periodic cycle; this cycle is solved by
         Newton steps on the exact model so that the gait enters its periodic orbit after one
         cycle, and later errors are model errors only.
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            (power [W], on-time [s]) of the first cycle.
         """
         x0 = np.zeros(self.estimator.model.n_states)
         theta = np.array([self.gait.power, self.gait.on_time])
@@ -323,7 +385,20 @@ class CycleRegulator:
         self.predicted = self.predict(x_now, self.theta)
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty for the slot starting at ``t`` [s]."""
+        """Duty for the slot starting at ``t`` [s].
+
+        Parameters
+        ----------
+        t : float
+            Slot start [s].
+        measurement : float or None
+            Heater reading [°C] at ``t`` (``None``: lost).
+
+        Returns
+        -------
+        float
+            Duty for the slot [-].
+        """
         self.estimator.correct(measurement)
         period, slot = self.gait.period, self.sample_time
         if self.cycle_starts and t >= self.cycle_starts[-1] + float(self.theta[1]) + slot:
@@ -363,6 +438,16 @@ def learning_noise_gain(gain: float) -> float:
     Computed as the stationary variance of the first-order discrete system with
     ``control.dlyap`` (python-control), so the noise cost of a learning gain is explicit:
     √(g / (2 − g)).
+
+    Parameters
+    ----------
+    gain : float
+        The learning gain g in (0, 1] [-].
+
+    Returns
+    -------
+    float
+        The RMS gain from measurement noise to the learned correction [-].
     """
     import control
 
@@ -407,6 +492,12 @@ def design_cycle_regulator(
     **goal
         Fields of the goal to override (``period``, ``power_max``, ``pwm_period``,
         ``temperature_limit``; see :meth:`~controllers.GaitSpec.resolve`).
+
+    Returns
+    -------
+    CycleRegulator
+        The nominal pulsed gait as first knobs (power [W], on-time [s]), the target (peak,
+        trough) [°C] and S⁻¹ [(W, s) per K].
 
     Raises
     ------

@@ -57,10 +57,19 @@ def offset_augmented(
     through A); C [K per state] reads the heater plane: its row of the output matrix, plus the
     offset.
 
+    Parameters
+    ----------
+    model : ModalModel
+        The design model (n modes).
+    sample_time : float
+        The slot Ts [s].
+
     Returns
     -------
     a : ndarray, shape (n + 1, n + 1)
+        The per-slot transition [-].
     c : ndarray, shape (1, n + 1)
+        The heater-plane output row [K per state].
     """
     row, _ = model.heater_output
     a = np.diag(np.append(model.decay(sample_time), 1.0))
@@ -122,6 +131,16 @@ class ModalKalmanFilter:
         """Measurement update with a heater-plane reading [°C] (``None``: dropped, skip).
 
         Returns the innovation (reading minus prediction) [K], or ``None`` for a lost sample.
+
+        Parameters
+        ----------
+        measurement : float or None
+            Heater-plane reading [°C].
+
+        Returns
+        -------
+        float or None
+            The innovation [K], ``None`` for a lost sample.
         """
         if measurement is None or not np.isfinite(measurement):
             return None
@@ -130,7 +149,13 @@ class ModalKalmanFilter:
         return innovation
 
     def predict(self, segments: Sequence[tuple[float, float]]) -> None:
-        """Time update over the (duration [s], power [W]) segments applied during the slot."""
+        """Time update over the (duration [s], power [W]) segments applied during the slot.
+
+        Parameters
+        ----------
+        segments : sequence of (float, float)
+            (duration [s], power [W]) pieces of the slot.
+        """
         self.x[: self.n] = self.model.run(self.x[: self.n], segments)
         if segments:
             self.last_power = float(segments[-1][1])
@@ -148,7 +173,13 @@ class ModalKalmanFilter:
         )
 
     def curvature(self) -> float:
-        """Estimated curvature [1/m], treating the offset as an ambient shift of every layer."""
+        """Estimated curvature [1/m], treating the offset as an ambient shift of every layer.
+
+        Returns
+        -------
+        float
+            κ [1/m].
+        """
         m = self.model
         temps = m.temperatures(self.x[: self.n], self.last_power)[0] + self.x[-1]
         return float(m.cmap(m.layout.split(temps).nodes))
@@ -159,7 +190,17 @@ def fit_trough(
 ) -> float | None:
     """Temperature at the end of a cooling phase from its readings [°C] (see :func:`fit_cooling`).
 
-    ``None`` with fewer than three readings.
+    Parameters
+    ----------
+    readings : list of (float or None, float)
+        (sensor reading [°C] or ``None`` when dropped, model temperature [°C]) per slot start.
+    slope : float, optional
+        β fixed [-] (only the offset is fitted).
+
+    Returns
+    -------
+    float or None
+        α [°C], ``None`` with fewer than three readings.
     """
     fit = fit_cooling(readings, slope)
     return None if fit is None else fit[0]
@@ -175,8 +216,19 @@ def fit_cooling(
     from the state at which cooling began.  The readings are fitted as α + β·(m − m_end): the model
     supplies the shape, α and β absorb an offset and a cooling rate that differ from the design,
     and the fit averages the sensor noise over every sample.  With ``slope`` given, β is fixed to
-    it and only α is fitted (half the noise of the two-parameter fit on a short phase).  Returns
-    (α [°C], β), or ``None`` with fewer than three readings.
+    it and only α is fitted (half the noise of the two-parameter fit on a short phase).
+
+    Parameters
+    ----------
+    readings : list of (float or None, float)
+        (sensor reading [°C] or ``None`` when dropped, model temperature [°C]) per slot start.
+    slope : float, optional
+        β fixed [-] (only α is fitted).
+
+    Returns
+    -------
+    (float, float) or None
+        (α [°C], β [-]), or ``None`` with fewer than three readings.
     """
     pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
     if len(pairs) < 3:
@@ -231,7 +283,17 @@ class CoolingLog:
         self.phases = 0
 
     def record(self, estimator: ModalKalmanFilter, measurement: float | None, slot: float) -> None:
-        """Add the reading at a slot start of the cooling phase [°C] (``None`` if lost)."""
+        """Add the reading at a slot start of the cooling phase [°C] (``None`` if lost).
+
+        Parameters
+        ----------
+        estimator : ModalKalmanFilter
+            The filter (its state when cooling began, its model).
+        measurement : float or None
+            The reading [°C].
+        slot : float
+            Slot length [s].
+        """
         model = estimator.model
         if self._state is None:
             self._state = estimator.x[:-1].copy()
@@ -244,6 +306,11 @@ class CoolingLog:
         """Fitted temperature at the last recorded reading [°C] (``None`` if too few).
 
         Call once per cooling phase: each call adds the phase's slope to the running average.
+
+        Returns
+        -------
+        float or None
+            The trough temperature [°C], ``None`` with fewer than three readings.
         """
         window = self.readings[-self.samples :]
         free = fit_cooling(window)

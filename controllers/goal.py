@@ -109,6 +109,11 @@ class GaitSpec:
             Field values that replace the scene's (``band_mm``, ``period``, ``power_max``,
             ``temperature_limit``, ``pwm_period``, ``strip_length``); ``None`` keeps the scene's.
 
+        Returns
+        -------
+        GaitSpec
+            The resolved goal.
+
         Raises
         ------
         ValueError
@@ -160,6 +165,11 @@ class GaitSpec:
             (``inf``: none), ``pwm_period`` [s] (0: continuous), ``strip_length`` [m];
             ``None`` keeps the value.
 
+        Returns
+        -------
+        GaitSpec
+            The resolved goal.
+
         Raises
         ------
         ValueError
@@ -170,7 +180,23 @@ class GaitSpec:
         return spec.replace(**overrides)
 
     def replace(self, **changes: Any) -> GaitSpec:
-        """A copy with the non-None ``changes`` applied (validated like the constructor)."""
+        """A copy with the non-None ``changes`` applied (validated like the constructor).
+
+        Parameters
+        ----------
+        **changes
+            Field values (``None``: keep).
+
+        Returns
+        -------
+        GaitSpec
+            The copy (``self`` when nothing changes).
+
+        Raises
+        ------
+        ValueError
+            An unknown field, or a value out of range (naming the field).
+        """
         given = {name: value for name, value in changes.items() if value is not None}
         unknown = sorted(set(given) - _FIELDS)
         if unknown:
@@ -190,7 +216,18 @@ class GaitSpec:
         return math.isfinite(self.temperature_limit)
 
     def require_band(self) -> tuple[float, float]:
-        """The band [mm], or a ``ValueError`` saying the scene must state one."""
+        """The band [mm], or a ``ValueError`` saying the scene must state one.
+
+        Returns
+        -------
+        (float, float)
+            (low, high) radius [mm].
+
+        Raises
+        ------
+        ValueError
+            Naming ``control.band_mm`` when the goal has no band.
+        """
         if self.band_mm is None:
             raise ValueError(
                 "control.band_mm: this design needs a radius band [mm]; add band_mm = [low, high]"
@@ -199,7 +236,18 @@ class GaitSpec:
         return self.band_mm
 
     def heater(self, power_max: float | None = None) -> Heater:
-        """The heater this goal drives (``power_max`` [W] overrides the capability)."""
+        """The heater this goal drives (``power_max`` [W] overrides the capability).
+
+        Parameters
+        ----------
+        power_max : float, optional
+            Heater capability [W] (default: the goal's).
+
+        Returns
+        -------
+        controllers.Heater
+            Capability [W] and PWM period [s].
+        """
         return Heater(self.power_max if power_max is None else power_max, self.pwm_period)
 
 

@@ -72,8 +72,7 @@ class SolverSettings:
         Width w of the kink rounding ½(z + √(z² + w²)) of the shrink curve [K]; 0 keeps the kinks
         sharp (not recommended: IPOPT stalls on them).
     n_modes, quadrature_points : int
-        Modes (static correction always on) and Gauss points across the LCE of the reduced OCP
-        model [-].
+        Modes (static correction always on) and Gauss points across the LCE of the OCP model [-].
     max_iter : int
         IPOPT iteration limit [-].
     tol, acceptable_tol : float
@@ -133,7 +132,18 @@ class SolverSettings:
             raise ValueError(f"method must be one of {SOLVER_METHODS}, got {self.method!r}")
 
     def ipopt_options(self, warm: bool) -> dict[str, Any]:
-        """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options)."""
+        """Options for ``casadi.nlpsol(..., "ipopt", options)`` (``warm``: warm-start options).
+
+        Parameters
+        ----------
+        warm : bool
+            Add IPOPT's warm-start options.
+
+        Returns
+        -------
+        dict
+            The options.
+        """
         opts: dict[str, Any] = {
             "ipopt.print_level": self.print_level,
             "ipopt.max_iter": self.max_iter,
@@ -155,7 +165,18 @@ class SolverSettings:
         return opts
 
     def reduced_plant(self, scene: Any) -> Plant:
-        """The reduced plant of the OCP model (:attr:`n_modes`, :attr:`quadrature_points`)."""
+        """The reduced plant of the OCP model (:attr:`n_modes`, :attr:`quadrature_points`).
+
+        Parameters
+        ----------
+        scene : Scene, str or dict
+            The scene.
+
+        Returns
+        -------
+        Plant
+            The reduced plant.
+        """
         return Plant.build(scene, n_modes=self.n_modes, quadrature_points=self.quadrature_points)
 
 
@@ -325,11 +346,37 @@ class DutyOCP:
         self._ubg_unlimited[self.n_g - N :] = np.inf
 
     def par(self, P: Any, key: str) -> Any:
-        """The block ``key`` of the (symbolic or numeric) parameter vector ``P``."""
+        """The block ``key`` of the (symbolic or numeric) parameter vector ``P``.
+
+        Parameters
+        ----------
+        P : array_like or casadi.MX
+            The parameter vector.
+        key : str
+            The block's name.
+
+        Returns
+        -------
+        array_like or casadi.MX
+            That block (its unit).
+        """
         return P[self._slices[key]]
 
     def soft_rows(self, P: Any, kappa: Any, t_heat: Any, s: Any) -> Any:
-        """The soft constraint rows (all ≤ 0): band, reach, temperature limit, less the slacks."""
+        """The soft constraint rows (all ≤ 0): band, reach, temperature limit, less the slacks.
+
+        Parameters
+        ----------
+        P, s : casadi.MX
+            The parameter vector and the slacks.
+        kappa, t_heat : casadi.MX
+            Curvature at the 2N samples [1/m], heater temperature at the hot samples [°C].
+
+        Returns
+        -------
+        casadi.MX
+            The soft rows (scaled, [-]).
+        """
         import casadi as ca
 
         S = 2 * self.n_slots
@@ -446,7 +493,22 @@ class DutyOCP:
         return self._solvers[warm]
 
     def initial_guess(self, duty: Array, x0: Array | None, p_max: float) -> Array:
-        """Primal guess: ``duty`` and the states it gives from ``x0`` (periodic if None)."""
+        """Primal guess: ``duty`` and the states it gives from ``x0`` (periodic if None).
+
+        Parameters
+        ----------
+        duty : ndarray
+            Duties of the N slots [-].
+        x0 : ndarray or None
+            Modal state at the start (None: the periodic orbit).
+        p_max : float
+            Heater capability [W].
+
+        Returns
+        -------
+        ndarray
+            The primal vector (duties [-], slacks, scaled states).
+        """
         om, N = self.om, self.n_slots
         duty = np.clip(np.asarray(duty, dtype=float), 0.0, 1.0)
         eq = om.gain / om.rates * p_max
@@ -514,6 +576,11 @@ class DutyOCP:
             Weights of tracking and normalised energy [-].
         d_prev : float
             Duty applied before the horizon (for the move regulariser).
+
+        Returns
+        -------
+        ndarray
+            The parameter vector, in the order the built problem reads it.
         """
         n, S = self.om.n, 2 * self.n_slots
         p = np.zeros(self.n_params)
@@ -555,16 +622,28 @@ class DutyOCP:
     ) -> OCPSolution:
         """Solve for the parameter vector ``params`` (from :meth:`parameters`).
 
-        ``guess`` is a primal guess (from :meth:`initial_guess`; default: a periodic 0.5-duty
-        orbit); ``warm`` a previous solution (its primal values are used when ``guess`` is None,
-        its multipliers seed IPOPT).  The caller shifts both when the horizon moves.  An
-        infinite ``t_limit`` parameter means no temperature limit: the solvers get a finite
-        placeholder and an infinite upper bound on those rows.
+        The caller shifts ``guess`` and ``warm`` when the horizon moves.  An infinite
+        ``t_limit`` parameter means no temperature limit: the solvers get a finite placeholder
+        and an infinite upper bound on those rows.
 
         With ``settings.method == "gauss-newton"`` the condensed Gauss–Newton SQP
         (:mod:`controllers.condensed_qp`) solves first; if it does not converge, IPOPT solves the
         same problem from the same guess and ``stats["fallback"]`` names why the SQP failed.
         ``stats["solver"]`` says which solver gave the result.
+
+        Parameters
+        ----------
+        params : ndarray
+            The parameter vector.
+        guess : ndarray, optional
+            Primal guess (:meth:`initial_guess`; default: a periodic 0.5-duty orbit).
+        warm : OCPSolution, optional
+            A previous solution (primal values when ``guess`` is None; multipliers seed IPOPT).
+
+        Returns
+        -------
+        OCPSolution
+            Duties [-], slacks, objective, ``success``, solve time [s], κ samples [1/m], stats.
         """
         N = self.n_slots
         p_max = float(params[self._slices["p_max"]][0])
@@ -673,7 +752,20 @@ class DutyOCP:
         )
 
     def shifted(self, sol: OCPSolution, steps: int = 1) -> OCPSolution:
-        """``sol`` moved ``steps`` slots forward (last duty/state repeated): an MPC warm start."""
+        """``sol`` moved ``steps`` slots forward (last duty/state repeated): an MPC warm start.
+
+        Parameters
+        ----------
+        sol : OCPSolution
+            A solution.
+        steps : int
+            Slots to shift.
+
+        Returns
+        -------
+        OCPSolution
+            The shifted copy (primal values and multipliers).
+        """
         N, n = self.n_slots, self.om.n
         nsl = len(SLACK_NAMES)
         assert sol.w is not None

@@ -85,7 +85,18 @@ class OCPModel:
 
     @classmethod
     def from_plant(cls, plant: Plant) -> OCPModel:
-        """Extract the OCP data from a plant (its layout and matrices per watt)."""
+        """Extract the OCP data from a plant (its layout and matrices per watt).
+
+        Parameters
+        ----------
+        plant : Plant
+            The reduced plant.
+
+        Returns
+        -------
+        OCPModel
+            Rates [1/s], gains [K/(s W)], output rows [K], curvature weights [1/m] and groups.
+        """
         layout = plant.layout
         c = np.asarray(plant.output_matrix, dtype=float)
         d = np.asarray(plant.feedthrough_per_watt, dtype=float)
@@ -114,7 +125,18 @@ class OCPModel:
 
     @classmethod
     def from_modal(cls, model: ModalModel) -> OCPModel:
-        """Extract the OCP data from a modal model (that is, from its plant)."""
+        """Extract the OCP data from a modal model (that is, from its plant).
+
+        Parameters
+        ----------
+        model : ModalModel
+            The design model.
+
+        Returns
+        -------
+        OCPModel
+            :meth:`from_plant` of its plant.
+        """
         return cls.from_plant(model.plant)
 
     @property
@@ -123,7 +145,18 @@ class OCPModel:
         return int(self.rates.size)
 
     def smoothing_error_bound(self, width: float) -> float:
-        """Upper bound of abs(κ_smooth − κ_exact) [1/m] for kink width ``width`` [K]."""
+        """Upper bound of abs(κ_smooth − κ_exact) [1/m] for kink width ``width`` [K].
+
+        Parameters
+        ----------
+        width : float
+            Kink width w [K].
+
+        Returns
+        -------
+        float
+            The bound [1/m].
+        """
         bound = 0.0
         for idx, _s0, _knots, deltas, _alpha in self.groups:
             bound += (
@@ -160,6 +193,23 @@ def curvature_expression(om: OCPModel, temps: Any, width: float, sqrt: Callable[
 
     ``temps`` is indexed by node (numpy arrays or CasADi expressions, ``sqrt`` the matching
     square root).
+
+    Parameters
+    ----------
+    om : OCPModel
+        The curvature map's groups (shrink knots [°C], slope changes [1/K], expansion α [1/K]) and
+        per-node weights [1/m].
+    temps : array_like or casadi.SX or casadi.MX
+        Node temperatures [°C], node first.
+    width : float
+        The kink width w [K]: each kink max(0, z) becomes (z + √(z² + w²)) / 2 (0: exact).
+    sqrt : callable
+        The square root of ``temps``' kind (``numpy.sqrt`` or ``casadi.sqrt``).
+
+    Returns
+    -------
+    float, ndarray or CasADi expression
+        κ [1/m], of the kind and trailing shape of ``temps[0]``.
     """
     kappa: Any = 0.0
     for idx, s0, knots, deltas, alpha in om.groups:
@@ -183,6 +233,20 @@ def smooth_curvature(model: ModalModel, temperatures: Array, width: float) -> Ar
 
     Used to measure the smoothing error against ``model.cmap`` on a trajectory; ``width`` is the
     kink width w [K] (0: the exact piecewise-linear curve).
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model (its curvature map).
+    temperatures : array_like
+        Node temperatures [°C], shape (..., q) with the q quadrature nodes last.
+    width : float
+        The kink width w [K].
+
+    Returns
+    -------
+    ndarray
+        κ [1/m], shape (...).
     """
     om = OCPModel.from_modal(model)
     temps = np.moveaxis(np.asarray(temperatures, dtype=float), -1, 0)

@@ -44,6 +44,11 @@ def require_batchable(scene: Scene) -> None:
     (``[initial]`` does not enter the sweep's columns: steady values and the response time from
     the heater-off state.)
 
+    Parameters
+    ----------
+    scene : Scene
+        The scene to sweep (1-D: no 2-D geometry keys).
+
     Raises
     ------
     ValueError
@@ -106,6 +111,17 @@ class StackBatch:
     @classmethod
     def from_stacks(cls, stacks: Sequence[ThermalStack]) -> StackBatch:
         """The batch of some :class:`~plant.modes.ThermalStack` (all with the same layer count).
+
+        Parameters
+        ----------
+        stacks : sequence of ThermalStack
+            The stacks, S of them, each with the same number of layers.
+
+        Returns
+        -------
+        StackBatch
+            Thicknesses [m], conductivities [W/(m K)], diffusivities [m²/s] as (S, L) arrays and the
+            face coefficients [W/(m² K)] as (S,) arrays.
 
         Raises
         ------
@@ -251,6 +267,11 @@ class BatchedBasis:
             The layer of each point (the same in every stack).
         local : ndarray, shape (S, J)
             Height of each point above the bottom of its layer [m].
+
+        Returns
+        -------
+        ndarray, shape (S, J, n)
+            The mode shapes at each point (unit ρc-weighted norm, as :mod:`plant.modes`).
         """
         idx = np.asarray(layer, dtype=np.intp)
         arg = self.phases[:, :, idx] + self.wavenumbers[:, :, idx] * local[:, None, :]

@@ -208,23 +208,70 @@ class ParameterBlock:
     scale: NDArray[np.float64]
 
     def apply(self, data: dict[str, Any], x: NDArray[np.float64]) -> None:  # pragma: no cover
-        """Write the block's internal values ``x`` into the scene dict ``data``."""
+        """Write the block's internal values ``x`` into the scene dict ``data``.
+
+        Parameters
+        ----------
+        data : dict
+            The scene's TOML-structured data, changed in place.
+        x : ndarray
+            The block's internal values.
+        """
         raise NotImplementedError
 
     def physical(self, x: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
-        """The block's physical parameter values for internal values ``x``."""
+        """The block's physical parameter values for internal values ``x``.
+
+        Parameters
+        ----------
+        x : ndarray
+            The block's internal values.
+
+        Returns
+        -------
+        ndarray
+            The physical values, in the parameter's unit (:attr:`units`).
+        """
         raise NotImplementedError
 
     def physical_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Bounds [unit] of the physical values (may be ±inf)."""
+        """Bounds [unit] of the physical values (may be ±inf).
+
+        Returns
+        -------
+        lower, upper : ndarray
+            Bounds of each physical value, in the parameter's unit (±inf: none).
+        """
         raise NotImplementedError  # pragma: no cover
 
     def penalty(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Extra (prior / tie-break) residuals; none by default."""
+        """Extra (prior / tie-break) residuals; none by default.
+
+        Parameters
+        ----------
+        x : ndarray
+            The block's internal values.
+
+        Returns
+        -------
+        ndarray
+            The extra weighted residuals [-] (empty by default).
+        """
         return np.zeros(0)
 
     def jacobian(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """D physical / d x by central differences kept inside the bounds."""
+        """D physical / d x by central differences kept inside the bounds.
+
+        Parameters
+        ----------
+        x : ndarray
+            The block's internal values.
+
+        Returns
+        -------
+        ndarray, shape (n_physical, n_internal)
+            ∂(physical value)/∂x, in the physical unit per internal unit.
+        """
         return central_jacobian(self.physical, x, self.lower, self.upper, rel_step=1e-7)
 
     @property
@@ -465,7 +512,25 @@ def _start_knots(
 
 
 def make_block(spec: Parameter | str, data: Mapping[str, Any]) -> ParameterBlock:
-    """The block of one parameter specification (a bare string is a :class:`ScalarParameter`)."""
+    """The block of one parameter specification (a bare string is a :class:`ScalarParameter`).
+
+    Parameters
+    ----------
+    spec : ScalarParameter, ShrinkCurveParameters or str
+        The parameter to fit (a string is a scene key path, fitted as a scalar).
+    data : mapping
+        The scene's TOML-structured data (the starting values and their units).
+
+    Returns
+    -------
+    ParameterBlock
+        The block mapping the parameter to its slice of the internal vector.
+
+    Raises
+    ------
+    TypeError
+        For any other kind of specification.
+    """
     if isinstance(spec, ScalarParameter):
         return _ScalarBlock(spec, data)
     if isinstance(spec, ShrinkCurveParameters):
@@ -476,7 +541,19 @@ def make_block(spec: Parameter | str, data: Mapping[str, Any]) -> ParameterBlock
 
 
 def internal_names(blocks: Sequence[ParameterBlock]) -> list[str]:
-    """Names of the internal (optimiser) coordinates of every block, in vector order."""
+    """Names of the internal (optimiser) coordinates of every block, in vector order.
+
+    Parameters
+    ----------
+    blocks : sequence of ParameterBlock
+        The blocks, in vector order.
+
+    Returns
+    -------
+    list of str
+        One name per coordinate: a scalar's key (``ln(key)`` when fitted in logarithm), a shrink
+        curve's ``f_onset``, ``f_knee*``, ``g_knee*`` and ``ln(strain_end)``.
+    """
     out: list[str] = []
     for b in blocks:
         if isinstance(b, _ScalarBlock):

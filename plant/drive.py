@@ -106,7 +106,20 @@ class HeaterSegments:
 
     @classmethod
     def of(cls, schedule: Schedule, horizon: float) -> HeaterSegments:
-        """The segments of ``schedule`` over [0, ``horizon``] [s]."""
+        """The segments of ``schedule`` over [0, ``horizon``] [s].
+
+        Parameters
+        ----------
+        schedule : Schedule
+            The heater schedule.
+        horizon : float
+            End of the window [s].
+
+        Returns
+        -------
+        HeaterSegments
+            Starts [s] and levels u [-] of the piecewise-constant drive, and ``horizon`` [s].
+        """
         return cls(*schedule_segments(schedule, horizon), horizon)
 
     def until(self, horizon: float) -> HeaterSegments:
@@ -114,6 +127,16 @@ class HeaterSegments:
 
         Equal to ``schedule_segments(schedule, horizon)`` for any positive horizon up to
         :attr:`horizon`.
+
+        Parameters
+        ----------
+        horizon : float
+            End of the window [s] (≤ :attr:`horizon`).
+
+        Returns
+        -------
+        HeaterSegments
+            The leading segments, with ``horizon`` as their horizon [s].
 
         Raises
         ------
@@ -129,7 +152,18 @@ class HeaterSegments:
 
 
 def output_horizon(t: NDArray[np.float64]) -> float:
-    """Horizon [s] of the fidelity choice: the last output time (a tiny positive one at t = 0)."""
+    """Horizon [s] of the fidelity choice: the last output time (a tiny positive one at t = 0).
+
+    Parameters
+    ----------
+    t : ndarray
+        Output times [s], not empty.
+
+    Returns
+    -------
+    float
+        ``max(t)`` [s], at least 1e-300 s.
+    """
     return max(float(t.max()), 1e-300)
 
 

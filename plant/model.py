@@ -51,6 +51,22 @@ def profile_points(
     (:func:`tmax_spacing`).  Below an interface with a contact resistance (where θ jumps) the
     lower side is searched too, at 1e-9 of the layer's thickness under the boundary (which
     belongs to the layer above).
+
+    Parameters
+    ----------
+    basis : ModalBasis
+        The retained modes (their fastest wavenumber per layer [1/m]) and stack.
+    per_half_wave : int
+        Points per half-wavelength of the fastest mode.
+    cap : int
+        Most points per layer.
+    max_spacing : array_like, optional
+        Largest spacing per layer [m] (non-finite or ≤ 0: no limit).
+
+    Returns
+    -------
+    ndarray
+        Increasing heights from the bottom to the top face [m].
     """
     stack = basis.stack
     edges = stack.boundaries
@@ -113,6 +129,11 @@ def tmax_spacing(
         Steady heater-plane rise per unit flux [K m²/W] (> 0).
     x0 : array_like, shape (n,), optional
         Modal state at t = 0.
+
+    Returns
+    -------
+    ndarray
+        One spacing per layer [m] (``inf`` where the profile cannot curve).
     """
     forced = _profile_curvature(basis, np.abs(np.asarray(heater_shapes, dtype=float)))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -135,6 +156,12 @@ def tmax_search_bound(plant: Plant) -> float:
     Parameters
     ----------
     plant : Plant
+        The Wiener plant (its profile points, input gains and initial state).
+
+    Returns
+    -------
+    float
+        The largest possible miss of ``T_max`` [K].
     """
     basis, stack = plant.basis, plant.basis.stack
     rate = np.abs(plant.input_gains) + basis.rates * np.abs(plant.initial_state)
@@ -231,6 +258,11 @@ class Plant:
         basis : ModalBasis, optional
             A precomputed basis of the scene's stack with at least ``n_modes`` modes (it is
             truncated; its stack is used, so the stack is not built again).
+
+        Returns
+        -------
+        Plant
+            The modal Wiener plant of ``scene``.
         """
         scene = load_scene(scene)
         check_one_d(scene, "plant.Plant.build")  # a strip the 1-D model is wrong for
@@ -304,6 +336,11 @@ class Plant:
         ----------
         temps : array_like, shape (m, p)
             Absolute temperatures [°C] at all ``z_outputs`` rows for m samples.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``T_heater`` [°C], ``T_max`` [°C] and ``curvature`` [1/m], each shape (m,).
         """
         groups = self.layout.split(np.atleast_2d(np.asarray(temps, dtype=float)))
         return {
@@ -331,6 +368,11 @@ class Plant:
         from_initial : bool
             Start from the scene's ``[initial]`` state (default); False starts from the
             heater-off steady state (what :func:`response_time` measures from).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``T_heater`` [°C], ``T_max`` [°C] and ``curvature`` [1/m] at each time of ``t``.
         """
         feed = self.feedthrough if self.static_correction else None
         profile = self.layout.profile
@@ -414,6 +456,16 @@ class Plant:
         """Steady heater temperature [°C], ``T_max`` [°C] and curvature [1/m] at constant u.
 
         Uses the exact steady profile (independent of the truncation).
+
+        Parameters
+        ----------
+        u : float
+            Heater level, fraction of ``heater.power`` [-].
+
+        Returns
+        -------
+        dict of str to float
+            ``T_heater`` [°C], ``T_max`` [°C], ``curvature`` [1/m].
         """
         stack = self.basis.stack
         theta = steady_profile(stack, self.scene.heater.interface, self.z_outputs)
@@ -422,7 +474,20 @@ class Plant:
         return {key: float(val[0]) for key, val in out.items()}
 
     def simulate(self, schedule: Schedule | None = None, times: ArrayLike | None = None) -> Result:
-        """Simulate a schedule (default: the scene's) at ``times`` (default: the scene's grid)."""
+        """Simulate a schedule (default: the scene's) at ``times`` (default: the scene's grid).
+
+        Parameters
+        ----------
+        schedule : Schedule, optional
+            The heater schedule (default: the scene's).
+        times : array_like, optional
+            Output times [s] (default: ``scene.simulation.times``).
+
+        Returns
+        -------
+        Result
+            ``T_heater``, ``T_max`` [°C] and ``curvature`` [1/m] at the times, and ``info``.
+        """
         start = time.perf_counter()
         t = self.scene.simulation.times if times is None else np.asarray(times, dtype=float)
         return self.run(simulation_segments(self.scene, t, schedule), t, start)
@@ -442,6 +507,11 @@ class Plant:
         start : float, optional
             ``time.perf_counter()`` at which the call began (``info["wall_time_s"]`` counts
             from there; default now).
+
+        Returns
+        -------
+        Result
+            The outputs at ``t`` (``T_heater``, ``T_max`` [°C], ``curvature`` [1/m]) and ``info``.
         """
         begun = time.perf_counter() if start is None else start
         out = self.respond(segments.starts, segments.levels, t)
@@ -466,10 +536,18 @@ def initial_modes(
     Parameters
     ----------
     scene : Scene
+        Its ``[initial]`` (``orbit``: the start of the heater schedule's periodic orbit).
     basis : ModalBasis
         The kept modes.
     gains : ndarray
         Their input gains per unit u [K/s].
+
+    Returns
+    -------
+    x0 : ndarray
+        Modal amplitudes at t = 0, shape ``(basis.n_modes,)``.
+    u_before : float
+        The drive just before t = 0 [-] (nonzero only on an orbit that ends heated).
     """
     if scene.initial is None:
         return np.zeros(basis.n_modes), 0.0
@@ -491,6 +569,28 @@ def initial_residual(
     What the kept modes (state ``x0``) and the static correction ``feed`` (per unit u at
     ``z_out``; None: off, then there is no residual) miss of the initial rise, see
     :mod:`plant.initial_state`; ``u_before`` is u(0⁻).
+
+    Parameters
+    ----------
+    scene : Scene
+        Its ``[initial]`` and heater.
+    basis : ModalBasis
+        The kept modes (N of them).
+    x0 : ndarray
+        Their state at t = 0 (:func:`initial_modes`).
+    u_before : float
+        The drive just before t = 0 [-].
+    z_out : array_like
+        Output heights [m].
+    feed : ndarray or None
+        The static correction per unit u at ``z_out`` [K]; None when it is off.
+
+    Returns
+    -------
+    residual : ndarray or None
+        The missed rise at t = 0 at each height [K]; None without ``[initial]`` or correction.
+    rate : float
+        μ_{N+1}, the rate it decays at [1/s] (0 with no residual).
     """
     n, stack = basis.n_modes, basis.stack
     if scene.initial is None or feed is None:

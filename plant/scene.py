@@ -248,7 +248,18 @@ class Scene:
         return float(self.boundaries[self.heater.interface])
 
     def with_schedule(self, schedule: Schedule) -> Scene:
-        """A copy of the scene with another heater schedule."""
+        """A copy of the scene with another heater schedule.
+
+        Parameters
+        ----------
+        schedule : Schedule
+            The new heater schedule.
+
+        Returns
+        -------
+        Scene
+            The copy.
+        """
         return replace(self, heater=replace(self.heater, schedule=schedule))
 
 
@@ -486,7 +497,13 @@ def _check_heater_face(heater: Heater, env: Environment, n_layers: int) -> None:
 
 
 def bundled_scenes() -> list[str]:
-    """Names of the scenes shipped with the package (usable in :func:`load_scene`)."""
+    """Names of the scenes shipped with the package (usable in :func:`load_scene`).
+
+    Returns
+    -------
+    list of str
+        The names, sorted (``gait-default``, ...), without ``.toml``.
+    """
     folder = resources.files("plant") / "scenes"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
