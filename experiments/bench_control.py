@@ -171,7 +171,7 @@ def _dompc_solver(ocp: DutyOCP, w_track: float, w_energy: float) -> Any:
     slack over the horizon (do-mpc counts the slack cost once per stage: penalty / N).
     """
     try:
-        import do_mpc  # type: ignore[import-untyped]
+        import do_mpc
     except ImportError:
         return None
     import casadi as ca
