@@ -100,7 +100,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
+    fig.savefig(out, dpi=dpi, bbox_inches="tight")  # nothing cut at the edges (legends)
     return out
 
 
