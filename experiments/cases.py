@@ -18,10 +18,10 @@ from controllers import (
     ClosedLoopResult,
     Controller,
     GaitSpec,
-    HeaterSensor,
     ModalModel,
     band_check,
     design_plant,
+    sensor_models,
     simulate_closed_loop,
 )
 from controllers import design_controllers as named_designs
@@ -127,8 +127,10 @@ def run_case(
         True-plant changes (:func:`plant.scene.override` keys, or the shorthands ``h_scale``,
         ``power_max_scale`` [-] of :data:`CASES`).
     sensor : mapping
-        :class:`controllers.HeaterSensor` settings (``noise`` [K], ``bias`` [K], ``dropout``,
-        ``seed``).
+        Sensor settings in place of the scene's ``[sensor]`` table: the thermometer's ``noise``
+        [K], ``bias`` [K], ``dropout`` [-], the camera's ``curvature.rate`` [frames/s],
+        ``curvature.noise`` [-], ``curvature.latency`` [s], ``curvature.dropout`` [-], and the
+        ``seed`` of both (:func:`controllers.sensor_models`).
     cycles, startup_cycles : int
         Evaluated cycles and the start-up cycles before them.
 
@@ -140,11 +142,14 @@ def run_case(
     """
     settings = {k: float(v) for k, v in sensor.items() if k != "seed"}
     seed = int(sensor.get("seed", 0))
+    # the scene's [sensor] table, with these settings in place of its own
+    thermometer, camera = sensor_models(scene, settings, seed)
     result = simulate_closed_loop(
         scene,
         controller,
         plant_overrides=_true_overrides(scene, overrides),
-        sensor=HeaterSensor(**settings, seed=seed),
+        sensor=thermometer,
+        curvature_sensor=camera,
         cycles=cycles + startup_cycles,
         startup_cycles=startup_cycles,
     )

@@ -341,21 +341,33 @@ def _key_values(items: Sequence[str] | None, option: str) -> dict[str, float]:
     return out
 
 
-_SENSOR_KEYS = {"noise", "bias", "dropout", "seed"}
+_SENSOR_KEYS = {"noise", "bias", "dropout", "seed"} | {
+    f"curvature.{key}" for key in ("rate", "noise", "latency", "dropout")
+}
 
 
 def _check_sensor(sensor: dict[str, float]) -> None:
     """Refuse bad ``--sensor`` values by the option's name (``--sensor noise: ...``)."""
     import re
 
-    from controllers import HeaterSensor
+    from controllers import CurvatureSensor, HeaterSensor
 
-    settings = {key: value for key, value in sensor.items() if key != "seed"}
+    settings = {k: v for k, v in sensor.items() if k != "seed" and not k.startswith("curvature.")}
+    camera = {k[len("curvature.") :]: v for k, v in sensor.items() if k.startswith("curvature.")}
     try:
         HeaterSensor(**settings, seed=int(sensor.get("seed", 0)))
+        if camera:
+            CurvatureSensor(  # the rate is only checked if given
+                rate=camera.get("rate", 10.0),
+                noise=camera.get("noise", 0.0),
+                latency=camera.get("latency", 0.0),
+                dropout=camera.get("dropout", 0.0),
+            )
     except ValueError as exc:
-        # HeaterSensor names its field ("HeaterSensor.noise must be ..."); the CLI names the option
-        raise ValueError(re.sub(r"^HeaterSensor\.(\w+) ", r"--sensor \1: ", str(exc))) from None
+        # the classes name their field ("HeaterSensor.noise must be ..."); the CLI the option
+        text = re.sub(r"^HeaterSensor\.(\w+) ", r"--sensor \1: ", str(exc))
+        text = re.sub(r"^CurvatureSensor\.(\w+) ", r"--sensor curvature.\1: ", text)
+        raise ValueError(text) from None
 
 
 def _cmd_design(args: argparse.Namespace) -> int:

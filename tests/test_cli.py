@@ -147,3 +147,18 @@ def test_design_bad_sensor_value_names_the_option(
     captured = capsys.readouterr()
     assert captured.out == ""
     assert captured.err.strip().splitlines() == [f"lcegait: error: {message}"]
+
+
+def test_design_sensor_reaches_the_camera(capsys) -> None:
+    # --sensor curvature.* sets the camera of the curvature loop's runs, named in its errors
+    assert main(["design", "--json", "--cycles", "2", "--sensor", "curvature.noise=1.5"]) == 2
+    assert "--sensor curvature.noise: must lie in [0, 1)" in capsys.readouterr().err
+    import controllers
+    import plant
+    from experiments.cases import run_case
+
+    scene = plant.load_scene("gait-default")
+    loop = controllers.design_controller(scene, "curvature")
+    quiet = run_case(scene, loop, {}, {"curvature.noise": 0.0}, cycles=2)
+    noisy = run_case(scene, loop, {}, {"curvature.noise": 0.2}, cycles=2)
+    assert not np.allclose(quiet.frames[:, 2], noisy.frames[:, 2], equal_nan=True)
