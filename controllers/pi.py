@@ -307,6 +307,17 @@ class PIGait:
     how fast a mismatch is learnt against how much
     of the sensor noise reaches the next cycle.
 
+    Within a cycle the heating ends early or late by what the hold's own power excursions will
+    do to the trough (from the third cycle on): the model, driven by the difference between the
+    power the PI applied in each hold slot and that slot's running mean over the past cycles
+    (weight max(``profile_gain``, 1/n), deadbeat for the first), predicts the trough's deviation
+    if the heater went off now, and ``excursion_weight`` of it, over the trough sensitivity,
+    moves the end of heating (by at most two slots past ``heat_time``).  The PI reacts to the
+    sensor's noise; the power it applied is known exactly, so that part of the noise no longer
+    reaches the cold edge.  (Measured on noise seeds 0–47 at 0.3 K: 35 of 48 runs keep the band
+    with weight 0.5, 32 without; weight 0.7 and 1 gain more on the nominal strip but let
+    h × 0.75 or the seeded noise case miss an edge.)
+
     An outer loop (:class:`~controllers.curvature_loop.CurvatureLoop`) moves the aims with
     :meth:`retarget`: ``shift_hot`` [K] is added to the hold setpoint and the boost threshold,
     ``shift_cold`` [K] to the trough target; ``trough_error`` is the last cycle's (time [s],
@@ -335,7 +346,14 @@ class PIGait:
     shift_hot: float = 0.0
     shift_cold: float = 0.0
     trough_error: tuple[float, float] | None = None  # (t [s], trough − targets.T_trough [K])
+    excursion_weight: float = 0.5
+    profile_gain: float = 0.2
     _retargeted: bool = False
+    _excursion: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0), repr=False)
+    _profile: dict[int, float] | None = field(default=None, repr=False)
+    _profile_cycles: int = field(default=0, repr=False)
+    _hold_powers: list[tuple[int, float]] = field(default_factory=list, repr=False)
+    _heating_done: bool = field(default=False, repr=False)
 
     @property
     def heating_time(self) -> float:
@@ -378,8 +396,25 @@ class PIGait:
         self.boosting = False
         self.history = []
         self.cooling.reset()
+        self._excursion = np.zeros(self.model.n_states)
+        self._profile, self._profile_cycles = None, 0
+        self._hold_powers, self._heating_done = [], False
+
+    def _update_profile(self) -> None:
+        """Fold the ended cycle's hold powers into the per-slot running mean [W]."""
+        k = len(self.cycle_starts)
+        if self._hold_powers and k >= 2:  # the first cycle, from ambient, is left out
+            self._profile_cycles = 1 if self._profile is None else self._profile_cycles + 1
+            w = max(self.profile_gain, 1.0 / self._profile_cycles)
+            old = self._profile or {}
+            self._profile = {
+                j: old.get(j, p) + w * (p - old.get(j, p)) for j, p in self._hold_powers
+            }
+        self._hold_powers, self._heating_done = [], False
+        self._excursion = np.zeros(self.model.n_states)
 
     def _new_cycle(self, t: float) -> None:
+        self._update_profile()
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
         trough = self.cooling.trough()
         if k >= 2 and trough is not None:
@@ -432,28 +467,71 @@ class PIGait:
         reading = measurement if measurement is not None else self.estimator.T_heater
         if self.boosting and t >= heat_end:
             self.boosting = False  # never boost past the heating phase, whatever the estimate
-        hold = self.targets
+        reference: float | None = None
         if self.boosting:
-            m = self.model
-            x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
-            rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
-            t_boost = hold.T_boost + self.shift_hot
-            if rise > 0 and reading + rise > t_boost:
-                frac = min(1.0, max(0.0, (t_boost - reading) / rise))
-                duty = frac + (1.0 - frac) * hold.power_hot / self.power_max
-                self.boosting = False
-            else:
-                duty = 1.0
-        elif t < heat_end:
-            # the hold regulates the sensor itself (integral action averages its noise); the
-            # model-based estimate only stands in for a lost sample
-            power = self.pi.update(hold.T_hot + self.shift_hot, reading, hold.power_hot)
-            duty = power / self.power_max * min(1.0, (heat_end - t) / slot)
+            duty = self._boost_duty(reading)
+        elif not self._heating_done and t < heat_end + 2 * slot:
+            duty, reference = self._hold_duty(t, reading)
         else:
             duty = 0.0
+            self._heating_done = True
         duty = self.heater.quantise(duty)
-        self.estimator.predict(self.heater.segments(duty, slot))
+        segments = self.heater.segments(duty, slot)
+        m = self.model
+        if reference is not None:
+            zero = np.zeros_like(self._excursion)
+            self._excursion = m.run(self._excursion, segments) - m.run(zero, [(slot, reference)])
+        elif self._heating_done:
+            self._excursion = m.advance(self._excursion, slot, 0.0)
+        self.estimator.predict(segments)
         return duty
+
+    def _boost_duty(self, reading: float) -> float:
+        """Full power until the model says the boost threshold is crossed within the slot [-]."""
+        m, slot, hold = self.model, self.sample_time, self.targets
+        x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
+        rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
+        t_boost = hold.T_boost + self.shift_hot
+        if rise > 0 and reading + rise > t_boost:
+            frac = min(1.0, max(0.0, (t_boost - reading) / rise))
+            self.boosting = False
+            return frac + (1.0 - frac) * hold.power_hot / self.power_max
+        return 1.0
+
+    def _trough_deviation(self, excursion: NDArray[np.float64], cooling: float) -> float:
+        """Heater-plane deviation [K] at the period end of ``excursion`` cooled for ``cooling``."""
+        row, _ = self.model.heater_output
+        return float(row @ self.model.advance(excursion, cooling, 0.0))
+
+    def _hold_duty(self, t: float, reading: float) -> tuple[float, float | None]:
+        """(duty [-], reference power [W] of the slot or ``None``) of a hold slot.
+
+        The hold regulates the sensor itself (integral action averages its noise; the estimate
+        only stands in for a lost sample).  From the third cycle on the heating ends when the
+        planned end, moved by the predicted trough deviation of the power excursions, is reached.
+        """
+        slot, hold = self.sample_time, self.targets
+        start = self.cycle_starts[-1]
+        heat_end, end = start + self.heat_time, start + self.period
+        power = self.pi.update(hold.T_hot + self.shift_hot, reading, hold.power_hot)
+        j = round((t - start) / slot)
+        self._hold_powers.append((j, power))
+        duty = self.heater.quantise(power / self.power_max)
+        if self._profile is None or len(self.cycle_starts) <= 2:
+            duty *= min(1.0, max(0.0, (heat_end - t) / slot))
+            self._heating_done = t + slot >= heat_end
+            return duty, None
+        reference = self._profile.get(j, power)
+        zero = np.zeros_like(self._excursion)
+        after = self.model.run(self._excursion, self.heater.segments(duty, slot))
+        after = after - self.model.run(zero, [(slot, reference)])
+        w = self.excursion_weight / self.sensitivity
+        end_now = heat_end - w * self._trough_deviation(self._excursion, end - t)
+        end_next = heat_end - w * self._trough_deviation(after, end - t - slot)
+        if t + slot >= end_next - 1e-9:
+            duty *= min(1.0, max(0.0, (end_now - t) / slot))
+            self._heating_done = True
+        return duty, reference
 
 
 def _hold_point(
