@@ -376,6 +376,12 @@ class PIGait:
         """
         t = self.targets
         share = (t.T_trough - self.model.ambient) / (t.T_hot - self.model.ambient)
+        if self._profile is not None:
+            # the hold power is linear in the hold's rise above ambient: the learned per-slot
+            # powers move with the aim, so the new hold power is not taken for an excursion
+            rise = t.T_hot + self.shift_hot - self.model.ambient
+            scale = (rise + hot) / rise
+            self._profile = {j: p * scale for j, p in self._profile.items()}
         self.shift_hot += hot
         self.shift_cold += cold
         self._retargeted = True
