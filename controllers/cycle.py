@@ -18,7 +18,8 @@ filter's offset state, which keeps converging for many cycles on a mismatched st
 the error drift), and the plan uses the running mean of the biases from the second cycle on,
 weight max(``bias_gain``, 1/n).  The model knows the knobs it applied, so only the strip's mismatch
 is averaged, and the noise of one trough estimate no longer passes whole to the next cycle
-(measured on noise seeds 0–47 at 0.3 K: 40 of 48 runs keep the band, 37 with the integral law).
+(measured on noise seeds 0–47 at 0.3 K with six cooling readings: 40 of 48 runs keep the band, 37
+with the integral law).
 
 With ``replan_every_cycle`` off it applies, after start-up, the integral law
 
@@ -196,8 +197,10 @@ class CycleRegulator:
     peak: float = float("nan")
     inverse_sensitivity: NDArray[np.float64] = field(default_factory=lambda: np.eye(2))
     history: list[dict[str, float]] = field(default_factory=list)
-    # six readings: the trough's noise, not its lag, limits the cold edge under 0.3 K noise
-    cooling: CoolingLog = field(default_factory=lambda: CoolingLog(samples=6))
+    # seven readings: the trough's noise, not its lag, limits the cold edge under 0.3 K noise
+    # (noise seeds 0-47: 44/48 keep the band, 40/48 with six; with eight the fit's shape error on
+    # h x 0.75, whose cooling is slower than the model's, takes the cold extreme out of the band)
+    cooling: CoolingLog = field(default_factory=lambda: CoolingLog(samples=7))
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     shift: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     trough_error: tuple[float, float] | None = None

@@ -302,21 +302,23 @@ class PIGait:
     ``cooling.samples`` cooling readings, default 6) is compared with its nominal value and
     ``heat_time`` is corrected by an integral law whose sensitivity is the design value refined
     by a secant estimate (kept within ×0.5…2), so slower or faster cooling of the real strip
-    moves the on/off split instead of the band edge.  The gain (1 for the first
-    :attr:`deadbeat_troughs` corrections, then :attr:`trough_gain`) and the fit length trade
-    how fast a mismatch is learnt against how much
-    of the sensor noise reaches the next cycle.
+    moves the on/off split instead of the band edge.  The secant is taken only through a heat-time
+    step larger than :attr:`secant_step` (0.25 s): through the small steps of a noisy strip it
+    measured mostly noise (on the nominal strip at 0.3 K the learnt sensitivity ended at 1.4× the
+    design value, median over 48 seeds, which biased the first evaluated cycles).  The gain is 1
+    for the first :attr:`deadbeat_troughs` corrections and after such a large step, then
+    max(:attr:`trough_gain`, 1/n): a running mean of the heat time the strip needs.
 
     Within a cycle the heating ends early or late by what the hold's own power excursions will
-    do to the trough (from the third cycle on): the model, driven by the difference between the
-    power the PI applied in each hold slot and that slot's running mean over the past cycles
-    (weight max(``profile_gain``, 1/n), deadbeat for the first), predicts the trough's deviation
-    if the heater went off now, and ``excursion_weight`` of it, over the trough sensitivity,
-    moves the end of heating (by at most two slots past ``heat_time``).  The PI reacts to the
-    sensor's noise; the power it applied is known exactly, so that part of the noise no longer
-    reaches the cold edge.  (Measured on noise seeds 0–47 at 0.3 K: 35 of 48 runs keep the band
-    with weight 0.5, 32 without; weight 0.7 and 1 gain more on the nominal strip but let
-    h × 0.75 or the seeded noise case miss an edge.)
+    do to the trough (from cycle :attr:`excursion_from` on, counted from 0): the model, driven by
+    the difference between the power the PI applied in each hold slot and that slot's running
+    mean over the past cycles (weight max(:attr:`profile_gain`, 1/n), deadbeat for the first),
+    predicts the trough's deviation, and :attr:`excursion_weight` of it, over the trough
+    sensitivity, moves the end of heating (by at most two slots past ``heat_time``), decided
+    once, one slot before the planned end.  The PI reacts to the sensor's noise; the power it
+    applied is known exactly, so that part of the noise no longer reaches the cold edge.
+    (Measured on noise seeds 0–47 at 0.3 K: 40 of 48 runs keep the band, 32 with neither
+    change; weight 1 lets h × 0.75 miss its cold edge.)
 
     An outer loop (:class:`~controllers.curvature_loop.CurvatureLoop`) moves the aims with
     :meth:`retarget`: ``shift_hot`` [K] is added to the hold setpoint and the boost threshold,
@@ -346,8 +348,12 @@ class PIGait:
     shift_hot: float = 0.0
     shift_cold: float = 0.0
     trough_error: tuple[float, float] | None = None  # (t [s], trough − targets.T_trough [K])
-    excursion_weight: float = 0.5
+    excursion_weight: float = 0.7
     profile_gain: float = 0.2
+    secant_step: float = 0.25
+    excursion_from: int = 2
+    _end: float | None = field(default=None, repr=False)
+    _averaged: int = field(default=0, repr=False)
     _retargeted: bool = False
     _excursion: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0), repr=False)
     _profile: dict[int, float] | None = field(default=None, repr=False)
@@ -405,6 +411,7 @@ class PIGait:
         self._excursion = np.zeros(self.model.n_states)
         self._profile, self._profile_cycles = None, 0
         self._hold_powers, self._heating_done = [], False
+        self._averaged = 0
 
     def _update_profile(self) -> None:
         """Fold the ended cycle's hold powers into the per-slot running mean [W]."""
@@ -418,6 +425,22 @@ class PIGait:
             }
         self._hold_powers, self._heating_done = [], False
         self._excursion = np.zeros(self.model.n_states)
+        self._end = None
+
+    def _trough_step_gain(self, k: int, big: bool) -> float:
+        """Gain [-] of the heat-time correction after the ``k``-th trough.
+
+        Full steps while the start-up error dominates (the first :attr:`deadbeat_troughs`
+        corrections) and after a real change of the heat time (a step larger than
+        :attr:`secant_step`: the start-up of a mismatched strip); otherwise max(``trough_gain``,
+        1/n) over the n troughs since the last full step, a running mean of the heat time the
+        strip needs, so one trough's noise is not passed whole to the next cycle.
+        """
+        if k <= self.deadbeat_troughs + 1 or big:
+            self._averaged = 1
+            return 1.0
+        self._averaged += 1
+        return max(self.trough_gain, 1.0 / self._averaged)
 
     def _new_cycle(self, t: float) -> None:
         self._update_profile()
@@ -430,12 +453,13 @@ class PIGait:
             if self._retargeted:
                 last = None  # the trough also moved with the aims: no secant through it
                 self._retargeted = False
-            if last is not None and abs(self.heat_time - last["heat_time_before"]) > 0.05:
-                secant = (trough - last["trough"]) / (self.heat_time - last["heat_time_before"])
+            step_made = 0.0 if last is None else self.heat_time - last["heat_time_before"]
+            big = last is not None and abs(step_made) > self.secant_step
+            if big and last is not None:
+                secant = (trough - last["trough"]) / step_made
                 nominal = self.targets.trough_sensitivity
                 self.sensitivity = float(np.clip(secant, 0.5 * nominal, 2.0 * nominal))
-            # full steps while the start-up error dominates, then a gain that averages noise
-            gain = 1.0 if k <= self.deadbeat_troughs + 1 else self.trough_gain
+            gain = self._trough_step_gain(k, big)
             before = self.heat_time
             limit = self.period - 2 * self.sample_time
             step = gain * error / self.sensitivity
@@ -523,20 +547,20 @@ class PIGait:
         j = round((t - start) / slot)
         self._hold_powers.append((j, power))
         duty = self.heater.quantise(power / self.power_max)
-        if self._profile is None or len(self.cycle_starts) <= 2:
+        if self._profile is None or len(self.cycle_starts) <= self.excursion_from:
             duty *= min(1.0, max(0.0, (heat_end - t) / slot))
             self._heating_done = t + slot >= heat_end
             return duty, None
         reference = self._profile.get(j, power)
-        zero = np.zeros_like(self._excursion)
-        after = self.model.run(self._excursion, self.heater.segments(duty, slot))
-        after = after - self.model.run(zero, [(slot, reference)])
-        w = self.excursion_weight / self.sensitivity
-        end_now = heat_end - w * self._trough_deviation(self._excursion, end - t)
-        end_next = heat_end - w * self._trough_deviation(after, end - t - slot)
-        if t + slot >= end_next - 1e-9:
-            duty *= min(1.0, max(0.0, (end_now - t) / slot))
-            self._heating_done = True
+        if self._end is None and t + slot >= heat_end - 1e-9:
+            # decided once per cycle, one slot ahead: a threshold checked every slot on a noisy
+            # prediction would be crossed early on average
+            moved = self.excursion_weight / self.sensitivity
+            moved *= self._trough_deviation(self._excursion, end - t)
+            self._end = min(heat_end - moved, heat_end + 2 * slot)
+        if self._end is not None:
+            duty *= min(1.0, max(0.0, (self._end - t) / slot))
+            self._heating_done = t + slot >= self._end - 1e-9
         return duty, reference
 
 
