@@ -488,8 +488,11 @@ class PIGait:
         """
         self.estimator.correct(measurement)
         slot = self.sample_time
-        if self.cycle_starts and t >= self.cycle_starts[-1] + self.heat_time + slot:
-            self.cooling.record(self.estimator, measurement, slot)
+        if self.cycle_starts:
+            # the heating may have ended later than planned (the excursion compensation)
+            heat_end = max(self.cycle_starts[-1] + self.heat_time, self._end or -math.inf)
+            if t >= heat_end + slot:
+                self.cooling.record(self.estimator, measurement, slot)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
             self._new_cycle(t)
         start = self.cycle_starts[-1]
