@@ -302,10 +302,23 @@ class PIGait:
     ``cooling.samples`` cooling readings, default 6) is compared with its nominal value and
     ``heat_time`` is corrected by an integral law whose sensitivity is the design value refined
     by a secant estimate (kept within ×0.5…2), so slower or faster cooling of the real strip
-    moves the on/off split instead of the band edge.  The gain (1 for the first
-    :attr:`deadbeat_troughs` corrections, then :attr:`trough_gain`) and the fit length trade
-    how fast a mismatch is learnt against how much
-    of the sensor noise reaches the next cycle.
+    moves the on/off split instead of the band edge.  The secant is taken only through a heat-time
+    step larger than :attr:`secant_step` (0.25 s): through the small steps of a noisy strip it
+    measured mostly noise (on the nominal strip at 0.3 K the learnt sensitivity ended at 1.4× the
+    design value, median over 48 seeds, which biased the first evaluated cycles).  The gain is 1
+    for the first :attr:`deadbeat_troughs` corrections and after such a large step, then
+    max(:attr:`trough_gain`, 1/n): a running mean of the heat time the strip needs.
+
+    Within a cycle the heating ends early or late by what the hold's own power excursions will
+    do to the trough (from cycle :attr:`excursion_from` on, counted from 0): the model, driven by
+    the difference between the power the PI applied in each hold slot and that slot's running
+    mean over the past cycles (weight max(:attr:`profile_gain`, 1/n), deadbeat for the first),
+    predicts the trough's deviation, and :attr:`excursion_weight` of it, over the trough
+    sensitivity, moves the end of heating (by at most two slots past ``heat_time``), decided
+    once, one slot before the planned end.  The PI reacts to the sensor's noise; the power it
+    applied is known exactly, so that part of the noise no longer reaches the cold edge.
+    (Measured on noise seeds 0–47 at 0.3 K: 40 of 48 runs keep the band, 32 with neither
+    change; weight 1 lets h × 0.75 miss its cold edge.)
 
     An outer loop (:class:`~controllers.curvature_loop.CurvatureLoop`) moves the aims with
     :meth:`retarget`: ``shift_hot`` [K] is added to the hold setpoint and the boost threshold,
@@ -335,7 +348,18 @@ class PIGait:
     shift_hot: float = 0.0
     shift_cold: float = 0.0
     trough_error: tuple[float, float] | None = None  # (t [s], trough − targets.T_trough [K])
+    excursion_weight: float = 0.7
+    profile_gain: float = 0.2
+    secant_step: float = 0.25
+    excursion_from: int = 2
+    _end: float | None = field(default=None, repr=False)
+    _averaged: int = field(default=0, repr=False)
     _retargeted: bool = False
+    _excursion: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0), repr=False)
+    _profile: dict[int, float] | None = field(default=None, repr=False)
+    _profile_cycles: int = field(default=0, repr=False)
+    _hold_powers: list[tuple[int, float]] = field(default_factory=list, repr=False)
+    _heating_done: bool = field(default=False, repr=False)
 
     @property
     def heating_time(self) -> float:
@@ -358,6 +382,12 @@ class PIGait:
         """
         t = self.targets
         share = (t.T_trough - self.model.ambient) / (t.T_hot - self.model.ambient)
+        if self._profile is not None:
+            # the hold power is linear in the hold's rise above ambient: the learned per-slot
+            # powers move with the aim, so the new hold power is not taken for an excursion
+            rise = t.T_hot + self.shift_hot - self.model.ambient
+            scale = (rise + hot) / rise
+            self._profile = {j: p * scale for j, p in self._profile.items()}
         self.shift_hot += hot
         self.shift_cold += cold
         self._retargeted = True
@@ -378,8 +408,42 @@ class PIGait:
         self.boosting = False
         self.history = []
         self.cooling.reset()
+        self._excursion = np.zeros(self.model.n_states)
+        self._profile, self._profile_cycles = None, 0
+        self._hold_powers, self._heating_done = [], False
+        self._averaged = 0
+
+    def _update_profile(self) -> None:
+        """Fold the ended cycle's hold powers into the per-slot running mean [W]."""
+        k = len(self.cycle_starts)
+        if self._hold_powers and k >= 2:  # the first cycle, from ambient, is left out
+            self._profile_cycles = 1 if self._profile is None else self._profile_cycles + 1
+            w = max(self.profile_gain, 1.0 / self._profile_cycles)
+            old = self._profile or {}
+            self._profile = {
+                j: old.get(j, p) + w * (p - old.get(j, p)) for j, p in self._hold_powers
+            }
+        self._hold_powers, self._heating_done = [], False
+        self._excursion = np.zeros(self.model.n_states)
+        self._end = None
+
+    def _trough_step_gain(self, k: int, big: bool) -> float:
+        """Gain [-] of the heat-time correction after the ``k``-th trough.
+
+        Full steps while the start-up error dominates (the first :attr:`deadbeat_troughs`
+        corrections) and after a real change of the heat time (a step larger than
+        :attr:`secant_step`: the start-up of a mismatched strip); otherwise max(``trough_gain``,
+        1/n) over the n troughs since the last full step, a running mean of the heat time the
+        strip needs, so one trough's noise is not passed whole to the next cycle.
+        """
+        if k <= self.deadbeat_troughs + 1 or big:
+            self._averaged = 1
+            return 1.0
+        self._averaged += 1
+        return max(self.trough_gain, 1.0 / self._averaged)
 
     def _new_cycle(self, t: float) -> None:
+        self._update_profile()
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
         trough = self.cooling.trough()
         if k >= 2 and trough is not None:
@@ -389,12 +453,13 @@ class PIGait:
             if self._retargeted:
                 last = None  # the trough also moved with the aims: no secant through it
                 self._retargeted = False
-            if last is not None and abs(self.heat_time - last["heat_time_before"]) > 0.05:
-                secant = (trough - last["trough"]) / (self.heat_time - last["heat_time_before"])
+            step_made = 0.0 if last is None else self.heat_time - last["heat_time_before"]
+            big = last is not None and abs(step_made) > self.secant_step
+            if big and last is not None:
+                secant = (trough - last["trough"]) / step_made
                 nominal = self.targets.trough_sensitivity
                 self.sensitivity = float(np.clip(secant, 0.5 * nominal, 2.0 * nominal))
-            # full steps while the start-up error dominates, then a gain that averages noise
-            gain = 1.0 if k <= self.deadbeat_troughs + 1 else self.trough_gain
+            gain = self._trough_step_gain(k, big)
             before = self.heat_time
             limit = self.period - 2 * self.sample_time
             step = gain * error / self.sensitivity
@@ -423,8 +488,11 @@ class PIGait:
         """
         self.estimator.correct(measurement)
         slot = self.sample_time
-        if self.cycle_starts and t >= self.cycle_starts[-1] + self.heat_time + slot:
-            self.cooling.record(self.estimator, measurement, slot)
+        if self.cycle_starts:
+            # the heating may have ended later than planned (the excursion compensation)
+            heat_end = max(self.cycle_starts[-1] + self.heat_time, self._end or -math.inf)
+            if t >= heat_end + slot:
+                self.cooling.record(self.estimator, measurement, slot)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
             self._new_cycle(t)
         start = self.cycle_starts[-1]
@@ -432,28 +500,71 @@ class PIGait:
         reading = measurement if measurement is not None else self.estimator.T_heater
         if self.boosting and t >= heat_end:
             self.boosting = False  # never boost past the heating phase, whatever the estimate
-        hold = self.targets
+        reference: float | None = None
         if self.boosting:
-            m = self.model
-            x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
-            rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
-            t_boost = hold.T_boost + self.shift_hot
-            if rise > 0 and reading + rise > t_boost:
-                frac = min(1.0, max(0.0, (t_boost - reading) / rise))
-                duty = frac + (1.0 - frac) * hold.power_hot / self.power_max
-                self.boosting = False
-            else:
-                duty = 1.0
-        elif t < heat_end:
-            # the hold regulates the sensor itself (integral action averages its noise); the
-            # model-based estimate only stands in for a lost sample
-            power = self.pi.update(hold.T_hot + self.shift_hot, reading, hold.power_hot)
-            duty = power / self.power_max * min(1.0, (heat_end - t) / slot)
+            duty = self._boost_duty(reading)
+        elif not self._heating_done and t < heat_end + 2 * slot:
+            duty, reference = self._hold_duty(t, reading)
         else:
             duty = 0.0
+            self._heating_done = True
         duty = self.heater.quantise(duty)
-        self.estimator.predict(self.heater.segments(duty, slot))
+        segments = self.heater.segments(duty, slot)
+        m = self.model
+        if reference is not None:
+            zero = np.zeros_like(self._excursion)
+            self._excursion = m.run(self._excursion, segments) - m.run(zero, [(slot, reference)])
+        elif self._heating_done:
+            self._excursion = m.advance(self._excursion, slot, 0.0)
+        self.estimator.predict(segments)
         return duty
+
+    def _boost_duty(self, reading: float) -> float:
+        """Full power until the model says the boost threshold is crossed within the slot [-]."""
+        m, slot, hold = self.model, self.sample_time, self.targets
+        x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
+        rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
+        t_boost = hold.T_boost + self.shift_hot
+        if rise > 0 and reading + rise > t_boost:
+            frac = min(1.0, max(0.0, (t_boost - reading) / rise))
+            self.boosting = False
+            return frac + (1.0 - frac) * hold.power_hot / self.power_max
+        return 1.0
+
+    def _trough_deviation(self, excursion: NDArray[np.float64], cooling: float) -> float:
+        """Heater-plane deviation [K] at the period end of ``excursion`` cooled for ``cooling``."""
+        row, _ = self.model.heater_output
+        return float(row @ self.model.advance(excursion, cooling, 0.0))
+
+    def _hold_duty(self, t: float, reading: float) -> tuple[float, float | None]:
+        """(duty [-], reference power [W] of the slot or ``None``) of a hold slot.
+
+        The hold regulates the sensor itself (integral action averages its noise; the estimate
+        only stands in for a lost sample).  From the third cycle on the heating ends when the
+        planned end, moved by the predicted trough deviation of the power excursions, is reached.
+        """
+        slot, hold = self.sample_time, self.targets
+        start = self.cycle_starts[-1]
+        heat_end, end = start + self.heat_time, start + self.period
+        power = self.pi.update(hold.T_hot + self.shift_hot, reading, hold.power_hot)
+        j = round((t - start) / slot)
+        self._hold_powers.append((j, power))
+        duty = self.heater.quantise(power / self.power_max)
+        if self._profile is None or len(self.cycle_starts) <= self.excursion_from:
+            duty *= min(1.0, max(0.0, (heat_end - t) / slot))
+            self._heating_done = t + slot >= heat_end
+            return duty, None
+        reference = self._profile.get(j, power)
+        if self._end is None and t + slot >= heat_end - 1e-9:
+            # decided once per cycle, one slot ahead: a threshold checked every slot on a noisy
+            # prediction would be crossed early on average
+            moved = self.excursion_weight / self.sensitivity
+            moved *= self._trough_deviation(self._excursion, end - t)
+            self._end = min(heat_end - moved, heat_end + 2 * slot)
+        if self._end is not None:
+            duty *= min(1.0, max(0.0, (self._end - t) / slot))
+            self._heating_done = t + slot >= self._end - 1e-9
+        return duty, reference
 
 
 def _hold_point(
