@@ -36,80 +36,24 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import functools
-import io
 import math
-import os
-import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .ocp_model import OCPModel
+from .condensed_model import CondensedInputs, CondensedModel, DutyProblem
+from .dense_qp import DenseQP
 
 #: Number of slack variables of the duty OCP (:data:`controllers.ocp.SLACK_NAMES`).
 N_SLACKS = 5
 
-
-class DutyProblem(Protocol):
-    """What the condensed solver reads of a :class:`~controllers.ocp.DutyOCP`."""
-
-    om: OCPModel
-    n_slots: int
-    slot: float
-    periodic: bool
-    continuous: bool
-    n_small: int
-    n_large: int
-    x_scale: Array
-    settings: Any
-
-    def par(self, P: Any, key: str) -> Any:
-        """The block ``key`` of the parameter vector ``P``.
-
-        Parameters
-        ----------
-        P : array_like
-            The parameter vector (:meth:`controllers.ocp.DutyOCP.parameters`).
-        key : str
-            The block's name.
-
-        Returns
-        -------
-        ndarray
-            That block of ``P`` (its unit).
-        """
-
-
-__all__ = ["CondensedResult", "GaussNewtonSQP"]
+__all__ = ["CondensedModel", "CondensedResult", "DutyProblem", "GaussNewtonSQP"]
 
 Array = NDArray[np.float64]
-
-
-@contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence stdout (qpOASES prints its copyright banner when a QP is built).
-
-    Both levels: CasADi hands its C++ output to Python's ``sys.stdout`` when run from Python,
-    and file descriptor 1 catches anything printed below it.
-    """
-    sys.stdout.flush()
-    with contextlib.redirect_stdout(io.StringIO()):
-        try:
-            saved = os.dup(1)
-        except OSError:  # no real stdout (e.g. a captured stream): Python's level is enough
-            yield
-            return
-        try:
-            with open(os.devnull, "w") as null:
-                os.dup2(null.fileno(), 1)
-                yield
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)
 
 
 @functools.cache
@@ -201,160 +145,32 @@ class CondensedResult:
 
 
 @dataclass(frozen=True)
-class _Kinks:
-    """The rounded shrink curve per quadrature node, padded to the same number of knots."""
+class _Setup:
+    """The blocks of one parameter vector the SQP's terms read (computed once per solve)."""
 
-    s0: Array
-    knots: Array
-    deltas: Array
-    alpha: Array
-    weight: Array
-
-    @classmethod
-    def of(cls, om: OCPModel) -> _Kinks:
-        """From the model's layer groups (nodes outside every group get weight 0)."""
-        q = om.c_nodes.shape[0]
-        width = max([k.size for _i, _s, k, _d, _a in om.groups] + [1])
-        s0, alpha, weight = np.zeros(q), np.zeros(q), np.zeros(q)
-        knots, deltas = np.zeros((q, width)), np.zeros((q, width))
-        for idx, s_0, kn, dl, al in om.groups:
-            s0[idx], alpha[idx], weight[idx] = s_0, al, om.kappa_weight[idx]
-            knots[idx, : kn.size], deltas[idx, : dl.size] = kn, dl
-        return cls(s0, knots, deltas, alpha, weight)
-
-    def curvature(self, temps: Array, width: float, ambient: float) -> tuple[Array, Array, Array]:
-        """κ [1/m] of node temperatures ``temps`` (M, q) [°C], dκ/dT [1/m/K], d²κ/dT² (M, q)."""
-        z = temps[..., None] - self.knots
-        root = np.sqrt(z * z + width * width)
-        slope = np.divide(z, root, out=np.zeros_like(z), where=root > 0)
-        shrink = self.s0 + np.sum(self.deltas * 0.5 * (z + root), axis=-1)
-        dshrink = np.sum(self.deltas * 0.5 * (1.0 + slope), axis=-1)
-        strain = -shrink + self.alpha * (temps - ambient)
-        bend = np.divide(
-            width * width, root**3, out=np.zeros_like(z), where=root > 0
-        )  # d²/dz² of ½(z + √(z² + w²))
-        d2shrink = np.sum(self.deltas * 0.5 * bend, axis=-1)
-        return strain @ self.weight, self.weight * (self.alpha - dshrink), -self.weight * d2shrink
-
-
-class CondensedModel:
-    """The duty OCP's outputs as explicit functions of the duties, with exact Jacobians (numpy).
-
-    Mirrors :meth:`controllers.ocp.DutyOCP._shooting` with the states eliminated (module
-    docstring); the multiple-shooting CasADi problem that IPOPT solves is built separately, so
-    each checks the other.
-
-    Parameters
-    ----------
-    ocp : DutyProblem
-        The problem whose model, slot, heater kind and periodicity are used.
-    """
-
-    def __init__(self, ocp: DutyProblem) -> None:
-        self.ocp = ocp
-        om, N = ocp.om, ocp.n_slots
-        self.mu_T = om.rates * ocp.slot
-        self.decay = np.exp(-self.mu_T)
-        k = np.arange(N + 1)[:, None]
-        lag = k - 1 - np.arange(N)[None, :]
-        # L[k, j] = e^{−μ(k−1−j)T_s} for j < k: how b_j reaches x_k
-        self.lags = np.where(
-            lag[..., None] >= 0, np.exp(-np.maximum(lag, 0)[..., None] * self.mu_T), 0.0
-        )
-        self.powers = np.exp(-k * self.mu_T)
-        self.kinks = _Kinks.of(om)
-        self._pwm_frac = np.tile([1.0, 0.0], N)
-        self._repeat_eye = np.repeat(np.eye(N), 2, axis=0)
-
-    def evaluate(self, d: Array, P: Array, jacobians: bool = True) -> dict[str, Array]:
-        """Curvature at the 2N samples, heater T at the hot ones, the states, their Jacobians.
-
-        Keys: ``kappa`` (2N,) [1/m], ``t_heat`` (N,) [°C], ``states`` (N + 1, n) and, with
-        ``jacobians``, ``dkappa`` (2N, N) [1/m] and ``dt_heat`` (N, N) [K] by the duties.
-
-        Parameters
-        ----------
-        d : ndarray
-            Duties of the N slots [-].
-        P : ndarray
-            The parameter vector.
-        jacobians : bool
-            Also the derivatives by the duties.
-
-        Returns
-        -------
-        dict of str to ndarray
-            The keys above (and the intermediate terms the Lagrangian's curvature needs).
-        """
-        ocp, om, N = self.ocp, self.ocp.om, self.ocp.n_slots
-        p_max = float(ocp.par(P, "p_max")[0])
-        amb = om.ambient + float(ocp.par(P, "offset")[0])
-        eq = om.gain / om.rates * p_max
-        cont = ocp.continuous
-        if cont:
-            b = d[:, None] * eq * (1.0 - self.decay)
-            db = np.broadcast_to(eq * (1.0 - self.decay), (N, om.n))
-        else:
-            e_off = np.exp(-np.outer(1.0 - d, self.mu_T))
-            b = eq * (e_off - self.decay)
-            db = eq * self.mu_T * e_off
-        X = np.einsum("kjn,jn->kn", self.lags, b)
-        sens = self.lags * db[None] if jacobians else None
-        if ocp.periodic:
-            scale = -np.expm1(-self.mu_T * N)
-            X = X + self.powers * (X[N] / scale)
-            if sens is not None:
-                sens = sens + self.powers[:, None, :] * (sens[N] / scale)[None]
-        else:
-            X = X + self.powers * ocp.par(P, "x0")
-        own = np.arange(N)
-        if cont:
-            half = np.exp(-0.5 * self.mu_T)
-            x_hot = half * X[:N] + d[:, None] * eq * (1.0 - half)
-            frac = np.repeat(d, 2)
-        else:
-            e_on = np.exp(-np.outer(d, self.mu_T))
-            x_hot = eq + (X[:N] - eq) * e_on
-            frac = self._pwm_frac
-        xs = np.empty((2 * N, om.n))
-        xs[0::2], xs[1::2] = x_hot, X[1:]
-        temps = xs @ om.c_nodes.T + np.outer(frac * p_max, om.d_nodes) + amb + om.base_nodes
-        kappa, dk_dT, d2k_dT2 = self.kinks.curvature(temps, ocp.settings.smoothing_K, om.ambient)
-        hot = slice(1, None, 2) if cont else slice(0, None, 2)
-        t_heat = xs[hot] @ om.c_heater + om.d_heater * p_max * frac[hot] + amb + om.base_heater
-        out = {"kappa": kappa, "t_heat": t_heat, "states": X}
-        if sens is None:
-            return out
-        if cont:
-            s_hot = half * sens[:N]
-            s_hot[own, own] += eq * (1.0 - half)
-            dfrac = self._repeat_eye
-        else:
-            s_hot = e_on[:, None, :] * sens[:N]
-            s_hot[own, own] += -(X[:N] - eq) * self.mu_T * e_on
-            dfrac = np.zeros((2 * N, N))
-        ss = np.empty((2 * N, N, om.n))
-        ss[0::2], ss[1::2] = s_hot, sens[1:]
-        dtemps = ss @ om.c_nodes.T
-        if cont:
-            dtemps += dfrac[..., None] * (p_max * om.d_nodes)
-        out["dkappa"] = np.einsum("sjq,sq->sj", dtemps, dk_dT)
-        out["dtemps"], out["d2kappa_dT2"], out["dkappa_dT"] = dtemps, d2k_dT2, dk_dT
-        if not cont:
-            # second derivatives of the states (PWM only: continuous power is linear in d)
-            sens2 = self.lags * (eq * self.mu_T**2 * e_off)[None]
-            if ocp.periodic:
-                sens2 = sens2 + self.powers[:, None, :] * (sens2[N] / scale)[None]
-            out.update(sens=sens, sens2=sens2, e_on=e_on, x_rel=X[:N] - eq)
-        out["dt_heat"] = ss[hot] @ om.c_heater + om.d_heater * p_max * dfrac[hot]
-        return out
+    inp: CondensedInputs
+    ks: float
+    w_t: float
+    w_m: float
+    w_e: float
+    mask: Array
+    e_small: Array
+    e_large: Array
+    target_small: Array
+    target_large: Array
+    kappa_ref: Array
+    d_prev: float
+    lo: float
+    hi: float
+    t_limit: float
+    lin: Array
 
 
 class GaussNewtonSQP:
     """The condensed duty OCP of a :class:`~controllers.ocp.DutyOCP`, solved by Gauss–Newton SQP.
 
-    Built once per OCP (the condensed model and one qpOASES QP); :meth:`solve` runs the
-    iteration for one parameter vector.
+    Built once per OCP (the condensed model and one qpOASES QP, :class:`~controllers.dense_qp.
+    DenseQP`); :meth:`solve` runs the iteration for one parameter vector.
 
     Parameters
     ----------
@@ -363,82 +179,97 @@ class GaussNewtonSQP:
     """
 
     def __init__(self, ocp: DutyProblem) -> None:
-        import casadi as ca
-
         self.ocp = ocp
         self.model = CondensedModel(ocp)
         N = self.n_slots = ocp.n_slots
         nz = N + N_SLACKS
         self.n_g = 2 * (2 * N) + ocp.n_small + ocp.n_large + N
-        with _quiet_stdout():
-            self._qp = ca.conic(
-                "duty_gn_qp", "qpoases",
-                {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(self.n_g, nz)},
-                {"printLevel": "none", "error_on_fail": False},
-            )  # fmt: skip
         self.lbz = np.zeros(nz)
         self.ubz = np.concatenate([np.ones(N), np.full(nz - N, np.inf)])
         self._moves = np.eye(N) - np.eye(N, k=-1)
+        self._moves_gram = self._moves.T @ self._moves
+        # the rows' slack columns: −1 for the slack of each row's constraint
+        self._rows = np.zeros((self.n_g, nz))
+        start = 0
+        for j, count in enumerate((2 * N, 2 * N, ocp.n_small, ocp.n_large, N)):
+            self._rows[start : start + count, N + j] = -1.0
+            start += count
+        self._qp = DenseQP(nz, self.n_g, "duty_gn_qp")
+        self._qp.lba[:] = -np.inf
+        self._qp.lbx[:], self._qp.ubx[:] = self.lbz, self.ubz
 
-    def _terms(self, z: Array, P: Array, jacobians: bool) -> dict[str, Any]:
-        """Cost, constraint rows (≤ upper) and, if asked, the residual and row Jacobians."""
+    def _setup(self, P: Array) -> _Setup:
+        """The parameter vector's blocks, scales and weights."""
         ocp, N = self.ocp, self.n_slots
         S = 2 * N
-        d, s = z[:N], z[N:]
-        ev = self.model.evaluate(d, P, jacobians)
-        kappa, t_heat = ev["kappa"], ev["t_heat"]
 
         def par(key: str) -> Array:
             return np.asarray(ocp.par(P, key), dtype=float)
 
         ks = float(par("kappa_scale")[0])
-        w_t = math.sqrt(max(float(par("w_track")[0]), 0.0) / S) / ks
-        w_m = math.sqrt(ocp.settings.move_weight)
-        mask = par("mask")
-        e_small = par("e_small").reshape(ocp.n_small, S)
-        e_large = par("e_large").reshape(ocp.n_large, S)
-        res = np.concatenate(
-            [
-                w_t * (kappa - par("kappa_ref")),
-                w_m * (self._moves @ d - np.eye(N)[0] * par("d_prev")[0]),
-            ]
-        )
         w_e = float(par("w_energy")[0]) / N
+        return _Setup(
+            inp=self.model.inputs(P),
+            ks=ks,
+            w_t=math.sqrt(max(float(par("w_track")[0]), 0.0) / S) / ks,
+            w_m=math.sqrt(ocp.settings.move_weight),
+            w_e=w_e,
+            mask=par("mask"),
+            e_small=par("e_small").reshape(ocp.n_small, S),
+            e_large=par("e_large").reshape(ocp.n_large, S),
+            target_small=par("target_small"),
+            target_large=par("target_large"),
+            kappa_ref=par("kappa_ref"),
+            d_prev=float(par("d_prev")[0]),
+            lo=float(par("kappa_lo")[0]),
+            hi=float(par("kappa_hi")[0]),
+            t_limit=float(par("t_limit")[0]),
+            lin=np.concatenate([np.full(N, w_e), np.full(N_SLACKS, ocp.settings.slack_weight)]),
+        )
+
+    def _terms(self, z: Array, su: _Setup) -> dict[str, Any]:
+        """Cost, residuals and constraint rows (≤ upper) at ``z`` (no derivatives)."""
+        N = self.n_slots
+        d, s = z[:N], z[N:]
+        ev = self.model.values(d, su.inp)
+        kappa = ev["kappa"]
+        moves = d.copy()
+        moves[1:] -= d[:-1]
+        moves[0] -= su.d_prev
+        res = np.concatenate([su.w_t * (kappa - su.kappa_ref), su.w_m * moves])
         g = np.concatenate([
-            mask * (kappa - par("kappa_hi")[0]) / ks - s[0],
-            mask * (par("kappa_lo")[0] - kappa) / ks - s[1],
-            (par("target_small") - e_small @ kappa) / ks - s[2],
-            (e_large @ kappa - par("target_large")) / ks - s[3],
-            (t_heat - par("t_limit")[0]) / 10.0 - s[4],
+            su.mask * (kappa - su.hi) / su.ks - s[0],
+            su.mask * (su.lo - kappa) / su.ks - s[1],
+            (su.target_small - su.e_small @ kappa) / su.ks - s[2],
+            (su.e_large @ kappa - su.target_large) / su.ks - s[3],
+            (ev["t_heat"] - su.t_limit) / 10.0 - s[4],
         ])  # fmt: skip
-        out: dict[str, Any] = {
-            "f": float(res @ res + w_e * np.sum(d) + ocp.settings.slack_weight * np.sum(s)),
+        return {
+            "f": float(res @ res + su.lin @ z),
             "g": g,
-            "mask": mask,
-            "scales": (ks, w_t, e_small, e_large),
+            "res": res,
+            "mask": su.mask,
+            "scales": (su.ks, su.w_t, su.e_small, su.e_large),
+            "ev": ev,
         }
-        if jacobians:
-            dk = ev["dkappa"]
-            jac_res = np.vstack([w_t * dk, w_m * self._moves])
-            rows = np.vstack([
-                mask[:, None] * dk / ks, -mask[:, None] * dk / ks, -e_small @ dk / ks,
-                e_large @ dk / ks, ev["dt_heat"] / 10.0,
-            ])  # fmt: skip
-            slack_cols = np.zeros((self.n_g, z.size - N))
-            start = 0
-            for j, count in enumerate((S, S, ocp.n_small, ocp.n_large, N)):
-                slack_cols[start : start + count, j] = -1.0
-                start += count
-            out.update(
-                res=res,
-                jac_res=jac_res,
-                a=np.hstack([rows, slack_cols]),
-                lin=np.concatenate(
-                    [np.full(N, w_e), np.full(z.size - N, ocp.settings.slack_weight)]
-                ),
-            )
-        out["ev"] = ev
-        return out
+
+    def _add_jacobians(self, terms: dict[str, Any], su: _Setup) -> dict[str, Any]:
+        """Add the rows' Jacobian ``a``, JᵣᵀJᵣ and Jᵣᵀr to :meth:`_terms`' ``terms``."""
+        ocp, N = self.ocp, self.n_slots
+        S, n_s = 2 * N, ocp.n_small
+        dk = self.model.add_derivatives(terms["ev"])["dkappa"]
+        dks = dk / su.ks
+        a = self._rows.copy()
+        a[:S, :N] = su.mask[:, None] * dks
+        a[S : 2 * S, :N] = -a[:S, :N]
+        a[2 * S : 2 * S + n_s, :N] = -su.e_small @ dks
+        a[2 * S + n_s : 2 * S + n_s + ocp.n_large, :N] = su.e_large @ dks
+        a[2 * S + n_s + ocp.n_large :, :N] = terms["ev"]["dt_heat"] / 10.0
+        res = terms["res"]
+        terms["a"] = a
+        terms["jtj"] = su.w_t**2 * (dk.T @ dk) + su.w_m**2 * self._moves_gram
+        terms["jtr"] = su.w_t * (dk.T @ res[:S]) + su.w_m * (self._moves.T @ res[S:])
+        return terms
 
     def _merit(self, terms: dict[str, Any], upper: Array, weight: float) -> float:
         """Exact L1 merit f + ν Σ max(0, gᵢ − upperᵢ)."""
@@ -510,8 +341,9 @@ class GaussNewtonSQP:
             The curvature term of the Lagrangian's Hessian by the duties.
         """
         dtemps = ev["dtemps"]
-        scaled = dtemps * (weight[:, None] * ev["d2kappa_dT2"])[:, None, :]
-        curv = np.einsum("sjq,skq->jk", scaled, dtemps)
+        n_s, n_d, n_q = dtemps.shape
+        flat = dtemps.transpose(1, 0, 2).reshape(n_d, n_s * n_q)  # Σ over samples and nodes
+        curv = (flat * (weight[:, None] * ev["d2kappa_dT2"]).ravel()) @ flat.T
         if "sens2" in ev:
             curv = curv + self._state_curvature(ev, weight, lam_t)
         return np.asarray(curv)
@@ -545,60 +377,67 @@ class GaussNewtonSQP:
         the second-order correction of a step to z' that the rows' curvature spoilt.
         """
         st = self.ocp.settings
-        jr, res = terms["jac_res"], terms["res"]
         N = self.n_slots
-        hess = np.zeros((z.size, z.size))
-        block = 2.0 * jr.T @ jr
-        if lam is not None and self.ocp.settings.gn_curvature:
+        block = 2.0 * terms["jtj"]
+        if lam is not None and st.gn_curvature:
             # the Lagrangian's Hessian, its negative part clipped (the QP must stay convex)
-            vals, vecs = np.linalg.eigh(block + self._kink_curvature(terms, lam))
-            block = (vecs * np.maximum(vals, 0.0)) @ vecs.T
-        hess[:N, :N] = block
-        grad = terms["lin"].copy()
-        grad[:N] += 2.0 * jr.T @ res
+            block = _psd_part(block + self._kink_curvature(terms, lam))
+        qp = self._qp
+        diag = np.arange(z.size)
+        qp.h[:N, :N] = block
+        qp.h[diag[:N], diag[:N]] += st.gn_regularisation + prox
+        qp.h[diag[N:], diag[N:]] = st.gn_regularisation + prox
+        grad = self._gradient(terms)
         a = terms["a"]
-        h_qp = hess.copy()
-        h_qp[np.diag_indices_from(h_qp)] += st.gn_regularisation + prox
         g_at, z_at = rows_at if rows_at is not None else (terms["g"], z)
-        sol = self._qp(
-            h=h_qp, g=grad - h_qp @ z, a=a, lba=-np.inf, uba=upper - g_at + a @ z_at,
-            lbx=self.lbz, ubx=self.ubz, x0=z,
-        )  # fmt: skip
-        stats = self._qp.stats()
-        if not stats.get("success", False):
-            return None, np.zeros(0), f"qp_failed: {stats.get('return_status', 'unknown')}"
-        terms["grad"], terms["hess"] = grad, hess
-        return np.asarray(sol["x"], dtype=float).ravel(), np.asarray(sol["lam_a"]).ravel(), "ok"
+        qp.g[:] = grad - qp.h @ z
+        qp.a[...] = a
+        qp.uba[:] = upper - g_at + a @ z_at
+        qp.x0[:] = z
+        ok, status = qp.solve()
+        if not ok:
+            return None, np.zeros(0), f"qp_failed: {status}"
+        terms["grad"], terms["block"] = grad, block
+        return qp.x.copy(), qp.lam_a.copy(), "ok"
+
+    def _gradient(self, terms: dict[str, Any]) -> Array:
+        """Gradient of the cost at the terms' point (linear terms and 2 Jᵣᵀr)."""
+        grad = terms["setup"].lin.copy()
+        grad[: self.n_slots] += 2.0 * terms["jtr"]
+        return np.asarray(grad)
 
     def _accept(
-        self, z: Array, z_new: Array, terms: dict[str, Any], params: Array, upper: Array,
+        self, z: Array, z_new: Array, terms: dict[str, Any], su: _Setup, upper: Array,
         nu: float, prox: float, lam: Array | None,
-    ) -> tuple[Array | None, float]:  # fmt: skip
+    ) -> tuple[Array | None, float, dict[str, Any] | None]:  # fmt: skip
         """The point to move to from ``z`` (``z_new`` or its second-order correction), or None.
 
         A point is accepted when it achieves at least 1e-4 of the decrease of the merit that the
-        QP's model predicts; returns it with the ratio actual / predicted decrease.
+        QP's model predicts; returns it with the ratio actual / predicted decrease and its terms
+        (None where they were not evaluated).
         """
+        N = self.n_slots
         merit = self._merit(terms, upper, nu)
         step = z_new - z
         viol = float(np.sum(np.maximum(terms["g"] - upper, 0.0)))
-        grad, hess = terms["grad"], terms["hess"]
+        grad, block = terms["grad"], terms["block"]
         # decrease of the merit's model (the linearised rows hold after the step)
-        model = nu * viol - float(grad @ step + 0.5 * step @ hess @ step)
+        model = nu * viol - float(grad @ step + 0.5 * step[:N] @ block @ step[:N])
         if model <= 1e-13 * (1.0 + abs(merit)) and viol <= 1e-10:
             # nothing left to gain at round-off: a stationary point (flat directions only)
-            return z_new, math.inf
+            return z_new, math.inf, None
         if model <= 0.0:
-            return None, -1.0
-        trial = self._terms(z_new, params, False)
+            return None, -1.0, None
+        trial = self._terms(z_new, su)
         ratio = (merit - self._merit(trial, upper, nu)) / model
         if ratio >= 1e-4:
-            return z_new, ratio
+            return z_new, ratio, trial
         z_soc, _lam, _status = self._qp_step(z, terms, upper, prox, (trial["g"], z_new), lam)
         if z_soc is None:
-            return None, -1.0
-        ratio = (merit - self._merit(self._terms(z_soc, params, False), upper, nu)) / model
-        return (z_soc, ratio) if ratio >= 1e-4 else (None, ratio)
+            return None, -1.0, None
+        trial = self._terms(z_soc, su)
+        ratio = (merit - self._merit(trial, upper, nu)) / model
+        return (z_soc, ratio, trial) if ratio >= 1e-4 else (None, ratio, None)
 
     def solve(self, params: Array, z0: Array, upper: Array) -> CondensedResult:
         """Iterate from ``z0`` (duties, slacks) for ``params``; rows gᵢ ≤ upperᵢ.
@@ -625,16 +464,23 @@ class GaussNewtonSQP:
         with _one_blas_thread():
             return self._iterate(params, z0, upper)
 
+    def _jacobian_terms(self, z: Array, su: _Setup, terms: dict[str, Any] | None) -> dict[str, Any]:
+        """Terms with derivatives at ``z`` (``terms``: its values, when already evaluated)."""
+        terms = self._terms(z, su) if terms is None else terms
+        terms["setup"] = su
+        return self._add_jacobians(terms, su)
+
     def _iterate(self, params: Array, z0: Array, upper: Array) -> CondensedResult:
         """The SQP iteration of :meth:`solve`."""
         st = self.ocp.settings
         t0 = time.perf_counter()
         N, S = self.n_slots, 2 * self.n_slots
+        su = self._setup(params)
         z = np.clip(np.asarray(z0, dtype=float), self.lbz, self.ubz)
         nu = 0.0  # the merit's penalty: above every multiplier seen (raised as they come)
-        terms = self._terms(z, params, True)
+        terms = self._jacobian_terms(z, su, None)
         upper = upper.copy()
-        off = terms["mask"] == 0.0
+        off = su.mask == 0.0
         upper[:S][off] = np.inf
         upper[S : 2 * S][off] = np.inf
         status, it, prox = "max_iter", 0, 0.0
@@ -651,17 +497,17 @@ class GaussNewtonSQP:
                     # a short step may only be the proximal term's: test again without it
                     prox = 0.0
                     continue
-                trial = self._terms(z_new, params, False)
+                trial = self._terms(z_new, su)
                 # a vanishing step only counts as converged on a (round-off) feasible point
                 if float(np.sum(np.maximum(trial["g"] - upper, 0.0))) <= 1e-8:
                     z, status, terms = z_new, "converged", trial
                     break
                 status = "infeasible_stationary"
                 break
-            accepted, ratio = self._accept(z, z_new, terms, params, upper, nu, prox, lam)
+            accepted, ratio, trial_terms = self._accept(z, z_new, terms, su, upper, nu, prox, lam)
             lam = lam_new
             if ratio == math.inf:
-                z, status = z, "converged"
+                status = "converged"
                 break
             if accepted is None:
                 # a worse point even corrected: keep z, shorten the step (Levenberg–Marquardt)
@@ -669,7 +515,13 @@ class GaussNewtonSQP:
                 continue
             prox = prox * 0.1 if ratio > 0.75 else prox * 4.0 if ratio < 0.25 else prox
             z = accepted
-            terms = self._terms(z, params, True)
+            terms = self._jacobian_terms(z, su, trial_terms)
+        return self._result(z, status, it, terms, t0)
+
+    def _result(
+        self, z: Array, status: str, it: int, terms: dict[str, Any], t0: float
+    ) -> CondensedResult:
+        """The :class:`CondensedResult` of the last iterate ``z`` (its ``terms``)."""
         ev = terms["ev"]
         states = (ev["states"] / self.ocp.x_scale).ravel()
         finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(ev["kappa"])))
@@ -687,3 +539,16 @@ class GaussNewtonSQP:
             x0=ev["states"][0].copy(),
             states=states,
         )
+
+
+def _psd_part(m: Array) -> Array:
+    """``m`` with its negative eigenvalues set to zero (``m`` itself when positive definite).
+
+    A Cholesky factorisation (a few µs) decides; only an indefinite matrix is decomposed.
+    """
+    try:
+        np.linalg.cholesky(m)
+    except np.linalg.LinAlgError:
+        vals, vecs = np.linalg.eigh(m)
+        return np.asarray((vecs * np.maximum(vals, 0.0)) @ vecs.T)
+    return m
