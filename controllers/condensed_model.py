@@ -66,6 +66,7 @@ class _Kinks:
     deltas: Array
     alpha: Array
     weight: Array
+    blocks: Array  # (q · knots, q): Σ over a node's knots of Δⱼ · X as one product
 
     @classmethod
     def of(cls, om: OCPModel) -> _Kinks:
@@ -77,24 +78,32 @@ class _Kinks:
         for idx, s_0, kn, dl, al in om.groups:
             s0[idx], alpha[idx], weight[idx] = s_0, al, om.kappa_weight[idx]
             knots[idx, : kn.size], deltas[idx, : dl.size] = kn, dl
-        return cls(s0, knots, deltas, alpha, weight)
+        blocks = (deltas[:, :, None] * np.eye(q)[:, None, :]).reshape(q * width, q)
+        return cls(s0, knots, deltas, alpha, weight, blocks)
+
+    def _knot_sum(self, x: Array) -> Array:
+        """Σⱼ Δⱼ xⱼ over each node's knots of ``x`` (..., q, knots) → (..., q)."""
+        flat = x.reshape(-1, self.blocks.shape[0]) @ self.blocks
+        return flat.reshape(x.shape[:-1])
 
     def kappa(self, temps: Array, width: float, ambient: float) -> tuple[Array, Array, Array]:
         """κ [1/m] of node temperatures ``temps`` (M, q) [°C], and z = T − Tⱼ, √(z² + w²)."""
         z = temps[..., None] - self.knots
         root = np.sqrt(z * z + width * width)
-        shrink = self.s0 + np.sum(self.deltas * 0.5 * (z + root), axis=-1)
+        shrink = self.s0 + self._knot_sum(0.5 * (z + root))
         strain = -shrink + self.alpha * (temps - ambient)
         return strain @ self.weight, z, root
 
     def slopes(self, z: Array, root: Array, width: float) -> tuple[Array, Array]:
         """dκ/dT [1/m/K] and d²κ/dT² per node (M, q), from :meth:`kappa`'s z and root."""
-        slope = np.divide(z, root, out=np.zeros_like(z), where=root > 0)
-        dshrink = np.sum(self.deltas * 0.5 * (1.0 + slope), axis=-1)
-        bend = np.divide(
-            width * width, root**3, out=np.zeros_like(z), where=root > 0
-        )  # d²/dz² of ½(z + √(z² + w²))
-        d2shrink = np.sum(self.deltas * 0.5 * bend, axis=-1)
+        if width > 0.0:
+            slope = z / root
+            bend = width * width / root**3  # d²/dz² of ½(z + √(z² + w²))
+        else:  # sharp kinks: the one-sided slope, no curvature (root = |z| may be 0)
+            slope = np.divide(z, root, out=np.zeros_like(z), where=root > 0)
+            bend = np.zeros_like(z)
+        dshrink = self._knot_sum(0.5 * (1.0 + slope))
+        d2shrink = self._knot_sum(0.5 * bend)
         return self.weight * (self.alpha - dshrink), -self.weight * d2shrink
 
     def curvature(self, temps: Array, width: float, ambient: float) -> tuple[Array, Array, Array]:
@@ -291,12 +300,12 @@ class CondensedModel:
         else:
             ss[0::2] = e_on[:, None, :] * sens[:N]
             ss[2 * own, own] -= (X[:N] - eq) * self.mu_T * e_on
-        dtemps = ss @ om.c_nodes.T
+        dtemps = (ss.reshape(-1, om.n) @ om.c_nodes.T).reshape(2 * N, N, -1)
         dt_heat = ss[self._hot] @ om.c_heater
         if cont:
             dtemps += self._repeat_eye[..., None] * (inp.p_max * om.d_nodes)
             dt_heat += om.d_heater * inp.p_max * self._repeat_eye[self._hot]
-        out["dkappa"] = np.einsum("sjq,sq->sj", dtemps, dk_dT)
+        out["dkappa"] = (dtemps @ dk_dT[:, :, None])[..., 0]
         out["dtemps"], out["d2kappa_dT2"], out["dkappa_dT"] = dtemps, d2k_dT2, dk_dT
         out["dt_heat"] = dt_heat
         if not cont:

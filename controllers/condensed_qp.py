@@ -360,11 +360,10 @@ class GaussNewtonSQP:
         u_hot = u[0::2] + lam_t[:, None] * om.c_heater
         u_end = u[1::2]
         sens, sens2, e_on = ev["sens"], ev["sens2"], ev["e_on"]
-        diag = np.einsum("kn,kjn->j", u_end, sens2[1:]) + np.einsum(
-            "kn,kjn->j", u_hot * e_on, sens2[:N]
-        )
-        cross = np.einsum("kn,kjn->kj", u_hot * (-mu_t * e_on), sens[:N])
-        own = np.einsum("kn,kn->k", u_hot, ev["x_rel"] * mu_t**2 * e_on)
+        both = ((0, 1), (0, 2))  # Σ over k and the modes
+        diag = np.tensordot(u_end, sens2[1:], both) + np.tensordot(u_hot * e_on, sens2[:N], both)
+        cross = (sens[:N] @ (u_hot * (-mu_t * e_on))[:, :, None])[..., 0]
+        own = np.sum(u_hot * (ev["x_rel"] * mu_t**2 * e_on), axis=1)
         return np.asarray(np.diag(diag + own) + cross + cross.T)
 
     def _qp_step(
@@ -485,14 +484,17 @@ class GaussNewtonSQP:
         upper[S : 2 * S][off] = np.inf
         status, it, prox = "max_iter", 0, 0.0
         lam: Array | None = None
+        last: tuple[float, bytes] | None = None  # the last full step and its active set
         while it < st.gn_max_iter:
             it += 1
             z_new, lam_new, qp_status = self._qp_step(z, terms, upper, prox, None, lam)
             if z_new is None:
                 status = qp_status
                 break
+            active = self._active_set(lam_new)
             nu = max(nu, 1.5 * float(np.max(np.abs(lam_new), initial=0.0)) + 1e-8)
-            if float(np.max(np.abs(z_new[:N] - z[:N]))) <= st.gn_step_tol:
+            step = float(np.max(np.abs(z_new[:N] - z[:N])))
+            if step <= st.gn_step_tol:
                 if prox > 0.0:
                     # a short step may only be the proximal term's: test again without it
                     prox = 0.0
@@ -513,10 +515,40 @@ class GaussNewtonSQP:
                 # a worse point even corrected: keep z, shorten the step (Levenberg–Marquardt)
                 prox = max(10.0 * prox, 1e-4)
                 continue
+            full = prox == 0.0 and accepted is z_new and trial_terms is not None
+            if full and self._contracted(step, last, active, ratio, trial_terms, upper):
+                z, status, terms = z_new, "converged", trial_terms
+                break
+            last = (step, active) if full else None
             prox = prox * 0.1 if ratio > 0.75 else prox * 4.0 if ratio < 0.25 else prox
             z = accepted
             terms = self._jacobian_terms(z, su, trial_terms)
         return self._result(z, status, it, terms, t0)
+
+    def _active_set(self, lam_rows: Array) -> bytes:
+        """The last QP's active rows and bounds (nonzero multipliers), as a comparable key."""
+        return np.concatenate([lam_rows != 0.0, self._qp.lam_x != 0.0]).tobytes()
+
+    def _contracted(
+        self, step: float, last: tuple[float, bytes] | None, active: bytes, ratio: float,
+        trial: dict[str, Any] | None, upper: Array,
+    ) -> bool:  # fmt: skip
+        """Whether the full step just taken leaves a next step below ``gn_step_tol``.
+
+        With :attr:`~controllers.ocp.SolverSettings.gn_predicted_stop`: the previous step was
+        a full one too, on the same active set, this one at most half of it, the merit's
+        decrease as its model predicted (ratio in [0.5, 2]), and the next step predicted from
+        the contraction, s_k² / s_{k−1} (exact for linear convergence, an overestimate for
+        superlinear), below the tolerance; the new point (round-off) feasible.  It saves the QP
+        that would only confirm the step.
+        """
+        st = self.ocp.settings
+        if not st.gn_predicted_stop or last is None or trial is None or active != last[1]:
+            return False
+        if not (step <= 0.5 * last[0] and step * step <= st.gn_step_tol * last[0]):
+            return False
+        feasible = float(np.sum(np.maximum(trial["g"] - upper, 0.0))) <= 1e-8
+        return feasible and 0.5 <= ratio <= 2.0
 
     def _result(
         self, z: Array, status: str, it: int, terms: dict[str, Any], t0: float

@@ -96,7 +96,8 @@ class MPCSettings:
     solver : SolverSettings
         OCP solver settings: by default the condensed Gauss–Newton SQP on qpOASES
         (``method="gauss-newton"``, IPOPT as its fallback); ``method="ipopt"`` for IPOPT only
-        (iteration limit kept low: a warm-started step needs a few iterations).
+        (iteration limit kept low: a warm-started step needs a few iterations); the SQP stops
+        when its next step is predicted below tolerance (``gn_predicted_stop``).
     estimator : EstimatorSettings
         Noise model of the Kalman filter (default: a low gain, see the module docstring).
     learning_gain : float
@@ -143,7 +144,9 @@ class MPCSettings:
     w_energy: float = 0.02
     startup_s: float | None = None
     solver: SolverSettings = field(
-        default_factory=lambda: SolverSettings(max_iter=60, tol=1e-6, acceptable_tol=1e-4)
+        default_factory=lambda: SolverSettings(
+            max_iter=60, tol=1e-6, acceptable_tol=1e-4, gn_predicted_stop=True
+        )
     )
     estimator: EstimatorSettings = field(
         default_factory=lambda: EstimatorSettings(model_error=1e-4)

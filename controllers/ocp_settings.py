@@ -63,6 +63,12 @@ class SolverSettings:
         weighted by the previous QP's multipliers) to the Gauss–Newton Hessian, the sum clipped
         to positive semidefinite: fewer iterations, far fewer where many curved constraints
         are active (the periodic gait).
+    gn_predicted_stop : bool
+        Also count the SQP as converged when the next step, predicted from the contraction of
+        the last two full steps on an unchanged active set, is below ``gn_step_tol``
+        (:meth:`controllers.condensed_qp.GaussNewtonSQP.solve`): it saves the QP that would
+        only confirm a step of about 1e-10 (the MPC's default); off, the computed step must
+        be below the tolerance.
     """
 
     smoothing_K: float = 1.0
@@ -82,6 +88,7 @@ class SolverSettings:
     gn_step_tol: float = 1e-7
     gn_regularisation: float = 1e-8
     gn_curvature: bool = True
+    gn_predicted_stop: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in SOLVER_METHODS:
