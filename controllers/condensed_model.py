@@ -259,6 +259,7 @@ class CondensedModel:
             heat = om.d_heater * inp.p_max * frac[self._hot] + inp.ambient + om.base_heater
         else:
             e_on = np.exp(-np.outer(d, self.mu_T))
+            assert inp.node_offset is not None and inp.heat_offset is not None  # PWM inputs
             xs[0::2] = eq + (X[:N] - eq) * e_on
             temps = xs @ om.c_nodes.T + inp.node_offset
             heat = inp.heat_offset

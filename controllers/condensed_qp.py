@@ -516,7 +516,8 @@ class GaussNewtonSQP:
                 prox = max(10.0 * prox, 1e-4)
                 continue
             full = prox == 0.0 and accepted is z_new and trial_terms is not None
-            if full and self._contracted(step, last, active, ratio, trial_terms, upper):
+            done = full and self._contracted(step, last, active, ratio, trial_terms, upper)
+            if done and trial_terms is not None:
                 z, status, terms = z_new, "converged", trial_terms
                 break
             last = (step, active) if full else None

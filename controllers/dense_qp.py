@@ -87,14 +87,15 @@ class DenseQP:
                 {"h": ca.Sparsity.dense(n_x, n_x), "a": ca.Sparsity.dense(n_a, n_x)},
                 {"printLevel": "none", "error_on_fail": False},
             )  # fmt: skip
-            self._buf, self._eval = self._qp.buffer()  # a new memory: the banner again
+            buffers: tuple[Any, Any] = self._qp.buffer()  # a new memory: the banner again
+        self._buf, self._eval = buffers
         # every input's nonzeros (dense, column-major), zero for the unused ones
         self._inputs = [np.zeros(self._qp.sparsity_in(i).nnz()) for i in range(self._qp.n_in())]
         self._outputs = [np.zeros(self._qp.sparsity_out(i).nnz()) for i in range(self._qp.n_out())]
         for i, arr in enumerate(self._inputs):
-            self._buf.set_arg(i, memoryview(arr))
+            self._buf.set_arg(i, arr.data)
         for i, arr in enumerate(self._outputs):
-            self._buf.set_res(i, memoryview(arr))
+            self._buf.set_res(i, arr.data)
         inp = dict(zip(self._qp.name_in(), self._inputs, strict=True))
         out = dict(zip(self._qp.name_out(), self._outputs, strict=True))
         # column-major storage seen as C-order (rows, cols) arrays: assignments land in place
