@@ -1,11 +1,9 @@
 """Gauss–Newton SQP on the condensed duty OCP: states eliminated, QPs solved by qpOASES.
 
-The slot map of :mod:`controllers.ocp` is affine in the modal state with a constant factor:
-for PWM x_k+1 = e^{−μT_s} x_k + x_eq (e^{−μ(1−d_k)T_s} − e^{−μT_s}), for continuous power
-x_k+1 = e^{−μT_s} x_k + d_k x_eq (1 − e^{−μT_s}).  So the states are explicit functions of the
-duties (and of x₀; a periodic problem's x₀ is the closed form x₀ = Σₖ e^{−μ(N−1−k)T_s} bₖ /
-(1 − e^{−μNT_s})), and the OCP shrinks to N duties and 5 slacks.  Only the output map (the
-rounded shrink curve) and the switch instant are nonlinear.
+The slot map of :mod:`controllers.ocp` is affine in the modal state, so the states are explicit
+functions of the duties (:class:`~controllers.condensed_model.CondensedModel`, importable from
+here too) and the OCP shrinks to N duties and 5 slacks.  Only the output map (the rounded shrink
+curve) and the switch instant are nonlinear.
 
 The cost is a sum of squares (tracking and duty moves) plus linear terms (energy, slacks), so
 the Gauss–Newton Hessian 2 JᵣᵀJᵣ of the squares is a good, positive semidefinite model; every
@@ -14,8 +12,9 @@ default) the curvature the Gauss–Newton model leaves out — of the rounded ki
 map, weighted by the previous QP's multipliers and the tracking residuals — is added and the sum,
 the Lagrangian's Hessian, clipped to positive semidefinite: superlinear instead of linear
 convergence (an MPC step 3 QPs on average instead of 4; the periodic gait's hard placements 9–13
-iterations instead of 35–50).  Each iteration solves
-one small dense QP with qpOASES (through ``casadi.conic``; built once) and accepts the step when
+iterations instead of 35–50).  Each iteration solves one small dense QP with qpOASES
+(:class:`~controllers.dense_qp.DenseQP`: ``casadi.conic`` built once, called through a zero-copy
+buffer, hot-started from the last working set) and accepts the step when
 it achieves a fraction of the decrease the QP model predicts for the exact L1 merit
 f + ν Σ max(0, gᵢ) (ν above every multiplier seen); a rejected step is tried once more with a
 second-order correction (the rows linearised at the trial point), then shortened by a
@@ -26,6 +25,9 @@ Converged means a step below :attr:`~controllers.ocp.SolverSettings.gn_step_tol`
 without the Levenberg–Marquardt term (or nothing left to gain at round-off) within
 :attr:`~controllers.ocp.SolverSettings.gn_max_iter` iterations, every QP solved and every number
 finite; anything else is a failure, and :class:`~controllers.ocp.DutyOCP` falls back to IPOPT.
+With :attr:`~controllers.ocp.SolverSettings.gn_predicted_stop` (the MPC's default) a full step
+that leaves a next step predicted below the tolerance also converges (the contraction of the
+last two full steps on one active set): a warm-started MPC step then needs 2–3 QPs, not 3–4.
 BLAS runs single-threaded while the SQP iterates (:func:`_one_blas_thread`: its 55 × 55
 matrices gain nothing from threads, and waking them costs milliseconds on a loaded machine).
 CasADi is imported only inside the functions that build and solve.
@@ -50,6 +52,9 @@ from .dense_qp import DenseQP
 
 #: Number of slack variables of the duty OCP (:data:`controllers.ocp.SLACK_NAMES`).
 N_SLACKS = 5
+
+#: Total row violation the SQP's merit counts as round-off (rows that hold) [-].
+ROUND_OFF_VIOLATION = 1e-10
 
 __all__ = ["CondensedModel", "CondensedResult", "DutyProblem", "GaussNewtonSQP"]
 
@@ -272,8 +277,14 @@ class GaussNewtonSQP:
         return terms
 
     def _merit(self, terms: dict[str, Any], upper: Array, weight: float) -> float:
-        """Exact L1 merit f + ν Σ max(0, gᵢ − upperᵢ)."""
-        return float(terms["f"]) + weight * float(np.sum(np.maximum(terms["g"] - upper, 0.0)))
+        """Exact L1 merit f + ν Σ max(0, gᵢ − upperᵢ), the sum taken as 0 at round-off.
+
+        A total violation ≤ :data:`ROUND_OFF_VIOLATION` is round-off of rows that hold: times ν
+        (about 1e3) its noise would outweigh the objective's last decreases and reject every
+        step near the optimum (seen: 50 iterations, then the IPOPT fallback).
+        """
+        viol = float(np.sum(np.maximum(terms["g"] - upper, 0.0)))
+        return float(terms["f"]) + (weight * viol if viol > ROUND_OFF_VIOLATION else 0.0)
 
     def _kink_curvature(self, terms: dict[str, Any], lam: Array | None) -> Array:
         """The curvature the Gauss–Newton model leaves out (zero without multipliers).
@@ -382,10 +393,9 @@ class GaussNewtonSQP:
             # the Lagrangian's Hessian, its negative part clipped (the QP must stay convex)
             block = _psd_part(block + self._kink_curvature(terms, lam))
         qp = self._qp
-        diag = np.arange(z.size)
         qp.h[:N, :N] = block
-        qp.h[diag[:N], diag[:N]] += st.gn_regularisation + prox
-        qp.h[diag[N:], diag[N:]] = st.gn_regularisation + prox
+        qp.h_diagonal[:N] += st.gn_regularisation + prox
+        qp.h_diagonal[N:] = st.gn_regularisation + prox
         grad = self._gradient(terms)
         a = terms["a"]
         g_at, z_at = rows_at if rows_at is not None else (terms["g"], z)
@@ -420,9 +430,11 @@ class GaussNewtonSQP:
         step = z_new - z
         viol = float(np.sum(np.maximum(terms["g"] - upper, 0.0)))
         grad, block = terms["grad"], terms["block"]
-        # decrease of the merit's model (the linearised rows hold after the step)
-        model = nu * viol - float(grad @ step + 0.5 * step[:N] @ block @ step[:N])
-        if model <= 1e-13 * (1.0 + abs(merit)) and viol <= 1e-10:
+        # decrease of the merit's model (the linearised rows hold after the step; a violation
+        # at round-off is none to expect, as in the merit)
+        gain = nu * viol if viol > ROUND_OFF_VIOLATION else 0.0
+        model = gain - float(grad @ step + 0.5 * step[:N] @ block @ step[:N])
+        if model <= 1e-13 * (1.0 + abs(merit)) and viol <= ROUND_OFF_VIOLATION:
             # nothing left to gain at round-off: a stationary point (flat directions only)
             return z_new, math.inf, None
         if model <= 0.0:

@@ -66,6 +66,8 @@ class DenseQP:
     ----------
     h, a : ndarray (n_x, n_x), (n_a, n_x)
         Hessian and row matrix, written in place (column-major views of the solver's input).
+    h_diagonal : ndarray (n_x,)
+        A view of the Hessian's diagonal.
     g, lba, uba, lbx, ubx, x0 : ndarray
         Gradient, row bounds, variable bounds, start; written in place.
     x, lam_a, lam_x : ndarray
@@ -100,6 +102,7 @@ class DenseQP:
         out = dict(zip(self._qp.name_out(), self._outputs, strict=True))
         # column-major storage seen as C-order (rows, cols) arrays: assignments land in place
         self.h = inp["h"].reshape(n_x, n_x).T
+        self.h_diagonal = inp["h"][:: n_x + 1]  # a view: H's diagonal
         self.a = inp["a"].reshape(n_x, n_a).T
         self.g, self.lba, self.uba = inp["g"], inp["lba"], inp["uba"]
         self.lbx, self.ubx, self.x0 = inp["lbx"], inp["ubx"], inp["x0"]
@@ -111,12 +114,15 @@ class DenseQP:
         Returns
         -------
         success : bool
-            qpOASES's ``stats()['success']``.
+            qpOASES succeeded (CasADi's unified return status ``SOLVER_RET_SUCCESS``, which is
+            ``stats()['success']``).
         status : str
             Its return status.
         """
         self._eval()
-        stats = self._buf.stats()
+        if self._buf.ret() == 0:  # CasADi's unified return status SOLVER_RET_SUCCESS
+            return True, "Successful return."
+        stats = self._buf.stats()  # a dict built on demand: only for the failure's reason
         return bool(stats.get("success", False)), str(stats.get("return_status", "unknown"))
 
     def __getstate__(self) -> dict[str, Any]:

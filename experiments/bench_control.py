@@ -6,7 +6,8 @@
 * the MPC in closed loop (nominal strip, 1 start-up + 4 cycles, 250 steps) with the default
   solver (condensed Gauss–Newton SQP on qpOASES, IPOPT as its fallback) and with IPOPT alone
   (``SolverSettings(method="ipopt")``, the solver before): step time median / 95th percentile
-  (the whole controller step: filter, learning, solve), failed steps, IPOPT fallbacks;
+  (the whole controller step: filter, learning, solve), failed steps, IPOPT fallbacks, solver
+  iterations per step (the SQP's QPs);
 * the same recorded horizon problems (every one the SQP run solved) replayed side by side: the
   SQP, IPOPT with the MPC's options (tol 1e-6, warm-started from the recorded guess) and do-mpc
   (``lcegait[bench]``; ``null`` when it is not installed) on the same OCP built from
@@ -16,7 +17,8 @@
   largest duty difference to a tightly converged IPOPT solve (tol 1e-10) of the same problem;
 * the optimal periodic gait (period search, small-edge placement and exact checks included);
 * a 3-period OCP from ambient (150 slots) with both solvers;
-* with the long runs (default): 100 MPC cycles of the closed loop (the acceptance asks < 15 s).
+* with the long runs (default): 100 MPC cycles of the closed loop (the acceptance asks < 15 s),
+  with their step-time median / 95th percentile, failed steps and IPOPT fallbacks.
 
 Without ``--json`` the same numbers are printed as indented JSON with the section names.
 """
@@ -103,9 +105,13 @@ def bench_design(scene_name: str = "gait-default", method: str | None = None) ->
     }
 
 
-def _recording(ctl: MPCController) -> list[Problem]:
-    """Record every horizon problem (parameters, primal guess) the controller solves."""
+def _recording(ctl: MPCController) -> tuple[list[Problem], list[int]]:
+    """Record every horizon problem (parameters, primal guess) the controller solves.
+
+    Also the iterations of each solve (QPs for the SQP, including any IPOPT fallback's).
+    """
     problems: list[Problem] = []
+    iterations: list[int] = []
     ocp = ctl.ocp
     solve = ocp.solve
 
@@ -115,10 +121,12 @@ def _recording(ctl: MPCController) -> list[Problem]:
         start = guess if guess is not None else (warm.w if warm is not None else None)
         if start is not None:
             problems.append((params.copy(), np.asarray(start, dtype=float).copy()))
-        return solve(params, guess, warm)
+        sol = solve(params, guess, warm)
+        iterations.append(sol.iterations)
+        return sol
 
     ocp.solve = recorded  # type: ignore[method-assign]
-    return problems
+    return problems, iterations
 
 
 def _mpc_settings(method: str) -> MPCSettings:
@@ -138,7 +146,7 @@ def bench_mpc(
     ctl_sqp: MPCController | None = None
     for method in ("gauss-newton", "ipopt"):
         ctl = design_mpc(scene, settings=_mpc_settings(method))
-        problems = _recording(ctl)
+        problems, iterations = _recording(ctl)
         t0 = time.perf_counter()
         res = run_case(scene, ctl, overrides, sensor, cycles=cycles, startup_cycles=1)
         wall = time.perf_counter() - t0
@@ -150,6 +158,7 @@ def bench_mpc(
             "step_max_s": info["step_time_max_s"],
             "failed_steps": int(info["failures"]),
             "ipopt_fallbacks": int(info["ipopt_fallbacks"]),
+            "iterations_mean": float(np.mean(iterations)) if iterations else None,
             "run_wall_s": wall,
             "min_radius_mm": res.summary["min_radius_mm"],
             "max_radius_mm": res.summary["max_radius_mm"],
@@ -334,13 +343,16 @@ def replay(
     return stats
 
 
-def long_run(scene_name: str = "gait-default", cycles: int = 100) -> float:
-    """Wall time [s] of ``cycles`` closed-loop MPC cycles (3 of them start-up)."""
+def long_run(scene_name: str = "gait-default", cycles: int = 100) -> tuple[float, dict[str, Any]]:
+    """Wall time [s] of ``cycles`` closed-loop MPC cycles (3 of them start-up), and the MPC's info.
+
+    The info: step-time statistics [s] over every step, failures and IPOPT fallbacks.
+    """
     scene = plant.load_scene(scene_name)
     ctl = design_mpc(scene)
     t0 = time.perf_counter()
     run_case(scene, ctl, {}, {}, cycles=cycles - 3, startup_cycles=3)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, ctl.info
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -355,13 +367,14 @@ def main(argv: list[str] | None = None) -> None:
     design = bench_design()
     design_ipopt = bench_design(method="ipopt")
     ocp = bench_ocp()
-    long_s = None if "--no-long" in args else long_run()
+    long_s, long_info = (None, {}) if "--no-long" in args else long_run()
     sqp, ipopt = closed["gauss-newton"], closed["ipopt"]
     flat = {
         "mpc_step_median_s": sqp["step_median_s"],
         "mpc_step_p95_s": sqp["step_p95_s"],
         "mpc_failed_steps": sqp["failed_steps"],
         "mpc_ipopt_fallbacks": sqp["ipopt_fallbacks"],
+        "mpc_sqp_iterations_mean": sqp["iterations_mean"],
         "ipopt_mpc_step_median_s": ipopt["step_median_s"],
         "ipopt_mpc_step_p95_s": ipopt["step_p95_s"],
         "ipopt_mpc_failed_steps": ipopt["failed_steps"],
@@ -379,6 +392,10 @@ def main(argv: list[str] | None = None) -> None:
         "ipopt_gait_design_s": design_ipopt["wall_s"],
         "ipopt_gait_design_energy_J": design_ipopt["energy_per_cycle_J"],
         "mpc_100_cycles_s": long_s,
+        "mpc_100_cycles_step_median_s": long_info.get("step_time_median_s"),
+        "mpc_100_cycles_step_p95_s": long_info.get("step_time_p95_s"),
+        "mpc_100_cycles_failed_steps": long_info.get("failures"),
+        "mpc_100_cycles_ipopt_fallbacks": long_info.get("ipopt_fallbacks"),
     }
     if "--json" in args:
         print(json.dumps(flat))
