@@ -139,3 +139,30 @@ def test_predicted_stop_lands_where_the_strict_stop_does(scene) -> None:
         assert a.iterations <= b.iterations
         saved += b.iterations - a.iterations
     assert saved >= 1  # the confirming QP is skipped at least once
+
+
+def test_the_sqp_pickles_with_its_qp_and_solves_the_same_after(scene) -> None:
+    spec = GaitSpec.from_scene(scene)
+    settings = MPCSettings().solver
+    om = OCPModel.from_plant(settings.reduced_plant(scene))
+    ocp = DutyOCP(om, 12, spec.slot, periodic=False, settings=settings, power_scale=0.4)
+    params, guess = _problems(ocp, spec)[1]
+    first = ocp.solve(params, guess)
+    again = pickle.loads(pickle.dumps(ocp))
+    second = again.solve(params, guess)
+    assert first.success and second.success and second.stats["solver"] == "gauss-newton"
+    np.testing.assert_allclose(second.duty, first.duty, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_no_ipopt_fallback_on_the_leaky_strip(scene) -> None:
+    # h x1.25, 3 + 12 cycles: main's SQP fell back to IPOPT 3 times here, rejecting every step
+    # near the optimum on round-off of rows that hold (times the merit's penalty, about 1e3)
+    from controllers.mpc import design_mpc
+    from experiments.gait_regulation import CASES, run_case
+
+    ctl = design_mpc(scene)
+    overrides, sensor = CASES["h x1.25"]
+    run_case(scene, ctl, overrides, sensor, cycles=12)
+    assert ctl.info["failures"] == 0
+    assert ctl.info["ipopt_fallbacks"] == 0
