@@ -54,7 +54,7 @@ from .modal_error import (
     sorted_times,
     switch_memory,
 )
-from .model import Plant, initial_modes, tmax_search_bound
+from .model import Plant, initial_modes
 from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
 from .radius_bound import radius_error_bound
@@ -212,6 +212,7 @@ class _Chooser:
             self.correction,
             segments=self.segments,
             input_before=self.input_before,
+            heater=self.problem.heater_data(self.big),
         )
         if self.scene.initial is None:
             return bounds
@@ -262,6 +263,7 @@ class _Chooser:
             n,
             self.segments,
             node_data=lambda points: self.problem.quadrature_nodes(points, big),
+            heater_shapes=self.problem.heater_data(big)[0],
         )
 
     def first_quadrature(self, quadrature_points: int | None) -> None:
@@ -350,7 +352,7 @@ class _Chooser:
                 "radius_rel_modal": radius["radius_rel"],
                 "quadrature_rel": self.q_err,
                 "radius_samples_evaluated": int(radius["samples_evaluated"]),
-                "T_max_search_K": tmax_search_bound(self.plant),
+                "T_max_search_K": self.problem.tmax_bound(self.plant, self.big),
             },
         }
         return FidelityChoice(self.plant, info)

@@ -14,7 +14,9 @@ here).  For one thermal problem :func:`thermal_problem` keeps, computed on first
 - the node data of the quadrature check (:func:`plant.quadrature_check.quadrature_nodes`: the
   curvature map, the pool's mode shapes, the steady rise, the base state and the initial rise at
   the Gauss nodes of each count, and the pool's initial modal state),
-- the initial state's error terms (:class:`plant.modal_error.InitialError`).
+- the initial state's error terms (:class:`plant.modal_error.InitialError`), the modes and
+  exact steady rise at the heater plane (:func:`plant.modal_error.heater_data`) and the
+  ``T_max`` search bound of each cached plant (:func:`plant.model.tmax_search_bound`).
 
 A scene that starts on its schedule's orbit (``[initial] orbit = true``) has the schedule in its
 key: the start of the orbit depends on it.
@@ -33,9 +35,10 @@ from collections.abc import Callable, Hashable
 from typing import Any, Generic, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
-from .modal_error import InitialError
-from .model import Plant
+from .modal_error import InitialError, heater_data
+from .model import Plant, tmax_search_bound
 from .modes import ModalBasis, ThermalStack, modal_basis
 from .quadrature_check import PoolNodes, quadrature_nodes
 from .radius_bound import NodeTerms
@@ -207,6 +210,8 @@ class ThermalProblem:
         )
         self._nodes: _Lru[tuple[int, bytes], PoolNodes] = _Lru(_NODES_PER_PROBLEM)
         self._initial: _Lru[tuple[int, bool, bytes], InitialError] = _Lru(_NODES_PER_PROBLEM)
+        self._heater: _Lru[bytes, tuple[NDArray[np.float64], float]] = _Lru(_NODES_PER_PROBLEM)
+        self._tmax: _Lru[tuple[int, bool, int, bytes], float] = _Lru(_NODES_PER_PROBLEM)
 
     def pool(self, size: int) -> ModalBasis:
         """The first ``size`` modes of the stack (:func:`plant.modes.modal_basis`).
@@ -284,6 +289,43 @@ class ThermalProblem:
         """
         key = (int(points), _pool_key(pool))
         return self._nodes.get(key, lambda: quadrature_nodes(self.scene, pool, points))
+
+    def heater_data(self, pool: ModalBasis) -> tuple[NDArray[np.float64], float]:
+        """:func:`plant.modal_error.heater_data` of ``pool``, reused.
+
+        Parameters
+        ----------
+        pool : ModalBasis
+            A pool of this problem's stack.
+
+        Returns
+        -------
+        tuple
+            Zₙ(z_h) of the pool's modes and the exact steady rise at z_h per unit flux
+            [K m²/W].
+        """
+        return self._heater.get(_pool_key(pool), lambda: heater_data(pool, self.scene))
+
+    def tmax_bound(self, plant: Plant, pool: ModalBasis) -> float:
+        """:func:`plant.model.tmax_search_bound` of a plant from :meth:`plant`, reused [K].
+
+        Parameters
+        ----------
+        plant : Plant
+            A plant of this problem built on ``pool`` (its modes, correction and Gauss points
+            are the key).
+        pool : ModalBasis
+            The pool it was built on.
+
+        Returns
+        -------
+        float
+            The largest possible miss of ``T_max`` [K].
+        """
+        if plant.n_modes > _PLANT_MODES_KEPT:
+            return tmax_search_bound(plant)
+        key = (plant.n_modes, plant.static_correction, plant.curvature.z.size, _pool_key(pool))
+        return self._tmax.get(key, lambda: tmax_search_bound(plant))
 
     def initial_error(self, pool: ModalBasis, n_modes: int, correction: bool) -> InitialError:
         """:class:`plant.modal_error.InitialError` of ``n_modes`` on ``pool``, reused.

@@ -42,6 +42,7 @@ from .scene import Scene
 __all__ = [
     "InitialError",
     "SwitchMemory",
+    "heater_data",
     "initial_heater_bound",
     "modal_error_bound",
     "node_error_terms",
@@ -99,6 +100,7 @@ def modal_error_bound(
     *,
     segments: HeaterSegments | None = None,
     input_before: float = 0.0,
+    heater: tuple[NDArray[np.float64], float] | None = None,
 ) -> NDArray[np.float64]:
     """Bound on the heater-temperature error [K] of the N-mode model, for N = 1 … basis.n_modes.
 
@@ -117,6 +119,9 @@ def modal_error_bound(
     input_before : float
         u(0⁻): the input before t = 0 (the schedule's last level when the scene starts on its
         orbit; the initial state's own error is :func:`initial_heater_bound`).
+    heater : tuple, optional
+        (Zₙ(z_h) of the basis's modes, the exact steady rise at z_h per unit flux [K m²/W]) when
+        the caller has them (:meth:`plant.fidelity_cache.ThermalProblem.heater_data`).
 
     Returns
     -------
@@ -138,10 +143,11 @@ def modal_error_bound(
         own = segments.until(horizon)
         starts, levels = own.starts, own.levels
     q = scene.heater.flux
-    z_h = scene.heater_z
-    z_heater = basis.shapes([z_h])[0]
+    if heater is None:
+        heater = heater_data(basis, scene)
+    z_heater, rise = heater
     beta = q * z_heater**2 / basis.rates
-    exact = float(steady_profile(basis.stack, scene.heater.interface, [z_h])[0]) * q
+    exact = rise * q
     tail = np.maximum(exact - np.cumsum(beta), 0.0)
     if not static_correction:
         return tail * float(levels.max(initial=0.0))
@@ -153,6 +159,28 @@ def modal_error_bound(
     after = np.cumsum((beta * factor)[::-1])[::-1]  # Σ over modes n ≥ index
     dropped = np.append(after[1:], 0.0)  # entry N−1: modes N+1 … P
     return np.asarray(dropped + tail[-1] * factor[-1], dtype=float)
+
+
+def heater_data(basis: ModalBasis, scene: Scene) -> tuple[NDArray[np.float64], float]:
+    """The modes and the exact steady rise at the heater plane, for :func:`modal_error_bound`.
+
+    Parameters
+    ----------
+    basis : ModalBasis
+        The modes.
+    scene : Scene
+        The heater (its plane and interface).
+
+    Returns
+    -------
+    shapes : ndarray, shape (basis.n_modes,)
+        Zₙ(z_h).
+    rise : float
+        The exact steady rise at z_h per unit heater flux [K m²/W].
+    """
+    z_h = scene.heater_z
+    rise = float(steady_profile(basis.stack, scene.heater.interface, [z_h])[0])
+    return np.asarray(basis.shapes([z_h])[0], dtype=float), rise
 
 
 def _green_diagonal(stack: ThermalStack, z: NDArray[np.float64]) -> NDArray[np.float64]:

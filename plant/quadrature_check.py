@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map
+from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map, eigenstrain
 from .drive import HeaterSegments
 from .initial_state import initial_rise
 from .modes import ModalBasis, base_profile, modal_rates, steady_profile
@@ -35,6 +35,9 @@ QUADRATURE_REFERENCE = 64
 _QUADRATURE_ALLOWANCE = 32  # |κ₃₂ − κ₆₄| is added for the reference's own error
 _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement
 _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
+# up to this many samples the curvature is summed sample by sample (measured on
+# paper-calibrated-pulsed, 64 points: 77 samples 0.037 against 0.046 ms, 752: 0.217 against 0.21)
+_DIRECT_SAMPLES = 400
 
 
 class PoolNodes(NamedTuple):
@@ -107,6 +110,18 @@ def _quadrature_samples(
     return np.asarray(np.union1d(uniform, near), dtype=np.int64)
 
 
+def _curvature(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``cmap(rows.T)`` [1/m] for (nodes, samples) rows [°C], sample by sample.
+
+    The same sum as the map's block-affine evaluation, cheaper on a few hundred samples.
+    """
+    strain = np.empty(rows.shape)
+    for i, first, stop in cmap._ranges:
+        strain[first:stop] = eigenstrain(cmap.layers[i], rows[first:stop], cmap.ambient)
+    kappa: NDArray[np.float64] = (cmap._curvature_weights @ strain)[0]
+    return kappa
+
+
 class _Samples:
     """Curvatures of the Gauss counts on one set of samples of the N-mode profile, on demand.
 
@@ -151,7 +166,10 @@ class _Samples:
             columns[:, n + 2] = pool_nodes.steady
             columns[:, n + 3] = pool_nodes.base
             rows = columns @ self.design  # (nodes, samples): each node's series contiguous
-            self.cache[points] = pool_nodes.cmap(rows.T)
+            if rows.shape[1] <= _DIRECT_SAMPLES:
+                self.cache[points] = _curvature(pool_nodes.cmap, rows)
+            else:
+                self.cache[points] = pool_nodes.cmap(rows.T)
         return self.cache[points]
 
     def deviation(self, points: int) -> NDArray[np.float64]:
@@ -181,6 +199,8 @@ class QuadratureCheck:
     node_data : callable, optional
         ``points -> quadrature_nodes(scene, pool, points)`` from a cache (computed here when
         absent).
+    heater_shapes : ndarray, optional
+        The pool's mode shapes at the heater plane (computed here when absent).
     """
 
     def __init__(
@@ -192,6 +212,7 @@ class QuadratureCheck:
         n_modes: int,
         segments: HeaterSegments,
         node_data: Callable[[int], PoolNodes] | None = None,
+        heater_shapes: NDArray[np.float64] | None = None,
     ) -> None:
         basis = pool.truncate(n_modes)
         self.scene = scene
@@ -199,7 +220,8 @@ class QuadratureCheck:
         self.correction = correction
         self.active = any(layer.is_active for layer in scene.layers)
         self.starts, self.levels = segments.starts, segments.levels
-        self.gains = basis.shapes([scene.heater_z])[0] * scene.heater.flux
+        at_heater = basis.shapes([scene.heater_z])[0] if heater_shapes is None else heater_shapes
+        self.gains = at_heater[:n_modes] * scene.heater.flux
         self.dc_gain = self.gains / basis.rates
         self.sorted_t = sorted_t
         self.pool = pool

@@ -36,6 +36,8 @@ never happen together.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -49,14 +51,25 @@ __all__ = ["NodeTerms", "radius_error_bound"]
 
 _RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
 
-_Tables = list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], float]]
+class _LayerTable(NamedTuple):
+    """The eigenstrain curve of one active layer in pieces (see :func:`_strain_tables`)."""
+
+    nodes: NDArray[np.int64]  #: the layer's node indices
+    knots: NDArray[np.float64]  #: the knots between the pieces [°C] (increasing)
+    slopes: NDArray[np.float64]  #: signed slope of each piece of ε⁰(T) [1/K] (one more)
+    low: NDArray[np.float64]  #: least slope of pieces a … b, (pieces, pieces) [1/K]
+    high: NDArray[np.float64]  #: largest slope of pieces a … b [1/K]
+
+
+_Tables = list[_LayerTable]
 
 
 def _strain_tables(cmap: CurvatureMap) -> _Tables:
     """Pieces of the eigenstrain curve of every active layer.
 
-    Per active layer: (its node indices, piece bounds [°C], signed slope of each piece of
-    ε⁰(T) [1/K], thermal expansion [1/K]); the pieces include the clamped ends.
+    Per active layer: its node indices, the knots, the signed slope of each piece of ε⁰(T)
+    [1/K] (the pieces include the clamped ends) and the least and largest slope over every
+    run of consecutive pieces.
     """
     out = []
     for i, layer in enumerate(cmap.layers):
@@ -67,12 +80,29 @@ def _strain_tables(cmap: CurvatureMap) -> _Tables:
         if layer.shrink_strain is not None and len(layer.shrink_strain.temperature) > 1:
             knots = np.asarray(layer.shrink_strain.temperature, dtype=float)
             shrink = np.diff(np.asarray(layer.shrink_strain.strain)) / np.diff(knots)
-            bounds = np.concatenate([[-np.inf], knots, [np.inf]])
             slopes = np.concatenate([[alpha], alpha - shrink, [alpha]])  # ε⁰ = −shrink + α ΔT
         else:
-            bounds, slopes = np.array([-np.inf, np.inf]), np.array([alpha])
-        out.append((nodes, bounds, slopes, alpha))
+            knots, slopes = np.zeros(0), np.array([alpha])
+        runs = np.full((slopes.size, slopes.size), np.inf)
+        tops = np.full((slopes.size, slopes.size), -np.inf)
+        for a in range(slopes.size):
+            runs[a, a:] = np.minimum.accumulate(slopes[a:])
+            tops[a, a:] = np.maximum.accumulate(slopes[a:])
+        out.append(_LayerTable(nodes, knots, slopes, runs, tops))
     return out
+
+
+def _knots_below(
+    knots: NDArray[np.float64], values: NDArray[np.float64], strict: bool
+) -> NDArray[np.intp]:
+    """How many knots lie below (``strict``) or at most at each value: ``np.searchsorted``.
+
+    One comparison per knot: several times faster than a binary search for a few knots.
+    """
+    count = np.zeros(values.shape, dtype=np.intp)
+    for knot in knots:
+        count += (values > knot) if strict else (values >= knot)
+    return count
 
 
 def _slope_ranges(
@@ -80,27 +110,37 @@ def _slope_ranges(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Bounds (min, max) on the signed dε⁰/dT [1/K] over the pieces that [low, high] touches.
 
-    Per (sample, node): the secant slope of ε⁰ over any sub-interval lies between them.
+    Per (sample, node): the secant slope of ε⁰ over any sub-interval lies between them.  Piece
+    j spans [knot j−1, knot j] (unbounded at the ends) and is touched when it meets [low, high],
+    a shared knot included.
     """
+    if len(tables) == 1 and tables[0].nodes.size == low.shape[1]:  # one active layer: no gather
+        return _table_ranges(tables[0], low, high)
     s_lo = np.zeros(low.shape)
     s_hi = np.zeros(low.shape)
-    for nodes, bounds, slopes, _ in tables:
-        lo, hi = low[:, nodes], high[:, nodes]
-        part_lo = np.full(lo.shape, np.inf)
-        part_hi = np.full(lo.shape, -np.inf)
-        for j, s_j in enumerate(slopes):
-            touch = (bounds[j] <= hi) & (bounds[j + 1] >= lo)
-            part_lo = np.where(touch, np.minimum(part_lo, s_j), part_lo)
-            part_hi = np.where(touch, np.maximum(part_hi, s_j), part_hi)
-        s_lo[:, nodes], s_hi[:, nodes] = part_lo, part_hi
+    for table in tables:
+        nodes = table.nodes
+        s_lo[:, nodes], s_hi[:, nodes] = _table_ranges(table, low[:, nodes], high[:, nodes])
     return s_lo, s_hi
+
+
+def _table_ranges(
+    table: _LayerTable, low: NDArray[np.float64], high: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_slope_ranges` on the nodes of one layer."""
+    first = _knots_below(table.knots, low, strict=True)  # the first piece touched
+    last = np.maximum(_knots_below(table.knots, high, strict=False), first)
+    if table.knots.size == 0:
+        return np.full(low.shape, table.slopes[0]), np.full(low.shape, table.slopes[0])
+    flat = first * table.slopes.size + last
+    return table.low.ravel()[flat], table.high.ravel()[flat]
 
 
 def _steepest_slopes(tables: _Tables, n_nodes: int) -> NDArray[np.float64]:
     """Steepest |dε⁰/dT| of each node's layer over the whole curve [1/K]."""
     out = np.zeros(n_nodes)
-    for nodes, _, slopes, _ in tables:
-        out[nodes] = float(np.max(np.abs(slopes)))
+    for table in tables:
+        out[table.nodes] = float(np.max(np.abs(table.slopes)))
     return out
 
 
