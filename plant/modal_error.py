@@ -302,6 +302,9 @@ class SwitchMemory:
             memo[k] = (memo[k - 1] + self.jumps[k - 1]) * carry[k - 1]
         self.before = memo
         self.table = memo + self.jumps[:, None]  # just after, that switch included
+        self._picked: dict[
+            bytes, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+        ] = {}
 
     def at(self, t: ArrayLike, columns: ArrayLike | None = None) -> NDArray[np.float64]:
         """The memory [-] at times ``t``, shape (len(t), len(columns)) (default: every rate).
@@ -319,15 +322,28 @@ class SwitchMemory:
             The memory [-].
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
-        cols = np.arange(self.rates.size) if columns is None else np.asarray(columns, dtype=int)
+        table, before, rates = self._columns(columns)
         s = self.starts
-        seg = np.clip(np.searchsorted(s, tt, side="right") - 1, 0, s.size - 1)
+        seg = np.searchsorted(s, tt, side="right") - 1
+        np.clip(seg, 0, s.size - 1, out=seg)
         elapsed = np.maximum(tt - s[seg], 0.0)
-        out = self.table[:, cols][seg] * _decay(elapsed[:, None] * self.rates[cols][None, :])
+        out = table[seg] * _decay(elapsed[:, None] * rates[None, :])
         at_switch = elapsed <= 0.0  # a switch at exactly t does not count yet
-        if np.any(at_switch):
-            out[at_switch] = self.before[:, cols][seg[at_switch]]
-        return np.asarray(out, dtype=float)
+        if at_switch.any():
+            out[at_switch] = before[seg[at_switch]]
+        return out
+
+    def _columns(
+        self, columns: ArrayLike | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(table just after, table just before, rates) of the chosen rates (kept per choice)."""
+        if columns is None:
+            return self.table, self.before, self.rates
+        cols = np.asarray(columns, dtype=int)
+        key = cols.tobytes()
+        if key not in self._picked:
+            self._picked[key] = (self.table[:, cols], self.before[:, cols], self.rates[cols])
+        return self._picked[key]
 
 
 def switch_memory(

@@ -26,7 +26,13 @@ from .modes import ModalBasis, base_profile, modal_rates, steady_profile
 from .response import modal_states
 from .scene import Scene
 
-__all__ = ["QUADRATURE_CANDIDATES", "QUADRATURE_REFERENCE", "QuadratureCheck", "quadrature_nodes"]
+__all__ = [
+    "QUADRATURE_CANDIDATES",
+    "QUADRATURE_REFERENCE",
+    "QuadratureCheck",
+    "quadrature_nodes",
+    "sum_by_sample",
+]
 
 #: Gauss counts the quadrature choice tries, in order.
 QUADRATURE_CANDIDATES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
@@ -110,10 +116,23 @@ def _quadrature_samples(
     return np.asarray(np.union1d(uniform, near), dtype=np.int64)
 
 
-def _curvature(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``cmap(rows.T)`` [1/m] for (nodes, samples) rows [°C], sample by sample.
+def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``cmap(rows.T)``: the curvature [1/m] of (nodes, samples) temperature rows [°C].
 
-    The same sum as the map's block-affine evaluation, cheaper on a few hundred samples.
+    The same sum as the map's block-affine evaluation, eigenstrain by eigenstrain: cheaper on a
+    few hundred samples.
+
+    Parameters
+    ----------
+    cmap : CurvatureMap
+        The map.
+    rows : ndarray, shape (nodes, samples)
+        Temperatures at its nodes [°C].
+
+    Returns
+    -------
+    ndarray, shape (samples,)
+        Curvature [1/m].
     """
     strain = np.empty(rows.shape)
     for i, first, stop in cmap._ranges:
@@ -167,7 +186,7 @@ class _Samples:
             columns[:, n + 3] = pool_nodes.base
             rows = columns @ self.design  # (nodes, samples): each node's series contiguous
             if rows.shape[1] <= _DIRECT_SAMPLES:
-                self.cache[points] = _curvature(pool_nodes.cmap, rows)
+                self.cache[points] = sum_by_sample(pool_nodes.cmap, rows)
             else:
                 self.cache[points] = pool_nodes.cmap(rows.T)
         return self.cache[points]

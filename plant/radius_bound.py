@@ -45,11 +45,13 @@ from .curvature import CURVATURE_FLOOR, CurvatureMap
 from .modal_error import InitialError, SwitchMemory, node_error_terms, sorted_times
 from .model import Plant
 from .modes import ModalBasis
-from .response import modal_outputs
+from .quadrature_check import sum_by_sample
+from .response import segment_start_states
 
 __all__ = ["NodeTerms", "radius_error_bound"]
 
 _RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
+
 
 class _LayerTable(NamedTuple):
     """The eigenstrain curve of one active layer in pieces (see :func:`_strain_tables`)."""
@@ -242,6 +244,11 @@ class _NodeBound:
             )
         # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
         self.u_max = float(np.max(np.abs(levels), initial=0.0))
+        # the plant's modal states at the segment starts, for its node temperatures anywhere
+        x0 = plant.initial_state if plant.scene.initial is not None else None
+        mu, gains = plant.basis.rates, plant.input_gains
+        self.x_start = segment_start_states(mu, gains, starts, levels, x0)
+        self.x_eq = (gains / mu)[:, None] * levels[None, :]  # (n, segments)
 
     def memory(self, t: NDArray[np.float64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
         """Switch memory [-] at ``t`` of pool modes ``cols`` (without the correction: max u)."""
@@ -270,7 +277,7 @@ class _NodeBound:
         """Largest per-sample bound on Δκ / |κ| over the scored samples among ``t_b``."""
         cmap, lever, terms = self.plant.curvature, self.lever, self.terms
         temps = self._temperatures(t_b)
-        kappa = np.abs(cmap(temps))
+        kappa = np.abs(sum_by_sample(cmap, temps.T) if t_b.size <= 400 else cmap(temps))
         tail = self.memory(t_b, self.modes[-1:]) * terms[-1][None, :]  # beyond the pool
         e_init, rest = self._initial_error(t_b)
         tail = tail + rest
@@ -300,10 +307,16 @@ class _NodeBound:
 
     def _temperatures(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
         """The plant's node temperatures [°C] at ``t_b``: initial state, residual, base state."""
-        plant, fixed = self.plant, self.fixed
-        mu, gains = plant.basis.rates, plant.input_gains
-        x0 = plant.initial_state if plant.scene.initial is not None else None
-        temps = modal_outputs(mu, gains, self.rows, self.starts, self.levels, t_b, self.feed, x0)
+        plant, fixed, s = self.plant, self.fixed, self.starts
+        # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, y = C x + D u(t⁻) (plant.response)
+        seg = np.searchsorted(s, t_b, side="right") - 1
+        decay = np.exp(-plant.basis.rates[:, None] * (t_b - s[seg])[None, :])
+        states = self.x_eq[:, seg] + (self.x_start.T - self.x_eq)[:, seg] * decay
+        temps = (self.rows @ states).T
+        if self.feed is not None:
+            left = np.searchsorted(s, t_b, side="left") - 1
+            u_left = np.where(left >= 0, self.levels[np.maximum(left, 0)], 0.0)
+            temps = temps + u_left[:, None] * self.feed[None, :]
         if fixed.residual is not None:
             decay = np.exp(-plant.residual_rate * np.maximum(t_b, 0.0))
             temps = temps + decay[:, None] * fixed.residual[None, :]
