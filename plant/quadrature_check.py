@@ -23,7 +23,7 @@ from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map, eigenstrain
 from .drive import HeaterSegments
 from .initial_state import initial_rise
 from .modes import ModalBasis, base_profile, modal_rates, steady_profile
-from .response import modal_states
+from .response import segment_start_states
 from .scene import Scene
 
 __all__ = [
@@ -156,8 +156,7 @@ class _Samples:
         # initial residual's decay (it decays at μ_{N+1}, :class:`plant.Plant`), a steady flag
         # and 1; the temperatures at any count's nodes are then one product with its columns
         design = np.zeros((n + 4, m + int(steady)))
-        states = modal_states(basis.rates, owner.gains, owner.starts, owner.levels, times, owner.x0)
-        design[:n, :m] = states.T
+        design[:n, :m] = owner.states_at(times)
         left = np.searchsorted(owner.starts, times, side="left") - 1
         design[n, :m] = np.where(left >= 0, owner.levels[np.maximum(left, 0)], owner.u_zero)
         design[n + 1, :m] = np.exp(-owner.residual_rate * np.maximum(times, 0.0))
@@ -174,17 +173,8 @@ class _Samples:
     def kappa(self, points: int) -> NDArray[np.float64]:
         """Curvature [1/m] with ``points`` Gauss points at the samples (then the steady state)."""
         if points not in self.cache:
-            pool_nodes, shapes, feed, residual = self.owner.nodes(points)
-            n = shapes.shape[1]
-            columns = np.zeros((shapes.shape[0], n + 4))  # (nodes, design columns)
-            columns[:, :n] = shapes
-            if feed is not None:
-                columns[:, n] = feed
-            if residual is not None:
-                columns[:, n + 1] = residual
-            columns[:, n + 2] = pool_nodes.steady
-            columns[:, n + 3] = pool_nodes.base
-            rows = columns @ self.design  # (nodes, samples): each node's series contiguous
+            pool_nodes = self.owner.nodes(points)[0]
+            rows = self.owner.columns(points) @ self.design  # (nodes, samples): series contiguous
             if rows.shape[1] <= _DIRECT_SAMPLES:
                 self.cache[points] = sum_by_sample(pool_nodes.cmap, rows)
             else:
@@ -260,6 +250,9 @@ class QuadratureCheck:
         self._nodes: dict[int, _Nodes] = {}
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
+        self._columns: dict[int, NDArray[np.float64]] = {}
+        self._x_start: NDArray[np.float64] | None = None
+        self._x_eq = np.zeros((0, 0))
         self._picked = np.zeros(0, dtype=np.int64)
 
     def nodes_of(self, points: int) -> PoolNodes:
@@ -289,6 +282,41 @@ class QuadratureCheck:
                     residual = pool_nodes.shapes[:, n:] @ lag
             self._nodes[points] = (pool_nodes, shapes, feed, residual)
         return self._nodes[points]
+
+    def columns(self, points: int) -> NDArray[np.float64]:
+        """(nodes, N + 4): the node temperatures of ``points`` per design row of :class:`_Samples`.
+
+        Columns: the N mode shapes, the static correction per unit u, the initial residual, the
+        steady rise and the base state (zeros where absent).
+        """
+        if points not in self._columns:
+            pool_nodes, shapes, feed, residual = self.nodes(points)
+            n = shapes.shape[1]
+            columns = np.zeros((shapes.shape[0], n + 4))
+            columns[:, :n] = shapes
+            if feed is not None:
+                columns[:, n] = feed
+            if residual is not None:
+                columns[:, n + 1] = residual
+            columns[:, n + 2] = pool_nodes.steady
+            columns[:, n + 3] = pool_nodes.base
+            self._columns[points] = columns
+        return self._columns[points]
+
+    def states_at(self, times: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The N-mode model's states at ``times`` [s], (modes, samples), as :func:`modal_states`.
+
+        The segment-start states are computed once per check.
+        """
+        if self._x_start is None:
+            mu = self.basis.rates
+            self._x_start = segment_start_states(mu, self.gains, self.starts, self.levels, self.x0)
+            self._x_eq = (self.gains / mu)[:, None] * self.levels[None, :]
+        mu, s, x_eq = self.basis.rates, self.starts, self._x_eq
+        # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, the arithmetic of plant.response
+        seg = np.searchsorted(s, times, side="right") - 1
+        decay = np.exp(-mu[:, None] * (times - s[seg])[None, :])
+        return np.asarray(x_eq[:, seg] + (self._x_start.T - x_eq)[:, seg] * decay, dtype=float)
 
     def deviation(self, points: int, budget: float = np.inf) -> float:
         """Largest estimated relative curvature error of ``points`` Gauss points [-].
@@ -344,9 +372,9 @@ def _peak_windows(
     devs: NDArray[np.float64], picked: NDArray[np.int64], n_samples: int
 ) -> NDArray[np.int64]:
     """Sorted-sample indices between the neighbours of the largest coarse deviations."""
-    ranked = np.argsort(-devs, kind="stable")
+    ranked = _largest_first(devs, 8 * _QUADRATURE_PEAKS)
     chosen: list[int] = []
-    for i in ranked[: 8 * _QUADRATURE_PEAKS]:
+    for i in ranked:
         if devs[i] <= 0.0 or len(chosen) == _QUADRATURE_PEAKS:
             break
         if all(abs(int(i) - j) > 1 for j in chosen):
@@ -359,3 +387,12 @@ def _peak_windows(
     if not parts:
         return np.zeros(0, dtype=np.int64)
     return np.unique(np.concatenate(parts)).astype(np.int64)
+
+
+def _largest_first(values: NDArray[np.float64], count: int) -> NDArray[np.int64]:
+    """``np.argsort(-values, kind="stable")[:count]`` without sorting every value."""
+    if values.size <= count:
+        return np.asarray(np.argsort(-values, kind="stable"), dtype=np.int64)
+    cut = np.partition(values, values.size - count)[values.size - count]  # count-th largest
+    top = np.flatnonzero(values >= cut)  # ties at the cut included, in index order
+    return np.asarray(top[np.argsort(-values[top], kind="stable")][:count], dtype=np.int64)
