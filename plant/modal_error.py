@@ -325,7 +325,7 @@ class SwitchMemory:
         table, before, rates = self._columns(columns)
         s = self.starts
         seg = np.searchsorted(s, tt, side="right") - 1
-        np.clip(seg, 0, s.size - 1, out=seg)
+        np.maximum(seg, 0, out=seg)  # ≤ s.size − 1 already
         elapsed = np.maximum(tt - s[seg], 0.0)
         out = table[seg] * _decay(elapsed[:, None] * rates[None, :])
         at_switch = elapsed <= 0.0  # a switch at exactly t does not count yet

@@ -275,6 +275,10 @@ class _NodeBound:
 
     def local(self, t_b: NDArray[np.float64]) -> float:
         """Largest per-sample bound on Δκ / |κ| over the scored samples among ``t_b``."""
+        return float(self.local_values(t_b).max(initial=0.0))
+
+    def local_values(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The per-sample bound on Δκ / |κ| at each of ``t_b`` (0 where it cannot be scored)."""
         cmap, lever, terms = self.plant.curvature, self.lever, self.terms
         temps = self._temperatures(t_b)
         kappa = np.abs(sum_by_sample(cmap, temps.T) if t_b.size <= 400 else cmap(temps))
@@ -299,11 +303,9 @@ class _NodeBound:
         )
         d_kappa = np.minimum(plain, split) if self.correction else plain
         scored = kappa + d_kappa >= CURVATURE_FLOOR
-        if not np.any(scored):
-            return 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
-            rel = np.where(kappa[scored] > 0.0, d_kappa[scored] / kappa[scored], np.inf)
-        return float(np.max(rel))
+            rel = np.where(kappa > 0.0, d_kappa / np.where(kappa > 0.0, kappa, 1.0), np.inf)
+        return np.asarray(np.where(scored, rel, 0.0), dtype=float)
 
     def _temperatures(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
         """The plant's node temperatures [°C] at ``t_b``: initial state, residual, base state."""
@@ -386,6 +388,40 @@ def radius_error_bound(
     return _largest_bound(_NodeBound(plant, fixed, s, u, memory), sorted_times(t), s, none)
 
 
+_AHEAD = 4  # an evaluation covers this round's samples and those of the next two
+
+
+def _ranges(starts: NDArray[np.int64], stops: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The indices of every range [start, stop), in order."""
+    return np.concatenate([np.arange(a, b) for a, b in zip(starts, stops, strict=True)])
+
+
+class _KnownBounds:
+    """The per-sample bound at the sorted samples evaluated so far (NaN where not yet)."""
+
+    def __init__(self, bound: _NodeBound, ts: NDArray[np.float64]) -> None:
+        self.bound, self.ts = bound, ts
+        self.values = np.full(ts.size, np.nan)
+
+    def has(self, picks: NDArray[np.int64]) -> bool:
+        """Whether every sample of ``picks`` is known."""
+        return not bool(np.isnan(self.values[picks]).any())
+
+    def evaluate(self, picks: NDArray[np.int64], most: int) -> None:
+        """Evaluate the unknown samples among ``picks`` (the first ``most`` of them at least)."""
+        todo = picks[np.isnan(self.values[picks])]
+        if todo.size > max(most, 1):
+            todo = todo[: max(most, 1)]
+        self.values[todo] = self.bound.local_values(self.ts[todo])
+
+    def largest(self, picks: NDArray[np.int64]) -> float:
+        """The largest known bound among ``picks`` (all of them known)."""
+        missing = picks[np.isnan(self.values[picks])]
+        if missing.size:  # beyond what was evaluated ahead
+            self.values[missing] = self.bound.local_values(self.ts[missing])
+        return float(self.values[picks].max(initial=0.0))
+
+
 def _largest_bound(
     bound: _NodeBound,
     ts: NDArray[np.float64],
@@ -409,16 +445,20 @@ def _largest_bound(
         return none
     count = np.zeros(s.size, dtype=np.int64)
     best, done, rest = 0.0, 0, 0.0
+    known = _KnownBounds(bound, ts)
     while True:
         grow = np.flatnonzero(live)
         new = np.maximum(1, 2 * count[grow])
         stop = np.minimum(lo[grow] + new, hi[grow])
-        picks = np.concatenate(
-            [np.arange(a, b) for a, b in zip(lo[grow] + count[grow], stop, strict=True)]
-        )
+        picks = _ranges(lo[grow] + count[grow], stop)
+        if not known.has(picks):
+            # the next rounds' samples too, as if every growing segment stayed live: one
+            # evaluation then serves several rounds (their samples are a subset of these)
+            ahead = np.minimum(lo[grow] + _AHEAD * new, hi[grow])
+            known.evaluate(_ranges(lo[grow] + count[grow], ahead), _RADIUS_MAX_SAMPLES - done)
         count[grow] = stop - lo[grow]
         done += picks.size
-        best = max(best, bound.local(ts[picks]))
+        best = max(best, known.largest(picks))
         nxt = lo + count
         live = nxt < hi
         if not np.any(live):
