@@ -132,10 +132,12 @@ def _table_ranges(
     """:func:`_slope_ranges` on the nodes of one layer."""
     first = _knots_below(table.knots, low, strict=True)  # the first piece touched
     last = np.maximum(_knots_below(table.knots, high, strict=False), first)
-    if table.knots.size == 0:
-        return np.full(low.shape, table.slopes[0]), np.full(low.shape, table.slopes[0])
     flat = first * table.slopes.size + last
-    return table.low.ravel()[flat], table.high.ravel()[flat]
+    s_lo, s_hi = table.low.ravel()[flat], table.high.ravel()[flat]
+    unknown = np.isnan(low) | np.isnan(high)
+    if unknown.any():  # a NaN range touches no piece: the bound it enters is not finite
+        s_lo[unknown], s_hi[unknown] = np.inf, -np.inf
+    return s_lo, s_hi
 
 
 def _steepest_slopes(tables: _Tables, n_nodes: int) -> NDArray[np.float64]:

@@ -56,6 +56,7 @@ def test_slope_ranges_match_the_piece_by_piece_search(points: int) -> None:
     width = rng.choice([0.0, 1e-9, 0.5, 30.0], centre.shape) * rng.uniform(0.0, 1.0, centre.shape)
     low = centre - width * rng.integers(0, 2, centre.shape)
     high = centre + width
+    low[0, 0] = high[1, 0] = np.nan  # touches no piece
     got = _slope_ranges(_strain_tables(cmap), low, high)
     want = _brute_slope_ranges(cmap, low, high)
     np.testing.assert_array_equal(got[0], want[0])
