@@ -80,14 +80,11 @@ def _switch_timing(
     ``before`` is u(0⁻) (the orbit's last level on an orbit, else 0).
     """
     jumps = np.abs(np.diff(np.concatenate([[before], levels])))
-    delays = []
-    for s_k, jump in zip(starts, jumps, strict=True):
-        if jump == 0.0:
-            continue
-        idx = np.searchsorted(t, s_k, side="right")
-        if idx < t.size:
-            delays.append(float(t[idx] - s_k))
-    tau_min = min(delays) if delays else np.inf
+    switches = starts[jumps != 0.0]
+    idx = np.searchsorted(t, switches, side="right")  # the first sample after each switch
+    after = idx < t.size
+    delays = t[idx[after]] - switches[after]
+    tau_min = float(delays.min()) if delays.size else np.inf
     gap = float(np.min(np.diff(starts))) if starts.size > 1 else np.inf
     return float(jumps.max(initial=0.0)), tau_min, gap
 
