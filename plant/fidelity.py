@@ -8,7 +8,8 @@ The choice rests on three error estimates, each in its own module:
   the radius bound.
 - :mod:`plant.radius_bound`: the relative radius error of the modal truncation, bounded at
   every output sample that can be scored (:func:`radius_error_bound`,
-  ``radius_rel_modal``).
+  ``radius_rel_modal``); where its cheap form is already below 1e-6 of the radius tolerance at
+  every sample, that form is reported (``radius_samples_evaluated`` 0).
 - :mod:`plant.quadrature_check`: the curvature quadrature's error, measured against 64 Gauss
   points on the N-mode model's profile (``quadrature_rel``); the smallest Gauss count within
   half the radius tolerance is kept.
@@ -75,6 +76,9 @@ __all__ = [
 MAX_MODES = 256
 #: Modes of the first candidate pool: most scenes settle within a few modes.
 _FIRST_POOL = 32
+# below this fraction of the radius tolerance the radius bound's cheap form is reported as it is
+# (the per-sample bound would only make a negligible number smaller)
+_CHEAP_ENOUGH = 1e-6
 
 
 @dataclass(frozen=True)
@@ -292,9 +296,9 @@ class _Chooser:
             self.memory[big.n_modes] = SwitchMemory(
                 starts, levels, big.rates, before=self.input_before
             )
-        bound = radius_error_bound(
-            built, big, starts, levels, self.sorted_t, self.memory[big.n_modes], terms
-        )
+        enough = _CHEAP_ENOUGH * self.tol.radius
+        memory = self.memory[big.n_modes]
+        bound = radius_error_bound(built, big, starts, levels, self.sorted_t, memory, terms, enough)
         return built, bound
 
     def meet_radius(self, modes_forced: bool) -> None:

@@ -350,6 +350,7 @@ def radius_error_bound(
     times: ArrayLike,
     memory: SwitchMemory | None = None,
     terms: NodeTerms | None = None,
+    enough: float = 0.0,
 ) -> dict[str, float]:
     """Bound on the largest relative radius error of the modal truncation (module docstring).
 
@@ -367,6 +368,11 @@ def radius_error_bound(
         Switch memory table of ``pool.rates`` on these segments (built when absent).
     terms : NodeTerms, optional
         ``NodeTerms(plant, pool)`` from a cache (built when absent).
+    enough : float
+        When the cheap bound (each group of dropped modes at its slowest rate, every node at the
+        steepest slope of its layer) is at most ``enough`` [-] at every sample, that bound is
+        returned without evaluating the per-sample bound (``samples_evaluated`` 0).  Default 0:
+        always the per-sample bound.
 
     Returns
     -------
@@ -387,7 +393,8 @@ def radius_error_bound(
     if plant.curvature.z.size == 0:
         return none
     fixed = NodeTerms(plant, pool) if terms is None else terms
-    return _largest_bound(_NodeBound(plant, fixed, s, u, memory), sorted_times(t), s, none)
+    bound = _NodeBound(plant, fixed, s, u, memory)
+    return _largest_bound(bound, sorted_times(t), s, none, float(enough))
 
 
 _AHEAD = 4  # an evaluation covers this round's samples and those of the next two
@@ -429,6 +436,7 @@ def _largest_bound(
     ts: NDArray[np.float64],
     s: NDArray[np.float64],
     none: dict[str, float],
+    enough: float = 0.0,
 ) -> dict[str, float]:
     """The maximum of the per-sample bound over the sorted samples ``ts`` (module docstring).
 
@@ -442,9 +450,13 @@ def _largest_bound(
     live = lo < hi
     if not np.any(live):
         return none
-    peak = float(bound.cheap_kappa(ts[lo[live]]).max())
+    first = bound.cheap_kappa(ts[lo[live]])  # the cheap bound's largest value per segment
+    peak = float(first.max())
     if peak <= 0.0:
         return none
+    cheap_first = float(bound.cheap_rel(first).max())
+    if cheap_first <= enough:  # the cheap bound alone is small enough
+        return {"radius_rel": cheap_first, "curvature_1_per_m": peak, "samples_evaluated": 0.0}
     count = np.zeros(s.size, dtype=np.int64)
     best, done, rest = 0.0, 0, 0.0
     known = _KnownBounds(bound, ts)

@@ -165,7 +165,13 @@ def test_scenes_without_new_keys_keep_their_choice(row: tuple[Any, ...]) -> None
     assert (res.info["n_modes"], res.info["quadrature_points"]) == (n_modes, points)
     est = res.info["estimated_error"]
     assert est["T_heater_K"] == pytest.approx(est_t, rel=1e-9, abs=1e-300)
-    assert est["radius_rel"] == pytest.approx(est_r, rel=1e-9)
+    if est["radius_samples_evaluated"] == 0:
+        # the radius bound's cheap form, reported when below 1e-6 of the tolerance: it bounds
+        # the per-sample form recorded here, so the estimate can only grow, and only that much
+        slack = 1e-6 * scene.simulation.tolerance.radius
+        assert est_r * (1.0 - 1e-9) <= est["radius_rel"] <= est_r + slack
+    else:
+        assert est["radius_rel"] == pytest.approx(est_r, rel=1e-9)
     assert float(np.sum(res.T_heater)) == pytest.approx(heater_sum, rel=1e-13)
     assert float(np.sum(res.curvature)) == pytest.approx(curvature_sum, rel=1e-13)
 

@@ -18,7 +18,7 @@ from plant.modal_error import SwitchMemory, heater_data
 from plant.model import tmax_search_bound
 from plant.modes import steady_profile
 from plant.quadrature_check import _largest_first, sum_by_sample
-from plant.radius_bound import _slope_ranges, _strain_tables
+from plant.radius_bound import _slope_ranges, _strain_tables, radius_error_bound
 
 SCENE = "paper-calibrated-pulsed"
 
@@ -119,3 +119,20 @@ def test_largest_first_is_the_stable_ranking() -> None:
         count = int(rng.integers(1, 40))
         want = np.argsort(-values, kind="stable")[:count]
         np.testing.assert_array_equal(_largest_first(values, count), want)
+
+
+def test_the_cheap_radius_bound_covers_the_per_sample_bound() -> None:
+    scene = plant.load_scene(SCENE)
+    t = np.linspace(0.0, 75.0, 751)
+    starts, levels = plant.schedule_segments(scene.heater.schedule, 75.0)
+    pool = thermal_problem(scene).pool(32)
+    for n in (1, 2, 4):
+        p = plant.Plant.build(scene, n, True, 6, basis=pool)
+        tight = radius_error_bound(p, pool, starts, levels, t)
+        cheap = radius_error_bound(p, pool, starts, levels, t, enough=1.0)
+        assert tight["samples_evaluated"] > 0 and cheap["samples_evaluated"] == 0
+        assert tight["radius_rel"] <= cheap["radius_rel"] <= 1.0
+        assert cheap["curvature_1_per_m"] == tight["curvature_1_per_m"]
+        # below the cheap value the per-sample bound is evaluated as before
+        again = radius_error_bound(p, pool, starts, levels, t, enough=0.5 * cheap["radius_rel"])
+        assert again == tight
