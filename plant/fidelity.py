@@ -8,7 +8,8 @@ The choice rests on three error estimates, each in its own module:
   the radius bound.
 - :mod:`plant.radius_bound`: the relative radius error of the modal truncation, bounded at
   every output sample that can be scored (:func:`radius_error_bound`,
-  ``radius_rel_modal``).
+  ``radius_rel_modal``); where its cheap form is already below 1e-6 of the radius tolerance at
+  every sample, that form is reported (``radius_samples_evaluated`` 0).
 - :mod:`plant.quadrature_check`: the curvature quadrature's error, measured against 64 Gauss
   points on the N-mode model's profile (``quadrature_rel``); the smallest Gauss count within
   half the radius tolerance is kept.
@@ -54,7 +55,7 @@ from .modal_error import (
     sorted_times,
     switch_memory,
 )
-from .model import Plant, initial_modes, tmax_search_bound
+from .model import Plant, initial_modes
 from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
 from .radius_bound import radius_error_bound
@@ -75,6 +76,9 @@ __all__ = [
 MAX_MODES = 256
 #: Modes of the first candidate pool: most scenes settle within a few modes.
 _FIRST_POOL = 32
+# below this fraction of the radius tolerance the radius bound's cheap form is reported as it is
+# (the per-sample bound would only make a negligible number smaller)
+_CHEAP_ENOUGH = 1e-6
 
 
 @dataclass(frozen=True)
@@ -212,6 +216,7 @@ class _Chooser:
             self.correction,
             segments=self.segments,
             input_before=self.input_before,
+            heater=self.problem.heater_data(self.big),
         )
         if self.scene.initial is None:
             return bounds
@@ -262,6 +267,7 @@ class _Chooser:
             n,
             self.segments,
             node_data=lambda points: self.problem.quadrature_nodes(points, big),
+            heater_shapes=self.problem.heater_data(big)[0],
         )
 
     def first_quadrature(self, quadrature_points: int | None) -> None:
@@ -290,9 +296,9 @@ class _Chooser:
             self.memory[big.n_modes] = SwitchMemory(
                 starts, levels, big.rates, before=self.input_before
             )
-        bound = radius_error_bound(
-            built, big, starts, levels, self.sorted_t, self.memory[big.n_modes], terms
-        )
+        enough = _CHEAP_ENOUGH * self.tol.radius
+        memory = self.memory[big.n_modes]
+        bound = radius_error_bound(built, big, starts, levels, self.sorted_t, memory, terms, enough)
         return built, bound
 
     def meet_radius(self, modes_forced: bool) -> None:
@@ -350,7 +356,7 @@ class _Chooser:
                 "radius_rel_modal": radius["radius_rel"],
                 "quadrature_rel": self.q_err,
                 "radius_samples_evaluated": int(radius["samples_evaluated"]),
-                "T_max_search_K": tmax_search_bound(self.plant),
+                "T_max_search_K": self.problem.tmax_bound(self.plant, self.big),
             },
         }
         return FidelityChoice(self.plant, info)

@@ -42,6 +42,7 @@ from .scene import Scene
 __all__ = [
     "InitialError",
     "SwitchMemory",
+    "heater_data",
     "initial_heater_bound",
     "modal_error_bound",
     "node_error_terms",
@@ -79,14 +80,11 @@ def _switch_timing(
     ``before`` is u(0⁻) (the orbit's last level on an orbit, else 0).
     """
     jumps = np.abs(np.diff(np.concatenate([[before], levels])))
-    delays = []
-    for s_k, jump in zip(starts, jumps, strict=True):
-        if jump == 0.0:
-            continue
-        idx = np.searchsorted(t, s_k, side="right")
-        if idx < t.size:
-            delays.append(float(t[idx] - s_k))
-    tau_min = min(delays) if delays else np.inf
+    switches = starts[jumps != 0.0]
+    idx = np.searchsorted(t, switches, side="right")  # the first sample after each switch
+    after = idx < t.size
+    delays = t[idx[after]] - switches[after]
+    tau_min = float(delays.min()) if delays.size else np.inf
     gap = float(np.min(np.diff(starts))) if starts.size > 1 else np.inf
     return float(jumps.max(initial=0.0)), tau_min, gap
 
@@ -99,6 +97,7 @@ def modal_error_bound(
     *,
     segments: HeaterSegments | None = None,
     input_before: float = 0.0,
+    heater: tuple[NDArray[np.float64], float] | None = None,
 ) -> NDArray[np.float64]:
     """Bound on the heater-temperature error [K] of the N-mode model, for N = 1 … basis.n_modes.
 
@@ -117,6 +116,9 @@ def modal_error_bound(
     input_before : float
         u(0⁻): the input before t = 0 (the schedule's last level when the scene starts on its
         orbit; the initial state's own error is :func:`initial_heater_bound`).
+    heater : tuple, optional
+        (Zₙ(z_h) of the basis's modes, the exact steady rise at z_h per unit flux [K m²/W]) when
+        the caller has them (:meth:`plant.fidelity_cache.ThermalProblem.heater_data`).
 
     Returns
     -------
@@ -138,10 +140,11 @@ def modal_error_bound(
         own = segments.until(horizon)
         starts, levels = own.starts, own.levels
     q = scene.heater.flux
-    z_h = scene.heater_z
-    z_heater = basis.shapes([z_h])[0]
+    if heater is None:
+        heater = heater_data(basis, scene)
+    z_heater, rise = heater
     beta = q * z_heater**2 / basis.rates
-    exact = float(steady_profile(basis.stack, scene.heater.interface, [z_h])[0]) * q
+    exact = rise * q
     tail = np.maximum(exact - np.cumsum(beta), 0.0)
     if not static_correction:
         return tail * float(levels.max(initial=0.0))
@@ -153,6 +156,28 @@ def modal_error_bound(
     after = np.cumsum((beta * factor)[::-1])[::-1]  # Σ over modes n ≥ index
     dropped = np.append(after[1:], 0.0)  # entry N−1: modes N+1 … P
     return np.asarray(dropped + tail[-1] * factor[-1], dtype=float)
+
+
+def heater_data(basis: ModalBasis, scene: Scene) -> tuple[NDArray[np.float64], float]:
+    """The modes and the exact steady rise at the heater plane, for :func:`modal_error_bound`.
+
+    Parameters
+    ----------
+    basis : ModalBasis
+        The modes.
+    scene : Scene
+        The heater (its plane and interface).
+
+    Returns
+    -------
+    shapes : ndarray, shape (basis.n_modes,)
+        Zₙ(z_h).
+    rise : float
+        The exact steady rise at z_h per unit heater flux [K m²/W].
+    """
+    z_h = scene.heater_z
+    rise = float(steady_profile(basis.stack, scene.heater.interface, [z_h])[0])
+    return np.asarray(basis.shapes([z_h])[0], dtype=float), rise
 
 
 def _green_diagonal(stack: ThermalStack, z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -274,6 +299,9 @@ class SwitchMemory:
             memo[k] = (memo[k - 1] + self.jumps[k - 1]) * carry[k - 1]
         self.before = memo
         self.table = memo + self.jumps[:, None]  # just after, that switch included
+        self._picked: dict[
+            bytes, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+        ] = {}
 
     def at(self, t: ArrayLike, columns: ArrayLike | None = None) -> NDArray[np.float64]:
         """The memory [-] at times ``t``, shape (len(t), len(columns)) (default: every rate).
@@ -291,15 +319,28 @@ class SwitchMemory:
             The memory [-].
         """
         tt = np.atleast_1d(np.asarray(t, dtype=float))
-        cols = np.arange(self.rates.size) if columns is None else np.asarray(columns, dtype=int)
+        table, before, rates = self._columns(columns)
         s = self.starts
-        seg = np.clip(np.searchsorted(s, tt, side="right") - 1, 0, s.size - 1)
+        seg = np.searchsorted(s, tt, side="right") - 1
+        np.maximum(seg, 0, out=seg)  # ≤ s.size − 1 already
         elapsed = np.maximum(tt - s[seg], 0.0)
-        out = self.table[:, cols][seg] * _decay(elapsed[:, None] * self.rates[cols][None, :])
+        out = table[seg] * _decay(elapsed[:, None] * rates[None, :])
         at_switch = elapsed <= 0.0  # a switch at exactly t does not count yet
-        if np.any(at_switch):
-            out[at_switch] = self.before[:, cols][seg[at_switch]]
-        return np.asarray(out, dtype=float)
+        if at_switch.any():
+            out[at_switch] = before[seg[at_switch]]
+        return out
+
+    def _columns(
+        self, columns: ArrayLike | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(table just after, table just before, rates) of the chosen rates (kept per choice)."""
+        if columns is None:
+            return self.table, self.before, self.rates
+        cols = np.asarray(columns, dtype=int)
+        key = cols.tobytes()
+        if key not in self._picked:
+            self._picked[key] = (self.table[:, cols], self.before[:, cols], self.rates[cols])
+        return self._picked[key]
 
 
 def switch_memory(

@@ -36,6 +36,8 @@ never happen together.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -43,20 +45,33 @@ from .curvature import CURVATURE_FLOOR, CurvatureMap
 from .modal_error import InitialError, SwitchMemory, node_error_terms, sorted_times
 from .model import Plant
 from .modes import ModalBasis
-from .response import modal_outputs
+from .quadrature_check import sum_by_sample
+from .response import segment_start_states
 
 __all__ = ["NodeTerms", "radius_error_bound"]
 
 _RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
 
-_Tables = list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], float]]
+
+class _LayerTable(NamedTuple):
+    """The eigenstrain curve of one active layer in pieces (see :func:`_strain_tables`)."""
+
+    nodes: NDArray[np.int64]  #: the layer's node indices
+    knots: NDArray[np.float64]  #: the knots between the pieces [°C] (increasing)
+    slopes: NDArray[np.float64]  #: signed slope of each piece of ε⁰(T) [1/K] (one more)
+    low: NDArray[np.float64]  #: least slope of pieces a … b, (pieces, pieces) [1/K]
+    high: NDArray[np.float64]  #: largest slope of pieces a … b [1/K]
+
+
+_Tables = list[_LayerTable]
 
 
 def _strain_tables(cmap: CurvatureMap) -> _Tables:
     """Pieces of the eigenstrain curve of every active layer.
 
-    Per active layer: (its node indices, piece bounds [°C], signed slope of each piece of
-    ε⁰(T) [1/K], thermal expansion [1/K]); the pieces include the clamped ends.
+    Per active layer: its node indices, the knots, the signed slope of each piece of ε⁰(T)
+    [1/K] (the pieces include the clamped ends) and the least and largest slope over every
+    run of consecutive pieces.
     """
     out = []
     for i, layer in enumerate(cmap.layers):
@@ -67,12 +82,29 @@ def _strain_tables(cmap: CurvatureMap) -> _Tables:
         if layer.shrink_strain is not None and len(layer.shrink_strain.temperature) > 1:
             knots = np.asarray(layer.shrink_strain.temperature, dtype=float)
             shrink = np.diff(np.asarray(layer.shrink_strain.strain)) / np.diff(knots)
-            bounds = np.concatenate([[-np.inf], knots, [np.inf]])
             slopes = np.concatenate([[alpha], alpha - shrink, [alpha]])  # ε⁰ = −shrink + α ΔT
         else:
-            bounds, slopes = np.array([-np.inf, np.inf]), np.array([alpha])
-        out.append((nodes, bounds, slopes, alpha))
+            knots, slopes = np.zeros(0), np.array([alpha])
+        runs = np.full((slopes.size, slopes.size), np.inf)
+        tops = np.full((slopes.size, slopes.size), -np.inf)
+        for a in range(slopes.size):
+            runs[a, a:] = np.minimum.accumulate(slopes[a:])
+            tops[a, a:] = np.maximum.accumulate(slopes[a:])
+        out.append(_LayerTable(nodes, knots, slopes, runs, tops))
     return out
+
+
+def _knots_below(
+    knots: NDArray[np.float64], values: NDArray[np.float64], strict: bool
+) -> NDArray[np.intp]:
+    """How many knots lie below (``strict``) or at most at each value: ``np.searchsorted``.
+
+    One comparison per knot: several times faster than a binary search for a few knots.
+    """
+    count = np.zeros(values.shape, dtype=np.intp)
+    for knot in knots:
+        count += (values > knot) if strict else (values >= knot)
+    return count
 
 
 def _slope_ranges(
@@ -80,27 +112,39 @@ def _slope_ranges(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Bounds (min, max) on the signed dε⁰/dT [1/K] over the pieces that [low, high] touches.
 
-    Per (sample, node): the secant slope of ε⁰ over any sub-interval lies between them.
+    Per (sample, node): the secant slope of ε⁰ over any sub-interval lies between them.  Piece
+    j spans [knot j−1, knot j] (unbounded at the ends) and is touched when it meets [low, high],
+    a shared knot included.
     """
+    if len(tables) == 1 and tables[0].nodes.size == low.shape[1]:  # one active layer: no gather
+        return _table_ranges(tables[0], low, high)
     s_lo = np.zeros(low.shape)
     s_hi = np.zeros(low.shape)
-    for nodes, bounds, slopes, _ in tables:
-        lo, hi = low[:, nodes], high[:, nodes]
-        part_lo = np.full(lo.shape, np.inf)
-        part_hi = np.full(lo.shape, -np.inf)
-        for j, s_j in enumerate(slopes):
-            touch = (bounds[j] <= hi) & (bounds[j + 1] >= lo)
-            part_lo = np.where(touch, np.minimum(part_lo, s_j), part_lo)
-            part_hi = np.where(touch, np.maximum(part_hi, s_j), part_hi)
-        s_lo[:, nodes], s_hi[:, nodes] = part_lo, part_hi
+    for table in tables:
+        nodes = table.nodes
+        s_lo[:, nodes], s_hi[:, nodes] = _table_ranges(table, low[:, nodes], high[:, nodes])
+    return s_lo, s_hi
+
+
+def _table_ranges(
+    table: _LayerTable, low: NDArray[np.float64], high: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_slope_ranges` on the nodes of one layer."""
+    first = _knots_below(table.knots, low, strict=True)  # the first piece touched
+    last = np.maximum(_knots_below(table.knots, high, strict=False), first)
+    flat = first * table.slopes.size + last
+    s_lo, s_hi = table.low.ravel()[flat], table.high.ravel()[flat]
+    unknown = np.isnan(low) | np.isnan(high)
+    if unknown.any():  # a NaN range touches no piece: the bound it enters is not finite
+        s_lo[unknown], s_hi[unknown] = np.inf, -np.inf
     return s_lo, s_hi
 
 
 def _steepest_slopes(tables: _Tables, n_nodes: int) -> NDArray[np.float64]:
     """Steepest |dε⁰/dT| of each node's layer over the whole curve [1/K]."""
     out = np.zeros(n_nodes)
-    for nodes, _, slopes, _ in tables:
-        out[nodes] = float(np.max(np.abs(slopes)))
+    for table in tables:
+        out[table.nodes] = float(np.max(np.abs(table.slopes)))
     return out
 
 
@@ -202,6 +246,11 @@ class _NodeBound:
             )
         # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
         self.u_max = float(np.max(np.abs(levels), initial=0.0))
+        # the plant's modal states at the segment starts, for its node temperatures anywhere
+        x0 = plant.initial_state if plant.scene.initial is not None else None
+        mu, gains = plant.basis.rates, plant.input_gains
+        self.x_start = segment_start_states(mu, gains, starts, levels, x0)
+        self.x_eq = (gains / mu)[:, None] * levels[None, :]  # (n, segments)
 
     def memory(self, t: NDArray[np.float64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
         """Switch memory [-] at ``t`` of pool modes ``cols`` (without the correction: max u)."""
@@ -228,9 +277,13 @@ class _NodeBound:
 
     def local(self, t_b: NDArray[np.float64]) -> float:
         """Largest per-sample bound on Δκ / |κ| over the scored samples among ``t_b``."""
+        return float(self.local_values(t_b).max(initial=0.0))
+
+    def local_values(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The per-sample bound on Δκ / |κ| at each of ``t_b`` (0 where it cannot be scored)."""
         cmap, lever, terms = self.plant.curvature, self.lever, self.terms
         temps = self._temperatures(t_b)
-        kappa = np.abs(cmap(temps))
+        kappa = np.abs(sum_by_sample(cmap, temps.T) if t_b.size <= 400 else cmap(temps))
         tail = self.memory(t_b, self.modes[-1:]) * terms[-1][None, :]  # beyond the pool
         e_init, rest = self._initial_error(t_b)
         tail = tail + rest
@@ -252,18 +305,22 @@ class _NodeBound:
         )
         d_kappa = np.minimum(plain, split) if self.correction else plain
         scored = kappa + d_kappa >= CURVATURE_FLOOR
-        if not np.any(scored):
-            return 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
-            rel = np.where(kappa[scored] > 0.0, d_kappa[scored] / kappa[scored], np.inf)
-        return float(np.max(rel))
+            rel = np.where(kappa > 0.0, d_kappa / np.where(kappa > 0.0, kappa, 1.0), np.inf)
+        return np.asarray(np.where(scored, rel, 0.0), dtype=float)
 
     def _temperatures(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
         """The plant's node temperatures [°C] at ``t_b``: initial state, residual, base state."""
-        plant, fixed = self.plant, self.fixed
-        mu, gains = plant.basis.rates, plant.input_gains
-        x0 = plant.initial_state if plant.scene.initial is not None else None
-        temps = modal_outputs(mu, gains, self.rows, self.starts, self.levels, t_b, self.feed, x0)
+        plant, fixed, s = self.plant, self.fixed, self.starts
+        # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, y = C x + D u(t⁻) (plant.response)
+        seg = np.searchsorted(s, t_b, side="right") - 1
+        decay = np.exp(-plant.basis.rates[:, None] * (t_b - s[seg])[None, :])
+        states = self.x_eq[:, seg] + (self.x_start.T - self.x_eq)[:, seg] * decay
+        temps = (self.rows @ states).T
+        if self.feed is not None:
+            left = np.searchsorted(s, t_b, side="left") - 1
+            u_left = np.where(left >= 0, self.levels[np.maximum(left, 0)], 0.0)
+            temps = temps + u_left[:, None] * self.feed[None, :]
         if fixed.residual is not None:
             decay = np.exp(-plant.residual_rate * np.maximum(t_b, 0.0))
             temps = temps + decay[:, None] * fixed.residual[None, :]
@@ -293,6 +350,7 @@ def radius_error_bound(
     times: ArrayLike,
     memory: SwitchMemory | None = None,
     terms: NodeTerms | None = None,
+    enough: float = 0.0,
 ) -> dict[str, float]:
     """Bound on the largest relative radius error of the modal truncation (module docstring).
 
@@ -310,6 +368,11 @@ def radius_error_bound(
         Switch memory table of ``pool.rates`` on these segments (built when absent).
     terms : NodeTerms, optional
         ``NodeTerms(plant, pool)`` from a cache (built when absent).
+    enough : float
+        When the cheap bound (each group of dropped modes at its slowest rate, every node at the
+        steepest slope of its layer) is at most ``enough`` [-] at every sample, that bound is
+        returned without evaluating the per-sample bound (``samples_evaluated`` 0).  Default 0:
+        always the per-sample bound.
 
     Returns
     -------
@@ -330,7 +393,42 @@ def radius_error_bound(
     if plant.curvature.z.size == 0:
         return none
     fixed = NodeTerms(plant, pool) if terms is None else terms
-    return _largest_bound(_NodeBound(plant, fixed, s, u, memory), sorted_times(t), s, none)
+    bound = _NodeBound(plant, fixed, s, u, memory)
+    return _largest_bound(bound, sorted_times(t), s, none, float(enough))
+
+
+_AHEAD = 4  # an evaluation covers this round's samples and those of the next two
+
+
+def _ranges(starts: NDArray[np.int64], stops: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The indices of every range [start, stop), in order."""
+    return np.concatenate([np.arange(a, b) for a, b in zip(starts, stops, strict=True)])
+
+
+class _KnownBounds:
+    """The per-sample bound at the sorted samples evaluated so far (NaN where not yet)."""
+
+    def __init__(self, bound: _NodeBound, ts: NDArray[np.float64]) -> None:
+        self.bound, self.ts = bound, ts
+        self.values = np.full(ts.size, np.nan)
+
+    def has(self, picks: NDArray[np.int64]) -> bool:
+        """Whether every sample of ``picks`` is known."""
+        return not bool(np.isnan(self.values[picks]).any())
+
+    def evaluate(self, picks: NDArray[np.int64], most: int) -> None:
+        """Evaluate the unknown samples among ``picks`` (the first ``most`` of them at least)."""
+        todo = picks[np.isnan(self.values[picks])]
+        if todo.size > max(most, 1):
+            todo = todo[: max(most, 1)]
+        self.values[todo] = self.bound.local_values(self.ts[todo])
+
+    def largest(self, picks: NDArray[np.int64]) -> float:
+        """The largest known bound among ``picks`` (all of them known)."""
+        missing = picks[np.isnan(self.values[picks])]
+        if missing.size:  # beyond what was evaluated ahead
+            self.values[missing] = self.bound.local_values(self.ts[missing])
+        return float(self.values[picks].max(initial=0.0))
 
 
 def _largest_bound(
@@ -338,6 +436,7 @@ def _largest_bound(
     ts: NDArray[np.float64],
     s: NDArray[np.float64],
     none: dict[str, float],
+    enough: float = 0.0,
 ) -> dict[str, float]:
     """The maximum of the per-sample bound over the sorted samples ``ts`` (module docstring).
 
@@ -351,21 +450,29 @@ def _largest_bound(
     live = lo < hi
     if not np.any(live):
         return none
-    peak = float(bound.cheap_kappa(ts[lo[live]]).max())
+    first = bound.cheap_kappa(ts[lo[live]])  # the cheap bound's largest value per segment
+    peak = float(first.max())
     if peak <= 0.0:
         return none
+    cheap_first = float(bound.cheap_rel(first).max())
+    if cheap_first <= enough:  # the cheap bound alone is small enough
+        return {"radius_rel": cheap_first, "curvature_1_per_m": peak, "samples_evaluated": 0.0}
     count = np.zeros(s.size, dtype=np.int64)
     best, done, rest = 0.0, 0, 0.0
+    known = _KnownBounds(bound, ts)
     while True:
         grow = np.flatnonzero(live)
         new = np.maximum(1, 2 * count[grow])
         stop = np.minimum(lo[grow] + new, hi[grow])
-        picks = np.concatenate(
-            [np.arange(a, b) for a, b in zip(lo[grow] + count[grow], stop, strict=True)]
-        )
+        picks = _ranges(lo[grow] + count[grow], stop)
+        if not known.has(picks):
+            # the next rounds' samples too, as if every growing segment stayed live: one
+            # evaluation then serves several rounds (their samples are a subset of these)
+            ahead = np.minimum(lo[grow] + _AHEAD * new, hi[grow])
+            known.evaluate(_ranges(lo[grow] + count[grow], ahead), _RADIUS_MAX_SAMPLES - done)
         count[grow] = stop - lo[grow]
         done += picks.size
-        best = max(best, bound.local(ts[picks]))
+        best = max(best, known.largest(picks))
         nxt = lo + count
         live = nxt < hi
         if not np.any(live):
