@@ -27,7 +27,7 @@ from plant.executors import Executor, SerialExecutor
 from plant.uncertainty import MAX_CORNER_KEYS
 
 from .certify_physics import PhysicsCheck, physics_task
-from .certify_runs import RunOutcome, RunTask, designed, run_task
+from .certify_runs import RunOutcome, RunTask, design_task, designed, run_task
 from .certify_search import local_search
 from .goal import GaitSpec
 from .registry import CONTROLLER_NAMES
@@ -289,6 +289,19 @@ def _physics(
     return tuple(executor.map(physics_task, tasks, progress=tick))
 
 
+def _design_everywhere(executor: Executor, scene_dict: dict[str, Any], controller: str) -> None:
+    """Design the controller here and, meanwhile, in the workers of an executor that can warm.
+
+    Its errors surface here, before any run is shipped; ``warm`` is an optional executor method.
+    """
+    warm = getattr(executor, "warm", None)
+    if warm is not None and not isinstance(executor, SerialExecutor):
+        # the workers import and design meanwhile: a cold worker takes about a second, which
+        # otherwise delays the first runs after this process's own design
+        warm(design_task, (scene_dict, controller))
+    designed(scene_dict, controller)
+
+
 @dataclass
 class _Runner:
     """Ships batches of points to the executor as tasks with their own seeds."""
@@ -394,8 +407,8 @@ def certify(
     band = spec.require_band() if target_band_mm is None else _band(target_band_mm)
     uset = certify_uncertainty(nominal, uncertainty)
     scene_dict = scene_to_dict(dataclasses.replace(nominal, uncertainty=uset))
-    designed(scene_dict, controller)  # design errors surface here, before any run is shipped
     executor = executor if executor is not None else SerialExecutor()
+    _design_everywhere(executor, scene_dict, controller)
     runner = _Runner(executor, scene_dict, controller, seed, cycles, startup_cycles, progress, band)
     corners, corner_words = _corners(uset)
     points = uset.sample(samples, seed)

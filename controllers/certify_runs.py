@@ -9,8 +9,9 @@ sensor (a curvature sensor's keys in the point) is wired in there.
 
 A task crosses process boundaries as a :class:`RunTask`: the scene as its TOML dict, the
 controller's *name*, the point and the seed.  Each worker thread designs the controller once per
-scene and name (:func:`designed`) and reuses it; :func:`controllers.simulate_closed_loop` resets
-it before every run, so a run does not depend on which runs the worker did before.
+scene and name (:func:`designed`; :func:`design_task` does it ahead, as a warm-up) and reuses
+it; :func:`controllers.simulate_closed_loop` resets it before every run, so a run does not
+depend on which runs the worker did before.
 """
 
 from __future__ import annotations
@@ -30,7 +31,15 @@ from .curvature_sensor import sensor_models
 from .goal import GaitSpec
 from .registry import design_controller
 
-__all__ = ["RunOutcome", "RunTask", "designed", "run_point", "run_task", "simulate_point"]
+__all__ = [
+    "RunOutcome",
+    "RunTask",
+    "design_task",
+    "designed",
+    "run_point",
+    "run_task",
+    "simulate_point",
+]
 
 # scenes and controllers a worker keeps designed: (scene dict repr, name) -> (scene, controller),
 # one cache per thread — a controller has state, and a threaded worker (Dask with threads) runs
@@ -121,6 +130,21 @@ def designed(scene_dict: Mapping[str, Any], name: str) -> tuple[Scene, Controlle
         scene = load_scene(scene_dict)
         cache[key] = (scene, design_controller(scene, name))
     return cache[key]
+
+
+def design_task(task: tuple[dict[str, Any], str]) -> None:
+    """:func:`designed` of a shipped ``(scene dict, controller name)``: a worker's warm-up.
+
+    :func:`controllers.certify` sends it to every worker of an executor that can warm its
+    workers (:meth:`plant.DaskExecutor.warm`) while it designs the controller itself, so the
+    workers' imports and designs overlap with the caller's instead of delaying the first runs.
+
+    Parameters
+    ----------
+    task : (dict, str)
+        :func:`plant.scene_to_dict` of the scene and the controller name.
+    """
+    designed(*task)
 
 
 def simulate_point(

@@ -10,14 +10,13 @@ sensor settings of an uncertainty point (:meth:`plant.UncertaintySet.split`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from plant import Scene
-from plant.scene_sensor import CurvatureSensorSettings
+from plant import Scene, SceneError
+from plant.scene_sensor import CurvatureSensorSettings, curvature_sensor_settings
 
 from .actuators import HeaterSensor
 
@@ -43,6 +42,14 @@ class CurvatureSensor:
         Probability that a frame is lost [-] (delivered as ``None``).
     seed : int
         Random seed (its own stream: independent of a :class:`HeaterSensor` with the same seed).
+
+    Raises
+    ------
+    ValueError
+        ``CurvatureSensor.FIELD must ..., got VALUE`` for exactly the values the scene table
+        refuses (:func:`plant.scene_sensor.curvature_sensor_settings`, the one validator): a
+        rate outside (0, :data:`plant.scene_sensor.MAX_FRAME_RATE`], a noise or dropout outside
+        [0, 1), a latency outside [0, 3600] s, a value that is not a finite number.
     """
 
     rate: float
@@ -53,14 +60,16 @@ class CurvatureSensor:
     _rng: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rate) and self.rate > 0):
-            raise ValueError(f"CurvatureSensor.rate must be > 0 frames/s, got {self.rate!r}")
-        if not (math.isfinite(self.noise) and 0 <= self.noise < 1):
-            raise ValueError(f"CurvatureSensor.noise must lie in [0, 1), got {self.noise!r}")
-        if not (math.isfinite(self.latency) and self.latency >= 0):
-            raise ValueError(f"CurvatureSensor.latency must be >= 0 s, got {self.latency!r}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"CurvatureSensor.dropout must lie in [0, 1), got {self.dropout!r}")
+        # the scene table's validator: both refuse the same values (plant.scene_sensor)
+        rate, noise, latency, dropout = (
+            v.item() if isinstance(v, np.generic) else v  # a NumPy scalar is a number here
+            for v in (self.rate, self.noise, self.latency, self.dropout)
+        )
+        try:
+            curvature_sensor_settings(rate, noise, latency, dropout, key="CurvatureSensor")
+        except SceneError as exc:
+            reason = str(exc).removeprefix(f"{exc.key}: ")
+            raise ValueError(f"{exc.key} {reason}") from None  # "CurvatureSensor.rate must ..."
         self.reset()
 
     def reset(self) -> None:

@@ -1,26 +1,31 @@
 """Benchmark: certifying a controller serially and on a local Dask cluster, side by side.
 
 Run ``python -m experiments.bench_certify [--json] [--controller pi] [--samples 256]
-[--cycles 15] [--workers 2] [--physics-checks 4]``.  First the cost of one closed-loop run
-(the median of a few, CPU and wall time), then :func:`controllers.certify` of the controller on
-gait-default's default uncertainty set serially in this process (one core), then the same
-certificate through a local Dask cluster of ``workers`` single-threaded worker processes
-(cluster start-up not timed, the controller designs in the workers are).  It reports both wall
-times, their ratio, the runs and the seconds spent in the optimiser checks, and whether the two
-certificates are identical (everything but the wall times).  Without ``dask.distributed`` the
-cluster part is null.
+[--cycles 15] [--workers 2] [--physics-checks 4] [--repeats 1]``.  First the cost of one
+closed-loop run (the median of a few, CPU and wall time; this also warms this process: its
+imports and the controller design), then a local Dask cluster of ``workers`` single-threaded
+worker processes is started and warmed the same way (every worker imports the package and
+designs the controller, :meth:`plant.DaskExecutor.warm`; reported as ``dask_warmup_s``, not
+timed in the certificate), then :func:`controllers.certify` of the controller on gait-default's
+default uncertainty set serially in this process (one core) and through the cluster, alternated
+``repeats`` times.  It reports the wall times (medians and every repeat), their ratio, the runs
+and the seconds spent in the optimiser checks, the load average before each pair, and whether
+the certificates are identical (everything but the wall times).  Without ``dask.distributed``
+the cluster part is null.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from typing import Any
 
 import plant
 from controllers import Certificate, HeaterSensor, certify, design_controller, simulate_closed_loop
+from controllers.certify_runs import design_task
 
 SCENE = "gait-default"
 
@@ -53,10 +58,12 @@ def run(
     cycles: int = 15,
     workers: int = 2,
     physics_checks: int = 4,
+    repeats: int = 1,
 ) -> dict[str, Any]:
     """The measurements ``--json`` prints."""
     out: dict[str, Any] = {"controller": controller, "samples": samples, "cycles": cycles}
-    out.update(run_cost(controller, cycles))
+    out.update(run_cost(controller, cycles))  # also warms this process (imports, design)
+    out.update(workers=workers, repeats=repeats, load_before=os.getloadavg()[0])
 
     def certificate(executor: plant.Executor | None) -> Certificate:
         return certify(
@@ -69,36 +76,66 @@ def run(
             physics_checks=physics_checks,
         )
 
-    cpu = time.process_time()
-    serial = certificate(None)
-    out.update(
-        serial_s=serial.seconds,
-        serial_cpu_s=time.process_time() - cpu,
-        serial_physics_s=serial.physics_seconds,
-        runs=serial.runs,
-        band_mm=list(serial.band_mm),
-        holds=serial.holds,
-        pass_fraction=serial.pass_fraction,
-        dask_s=None,
-        dask_physics_s=None,
-        speedup=None,
-        identical=None,
-        workers=workers,
-    )
     try:
-        executor = plant.DaskExecutor(workers=workers)
+        executor: plant.DaskExecutor | None = plant.DaskExecutor(workers=workers)
     except ImportError:
-        return out
+        executor = None
+    serial: list[Certificate] = []
+    cpus: list[float] = []
+    distributed: list[Certificate] = []
+    loads: list[float] = []  # 1-minute load average before each pair
     try:
-        distributed = certificate(executor)
+        if executor is not None:
+            # the workers get what this process already has: imports and the design
+            start = time.perf_counter()
+            task = (plant.scene_to_dict(plant.load_scene(SCENE)), controller)
+            executor.warm(design_task, task, wait=True)
+            out["dask_warmup_s"] = time.perf_counter() - start
+        for _ in range(repeats):
+            loads.append(os.getloadavg()[0])
+            cpu = time.process_time()
+            serial.append(certificate(None))
+            cpus.append(time.process_time() - cpu)
+            if executor is not None:
+                distributed.append(certificate(executor))
     finally:
-        executor.close()
-    out.update(
-        dask_s=distributed.seconds,
-        dask_physics_s=distributed.physics_seconds,
-        speedup=serial.seconds / distributed.seconds,
-        identical=distributed.same_result(serial),
-    )
+        if executor is not None:
+            executor.close()
+    out.update(_summary(serial, distributed, cpus))
+    out.update(load_each=loads, load_after=os.getloadavg()[0])
+    return out
+
+
+def _summary(
+    serial: list[Certificate], distributed: list[Certificate], cpus: list[float]
+) -> dict[str, Any]:
+    """Medians, every repeat's wall time and ratio, and whether all certificates agree."""
+    first = serial[0]
+    out: dict[str, Any] = {
+        "serial_s": statistics.median(c.seconds for c in serial),
+        "serial_cpu_s": statistics.median(cpus),
+        "serial_physics_s": statistics.median(c.physics_seconds for c in serial),
+        "serial_each_s": [c.seconds for c in serial],
+        "runs": first.runs,
+        "band_mm": list(first.band_mm),
+        "holds": first.holds,
+        "pass_fraction": first.pass_fraction,
+        "dask_s": None,
+        "dask_physics_s": None,
+        "dask_each_s": None,
+        "speedup": None,
+        "speedup_each": None,
+        "identical": None,
+    }
+    if distributed:
+        out.update(
+            dask_s=statistics.median(c.seconds for c in distributed),
+            dask_physics_s=statistics.median(c.physics_seconds for c in distributed),
+            dask_each_s=[c.seconds for c in distributed],
+            speedup_each=[s.seconds / d.seconds for s, d in zip(serial, distributed, strict=True)],
+            identical=all(c.same_result(first) for c in [*serial, *distributed]),
+        )
+        out["speedup"] = out["serial_s"] / out["dask_s"]
     return out
 
 
@@ -111,8 +148,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cycles", type=int, default=15, help="gait periods per run")
     parser.add_argument("--workers", type=int, default=2, help="Dask workers (default 2)")
     parser.add_argument("--physics-checks", type=int, default=4, help="optimiser checks")
+    parser.add_argument("--repeats", type=int, default=1, help="serial/Dask pairs (default 1)")
     args = parser.parse_args(argv)
-    out = run(args.controller, args.samples, args.cycles, args.workers, args.physics_checks)
+    out = run(
+        args.controller, args.samples, args.cycles, args.workers, args.physics_checks, args.repeats
+    )
     if args.json:
         print(json.dumps(plant.jsonable(out), allow_nan=False))
         return
@@ -123,8 +163,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     if out["dask_s"] is not None:
         print(
-            f"Dask {out['workers']} workers: {out['dask_s']:.1f} s; speed-up "
-            f"{out['speedup']:.2f}x; identical certificates: {out['identical']}"
+            f"Dask {out['workers']} workers (warmed in {out['dask_warmup_s']:.1f} s, not timed): "
+            f"{out['dask_s']:.1f} s (optimiser checks {out['dask_physics_s']:.1f} s); speed-up "
+            f"{out['speedup']:.2f}x (each repeat: "
+            f"{', '.join(f'{r:.2f}x' for r in out['speedup_each'])}); "
+            f"identical certificates: {out['identical']}; load {out['load_before']:.2f}"
         )
 
 

@@ -13,6 +13,10 @@ included), so the same tasks give the same results on every executor.
   cluster at an address.  What it started it closes.
 
 :func:`make_executor` turns the command line's ``--workers N`` / ``--scheduler ADDRESS`` into one.
+Every executor also has :meth:`~SerialExecutor.warm`: run a function once in every worker ahead
+of the tasks (import the modules and design what the tasks need), so that a caller can overlap
+that start-up cost with its own work; a later :meth:`~SerialExecutor.map` waits for it.
+
 docs/sweeps.md describes the interface.
 """
 
@@ -107,6 +111,25 @@ def run_chunk(fn: Callable[[Any], R], chunk: Sequence[Any]) -> list[R]:
     return [fn(task) for task in chunk]
 
 
+def run_warmers(warmers: Sequence[tuple[Callable[[Any], object], Any]]) -> None:
+    """``fn(task)`` of every ``(fn, task)`` pair: a worker process's start-up warm-ups.
+
+    Parameters
+    ----------
+    warmers : sequence of (callable, object)
+        The warm-ups given to :meth:`ProcessExecutor.warm`, in order.
+    """
+    for fn, task in warmers:
+        try:
+            fn(task)
+        except Exception:  # best effort: a task that needs what failed raises the error
+            pass
+
+
+def _nothing(task: object) -> None:
+    """A task that does nothing (starts a worker process)."""
+
+
 def _chunk_size(n_tasks: int, workers: int, chunk_size: int | None) -> int:
     """Given ``chunk_size``, else about 4 chunks per worker (load balance vs. overhead)."""
     if chunk_size is not None:
@@ -155,6 +178,22 @@ class SerialExecutor:
                 progress(len(out), len(tasks))
         return out
 
+    def warm(self, fn: Callable[[Any], object], task: Any, *, wait: bool = False) -> None:
+        """``fn(task)`` now, in this process (the one worker; see :meth:`DaskExecutor.warm`).
+
+        Unlike the other executors' warm-ups, an error here is raised.
+
+        Parameters
+        ----------
+        fn : callable
+            What to run once per worker (its result is dropped).
+        task : object
+            Its argument.
+        wait : bool
+            Ignored: it has run when this returns.
+        """
+        fn(task)
+
     def close(self) -> None:
         """Nothing to release."""
 
@@ -182,17 +221,47 @@ class ProcessExecutor:
         self.workers = workers
         self.chunk_size = chunk_size
         self._pool: Any = None
+        self._warmers: list[tuple[Callable[[Any], object], Any]] = []
 
     def _executor(self) -> Any:
         if self._pool is None:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
-            # spawn: no inherited threads or locks (fork is unsafe with BLAS/dask threads)
+            # spawn: no inherited threads or locks (fork is unsafe with BLAS/dask threads);
+            # every worker process runs the warm-ups first (also one that replaces a dead one)
             self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+                max_workers=self.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=run_warmers,
+                initargs=(tuple(self._warmers),),
             )
         return self._pool
+
+    def warm(self, fn: Callable[[Any], object], task: Any, *, wait: bool = False) -> None:
+        """Run ``fn(task)`` first in every worker process (see :meth:`DaskExecutor.warm`).
+
+        Running workers are replaced by new ones that run every warm-up so far, then take tasks.
+        A warm-up is best effort: its error is dropped (a task that needs what failed raises it).
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable top-level function, run once per worker process (result dropped).
+        task : object
+            Its picklable argument.
+        wait : bool
+            Start the workers now and return when each has run it; else they start with the
+            next :meth:`map`.
+        """
+        self._warmers.append((fn, task))
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        if wait:
+            pool = self._executor()
+            for future in [pool.submit(_nothing, None) for _ in range(self.workers)]:
+                future.result()
 
     def map(
         self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
@@ -288,6 +357,40 @@ class DaskExecutor:
         else:
             self._client = distributed.Client(scheduler)
         self.workers = workers or max(1, len(self._client.scheduler_info()["workers"]))
+        self._warming: list[Any] = []
+
+    def warm(self, fn: Callable[[Any], object], task: Any, *, wait: bool = False) -> None:
+        """Run ``fn(task)`` once on every worker of the cluster, ahead of the next tasks.
+
+        For the start-up cost of a worker (imports, a controller design kept per worker): the
+        call returns at once (unless ``wait``) so the caller can do its own part meanwhile; each
+        worker runs it in the thread that runs its tasks, before the tasks submitted after it.
+        A warm-up is best effort: its error is dropped (a task that needs what failed raises
+        it), and the next :meth:`map` waits for it.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable top-level function (its result is dropped).
+        task : object
+            Its picklable argument.
+        wait : bool
+            Return only when every worker has run it.
+        """
+        for address in self._client.scheduler_info()["workers"]:
+            self._warming.append(
+                self._client.submit(
+                    fn, task, workers=[address], allow_other_workers=False, pure=False
+                )
+            )
+        if wait:
+            self._finish_warming()
+
+    def _finish_warming(self) -> None:
+        """Wait for the warm-ups and release them (an error there is not raised: see warm)."""
+        warming, self._warming = self._warming, []
+        if warming:
+            _distributed().wait(warming)
 
     def map(
         self, fn: Callable[[Any], R], tasks: Sequence[Any], progress: Progress | None = None
@@ -320,10 +423,12 @@ class DaskExecutor:
             if progress is not None:
                 progress(done, len(tasks))
         parts: list[list[R]] = self._client.gather(futures)
+        self._finish_warming()
         return [r for part in parts for r in part]
 
     def close(self) -> None:
         """Close the client, and the local cluster if this executor started it."""
+        self._warming = []
         self._client.close()
         if self._cluster is not None:
             self._cluster.close()

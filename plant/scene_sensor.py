@@ -20,6 +20,7 @@ __all__ = [
     "CurvatureSensorSettings",
     "SensorSettings",
     "ThermometerSettings",
+    "curvature_sensor_settings",
     "parse_sensor",
     "sensor_to_dict",
 ]
@@ -87,23 +88,74 @@ MAX_FRAME_RATE = 10_000.0
 _MAX_LATENCY = 3600.0  # [s]
 
 
-def _curvature(value: Any, key: str) -> CurvatureSensorSettings:
-    tab = read_table(value, key, _CURVATURE_KEYS, {"rate"})
-    rate = read_number(tab["rate"], f"{key}.rate", positive=True)
+def curvature_sensor_settings(
+    rate: Any,
+    noise: Any = 0.0,
+    latency: Any = 0.0,
+    dropout: Any = 0.0,
+    key: str = "sensor.curvature",
+) -> CurvatureSensorSettings:
+    """Validate a curvature sensor's values: the one check of the scene table and the model.
+
+    :func:`parse_sensor` reads ``[sensor.curvature]`` with it, and
+    :class:`controllers.CurvatureSensor` checks its fields with it (turning the error into
+    its ``ValueError`` naming the field), so both refuse exactly the same values.
+
+    Parameters
+    ----------
+    rate : float
+        Frames per second [1/s], 0 < rate ≤ :data:`MAX_FRAME_RATE`.
+    noise : float
+        Relative noise of a frame's radius (RMS) [-], in [0, 1).
+    latency : float
+        Delay of a frame [s], in [0, 3600].
+    dropout : float
+        Probability that a frame is lost [-], in [0, 1).
+    key : str
+        The sensor's path, for the errors (each value is ``KEY.rate``, ``KEY.noise``, ...).
+
+    Returns
+    -------
+    CurvatureSensorSettings
+        The values as floats.
+
+    Raises
+    ------
+    SceneError
+        Naming ``KEY.FIELD`` and the value: not a number, not finite, or out of its range.
+    """
+    rate = read_number(rate, f"{key}.rate", positive=True)
     if rate > MAX_FRAME_RATE:
-        raise SceneError(f"{key}.rate", f"{rate!r} frames/s exceeds {MAX_FRAME_RATE:g} frames/s")
-    noise = read_number(tab.get("noise", 0.0), f"{key}.noise", nonnegative=True)
+        raise SceneError(
+            f"{key}.rate", f"must be <= {MAX_FRAME_RATE:g} frames/s, got {rate!r} frames/s"
+        )
+    noise = read_number(noise, f"{key}.noise", nonnegative=True)
     if noise >= 1.0:
         raise SceneError(
-            f"{key}.noise", f"{noise!r} is relative to the radius (0.02 = 2 %) and must be < 1"
+            f"{key}.noise",
+            f"must lie in [0, 1) (relative to the radius: 0.02 = 2 %), got {noise!r}",
         )
-    latency = read_number(tab.get("latency", 0.0), f"{key}.latency", nonnegative=True)
+    latency = read_number(latency, f"{key}.latency", nonnegative=True)
     if latency > _MAX_LATENCY:
-        raise SceneError(f"{key}.latency", f"{latency!r} s exceeds {_MAX_LATENCY:g} s (one hour)")
-    dropout = read_number(tab.get("dropout", 0.0), f"{key}.dropout", nonnegative=True)
+        raise SceneError(
+            f"{key}.latency", f"must be <= {_MAX_LATENCY:g} s (one hour), got {latency!r} s"
+        )
+    dropout = read_number(dropout, f"{key}.dropout", nonnegative=True)
     if not dropout < 1.0:
-        raise SceneError(f"{key}.dropout", f"a probability in [0, 1) is needed, got {dropout!r}")
+        raise SceneError(f"{key}.dropout", f"must be a probability in [0, 1), got {dropout!r}")
     return CurvatureSensorSettings(rate=rate, noise=noise, latency=latency, dropout=dropout)
+
+
+def _curvature(value: Any, key: str) -> CurvatureSensorSettings:
+    """The ``[sensor.curvature]`` sub-table at ``key``, validated."""
+    tab = read_table(value, key, _CURVATURE_KEYS, {"rate"})
+    return curvature_sensor_settings(
+        tab["rate"],
+        tab.get("noise", 0.0),
+        tab.get("latency", 0.0),
+        tab.get("dropout", 0.0),
+        key=key,
+    )
 
 
 def parse_sensor(value: Any, key: str = "sensor") -> SensorSettings:
