@@ -364,7 +364,9 @@ class DaskExecutor:
 
         For the start-up cost of a worker (imports, a controller design kept per worker): the
         call returns at once (unless ``wait``) so the caller can do its own part meanwhile; each
-        worker runs it in the thread that runs its tasks, before the tasks submitted after it.
+        worker runs it once, in the thread that runs its tasks, normally before the tasks
+        submitted after it (the scheduler decides: a task that needs what it prepares must not
+        rely on it having run).
         A warm-up is best effort: its error is dropped (a task that needs what failed raises
         it), and the next :meth:`map` waits for it.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import threading
 
 import numpy as np
 import pytest
@@ -98,3 +99,69 @@ def test_dask_executor_joins_a_scheduler_and_leaves_it_running() -> None:
         # the cluster was not the executor's: it still serves a new client
         with plant.DaskExecutor(scheduler=cluster.scheduler_address) as again:
             assert again.map(seeded_draws, _TASKS[4:6]) == _EXPECTED[4:6]
+
+
+# what the warm-ups did: the threads that ran one (a Dask cluster of threads shares this list)
+_WARMED: list[int] = []
+_FLAG = "cold"
+
+
+def record_thread(task: str) -> None:
+    """A warm-up: note which thread ran it (``task`` is ignored)."""
+    _WARMED.append(threading.get_ident())
+
+
+def failing_warm_up(task: str) -> None:
+    """A warm-up that fails (executors drop its error)."""
+    raise RuntimeError(task)
+
+
+def thread_of(task: int) -> int:
+    """The thread running the task."""
+    return threading.get_ident()
+
+
+def set_flag(value: str) -> None:
+    """A warm-up that leaves a mark in the worker process."""
+    global _FLAG
+    _FLAG = value
+
+
+def read_flag(task: int) -> str:
+    """The worker process's mark."""
+    return _FLAG
+
+
+def test_serial_warm_runs_now_and_raises() -> None:
+    _WARMED.clear()
+    executor = plant.SerialExecutor()
+    executor.warm(record_thread, "x")
+    assert _WARMED == [threading.get_ident()]
+    with pytest.raises(RuntimeError, match="boom"):
+        executor.warm(failing_warm_up, "boom")
+
+
+@pytest.mark.dask
+def test_dask_warm_runs_once_in_every_worker_thread() -> None:
+    _WARMED.clear()
+    with plant.DaskExecutor(workers=2, processes=False, chunk_size=1) as executor:
+        executor.warm(record_thread, "x")
+        out = executor.map(thread_of, list(range(12)))
+        assert len(_WARMED) == 2 and len(set(_WARMED)) == 2  # once per worker, map waited
+        assert set(out) <= set(_WARMED)  # in the threads that run the tasks
+        executor.warm(record_thread, "again", wait=True)  # returns when every worker has run it
+        assert len(_WARMED) == 4
+        executor.warm(failing_warm_up, "dropped")  # best effort: not raised, tasks still run
+        assert executor.map(seeded_draws, _TASKS) == _EXPECTED
+
+
+@pytest.mark.slow
+def test_process_warm_runs_in_every_worker_process_first() -> None:
+    with plant.ProcessExecutor(2, chunk_size=1) as executor:
+        assert executor.map(read_flag, [0]) == ["cold"]
+        executor.warm(failing_warm_up, "dropped")  # best effort: the workers still start
+        executor.warm(set_flag, "warm")  # replaces the running workers
+        assert executor.map(read_flag, list(range(8))) == ["warm"] * 8
+        executor.warm(set_flag, "warmer", wait=True)
+        assert executor.map(read_flag, list(range(4))) == ["warmer"] * 4
+        assert executor.map(seeded_draws, _TASKS) == _EXPECTED
