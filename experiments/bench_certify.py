@@ -9,8 +9,10 @@ designs the controller, :meth:`plant.DaskExecutor.warm`; reported as ``dask_warm
 timed in the certificate), then :func:`controllers.certify` of the controller on gait-default's
 default uncertainty set serially in this process (one core) and through the cluster, alternated
 ``repeats`` times.  It reports the wall times (medians and every repeat), their ratio, the runs
-and the seconds spent in the optimiser checks, the load average before each pair, and whether
-the certificates are identical (everything but the wall times).  Without ``dask.distributed``
+and the seconds spent in the optimiser checks, the load average before each pair, the CPU
+seconds of the workers and of this process in the Dask certificates (less sensitive to other
+jobs than wall times: ``dask_cpu_ratio``, ``dask_cpu_bound_speedup``), and whether the
+certificates are identical (everything but the wall times).  Without ``dask.distributed``
 the cluster part is null.
 """
 
@@ -83,6 +85,8 @@ def run(
     serial: list[Certificate] = []
     cpus: list[float] = []
     distributed: list[Certificate] = []
+    worker_cpus: list[list[float]] = []  # each worker's CPU seconds in each Dask certificate
+    main_cpus: list[float] = []  # this process's (client and scheduler) in each
     loads: list[float] = []  # 1-minute load average before each pair
     try:
         if executor is not None:
@@ -97,11 +101,17 @@ def run(
             serial.append(certificate(None))
             cpus.append(time.process_time() - cpu)
             if executor is not None:
+                before, cpu = executor.worker_cpu_seconds(), time.process_time()
                 distributed.append(certificate(executor))
+                main_cpus.append(time.process_time() - cpu)
+                after = executor.worker_cpu_seconds()
+                worker_cpus.append([after[w] - before[w] for w in sorted(before)])
     finally:
         if executor is not None:
             executor.close()
     out.update(_summary(serial, distributed, cpus))
+    if worker_cpus:
+        out.update(_cpu_summary(out["serial_cpu_s"], worker_cpus, main_cpus))
     out.update(load_each=loads, load_after=os.getloadavg()[0])
     return out
 
@@ -139,6 +149,24 @@ def _summary(
     return out
 
 
+def _cpu_summary(
+    serial_cpu: float, worker_cpus: list[list[float]], main_cpus: list[float]
+) -> dict[str, Any]:
+    """CPU seconds of the Dask certificates: the workers' and this process's, medians.
+
+    ``dask_cpu_ratio`` is the workers' total over the serial CPU time (1: no extra work), and
+    ``dask_cpu_bound_speedup`` the serial CPU time over the busiest worker's: the speed-up if
+    each worker had a core to itself and never waited, a projection, not a measurement.
+    """
+    busiest = statistics.median(max(w) for w in worker_cpus)
+    return {
+        "dask_worker_cpu_each_s": worker_cpus,
+        "dask_main_cpu_s": statistics.median(main_cpus),
+        "dask_cpu_ratio": statistics.median(sum(w) for w in worker_cpus) / serial_cpu,
+        "dask_cpu_bound_speedup": serial_cpu / busiest,
+    }
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print the measurement (one JSON object with ``--json``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -168,6 +196,11 @@ def main(argv: list[str] | None = None) -> None:
             f"{out['speedup']:.2f}x (each repeat: "
             f"{', '.join(f'{r:.2f}x' for r in out['speedup_each'])}); "
             f"identical certificates: {out['identical']}; load {out['load_before']:.2f}"
+        )
+        print(
+            f"CPU: workers {out['dask_cpu_ratio']:.2f}x the serial CPU time, this process "
+            f"{out['dask_main_cpu_s']:.1f} s; busiest worker's CPU bound on the speed-up "
+            f"{out['dask_cpu_bound_speedup']:.2f}x"
         )
 
 

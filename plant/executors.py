@@ -428,6 +428,22 @@ class DaskExecutor:
         self._finish_warming()
         return [r for part in parts for r in part]
 
+    def worker_cpu_seconds(self) -> dict[str, float]:
+        """CPU time each worker process has used so far (all its threads) [s].
+
+        For benchmarks: the difference over a computation is each worker's work, which the
+        load of other jobs on the machine changes far less than the wall time.
+
+        Returns
+        -------
+        dict of str to float
+            Worker address → :func:`time.process_time` of its process [s].
+        """
+        import time
+
+        times: dict[str, float] = self._client.run(time.process_time)
+        return {address: float(t) for address, t in times.items()}
+
     def close(self) -> None:
         """Close the client, and the local cluster if this executor started it."""
         self._warming = []
