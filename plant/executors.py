@@ -27,6 +27,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol, TypeVar
 
 __all__ = [
+    "LOCAL_CLUSTER_CONFIG",
     "DaskExecutor",
     "Executor",
     "ProcessExecutor",
@@ -40,6 +41,17 @@ R = TypeVar("R")
 
 #: ``progress(done, total)``: tasks finished so far and the number of tasks.
 Progress = Callable[[int, int], None]
+
+#: Dask settings of the local cluster a :class:`DaskExecutor` starts: its background work made
+#: rarer.  Its tasks are seconds of CPU-bound Python on as many workers as there are cores,
+#: where each worker's statistical profiler (every 10 ms), event-loop check (20 ms) and memory
+#: check (100 ms) cost about 5 % of the CPU besides the tasks (measured on 128 certification
+#: runs: worker process CPU / task thread CPU 1.04–1.07 by default, 1.005 with these).
+LOCAL_CLUSTER_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 class Executor(Protocol):
@@ -321,7 +333,8 @@ class DaskExecutor:
     Parameters
     ----------
     workers : int, optional
-        Start a local cluster of this many single-threaded worker processes.
+        Start a local cluster of this many single-threaded worker processes (with
+        :data:`LOCAL_CLUSTER_CONFIG`).
     scheduler : str, optional
         Join the existing cluster whose scheduler is at this address (``tcp://host:8786``).
     chunk_size : int, optional
@@ -347,12 +360,15 @@ class DaskExecutor:
         self.chunk_size = chunk_size
         self._cluster: Any = None
         if workers is not None:
-            self._cluster = distributed.LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=processes,
-                dashboard_address=":0",  # any free port: several clusters may run at once
-            )
+            import dask.config
+
+            with dask.config.set(LOCAL_CLUSTER_CONFIG):  # the nannies pass it to the workers
+                self._cluster = distributed.LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=processes,
+                    dashboard_address=":0",  # any free port: several clusters may run at once
+                )
             self._client: Any = distributed.Client(self._cluster)
         else:
             self._client = distributed.Client(scheduler)
