@@ -2,7 +2,8 @@
 
 An :class:`Executor` maps a picklable top-level function over a list of picklable tasks and
 returns the results in task order.  Tasks are grouped into chunks so the per-task overhead of
-shipping work to another process is small; every task carries what it needs (its own seed
+shipping work to another process is small (by default chunks that shrink towards the end, so
+the workers finish together: :func:`guided_chunks`); every task carries what it needs (its own seed
 included), so the same tasks give the same results on every executor.
 
 - :class:`SerialExecutor`: in this process (the default everywhere).
@@ -33,6 +34,7 @@ __all__ = [
     "ProcessExecutor",
     "SerialExecutor",
     "chunked",
+    "guided_chunks",
     "make_executor",
 ]
 
@@ -142,13 +144,43 @@ def _nothing(task: object) -> None:
     """A task that does nothing (starts a worker process)."""
 
 
-def _chunk_size(n_tasks: int, workers: int, chunk_size: int | None) -> int:
-    """Given ``chunk_size``, else about 4 chunks per worker (load balance vs. overhead)."""
+def guided_chunks(tasks: Sequence[T], workers: int) -> list[list[T]]:
+    """``tasks`` in consecutive chunks that shrink as the tasks run out (guided scheduling).
+
+    Each chunk takes 1/(4·workers) of the tasks not yet chunked (so the first is the
+    fixed default's size), but not fewer than 1/(64·workers) of all tasks: large chunks
+    first keep the per-chunk cost of shipping small, small ones last let the workers finish
+    together (with equal chunks the last one runs while the other workers wait).
+
+    Parameters
+    ----------
+    tasks : sequence
+    workers : int
+        The workers that take chunks (≥ 1).
+
+    Returns
+    -------
+    list of list
+        The chunks, in the tasks' order (concatenated they are ``tasks``).
+    """
+    share = 4 * max(1, workers)
+    least = max(1, math.ceil(len(tasks) / (16 * share)))
+    out: list[list[T]] = []
+    start = 0
+    while start < len(tasks):
+        size = max(least, math.ceil((len(tasks) - start) / share))
+        out.append(list(tasks[start : start + size]))
+        start += size
+    return out
+
+
+def _chunks(tasks: Sequence[T], workers: int, chunk_size: int | None) -> list[list[T]]:
+    """Chunks of ``chunk_size`` tasks if given, else :func:`guided_chunks`."""
     if chunk_size is not None:
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-        return chunk_size
-    return max(1, math.ceil(n_tasks / (4 * max(1, workers))))
+        return chunked(tasks, chunk_size)
+    return guided_chunks(tasks, workers)
 
 
 class SerialExecutor:
@@ -224,7 +256,7 @@ class ProcessExecutor:
     workers : int
         Number of worker processes (≥ 1).
     chunk_size : int, optional
-        Tasks per chunk (default: about 4 chunks per worker and call).
+        Tasks per chunk (default: shrinking chunks, :func:`guided_chunks`).
     """
 
     def __init__(self, workers: int, chunk_size: int | None = None) -> None:
@@ -298,7 +330,7 @@ class ProcessExecutor:
 
         if not tasks:
             return []
-        chunks = chunked(tasks, _chunk_size(len(tasks), self.workers, self.chunk_size))
+        chunks = _chunks(tasks, self.workers, self.chunk_size)
         pool = self._executor()
         futures = {pool.submit(run_chunk, fn, chunk): i for i, chunk in enumerate(chunks)}
         results: list[list[R] | None] = [None] * len(chunks)
@@ -338,7 +370,7 @@ class DaskExecutor:
     scheduler : str, optional
         Join the existing cluster whose scheduler is at this address (``tcp://host:8786``).
     chunk_size : int, optional
-        Tasks per chunk (default: about 4 chunks per worker and call).
+        Tasks per chunk (default: shrinking chunks, :func:`guided_chunks`).
     processes : bool
         For a local cluster, worker processes (True) or threads in this process (False, for
         small tests).
@@ -432,7 +464,7 @@ class DaskExecutor:
         if not tasks:
             return []
         as_completed = _distributed().as_completed
-        chunks = chunked(tasks, _chunk_size(len(tasks), self.workers, self.chunk_size))
+        chunks = _chunks(tasks, self.workers, self.chunk_size)
         futures = [self._client.submit(run_chunk, fn, chunk, pure=False) for chunk in chunks]
         index = {future.key: i for i, future in enumerate(futures)}
         done = 0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import plant
-from plant.executors import chunked
+from plant.executors import chunked, guided_chunks
 
 
 def seeded_draws(task: tuple[int, int]) -> list[float]:
@@ -28,6 +28,33 @@ def test_chunked_keeps_order_and_sizes() -> None:
     assert chunked([], 2) == []
     with pytest.raises(ValueError, match="chunk size"):
         chunked([1], 0)
+
+
+@pytest.mark.parametrize(
+    ("n_tasks", "workers"), [(0, 2), (1, 2), (7, 1), (34, 2), (579, 2), (5000, 3)]
+)
+def test_guided_chunks_shrink_and_keep_order(n_tasks: int, workers: int) -> None:
+    tasks = list(range(n_tasks))
+    chunks = guided_chunks(tasks, workers)
+    assert [t for chunk in chunks for t in chunk] == tasks
+    sizes = [len(c) for c in chunks]
+    assert all(a >= b for a, b in itertools.pairwise(sizes))  # large first, small last
+    if n_tasks:
+        assert sizes[0] == -(-n_tasks // (4 * workers))  # the fixed default's chunk first
+        assert min(sizes) >= 1
+        assert sizes[-1] <= max(1, -(-n_tasks // (64 * workers)))  # a small last chunk
+    if n_tasks >= 64 * workers:
+        assert len(chunks) <= 16 * 4 * workers  # never one chunk per task
+
+
+@pytest.mark.dask
+def test_dask_default_chunks_are_guided_and_equal_the_loop() -> None:
+    calls: list[tuple[int, int]] = []
+    with plant.DaskExecutor(workers=2, processes=False) as executor:
+        out = executor.map(seeded_draws, _TASKS, progress=lambda d, t: calls.append((d, t)))
+    assert out == _EXPECTED
+    assert len(calls) == len(guided_chunks(_TASKS, 2))  # one report per chunk
+    assert calls[-1] == (len(_TASKS), len(_TASKS))
 
 
 @pytest.mark.parametrize("chunk_size", [None, 1, 5, 100])
