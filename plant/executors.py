@@ -285,26 +285,30 @@ class ProcessExecutor:
     def warm(self, fn: Callable[[Any], object], task: Any, *, wait: bool = False) -> None:
         """Run ``fn(task)`` first in every worker process (see :meth:`DaskExecutor.warm`).
 
-        Running workers are replaced by new ones that run every warm-up so far, then take tasks.
-        A warm-up is best effort: its error is dropped (a task that needs what failed raises it).
+        Worker processes not started yet run it before their first task (every warm-up so
+        far, in order); running ones get it as ``workers`` tasks, which is best effort (one
+        worker may take two).  A warm-up's error is dropped (a task that needs what failed
+        raises it).
 
         Parameters
         ----------
         fn : callable
-            A picklable top-level function, run once per worker process (result dropped).
+            A picklable top-level function (result dropped).
         task : object
             Its picklable argument.
         wait : bool
-            Start the workers now and return when each has run it; else they start with the
+            Start the workers now and return when they have run it; else they start with the
             next :meth:`map`.
         """
         self._warmers.append((fn, task))
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
+        if self._pool is None and not wait:
+            return
+        fresh = self._pool is None
+        pool = self._executor()
+        job = (_nothing, None) if fresh else (run_warmers, [(fn, task)])
+        futures = [pool.submit(*job) for _ in range(self.workers)]
         if wait:
-            pool = self._executor()
-            for future in [pool.submit(_nothing, None) for _ in range(self.workers)]:
+            for future in futures:
                 future.result()
 
     def map(

@@ -154,11 +154,6 @@ def set_flag(value: str) -> None:
     _FLAG = value
 
 
-def read_flag(task: int) -> str:
-    """The worker process's mark."""
-    return _FLAG
-
-
 def test_serial_warm_runs_now_and_raises() -> None:
     _WARMED.clear()
     executor = plant.SerialExecutor()
@@ -182,13 +177,26 @@ def test_dask_warm_runs_once_in_every_worker_thread() -> None:
         assert executor.map(seeded_draws, _TASKS) == _EXPECTED
 
 
+def pid_and_flag(task: int) -> tuple[int, str]:
+    """The worker process and its mark."""
+    import os
+
+    return os.getpid(), _FLAG
+
+
 @pytest.mark.slow
 def test_process_warm_runs_in_every_worker_process_first() -> None:
     with plant.ProcessExecutor(2, chunk_size=1) as executor:
-        assert executor.map(read_flag, [0]) == ["cold"]
         executor.warm(failing_warm_up, "dropped")  # best effort: the workers still start
-        executor.warm(set_flag, "warm")  # replaces the running workers
-        assert executor.map(read_flag, list(range(8))) == ["warm"] * 8
+        executor.warm(set_flag, "warm")  # run by every worker process before its first task
+        first = executor.map(pid_and_flag, list(range(8)))
+        assert [flag for _, flag in first] == ["warm"] * 8
+        # a running pool keeps its processes (a certificate per call must not respawn them)
         executor.warm(set_flag, "warmer", wait=True)
-        assert executor.map(read_flag, list(range(4))) == ["warmer"] * 4
+        again = executor.map(pid_and_flag, list(range(8)))
+        assert {pid for pid, _ in again} <= {pid for pid, _ in first}
+        assert {flag for _, flag in again} <= {"warm", "warmer"}
         assert executor.map(seeded_draws, _TASKS) == _EXPECTED
+    with plant.ProcessExecutor(2) as executor:
+        executor.warm(set_flag, "started", wait=True)  # starts the workers now
+        assert [flag for _, flag in executor.map(pid_and_flag, [0, 1])] == ["started"] * 2
