@@ -14,9 +14,9 @@ included), so the same tasks give the same results on every executor.
   cluster at an address.  What it started it closes.
 
 :func:`make_executor` turns the command line's ``--workers N`` / ``--scheduler ADDRESS`` into one.
-Every executor also has :meth:`~SerialExecutor.warm`: run a function once in every worker ahead
-of the tasks (import the modules and design what the tasks need), so that a caller can overlap
-that start-up cost with its own work; a later :meth:`~SerialExecutor.map` waits for it.
+The three executors here also have ``warm(fn, task)`` (not part of the protocol: callers look
+for it): run a function once in every worker ahead of the tasks (import the modules and design
+what the tasks need), so that a caller can overlap that start-up cost with its own work.
 
 docs/sweeps.md describes the interface.
 """
