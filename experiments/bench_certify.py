@@ -5,15 +5,15 @@ Run ``python -m experiments.bench_certify [--json] [--controller pi] [--samples 
 closed-loop run (the median of a few, CPU and wall time; this also warms this process: its
 imports and the controller design), then a local Dask cluster of ``workers`` single-threaded
 worker processes is started and warmed the same way (every worker imports the package and
-designs the controller, :meth:`plant.DaskExecutor.warm`; reported as ``dask_warmup_s``, not
-timed in the certificate), then :func:`controllers.certify` of the controller on gait-default's
-default uncertainty set serially in this process (one core) and through the cluster, alternated
-``repeats`` times.  It reports the wall times (medians and every repeat), their ratio, the runs
-and the seconds spent in the optimiser checks, the load average before each pair, the CPU
-seconds of the workers and of this process in the Dask certificates (less sensitive to other
-jobs than wall times: ``dask_cpu_ratio``, ``dask_cpu_bound_speedup``), and whether the
-certificates are identical (everything but the wall times).  Without ``dask.distributed``
-the cluster part is null.
+designs the controller, :meth:`plant.DaskExecutor.warm`; reported as ``dask_warmup_s`` and not
+timed in the certificate, ``speedup_counting_warmup`` counts it), then
+:func:`controllers.certify` of the controller on gait-default's default uncertainty set serially
+in this process (one core) and through the cluster, alternated ``repeats`` times.  It reports
+the wall times (medians and every repeat), their ratio, the runs and the seconds spent in the
+optimiser checks, the load average before each pair, the CPU seconds of the workers and of this
+process in the Dask certificates (less sensitive to other jobs than wall times:
+``dask_cpu_ratio``, ``dask_cpu_bound_speedup``), and whether the certificates are identical
+(everything but the wall times).  Without ``dask.distributed`` the cluster part is null.
 """
 
 from __future__ import annotations
@@ -110,6 +110,9 @@ def run(
         if executor is not None:
             executor.close()
     out.update(_summary(serial, distributed, cpus))
+    if out["dask_s"] is not None:
+        # as if the workers' imports and design counted (this process's, done before, do not)
+        out["speedup_counting_warmup"] = out["serial_s"] / (out["dask_s"] + out["dask_warmup_s"])
     if worker_cpus:
         out.update(_cpu_summary(out["serial_cpu_s"], worker_cpus, main_cpus))
     out.update(load_each=loads, load_after=os.getloadavg()[0])
