@@ -551,8 +551,15 @@ def design_curvature_loop(
     profile_cycles: int = 6,
     max_shift_K: float = 10.0,
     blend_tau: float = 0.0,
-) -> CurvatureLoop:
-    """Design the curvature loop around an inner temperature loop, on the nominal model.
+    outer_only: bool = False,
+) -> Any:
+    """Design the curvature controller, on the nominal model.
+
+    By default (``inner="pi"``, ``outer_only`` False) this is the camera-run gait
+    (:func:`controllers.curvature_gait.design_curvature_gait`: the registry's ``curvature``),
+    whose schedule the camera corrects and which the thermometer's noise and bias do not reach;
+    with ``outer_only`` (or ``inner="cycle"``) the once-per-cycle outer loop
+    :class:`CurvatureLoop` around the inner temperature loop.
 
     Parameters
     ----------
@@ -581,10 +588,12 @@ def design_curvature_loop(
         Time constant [s] of the PI hold's camera blend (:class:`CurvatureLoopDesign`; 0, the
         default: the hold reads the thermometer alone and the hot aim follows the camera once
         per cycle; 6 s measured no better on the default set, docs/controllers.md).
+    outer_only : bool
+        The outer loop around the inner one (the design before the camera-run gait).
 
     Returns
     -------
-    CurvatureLoop
+    CurvatureGait or CurvatureLoop
 
     Raises
     ------
@@ -593,6 +602,10 @@ def design_curvature_loop(
     Infeasible
         From the inner loop's design.
     """
+    if inner == "pi" and not outer_only:
+        from .curvature_gait import design_curvature_gait
+
+        return design_curvature_gait(plant, spec=spec)
     if not 0.0 < gain <= 1.0:
         raise ValueError(f"gain must lie in (0, 1], got {gain!r}")
     if not hot_halfwidth > 0.0:
