@@ -235,7 +235,55 @@ def cycle_errors(
         if err is not None:
             out[k] = err
     out[0] -= out[1]  # the boost's level against the hold's: does it overshoot or fall short?
+    if _flat_turn(frames, design):
+        # the strip cooled past the shrink onset, where the radius says nothing about how far:
+        # carry its cooling on from where it still reads
+        turn = extrapolated_turn(frames, plan, design)
+        if turn is not None:
+            out[2] = min(turn, float(out[2])) if math.isfinite(out[2]) else turn
     return out
+
+
+def _flat_turn(frames: list[tuple[float, float | None]], design: CurvatureGaitDesign) -> bool:
+    """Does a frame of the turn window read at (or beyond) the shrink onset?"""
+    lo, hi = design.windows[2]
+    bottom = float(design.static_map[1][0]) + 0.5
+    return any(
+        r is not None
+        and lo - 1e-9 <= p <= hi + 1e-9
+        and equivalent_temperature(r, *design.static_map) <= bottom
+        for p, r in frames
+    )
+
+
+def extrapolated_turn(
+    frames: list[tuple[float, float | None]],
+    plan: Array,
+    design: CurvatureGaitDesign,
+    last: int = 3,
+) -> float | None:
+    """The turn error [K] of a strip that cooled past the shrink onset, from its cooling curve.
+
+    The last ``last`` cooling frames (from 0.3 s after the heating end) that still read above
+    the onset, carried on to the period's end by the nominal decay towards the nominal
+    ambient (time constant: the nominal orbit's rise above ambient at the turn over its
+    cooling rate there), less the nominal orbit's turn.  None without such a frame.
+    """
+    bottom = float(design.static_map[1][0]) + 0.5
+    pts = []
+    for phase, radius in frames:
+        if radius is None or not float(plan[2]) + 0.3 <= phase <= design.period + 1e-9:
+            continue
+        temp = equivalent_temperature(radius, *design.static_map)
+        if temp > bottom:
+            pts.append((phase, temp))
+    turn = float(np.interp(design.period, design.phase, design.temperature))
+    if not pts or not design.cooling_rate < 0 or not turn > design.ambient:
+        return None
+    phase, temp = np.mean(np.array(pts[-last:]), axis=0)
+    tau = (turn - design.ambient) / -design.cooling_rate
+    carried = design.ambient + (temp - design.ambient) * math.exp(-(design.period - phase) / tau)
+    return float(carried - turn)
 
 
 def cooling_rate(
@@ -281,7 +329,11 @@ class CurvatureGaitDesign:
     static_map : (ndarray, ndarray)
         The nominal steady states' curvature [1/m] and heater temperature [°C].
     jacobian : ndarray (3, 3)
-        d(boost, hold, turn error)/d(plan) on the nominal orbit [1/s, 1, 1/s columns].
+        d(boost, hold, turn error)/d(plan) of one cycle started on the nominal orbit
+        [K/s, K, K/s columns].
+    carry : ndarray (3,)
+        What one kelvin of a cycle's turn error adds to the next cycle's errors [-] (the
+        strip starts that cycle warmer).
     windows : ndarray (4, 2)
         The error windows [s]: boost (after ``boost_end``), hold (before ``heat_end``), turn
         (phases of the cycle), and the cooling-rate window (phases before the turn).
@@ -314,6 +366,7 @@ class CurvatureGaitDesign:
     jacobian: Array
     windows: Array
     cooling_rate: float = math.nan
+    carry: Array = field(default_factory=lambda: np.zeros(3))
     gain: float = 0.3
     restart: Array = field(default_factory=lambda: np.array([0.6, 0.6, 0.25]))
     max_step: Array = field(default_factory=lambda: np.array([1.5, 0.4, 3.0]))
@@ -382,6 +435,9 @@ class CurvatureGait:
     _next: int = 0
     _updates: int = 0
     gain_ratio: float = 1.0
+    _last_turn: float = 0.0
+    #: with ``learning`` off, cycle k runs ``scripted[k]`` where given (the design's probes)
+    scripted: dict[int, Array] = field(default_factory=dict, repr=False)
     _first_readings: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
@@ -405,6 +461,7 @@ class CurvatureGait:
         self._next = 0
         self._updates = 0
         self.gain_ratio = 1.0
+        self._last_turn = 0.0
         self._first_readings = []
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
@@ -420,6 +477,9 @@ class CurvatureGait:
             plan = self.plan.copy()
             if len(self.cycle_starts) == 1:
                 plan[0] = d.first_boost_end
+            k = len(self.cycle_starts) - 1
+            if not self.learning and k in self.scripted:
+                plan = self.scripted[k].copy()
             self._plans.append(plan)
         if len(self.cycle_starts) == 1 and measurement is not None:
             self._first_readings.append((float(t), float(measurement)))
@@ -514,7 +574,13 @@ class CurvatureGait:
         big = np.isfinite(error) & (np.abs(error) > d.restart)
         self._updates = 1 if np.any(big) or i == 0 else self._updates + 1
         g = max(d.gain, 1.0 / self._updates)
-        asked = self._asked(i, error)
+        # the next cycle starts where this one turned: its share of this turn error is on top
+        # of what the plan gives, and the share of the previous turn's is not the plan's doing
+        turn = float(error[2]) if math.isfinite(error[2]) else 0.0
+        target = error.copy()
+        target[1:] += d.carry[1:] * (turn - self._last_turn)
+        self._last_turn = turn
+        asked = self._asked(i, target)
         # a running mean of the plans each cycle asks for (deadbeat while the error is large)
         new = np.clip(self.plan + g * (asked - self.plan), d.lower, d.upper)
         new[0] = d.boost_end(float(new[1]))
@@ -528,6 +594,35 @@ class CurvatureGait:
                 "boost_end": float(new[0]), "hold_duty": float(new[1]), "heat_end": float(new[2]),
             }
         )  # fmt: skip
+
+
+def _cycle_frames(
+    run: Any, start: float, design: CurvatureGaitDesign
+) -> list[tuple[float, float | None]]:
+    """A run's frames from ``start`` [s] to two slots past the period, as phases [s]."""
+    t, r = run.frames[:, 0], run.frames[:, 1]
+    sel = (t >= start - 1e-9) & (t <= start + design.period + 2 * design.slot - 0.1)
+    return [(float(a - start), float(b)) for a, b in zip(t[sel], r[sel], strict=True)]
+
+
+def _probe(
+    plant: Plant, design: CurvatureGaitDesign, plan: Array, spec: GaitSpec, cycles: int
+) -> tuple[Array, Array]:
+    """The errors of a cycle run on ``plan`` after an orbit of the nominal one, and the next's.
+
+    Cycle ``cycles − 2`` runs ``plan``, the others the nominal plan; returns the
+    :func:`cycle_errors` of that cycle and of the following (nominal) one.
+    """
+    k = cycles - 2
+    fixed = CurvatureGait(design, learning=False, scripted={k: plan})
+    run = simulate_closed_loop(
+        plant.scene, fixed, duration=cycles * design.period + 2 * design.slot, spec=spec,
+        curvature_sensor=CurvatureSensor(50.0),
+    )  # fmt: skip
+    starts = fixed.cycle_starts
+    now = cycle_errors(_cycle_frames(run, starts[k], design), plan, design)
+    after = cycle_errors(_cycle_frames(run, starts[k + 1], design), design.plan, design)
+    return now, after
 
 
 def _orbit(
@@ -550,10 +645,8 @@ def _orbit(
     )
     assert run.frames is not None
     last = run.cycles[-1]
-    t, r = run.frames[:, 0], run.frames[:, 1]
-    sel = (t >= last.start - 1e-9) & (t <= last.start + last.period + 2 * design.slot - 0.1)
-    frames = [(float(a - last.start), float(b)) for a, b in zip(t[sel], r[sel], strict=True)]
-    return frames, np.array([last.min_radius_mm, last.max_radius_mm])
+    extremes = np.array([last.min_radius_mm, last.max_radius_mm])
+    return _cycle_frames(run, last.start, design), extremes
 
 
 def _statistics(frames: list[tuple[float, float | None]], plan: Array, windows: Array) -> Array:
@@ -671,8 +764,9 @@ def design_curvature_gait(
         first_rise=rise,
         hold_reading=hold_reading,
         ambient=float(plant.scene.environment.ambient),
-        jacobian=_jacobian(plant, design, resolved, cycles),
     )
+    jacobian, carry = _jacobian(plant, design, resolved, cycles)
+    design = dataclasses.replace(design, jacobian=jacobian, carry=carry)
     return CurvatureGait(design)
 
 
@@ -719,20 +813,27 @@ def _boost_rule(
 
 def _jacobian(
     plant: Plant, design: CurvatureGaitDesign, spec: GaitSpec, cycles: int
-) -> Array:
-    """d(cycle errors)/d(plan) on the nominal orbit, by central differences."""
+) -> tuple[Array, Array]:
+    """One cycle's response to its plan, and what a turn error carries into the next cycle.
+
+    Central differences of :func:`_probe`: the errors of the perturbed cycle give
+    d(errors)/d(plan) (the start state nominal), those of the following nominal cycle per kelvin
+    of the perturbed cycle's turn error (the heating end's probe) the carry-over [-].
+    """
     steps = np.array([0.2, 0.02, 0.2])
     jac = np.empty((3, 3))
+    carry = np.zeros(3)
     for j in range(3):
-        cols = []
+        outs = []
         for sign in (1.0, -1.0):
             plan = design.plan.copy()
             plan[j] += sign * steps[j]
             plan[0] = design.boost_end(float(plan[1])) if j == 1 else plan[0]
-            frames, _ = _orbit(plant, design, plan, spec, cycles)
-            cols.append(cycle_errors(frames, plan, design))
-        jac[:, j] = (cols[0] - cols[1]) / (2 * steps[j])
-    return jac
+            outs.append(_probe(plant, design, plan, spec, cycles))
+        jac[:, j] = (outs[0][0] - outs[1][0]) / (2 * steps[j])
+        if j == 2:
+            carry = (outs[0][1] - outs[1][1]) / (outs[0][0][2] - outs[1][0][2])
+    return jac, carry
 
 
 def _first_rise(
