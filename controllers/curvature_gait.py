@@ -375,6 +375,7 @@ class CurvatureGaitDesign:
     learn_from: int = 0
     wait: float = 0.45
     guard_C: float = math.inf
+    boost_deadband: float = 0.3
     slow_tau: float = math.nan
     first_rise: float = math.nan
     hold_reading: float = math.nan
@@ -435,6 +436,8 @@ class CurvatureGait:
     _next: int = 0
     _updates: int = 0
     gain_ratio: float = 1.0
+    boost_offset: float = 0.0
+    _boost_updates: int = 0
     _last_turn: float = 0.0
     #: with ``learning`` off, cycle k runs ``scripted[k]`` where given (the design's probes)
     scripted: dict[int, Array] = field(default_factory=dict, repr=False)
@@ -461,6 +464,8 @@ class CurvatureGait:
         self._next = 0
         self._updates = 0
         self.gain_ratio = 1.0
+        self.boost_offset = 0.0
+        self._boost_updates = 0
         self._last_turn = 0.0
         self._first_readings = []
 
@@ -566,11 +571,30 @@ class CurvatureGait:
         step = plan_step(self._jacobian(i), error, base, d.lower, d.upper, d.max_step)
         return base + step
 
+    def _boost_step(self, i: int, error: Array) -> float:
+        """Move the boost offset from cycle ``i``'s boost error [K]; the change [s].
+
+        The boost end follows the hold duty (:meth:`CurvatureGaitDesign.boost_end`) plus an
+        offset learned from the boost's level against the hold's (a strip that overshoots
+        gets a shorter boost), once the hold is near its aim (before, the boost's level says
+        more about the hold than about the boost) and only beyond ``boost_deadband``.
+        """
+        d = self.design
+        e = float(error[0])
+        if i < 1 or not math.isfinite(e) or abs(e) < d.boost_deadband or abs(error[1]) > 1.0:
+            return 0.0
+        self._boost_updates += 1
+        g = max(d.gain, 1.0 / self._boost_updates)
+        step = g * float(np.clip(-e / d.jacobian[0, 0], -d.max_step[0], d.max_step[0]))
+        self.boost_offset += step
+        return step
+
     def _update(self, i: int) -> None:
         """Move the plan from cycle ``i``'s errors (see the module docstring)."""
         d = self.design
         error = self.errors(i)
-        error[0] = math.nan  # the boost end follows the hold duty (boost_end), not learned
+        boost_step = self._boost_step(i, error)
+        error[0] = math.nan
         big = np.isfinite(error) & (np.abs(error) > d.restart)
         self._updates = 1 if np.any(big) or i == 0 else self._updates + 1
         g = max(d.gain, 1.0 / self._updates)
@@ -579,11 +603,12 @@ class CurvatureGait:
         turn = float(error[2]) if math.isfinite(error[2]) else 0.0
         target = error.copy()
         target[1:] += d.carry[1:] * (turn - self._last_turn)
+        target[1:] += d.jacobian[1:, 0] * boost_step  # what the boost's change will do
         self._last_turn = turn
         asked = self._asked(i, target)
         # a running mean of the plans each cycle asks for (deadbeat while the error is large)
         new = np.clip(self.plan + g * (asked - self.plan), d.lower, d.upper)
-        new[0] = d.boost_end(float(new[1]))
+        new[0] = float(np.clip(d.boost_end(float(new[1])) + self.boost_offset, d.lower[0], new[2]))
         self.plan = new
         if i + 1 < len(self._plans):  # the cycle in progress runs the new plan from here on
             self._plans[i + 1] = new.copy()
