@@ -368,7 +368,7 @@ class CurvatureGaitDesign:
     cooling_rate: float = math.nan
     carry: Array = field(default_factory=lambda: np.zeros(3))
     gain: float = 0.3
-    restart: Array = field(default_factory=lambda: np.array([0.6, 0.6, 0.25]))
+    restart: Array = field(default_factory=lambda: np.array([0.6, 0.6, 0.4]))
     max_step: Array = field(default_factory=lambda: np.array([1.5, 0.4, 3.0]))
     lower: Array = field(default_factory=lambda: np.zeros(3))
     upper: Array = field(default_factory=lambda: np.ones(3))
@@ -486,7 +486,7 @@ class CurvatureGait:
             if not self.learning and k in self.scripted:
                 plan = self.scripted[k].copy()
             self._plans.append(plan)
-        if len(self.cycle_starts) == 1 and measurement is not None:
+        if len(self.cycle_starts) <= 2 and measurement is not None:
             self._first_readings.append((float(t), float(measurement)))
         if self.learning:
             self._learn(t)
@@ -528,8 +528,9 @@ class CurvatureGait:
         frames = [(ft - start, r) for ft, r in self._frames if start - 1e-9 <= ft]
         rate = cooling_rate(frames, (float(d.windows[3][0]), float(d.windows[3][1])), d.static_map)
         if rate is not None and d.cooling_rate < 0:
-            # the turn follows the heating end as fast as this strip cools there
-            jacobian[2] *= float(np.clip(rate / d.cooling_rate, 0.5, 2.5))
+            # the turn follows the heating end (and the boost's end) as fast as this strip
+            # cools there; the hold's share in the turn is the hold's own response
+            jacobian[2, [0, 2]] *= float(np.clip(rate / d.cooling_rate, 0.5, 2.5))
         return jacobian
 
     def _first_gain(self) -> float | None:
@@ -550,6 +551,25 @@ class CurvatureGait:
         rise = float(np.mean(hold)) - self._first_readings[0][1]
         return float(np.clip(rise / d.first_rise, 0.5, 2.0))
 
+    def _second_gain(self) -> float | None:
+        """The strip's heater-plane kelvin per duty over the nominal's, from the second hold.
+
+        The second cycle's hold is close to its steady state (the first started cold, with a
+        slower strip further from it): the mean reading over its last 2 s above the first
+        reading, per unit of its hold duty, against the nominal orbit's.
+        """
+        d = self.design
+        if len(self.cycle_starts) < 2 or not self._first_readings:
+            return None
+        start, plan = self.cycle_starts[1], self._plans[1]
+        end = start + float(plan[2])
+        hold = [v for t, v in self._first_readings if end - 2.0 - 1e-9 <= t < end]
+        if not hold or plan[1] <= 0 or not d.hold_reading > d.ambient:
+            return None
+        per_duty = (float(np.mean(hold)) - self._first_readings[0][1]) / float(plan[1])
+        nominal = (d.hold_reading - d.ambient) / float(d.plan[1])
+        return float(np.clip(per_duty / nominal, 0.5, 2.0))
+
     def _asked(self, i: int, error: Array) -> Array:
         """The plan cycle ``i``'s errors ask for (before the gain schedule)."""
         d = self.design
@@ -568,6 +588,8 @@ class CurvatureGait:
                 step = float(np.clip(-turn / jacobian[2, 2], -d.max_step[2], d.max_step[2]))
                 asked[2] = float(np.clip(base[2] + step, d.lower[2], d.upper[2]))
             return asked
+        if i == 1 and (ratio := self._second_gain()) is not None:
+            self.gain_ratio = ratio
         step = plan_step(self._jacobian(i), error, base, d.lower, d.upper, d.max_step)
         return base + step
 
@@ -717,7 +739,7 @@ def design_curvature_gait(
     plant: Plant,
     *,
     spec: GaitSpec | None = None,
-    margin: tuple[float, float] = (0.014, 0.015),
+    margin: tuple[float, float] = (0.02, 0.015),
     boost_level: float = 0.02,
     gain: float = 0.3,
     cycles: int = 5,
