@@ -598,7 +598,7 @@ class CurvatureGait:
 
         The boost end follows the hold duty (:meth:`CurvatureGaitDesign.boost_end`) plus an
         offset learned from the boost's level against the hold's (a strip that overshoots
-        gets a shorter boost), once the hold is near its aim (before, the boost's level says
+        gets a shorter boost; never a longer one), once the hold is near its aim (before, the boost's level says
         more about the hold than about the boost) and only beyond ``boost_deadband``.
         """
         d = self.design
@@ -608,7 +608,10 @@ class CurvatureGait:
         self._boost_updates += 1
         g = max(d.gain, 1.0 / self._boost_updates)
         step = g * float(np.clip(-e / d.jacobian[0, 0], -d.max_step[0], d.max_step[0]))
-        self.boost_offset += step
+        # only ever shorter than the rule's: a boost that falls short costs the hold a little
+        # time, one that overshoots puts the small-radius edge at its end
+        new = min(0.0, self.boost_offset + step)
+        step, self.boost_offset = new - self.boost_offset, new
         return step
 
     def _update(self, i: int) -> None:
