@@ -376,6 +376,8 @@ class CurvatureGaitDesign:
     wait: float = 0.45
     guard_C: float = math.inf
     boost_deadband: float = 0.3
+    early_cycles: int = 3
+    early_warm_K: float = 0.1
     slow_tau: float = math.nan
     first_rise: float = math.nan
     hold_reading: float = math.nan
@@ -629,6 +631,10 @@ class CurvatureGait:
         target = error.copy()
         target[1:] += d.carry[1:] * (turn - self._last_turn)
         target[1:] += d.jacobian[1:, 0] * boost_step  # what the boost's change will do
+        if i < d.early_cycles:
+            # the first corrections overshoot more often to the cold side than to the warm:
+            # aim their turns a little warmer
+            target[2] -= d.early_warm_K
         self._last_turn = turn
         asked = self._asked(i, target)
         # a running mean of the plans each cycle asks for (deadbeat while the error is large)
