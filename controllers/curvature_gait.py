@@ -1,37 +1,32 @@
-"""A gait run on the camera: a heating schedule learned cycle to cycle from the measured radius.
+"""A gait run on the camera: a heating plan learned cycle to cycle from the measured radius.
 
 A loop on the heater temperature passes the thermometer's noise to the strip within every
 cycle and cannot see its bias or a shift of the shrink curve.  :class:`CurvatureGait` does not
-read the thermometer to shape the cycle at all (only as a never-exceed guard): each cycle is a
-fixed-period schedule of three numbers, the *plan*,
+shape the cycle with the thermometer: each cycle runs a fixed-period *plan*
+(:mod:`controllers.curvature_plan`: full power until ``boost_end``, ``hold_duty`` until
+``heat_end``, heater off to the period's end), and once per cycle the camera's frames
+(:class:`~controllers.curvature_sensor.CurvatureSensor`) of that cycle move the plan:
 
-* ``boost_end`` [s]: full power from the cycle start until then,
-* ``hold_duty`` [-]: the duty from there until
-* ``heat_end`` [s]; heater off until the period ends,
+* *hold* error: the last 2 s of the heating (the small-radius edge) against the nominal orbit;
+* *turn* error: the three frames around the next onset (the large-radius edge, where the radius
+  changes by about 20 % per kelvin);
+* both as equivalent temperatures [K]; the plan moves by −J⁻¹ · error (:func:`plan_step`), J the
+  response of one cycle's errors to its plan measured on the nominal model, its duty column
+  scaled by the heating gain the thermometer saw (the rise of its readings above the first one,
+  so its bias cancels) and its heating-end column by the cooling rate the camera saw; what a
+  turn error carries into the next cycle (the strip starts it warmer) is taken off;
+* the boost ends where the slow mode has covered a fixed share of its way to the hold's value
+  (:meth:`CurvatureGaitDesign.boost_end`), shortened (never lengthened) by an offset learned
+  from the boost's level against the hold's, so a strip that heats faster does not overshoot;
+* gain schedule max(``gain``, 1/n) over the updates n since the last error beyond
+  ``restart`` (deadbeat while the error is large, then a running mean of the camera noise).
 
-and the camera's frames (:class:`~controllers.curvature_sensor.CurvatureSensor`) of each cycle
-measure three errors against the nominal orbit (the same plan run on the nominal strip),
-each the mean over a window of frames of the measured less the nominal *equivalent
-temperature* (the heater temperature at which the nominal strip's steady state has the frame's
-radius: in these units the strip's response to the plan is nearly linear, far from the orbit
-too)
-(:func:`window_error`):
-
-* *boost*: 0.5–2.5 s after the boost ends (does the boost overshoot or fall short?),
-* *hold*: the last 2 s of the heating (the hot edge),
-* *turn*: the last 0.5 s of the cooling and the frame at the next cycle's onset (the cold edge,
-  where the radius changes by about 20 % per kelvin, so one 2 % frame reads the strip's state to
-  0.1 K).
-
-The plan moves by −g · J⁻¹ · error (:func:`plan_step`), J the errors' response to the plan,
-measured on the nominal model at design time, with a gain schedule max(``gain``, 1/n) over the
-updates n (deadbeat first, then a running mean that averages the camera noise), restarted at 1
-after an error beyond ``restart``.  A plan entry at its bound (full power, the period's end) is
-held there and its error row left out, so the others still converge (a weak strip heats at full
-power and the heating end alone keeps the cold edge).  Nothing the thermometer reads enters the
-cycle, so its noise and bias do not reach the strip; what the camera sees is what is
-regulated, bias, ambient, convection and shrink-curve shift alike.  Everything is designed on
-the nominal model.
+The first cycle starts from the heater-off strip with a longer boost; its hold duty for the
+second cycle comes from the thermometer's rise (against the room it read at t = 0), its heating
+end from the turn (carried on by the nominal cooling where the strip cooled past the shrink
+onset).  The thermometer's noise and bias never reach the cycle itself; the camera regulates
+what it sees: ambient, convection, heater capability, shrink-curve shift.  Everything is
+designed on the nominal model (:func:`design_curvature_gait`).
 """
 
 from __future__ import annotations
@@ -42,368 +37,27 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from plant import Plant
 
 from .closed_loop import simulate_closed_loop
+from .curvature_plan import (
+    Array,
+    CurvatureGaitDesign,
+    Frames,
+    cooling_rate,
+    cycle_errors,
+    equivalent_temperature,
+    plan_duty,
+    plan_step,
+)
 from .curvature_sensor import CurvatureSensor
 from .design_model import ModalModel
 from .goal import GaitSpec
 
-__all__ = [
-    "CurvatureGait",
-    "CurvatureGaitDesign",
-    "design_curvature_gait",
-    "equivalent_temperature",
-    "window_error",
-    "plan_duty",
-    "plan_step",
-]
+__all__ = ["CurvatureGait", "design_curvature_gait"]
 
-Array = NDArray[np.float64]
-_FLAT_MM = 400.0  # a flat (or unreadable) frame counts as this radius [mm] in the log errors
-
-
-def plan_duty(phase: float, slot: float, plan: Array) -> float:
-    """Duty [-] of the slot starting at ``phase`` [s] of a cycle run on ``plan``.
-
-    Parameters
-    ----------
-    phase : float
-        Slot start from the cycle start [s].
-    slot : float
-        Slot length [s].
-    plan : ndarray (3,)
-        ``boost_end`` [s], ``hold_duty`` [-], ``heat_end`` [s].
-
-    Returns
-    -------
-    float
-        The slot's energy over full power × slot: full power on [0, boost_end), the hold duty
-        on [boost_end, heat_end), nothing after [-].
-    """
-    hold_duty, heat_end = float(plan[1]), float(plan[2])
-    boost_end = min(float(plan[0]), heat_end)
-    lo, hi = phase, phase + slot
-    boost = max(0.0, min(hi, boost_end) - lo)
-    hold = max(0.0, min(hi, heat_end) - max(lo, boost_end))
-    return float(min(1.0, max(0.0, (boost + hold_duty * hold) / slot)))
-
-
-def equivalent_temperature(radius_mm: float, kappa: Array, temperature: Array) -> float:
-    """The heater temperature [°C] at which the nominal strip's steady state has this radius.
-
-    Parameters
-    ----------
-    radius_mm : float
-        A frame's radius [mm] (inf: flat).
-    kappa, temperature : ndarray
-        The nominal steady states: curvature [1/m], strictly increasing, and heater
-        temperature [°C].
-
-    Returns
-    -------
-    float
-        [°C], by linear interpolation in curvature, clamped to the map's ends: a flat frame
-        reads the shrink onset, where the map starts.  In these units the strip's response to
-        the heater is nearly linear, far from the orbit too, where the radius is not.
-    """
-    k = 1e3 / radius_mm if radius_mm > 0 else 0.0
-    return float(np.interp(k, kappa, temperature))
-
-
-def window_error(
-    frames: list[tuple[float, float | None]],
-    window: tuple[float, float],
-    nominal_phase: Array,
-    nominal_temperature: Array,
-    shift: float,
-    static_map: tuple[Array, Array],
-    min_frames: int = 2,
-) -> float | None:
-    """Mean equivalent-temperature error [K] of the frames taken in ``window``.
-
-    Parameters
-    ----------
-    frames : list of (float, float or None)
-        (phase [s], radius [mm], None for a lost frame).
-    window : (float, float)
-        Phase interval [s] of the frames used.
-    nominal_phase, nominal_temperature : ndarray
-        The nominal orbit's equivalent temperature [°C] at increasing phases [s].
-    shift : float
-        The frame at phase φ is compared with the nominal orbit at φ − ``shift`` [s].
-    static_map : (ndarray, ndarray)
-        Curvature [1/m] and heater temperature [°C] of :func:`equivalent_temperature`.
-    min_frames : int
-        Fewer usable frames give ``None``.
-
-    Returns
-    -------
-    float or None
-        Mean of (equivalent temperature of the frame − the nominal orbit's) [K].
-    """
-    phases, temps = [], []
-    for phase, radius in frames:
-        if radius is None or not window[0] - 1e-9 <= phase <= window[1] + 1e-9:
-            continue
-        phases.append(phase - shift)
-        temps.append(equivalent_temperature(radius, *static_map))
-    if len(temps) < min_frames:
-        return None
-    nominal = np.interp(np.asarray(phases), nominal_phase, nominal_temperature)
-    return float(np.mean(np.asarray(temps) - nominal))
-
-
-def plan_step(
-    jacobian: Array,
-    error: Array,
-    plan: Array,
-    lower: Array,
-    upper: Array,
-    max_step: Array,
-) -> Array:
-    """The plan change that cancels ``error`` to first order, within the plan's bounds.
-
-    Parameters
-    ----------
-    jacobian : ndarray (3, 3)
-        d(error)/d(plan) on the nominal orbit; row i is the error paired with plan entry i.
-    error : ndarray (3,)
-        Measured errors (NaN: not measured, its row and plan entry are left out).
-    plan, lower, upper : ndarray (3,)
-        Current plan and its bounds.
-    max_step : ndarray (3,)
-        Largest change per update of each entry (the response is linear only near the orbit).
-
-    Returns
-    -------
-    ndarray (3,)
-        Δplan: −J⁻¹·error over the free entries; an entry that would cross its bound is held
-        at the bound and its row dropped, and the rest re-solved.
-    """
-    free = np.isfinite(error)
-    delta = np.zeros(3)
-    for _ in range(3):
-        if not np.any(free):
-            return np.zeros(3)
-        idx = np.flatnonzero(free)
-        sub = jacobian[np.ix_(idx, idx)]
-        step = np.zeros(3)
-        step[idx] = -np.linalg.solve(sub, error[idx])
-        step = np.clip(step, -max_step, max_step)
-        target = plan + step
-        stuck = free & ((target < lower - 1e-12) | (target > upper + 1e-12))
-        delta = np.clip(target, lower, upper) - plan
-        if not np.any(stuck):
-            return delta
-        free &= ~stuck
-    return delta
-
-
-def cycle_errors(
-    frames: list[tuple[float, float | None]], plan: Array, design: CurvatureGaitDesign
-) -> Array:
-    """One cycle's (boost, hold, turn) errors [-] against the nominal orbit (NaN: unmeasured).
-
-    Parameters
-    ----------
-    frames : list of (float, float or None)
-        (phase from the cycle start [s], radius [mm] or None), the next onset's frame included.
-    plan : ndarray (3,)
-        The plan the cycle ran.
-    design : CurvatureGaitDesign
-        Windows and the nominal orbit.
-
-    Returns
-    -------
-    ndarray (3,)
-        :func:`window_error` over the boost window (after ``plan[0]``, compared with the
-        nominal orbit after its own boost end), the hold window (before ``plan[2]``, likewise)
-        and the turn window (the same phases).
-    """
-    shifts = (plan[0] - design.plan[0], plan[2] - design.plan[2], 0.0)
-    anchors = (plan[0], plan[2], 0.0)
-    out = np.full(3, np.nan)
-    for k in range(3):
-        lo, hi = design.windows[k]
-        window = (anchors[k] + lo, anchors[k] + hi)
-        err = window_error(
-            frames, window, design.phase, design.temperature, shifts[k], design.static_map
-        )
-        if err is not None:
-            out[k] = err
-    out[0] -= out[1]  # the boost's level against the hold's: does it overshoot or fall short?
-    if _flat_turn(frames, design):
-        # the strip cooled past the shrink onset, where the radius says nothing about how far:
-        # carry its cooling on from where it still reads
-        turn = extrapolated_turn(frames, plan, design)
-        if turn is not None:
-            out[2] = min(turn, float(out[2])) if math.isfinite(out[2]) else turn
-    return out
-
-
-def _flat_turn(frames: list[tuple[float, float | None]], design: CurvatureGaitDesign) -> bool:
-    """Does a frame of the turn window read at (or beyond) the shrink onset?"""
-    lo, hi = design.windows[2]
-    bottom = float(design.static_map[1][0]) + 0.5
-    return any(
-        r is not None
-        and lo - 1e-9 <= p <= hi + 1e-9
-        and equivalent_temperature(r, *design.static_map) <= bottom
-        for p, r in frames
-    )
-
-
-def extrapolated_turn(
-    frames: list[tuple[float, float | None]],
-    plan: Array,
-    design: CurvatureGaitDesign,
-    last: int = 3,
-) -> float | None:
-    """The turn error [K] of a strip that cooled past the shrink onset, from its cooling curve.
-
-    The last ``last`` cooling frames (from 0.3 s after the heating end) that still read above
-    the onset, carried on to the period's end by the nominal decay towards the nominal
-    ambient (time constant: the nominal orbit's rise above ambient at the turn over its
-    cooling rate there), less the nominal orbit's turn.  None without such a frame.
-    """
-    bottom = float(design.static_map[1][0]) + 0.5
-    pts = []
-    for phase, radius in frames:
-        if radius is None or not float(plan[2]) + 0.3 <= phase <= design.period + 1e-9:
-            continue
-        temp = equivalent_temperature(radius, *design.static_map)
-        if temp > bottom:
-            pts.append((phase, temp))
-    turn = float(np.interp(design.period, design.phase, design.temperature))
-    if not pts or not design.cooling_rate < 0 or not turn > design.ambient:
-        return None
-    phase, temp = np.mean(np.array(pts[-last:]), axis=0)
-    tau = (turn - design.ambient) / -design.cooling_rate
-    carried = design.ambient + (temp - design.ambient) * math.exp(-(design.period - phase) / tau)
-    return float(carried - turn)
-
-
-def cooling_rate(
-    frames: list[tuple[float, float | None]],
-    window: tuple[float, float],
-    static_map: tuple[Array, Array],
-    min_frames: int = 4,
-) -> float | None:
-    """Least-squares slope [K/s] of the frames' equivalent temperature over ``window`` [s].
-
-    Frames at either end of the map (a flat strip, one beyond the hottest steady state) carry
-    no slope and are left out; fewer than ``min_frames`` usable frames give ``None``.
-    """
-    kappa, temps = static_map
-    pts = []
-    for phase, radius in frames:
-        if radius is None or not window[0] - 1e-9 <= phase <= window[1] + 1e-9:
-            continue
-        temp = equivalent_temperature(radius, kappa, temps)
-        if temps[0] < temp < temps[-1]:
-            pts.append((phase, temp))
-    if len(pts) < min_frames:
-        return None
-    x, y = np.array(pts).T
-    return float(np.polyfit(x, y, 1)[0])
-
-
-@dataclass(frozen=True)
-class CurvatureGaitDesign:
-    """The fixed part of a :class:`CurvatureGait` (built by :func:`design_curvature_gait`).
-
-    Attributes
-    ----------
-    period, slot : float
-        Gait period and control slot [s].
-    plan : ndarray (3,)
-        The nominal plan: ``boost_end`` [s], ``hold_duty`` [-], ``heat_end`` [s].
-    first_boost_end : float
-        ``boost_end`` of the first cycle [s] (from the heater-off state: longer).
-    phase, temperature : ndarray
-        The nominal orbit's equivalent temperature [°C] (:func:`equivalent_temperature`) at
-        phases [s] from its cycle start, over [0, period] (the last sample is the next onset).
-    static_map : (ndarray, ndarray)
-        The nominal steady states' curvature [1/m] and heater temperature [°C].
-    jacobian : ndarray (3, 3)
-        d(boost, hold, turn error)/d(plan) of one cycle started on the nominal orbit
-        [K/s, K, K/s columns].
-    carry : ndarray (3,)
-        What one kelvin of a cycle's turn error adds to the next cycle's errors [-] (the
-        strip starts that cycle warmer).
-    windows : ndarray (4, 2)
-        The error windows [s]: boost (after ``boost_end``), hold (before ``heat_end``), turn
-        (phases of the cycle), and the cooling-rate window (phases before the turn).
-    cooling_rate : float
-        The nominal orbit's :func:`cooling_rate` over the last window [K/s] (negative).
-    gain : float
-        Floor of the gain schedule max(gain, 1/n) [-].
-    restart : ndarray (3,)
-        An error beyond this [-] restarts the schedule at gain 1.
-    max_step : ndarray (3,)
-        Largest plan change per update [s, -, s].
-    lower, upper : ndarray (3,)
-        Bounds of the plan.
-    learn_from : int
-        First cycle learned from (0: the first).
-    wait : float
-        How long after a cycle ends it is evaluated [s] (the camera's latency and a slot).
-    guard_C : float
-        Heater reading [°C] above which the heater is switched off (the never-exceed limit less
-        a margin; inf for none).
-    """
-
-    period: float
-    slot: float
-    plan: Array
-    first_boost_end: float
-    phase: Array
-    temperature: Array
-    static_map: tuple[Array, Array]
-    jacobian: Array
-    windows: Array
-    cooling_rate: float = math.nan
-    carry: Array = field(default_factory=lambda: np.zeros(3))
-    gain: float = 0.3
-    restart: Array = field(default_factory=lambda: np.array([0.6, 0.6, 0.4]))
-    max_step: Array = field(default_factory=lambda: np.array([1.5, 0.4, 3.0]))
-    lower: Array = field(default_factory=lambda: np.zeros(3))
-    upper: Array = field(default_factory=lambda: np.ones(3))
-    learn_from: int = 0
-    wait: float = 0.45
-    guard_C: float = math.inf
-    boost_deadband: float = 0.3
-    early_cycles: int = 3
-    early_warm_K: float = 0.1
-    slow_tau: float = math.nan
-    first_rise: float = math.nan
-    hold_reading: float = math.nan
-    ambient: float = math.nan
-    start_ratio: float = math.nan
-    boost_fraction: float = math.nan
-
-    def boost_end(self, hold_duty: float) -> float:
-        """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.
-
-        Full power brings the slowest mode (time constant ``slow_tau``) from the cycle's start,
-        ``start_ratio`` of its hold value, to ``boost_fraction`` of the way to that value:
-        τ·ln((1/d − r₀) / (1/d − r₀ − f·(1 − r₀))) for hold duty d (the hold value is d times
-        the full-power one); none of it is reachable at full power, so the boost then lasts
-        the whole heating.
-        """
-        if not math.isfinite(self.boost_fraction):
-            return float(self.plan[0])
-        d = max(hold_duty, 1e-3)
-        r0, f = self.start_ratio, self.boost_fraction
-        room = 1.0 / d - r0
-        rest = room - f * (1.0 - r0)
-        if rest <= 0.02 * room:
-            return float(self.upper[0])
-        return float(np.clip(self.slow_tau * math.log(room / rest), self.lower[0], self.upper[0]))
-
+_FLAT_MM = 400.0  # a flat frame counts as this radius [mm] in the design's log statistics
 
 @dataclass
 class CurvatureGait:
@@ -592,16 +246,17 @@ class CurvatureGait:
             return asked
         if i == 1 and (ratio := self._second_gain()) is not None:
             self.gain_ratio = ratio
-        step = plan_step(self._jacobian(i), error, base, d.lower, d.upper, d.max_step)
-        return base + step
+        delta = plan_step(self._jacobian(i), error, base, d.lower, d.upper, d.max_step)
+        return base + delta
 
     def _boost_step(self, i: int, error: Array) -> float:
         """Move the boost offset from cycle ``i``'s boost error [K]; the change [s].
 
         The boost end follows the hold duty (:meth:`CurvatureGaitDesign.boost_end`) plus an
         offset learned from the boost's level against the hold's (a strip that overshoots
-        gets a shorter boost; never a longer one), once the hold is near its aim (before, the boost's level says
-        more about the hold than about the boost) and only beyond ``boost_deadband``.
+        gets a shorter boost; never a longer one), once the hold is near its aim (before, the
+        boost's level says more about the hold than about the boost) and only beyond
+        ``boost_deadband``.
         """
         d = self.design
         e = float(error[0])
@@ -705,7 +360,7 @@ def _orbit(
     return _cycle_frames(run, last.start, design), extremes
 
 
-def _statistics(frames: list[tuple[float, float | None]], plan: Array, windows: Array) -> Array:
+def _statistics(frames: Frames, plan: Array, windows: Array) -> Array:
     """Mean log radius [log mm] over the boost, hold and turn windows of one cycle."""
     out = np.empty(3)
     anchors = (plan[0], plan[2], 0.0)
@@ -809,8 +464,13 @@ def design_curvature_gait(
         design,
         plan=plan,
         phase=phase,
-        temperature=np.array([equivalent_temperature(r, *design.static_map) for _, r in frames]),
-        cooling_rate=cooling_rate(frames, tuple(windows[3]), design.static_map) or math.nan,
+        temperature=np.array(
+            [equivalent_temperature(r or _FLAT_MM, *design.static_map) for _, r in frames]
+        ),
+        cooling_rate=cooling_rate(
+            frames, (float(windows[3][0]), float(windows[3][1])), design.static_map
+        )
+        or math.nan,
     )
     design = _boost_rule(plant, design)
     design = dataclasses.replace(design, first_boost_end=_first_boost(plant, design, resolved))
@@ -895,8 +555,11 @@ def _jacobian(
 def _first_rise(
     plant: Plant, design: CurvatureGaitDesign, spec: GaitSpec, cycles: int
 ) -> tuple[float, float]:
-    """The nominal readings: the first cycle's rise [K] (the mean over its last 2 s of heating
-    less the reading at t = 0) and the orbit's mean over the same window [°C]."""
+    """The nominal readings: the first cycle's rise [K] and the orbit's hold reading [°C].
+
+    The rise is the mean reading over the first cycle's last 2 s of heating less the reading at
+    t = 0; the hold reading the orbit's mean over the same window.
+    """
     fixed = CurvatureGait(design, learning=False)
     run = simulate_closed_loop(plant.scene, fixed, duration=cycles * design.period, spec=spec)
     t, reading = run.t_measured, run.measured

@@ -57,6 +57,7 @@ from plant import Plant
 
 from .actuators import HeaterSensor
 from .closed_loop import simulate_closed_loop
+from .curvature_gait import CurvatureGait, design_curvature_gait
 from .curvature_sensor import CurvatureSensor
 from .cycle import design_cycle_regulator
 from .goal import GaitSpec
@@ -552,7 +553,7 @@ def design_curvature_loop(
     max_shift_K: float = 10.0,
     blend_tau: float = 0.0,
     outer_only: bool = False,
-) -> Any:
+) -> CurvatureGait | CurvatureLoop:
     """Design the curvature controller, on the nominal model.
 
     By default (``inner="pi"``, ``outer_only`` False) this is the camera-run gait
@@ -603,8 +604,6 @@ def design_curvature_loop(
         From the inner loop's design.
     """
     if inner == "pi" and not outer_only:
-        from .curvature_gait import design_curvature_gait
-
         return design_curvature_gait(plant, spec=spec)
     if not 0.0 < gain <= 1.0:
         raise ValueError(f"gain must lie in (0, 1], got {gain!r}")
