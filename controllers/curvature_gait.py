@@ -282,7 +282,9 @@ class CurvatureGait:
         g = max(d.gain, 1.0 / self._updates)
         # the next cycle starts where this one turned: its share of this turn error is on top
         # of what the plan gives, and the share of the previous turn's is not the plan's doing
-        turn = float(error[2]) if math.isfinite(error[2]) else 0.0
+        # (the carry is linear near the orbit: a far turn, e.g. a first cycle that cooled flat,
+        # carries at most ``carry_K`` of it)
+        turn = float(np.clip(error[2], -d.carry_K, d.carry_K)) if math.isfinite(error[2]) else 0.0
         target = error.copy()
         target[1:] += d.carry[1:] * (turn - self._last_turn)
         target[1:] += d.jacobian[1:, 0] * boost_step  # what the boost's change will do

@@ -346,6 +346,7 @@ class CurvatureGaitDesign:
     guard_C: float = math.inf
     boost_deadband: float = 0.3
     early_cycles: int = 3
+    carry_K: float = 6.0
     early_warm_K: float = 0.1
     slow_tau: float = math.nan
     first_rise: float = math.nan
