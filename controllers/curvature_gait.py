@@ -146,12 +146,52 @@ class CurvatureGait:
             self._first_readings.append((float(t), float(measurement)))
         if self.learning:
             self._learn(t)
+            if len(self.cycle_starts) == 1:
+                self._steer_first(t)
         # the plan of this cycle as it stands after the update (its boost is not over yet)
         plan = self._plans[-1]
         duty = plan_duty(t - self.cycle_starts[-1], d.slot, plan)
         if measurement is not None and measurement > d.guard_C:
             duty = 0.0
         return duty
+
+    def _steer_first(self, t: float) -> None:
+        """Steer the first cycle's hold and heating end on the thermometer, at slot ``t`` [s].
+
+        The first cycle starts from the heater-off strip and runs the nominal plan, which on a
+        strip far from nominal ends far from the orbit (a warmer room, less convection: many
+        kelvin too hot) and leaves the second cycle that much off.  From 8 s (after its boost)
+        its hold duty is the nominal one times this room's hold rise over the nominal's and
+        over the heating gain seen so far (the mean reading of the last 2 s above the first
+        reading, against the nominal first cycle's), and it stops heating when the strip
+        would cool from the present reading to the nominal turn reading by the period's end,
+        at a time constant scaled by the same gain (both are the thermal resistance to the
+        room).  Its bias cancels in every difference; its noise is averaged over four readings.
+        """
+        d = self.design
+        phase = t - self.cycle_starts[0]
+        plan = self._plans[0]
+        if phase < max(8.0, plan[0] + 2.0) or phase >= plan[2] or d.first_curve.size == 0:
+            return
+        recent = [v for tr, v in self._first_readings if t - 2.0 - 1e-9 <= tr < t]
+        nominal = np.interp(np.arange(t - 2.0, t - 1e-9, d.slot), d.first_curve_t, d.first_curve)
+        room = self._first_readings[0][1]
+        if len(recent) < 2:
+            return
+        rise = float(np.mean(recent)) - room
+        nominal_rise = float(np.mean(nominal)) - float(d.first_curve[0])
+        if not (rise > 1.0 and nominal_rise > 1.0):
+            return
+        gain = float(np.clip(rise / nominal_rise, 0.5, 2.0))
+        share = (d.hold_reading - room) / (d.hold_reading - d.ambient)
+        plan[1] = float(np.clip(d.plan[1] * share / gain, d.lower[1], d.upper[1]))
+        now = float(np.mean(recent[-2:]))
+        if not (now > d.turn_reading and d.turn_reading > room + 1.0):
+            return
+        span = math.log((d.hold_reading - d.ambient) / (d.turn_reading - d.ambient))
+        tau = (d.period - d.plan[2]) / span
+        cooling = tau * gain * math.log((now - room) / (d.turn_reading - room))
+        plan[2] = float(np.clip(d.period - cooling, phase, d.upper[2]))
 
     def _learn(self, t: float) -> None:
         """Evaluate every cycle whose next onset's frame has arrived by ``t`` [s]."""
@@ -289,9 +329,10 @@ class CurvatureGait:
         target[1:] += d.carry[1:] * (turn - self._last_turn)
         target[1:] += d.jacobian[1:, 0] * boost_step  # what the boost's change will do
         if i < d.early_cycles:
-            # the first corrections overshoot more often to the cold side than to the warm:
-            # aim their turns a little warmer
-            target[2] -= d.early_warm_K
+            # the first corrections aim the turn ``early_turn_K`` warmer (negative: colder),
+            # measured on the default set: after the first cycle's steering they overshoot to
+            # the warm side a little more often than to the cold
+            target[2] -= d.early_turn_K
         self._last_turn = turn
         asked = self._asked(i, target)
         # a running mean of the plans each cycle asks for (deadbeat while the error is large)
@@ -476,13 +517,8 @@ def design_curvature_gait(
     )
     design = _boost_rule(plant, design)
     design = dataclasses.replace(design, first_boost_end=_first_boost(plant, design, resolved))
-    rise, hold_reading = _first_rise(plant, design, resolved, cycles)
-    design = dataclasses.replace(
-        design,
-        first_rise=rise,
-        hold_reading=hold_reading,
-        ambient=float(plant.scene.environment.ambient),
-    )
+    design = _first_rise(plant, design, resolved, cycles)
+    design = dataclasses.replace(design, ambient=float(plant.scene.environment.ambient))
     jacobian, carry = _jacobian(plant, design, resolved, cycles)
     design = dataclasses.replace(design, jacobian=jacobian, carry=carry)
     return CurvatureGait(design)
@@ -556,11 +592,12 @@ def _jacobian(
 
 def _first_rise(
     plant: Plant, design: CurvatureGaitDesign, spec: GaitSpec, cycles: int
-) -> tuple[float, float]:
-    """The nominal readings: the first cycle's rise [K] and the orbit's hold reading [°C].
+) -> CurvatureGaitDesign:
+    """The design with the nominal strip's readings (the thermometer's references).
 
-    The rise is the mean reading over the first cycle's last 2 s of heating less the reading at
-    t = 0; the hold reading the orbit's mean over the same window.
+    ``first_rise``: the mean reading over the first cycle's last 2 s of heating less the
+    reading at t = 0; ``hold_reading``: the orbit's mean over the same window; ``turn_reading``:
+    its reading at the onset; ``first_curve``: the first cycle's readings at its slot starts.
     """
     fixed = CurvatureGait(design, learning=False)
     run = simulate_closed_loop(plant.scene, fixed, duration=cycles * design.period, spec=spec)
@@ -568,7 +605,16 @@ def _first_rise(
     end = float(design.plan[2])
     first = (t >= end - 2.0 - 1e-9) & (t < end)
     last = (t >= end - 2.0 - 1e-9 + fixed.cycle_starts[-1]) & (t < end + fixed.cycle_starts[-1])
-    return float(np.mean(reading[first]) - reading[0]), float(np.mean(reading[last]))
+    onset = int(np.argmin(np.abs(t - fixed.cycle_starts[-1])))
+    cycle0 = t < design.period - 1e-9
+    return dataclasses.replace(
+        design,
+        first_rise=float(np.mean(reading[first]) - reading[0]),
+        hold_reading=float(np.mean(reading[last])),
+        turn_reading=float(reading[onset]),
+        first_curve_t=t[cycle0].copy(),
+        first_curve=reading[cycle0].copy(),
+    )
 
 
 def _first_boost(plant: Plant, design: CurvatureGaitDesign, spec: GaitSpec) -> float:

@@ -347,10 +347,13 @@ class CurvatureGaitDesign:
     boost_deadband: float = 0.3
     early_cycles: int = 3
     carry_K: float = 6.0
-    early_warm_K: float = 0.1
+    early_turn_K: float = -0.05
     slow_tau: float = math.nan
     first_rise: float = math.nan
     hold_reading: float = math.nan
+    turn_reading: float = math.nan
+    first_curve_t: Array = field(default_factory=lambda: np.zeros(0))
+    first_curve: Array = field(default_factory=lambda: np.zeros(0))
     ambient: float = math.nan
     start_ratio: float = math.nan
     boost_fraction: float = math.nan
