@@ -21,6 +21,7 @@ from .closed_loop import (
     simulate_closed_loop,
     true_plant,
 )
+from .curvature_gait import CurvatureGait, design_curvature_gait
 from .curvature_loop import CurvatureLoop, design_curvature_loop
 from .curvature_sensor import CurvatureSensor, sensor_models
 from .cycle import CycleRegulator, cycle_outputs, cycle_sensitivity, design_cycle_regulator
@@ -53,6 +54,7 @@ __all__ = [
     "ClosedLoopResult",
     "Controller",
     "CoolingLog",
+    "CurvatureGait",
     "CurvatureLoop",
     "CurvatureSensor",
     "CycleMetrics",
@@ -90,6 +92,7 @@ __all__ = [
     "cycle_sensitivity",
     "design_controller",
     "design_controllers",
+    "design_curvature_gait",
     "design_curvature_loop",
     "design_cycle_regulator",
     "design_mpc",

@@ -537,8 +537,10 @@ def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:
     out = model.outputs(states, powers)
     kappa, temps = np.asarray(out.curvature), np.asarray(out.T_heater)
     # from the last state still at the flat strip's curvature on, strictly rising
+    # (and up to the most curved one: beyond the shrink curve's end the map would fold back)
     start = int(np.flatnonzero(kappa <= kappa[0] + 1e-9)[-1])
-    kappa, temps = kappa[start:], temps[start:]
+    stop = int(np.argmax(kappa)) + 1
+    kappa, temps = kappa[start:stop], temps[start:stop]
     rising = np.concatenate([[True], np.diff(kappa) > 0])
     return kappa[rising], temps[rising]
 

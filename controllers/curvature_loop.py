@@ -268,8 +268,32 @@ def window_offset(
     return float(np.mean(np.asarray(values) - nominal(np.asarray(times))))
 
 
+class _InnerLoop:
+    """The slot and the cycle starts of a wrapper are its inner loop's (read and written)."""
+
+    inner: Any
+
+    @property
+    def sample_time(self) -> float:
+        """The inner loop's slot [s]."""
+        return float(self.inner.sample_time)
+
+    @sample_time.setter
+    def sample_time(self, value: float) -> None:
+        self.inner.sample_time = value
+
+    @property
+    def cycle_starts(self) -> list[float]:
+        """The inner loop's cycle starts [s]."""
+        return list(self.inner.cycle_starts)
+
+    @cycle_starts.setter
+    def cycle_starts(self, value: list[float]) -> None:
+        self.inner.cycle_starts = value
+
+
 @dataclass
-class CurvatureLoop:
+class CurvatureLoop(_InnerLoop):
     """An inner temperature loop with an outer loop on the measured curvature extremes.
 
     The :class:`~controllers.Controller` protocol plus ``observe_curvature`` (the harness feeds
@@ -315,24 +339,6 @@ class CurvatureLoop:
     _ratio: list[float] = field(default_factory=lambda: [1.0, 1.0], repr=False)
     blend: float = 0.0
     _last_reading: float | None = None
-
-    @property
-    def sample_time(self) -> float:
-        """The inner loop's slot [s]."""
-        return float(self.inner.sample_time)
-
-    @sample_time.setter
-    def sample_time(self, value: float) -> None:
-        self.inner.sample_time = value
-
-    @property
-    def cycle_starts(self) -> list[float]:
-        """The inner loop's cycle starts [s]."""
-        return list(self.inner.cycle_starts)
-
-    @cycle_starts.setter
-    def cycle_starts(self, value: list[float]) -> None:
-        self.inner.cycle_starts = value
 
     def reset(self) -> None:
         """Start a new run: the inner loop from ambient, nothing learned, no frames."""
@@ -485,22 +491,13 @@ class CurvatureLoop:
         return duty
 
 
-class _Recorder:
+class _Recorder(_InnerLoop):
     """The inner loop with a do-nothing ``observe_curvature``: the harness records its frames."""
 
     def __init__(self, inner: Any, cold_shift: float = 0.0) -> None:
         self.inner = inner
         self.name = str(inner.name)
-        self.sample_time = float(inner.sample_time)
         self.cold_shift = cold_shift
-
-    @property
-    def cycle_starts(self) -> list[float]:
-        return list(self.inner.cycle_starts)
-
-    @cycle_starts.setter
-    def cycle_starts(self, value: list[float]) -> None:
-        self.inner.cycle_starts = value
 
     def reset(self) -> None:
         self.inner.reset()

@@ -149,24 +149,29 @@ def plan_step(
     Returns
     -------
     ndarray (3,)
-        Δplan: −J⁻¹·error over the free entries; an entry that would cross its bound is held
-        at the bound and its row dropped, and the rest re-solved.
+        Δplan: −J⁻¹·error over the measured entries (an unmeasured error, NaN, leaves its
+        entry where it is); an entry that would cross its bound stops at the bound, its row is
+        dropped, and the others are re-solved with its move included.
     """
+    n = len(plan)
     free = np.isfinite(error)
-    delta = np.zeros(3)
-    for _ in range(3):
+    fixed = np.zeros(n)  # the moves of the entries held at a bound
+    delta = np.zeros(n)
+    for _ in range(n):
         if not np.any(free):
-            return np.zeros(3)
+            return fixed
         idx = np.flatnonzero(free)
-        sub = jacobian[np.ix_(idx, idx)]
-        step = np.zeros(3)
-        step[idx] = -np.linalg.solve(sub, error[idx])
-        step = np.clip(step, -max_step, max_step)
+        # what the held entries already do to the free rows is part of their error
+        rest = error[idx] + jacobian[np.ix_(idx, np.flatnonzero(~free))] @ fixed[~free]
+        step = fixed.copy()
+        step[idx] = np.clip(-np.linalg.solve(jacobian[np.ix_(idx, idx)], rest), -max_step[idx],
+                            max_step[idx])  # fmt: skip
         target = plan + step
         stuck = free & ((target < lower - 1e-12) | (target > upper + 1e-12))
         delta = np.clip(target, lower, upper) - plan
         if not np.any(stuck):
             return delta
+        fixed[stuck] = delta[stuck]
         free &= ~stuck
     return delta
 

@@ -16,7 +16,7 @@ from controllers import (
     design_plant,
     simulate_closed_loop,
 )
-from controllers.curvature_loop import hot_level, window_offset
+from controllers.curvature_loop import design_curvature_loop, hot_level, window_offset
 from controllers.registry import scene_controllers
 
 BAND = (4.2, 27.4)
@@ -29,8 +29,12 @@ def scene() -> plant.Scene:
 
 @pytest.fixture(scope="module")
 def controllers(scene):
+    """The PI gait and the once-per-cycle outer loop around it (``outer_only``)."""
     design = design_plant(scene)
-    return {name: design_controller(scene, name, design) for name in ("pi", "curvature")}
+    return {
+        "pi": design_controller(scene, "pi", design),
+        "curvature": design_curvature_loop(design, "pi", outer_only=True),
+    }
 
 
 def test_hot_level_is_the_best_sliding_window_mean() -> None:
@@ -119,9 +123,8 @@ def test_curvature_loop_without_frames_is_its_inner_loop(scene, controllers) -> 
     np.testing.assert_allclose(run.radius_mm, alone.radius_mm, rtol=1e-12)
 
 
-def test_a_flat_strip_frame_is_curvature_zero_not_a_lost_frame() -> None:
-    scene = plant.load_scene("gait-default")
-    loop = design_controller(scene, "curvature")
+def test_a_flat_strip_frame_is_curvature_zero_not_a_lost_frame(controllers) -> None:
+    loop = controllers["curvature"]
     loop.reset()
     loop.observe_curvature(1.0, math.inf)
     loop.observe_curvature(1.1, None)

@@ -1,0 +1,161 @@
+"""The camera-run curvature gait: its plan, its error statistics, and strips it holds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import plant
+from controllers import (
+    CurvatureGait,
+    ModalModel,
+    band_check,
+    design_controller,
+    design_plant,
+    sensor_models,
+    simulate_closed_loop,
+)
+from controllers.curvature_loop import design_curvature_loop
+from controllers.curvature_plan import (
+    equivalent_temperature,
+    extrapolated_turn,
+    plan_duty,
+    plan_step,
+    window_error,
+)
+from controllers.curvature_sensor import CurvatureSensor
+
+BAND = (4.2, 27.4)
+
+
+@pytest.fixture(scope="module")
+def scene() -> plant.Scene:
+    return plant.load_scene("gait-default")
+
+
+@pytest.fixture(scope="module")
+def design(scene) -> plant.Plant:
+    return design_plant(scene)
+
+
+@pytest.fixture(scope="module")
+def gait(design) -> CurvatureGait:
+    loop = design_curvature_loop(design, "pi")
+    assert isinstance(loop, CurvatureGait)
+    return loop
+
+
+@pytest.mark.parametrize("phase", [0.0, 2.5, 3.0, 3.25, 9.0, 19.75, 20.0, 24.5])
+def test_plan_duty_is_the_slots_energy(phase: float) -> None:
+    plan = np.array([3.3, 0.55, 20.1])
+    grid = phase + (np.arange(100_000) + 0.5) * 0.5 / 100_000  # midpoints over the slot
+    power = np.where(grid < plan[0], 1.0, np.where(grid < plan[2], plan[1], 0.0))
+    assert plan_duty(phase, 0.5, plan) == pytest.approx(float(np.mean(power)), abs=1e-5)
+    # a boost that ends after the heating end heats only until the heating end
+    assert plan_duty(19.75, 0.5, np.array([30.0, 0.2, 20.0])) == pytest.approx(0.5)
+
+
+def test_equivalent_temperature_reads_the_steady_heater_temperature(gait, design) -> None:
+    model = ModalModel(design)
+    kappa, temps = gait.design.static_map
+    for power in (0.123, 0.17, 0.231, 0.262):  # between the map's grid points, 48-97 °C
+        x = model.steady_state(power)
+        out = model.outputs(x, power)
+        radius = 1e3 / float(out.curvature[0])
+        got = equivalent_temperature(radius, kappa, temps)
+        assert got == pytest.approx(float(out.T_heater[0]), abs=0.05)
+    # a flat strip reads the shrink onset, where the map starts
+    assert equivalent_temperature(math.inf, kappa, temps) == pytest.approx(float(temps[0]))
+
+
+def test_plan_step_cancels_the_error_within_the_bounds() -> None:
+    rng = np.random.default_rng(4)
+    jac = np.diag([4.0, 100.0, 4.5]) + 0.3 * rng.standard_normal((3, 3))
+    plan = np.array([3.0, 0.5, 20.0])
+    lower, upper = np.array([0.5, 0.0, 1.0]), np.array([24.0, 1.0, 24.0])
+    big = np.array([10.0, 1.0, 10.0])
+    error = np.array([0.4, -3.0, 1.2])
+    step = plan_step(jac, error, plan, lower, upper, big)
+    np.testing.assert_allclose(jac @ step, -error, atol=1e-12)
+    # an entry that would cross its bound stops there, and the other rows still cancel
+    error = np.array([0.4, -80.0, 1.2])
+    step = plan_step(jac, error, plan, lower, upper, big)
+    assert plan[1] + step[1] == pytest.approx(1.0)
+    np.testing.assert_allclose((jac @ step)[[0, 2]], -error[[0, 2]], atol=1e-12)
+    # an unmeasured error leaves its entry where it is
+    step = plan_step(jac, np.array([math.nan, -3.0, 1.2]), plan, lower, upper, big)
+    assert step[0] == 0.0
+    np.testing.assert_allclose((jac @ step)[1:], [3.0, -1.2], atol=1e-12)
+
+
+def test_window_error_compares_equivalent_temperatures() -> None:
+    static_map = (np.array([0.0, 1000.0]), np.array([40.0, 140.0]))  # 0.1 K per 1/m
+    nominal_phase, nominal_temp = np.array([0.0, 10.0]), np.array([50.0, 60.0])
+    # radii 10 and 5 mm: 100 and 200 1/m, i.e. 50 and 60 °C; nominal at phases 1.5, 2.5
+    frames = [(2.0, 10.0), (3.0, 5.0), (3.5, None), (9.0, 1.0)]
+    got = window_error(frames, (2.0, 3.2), nominal_phase, nominal_temp, 0.5, static_map)
+    assert got == pytest.approx(((50.0 - 51.5) + (60.0 - 52.5)) / 2)
+    assert window_error(frames, (2.0, 3.2), nominal_phase, nominal_temp, 0.5, static_map, 3) is None
+
+
+def test_extrapolated_turn_carries_the_cooling_on(gait) -> None:
+    d = gait.design
+    turn = float(np.interp(d.period, d.phase, d.temperature))
+    tau = (turn - d.ambient) / -d.cooling_rate
+    kappa, temps = d.static_map
+    # a strip that still reads 50 °C-equivalent 3 s before the period's end, flat after
+    radius = 1e3 / float(np.interp(50.0, temps, kappa))
+    frames = [(d.period - 3.0, radius), (d.period - 1.0, math.inf)]
+    expected = d.ambient + (50.0 - d.ambient) * math.exp(-3.0 / tau) - turn
+    got = extrapolated_turn(frames, d.plan, d, last=1)
+    assert got == pytest.approx(expected, abs=1e-3)
+
+
+def test_registry_designs_the_camera_gait(scene) -> None:
+    assert isinstance(design_controller(scene, "curvature"), CurvatureGait)
+
+
+def test_without_frames_the_plan_stays_after_the_start(scene, gait) -> None:
+    """No camera frame: after the first cycle's thermometer start no update moves the plan."""
+    blind = CurvatureSensor(rate=10.0, dropout=0.999999, seed=0)
+    simulate_closed_loop(scene, gait, cycles=5, curvature_sensor=blind)
+    assert all(math.isnan(h["turn"]) and math.isnan(h["hold"]) for h in gait.history)
+    for plan in gait._plans[2:]:
+        np.testing.assert_array_equal(plan, gait._plans[1])
+
+
+# Measured on the commit that added this test, 15 periods with 3 start-up cycles, seed 0
+# (band 4.2-27.4 mm, +-2 %, every cycle within 5 % of both edges):
+#   strip                                           old outer loop      camera-run gait
+#   shift +2 K, bias -1 K, noise 0.5 K              fails 4.201-30.09   holds 4.283-27.14
+#   ambient 15, h x1.25, 0.36 W, shift +2, bias +1  fails 4.211-40.61   holds 4.347-26.80
+#   ambient 15 degC, h x1.25, noise 0.5 K           fails 4.219-37.07   holds 4.189-27.26
+# (peaks 85-86 degC; the old loop's cold edge has not converged in the first evaluated cycles)
+STRIPS = [
+    ({"layers.1.shrink_shift": 2.0}, {"bias": -1.0, "noise": 0.5}),
+    (
+        {"ambient": 15.0, "h_top": 15.0, "h_bottom": 15.0, "power_max": 0.36,
+         "layers.1.shrink_shift": 2.0},
+        {"noise": 0.5, "bias": 1.0},
+    ),
+    ({"ambient": 15.0, "h_top": 15.0, "h_bottom": 15.0}, {"noise": 0.5}),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("overrides", "settings"), STRIPS)
+def test_camera_gait_holds_where_the_outer_loop_did_not(
+    scene, design, gait, overrides, settings
+) -> None:
+    outer = design_curvature_loop(design, "pi", outer_only=True)
+    runs = {}
+    for name, controller in (("outer", outer), ("gait", gait)):
+        thermometer, camera = sensor_models(scene, settings, seed=0)
+        runs[name] = simulate_closed_loop(
+            scene, controller, overrides, sensor=thermometer, curvature_sensor=camera, cycles=15
+        )
+    assert not band_check(runs["outer"].summary, BAND)
+    summary = runs["gait"].summary
+    assert band_check(summary, BAND), (summary["min_radius_mm"], summary["max_radius_mm"])
+    assert summary["temperature_ok"] and summary["peak_T_C"] < 120.0
