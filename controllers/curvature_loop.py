@@ -57,6 +57,7 @@ from plant import Plant
 
 from .actuators import HeaterSensor
 from .closed_loop import simulate_closed_loop
+from .curvature_gait import CurvatureGait, design_curvature_gait
 from .curvature_sensor import CurvatureSensor
 from .cycle import design_cycle_regulator
 from .goal import GaitSpec
@@ -267,8 +268,32 @@ def window_offset(
     return float(np.mean(np.asarray(values) - nominal(np.asarray(times))))
 
 
+class _InnerLoop:
+    """The slot and the cycle starts of a wrapper are its inner loop's (read and written)."""
+
+    inner: Any
+
+    @property
+    def sample_time(self) -> float:
+        """The inner loop's slot [s]."""
+        return float(self.inner.sample_time)
+
+    @sample_time.setter
+    def sample_time(self, value: float) -> None:
+        self.inner.sample_time = value
+
+    @property
+    def cycle_starts(self) -> list[float]:
+        """The inner loop's cycle starts [s]."""
+        return list(self.inner.cycle_starts)
+
+    @cycle_starts.setter
+    def cycle_starts(self, value: list[float]) -> None:
+        self.inner.cycle_starts = value
+
+
 @dataclass
-class CurvatureLoop:
+class CurvatureLoop(_InnerLoop):
     """An inner temperature loop with an outer loop on the measured curvature extremes.
 
     The :class:`~controllers.Controller` protocol plus ``observe_curvature`` (the harness feeds
@@ -314,24 +339,6 @@ class CurvatureLoop:
     _ratio: list[float] = field(default_factory=lambda: [1.0, 1.0], repr=False)
     blend: float = 0.0
     _last_reading: float | None = None
-
-    @property
-    def sample_time(self) -> float:
-        """The inner loop's slot [s]."""
-        return float(self.inner.sample_time)
-
-    @sample_time.setter
-    def sample_time(self, value: float) -> None:
-        self.inner.sample_time = value
-
-    @property
-    def cycle_starts(self) -> list[float]:
-        """The inner loop's cycle starts [s]."""
-        return list(self.inner.cycle_starts)
-
-    @cycle_starts.setter
-    def cycle_starts(self, value: list[float]) -> None:
-        self.inner.cycle_starts = value
 
     def reset(self) -> None:
         """Start a new run: the inner loop from ambient, nothing learned, no frames."""
@@ -484,22 +491,13 @@ class CurvatureLoop:
         return duty
 
 
-class _Recorder:
+class _Recorder(_InnerLoop):
     """The inner loop with a do-nothing ``observe_curvature``: the harness records its frames."""
 
     def __init__(self, inner: Any, cold_shift: float = 0.0) -> None:
         self.inner = inner
         self.name = str(inner.name)
-        self.sample_time = float(inner.sample_time)
         self.cold_shift = cold_shift
-
-    @property
-    def cycle_starts(self) -> list[float]:
-        return list(self.inner.cycle_starts)
-
-    @cycle_starts.setter
-    def cycle_starts(self, value: list[float]) -> None:
-        self.inner.cycle_starts = value
 
     def reset(self) -> None:
         self.inner.reset()
@@ -551,8 +549,15 @@ def design_curvature_loop(
     profile_cycles: int = 6,
     max_shift_K: float = 10.0,
     blend_tau: float = 0.0,
-) -> CurvatureLoop:
-    """Design the curvature loop around an inner temperature loop, on the nominal model.
+    outer_only: bool = False,
+) -> CurvatureGait | CurvatureLoop:
+    """Design the curvature controller, on the nominal model.
+
+    By default (``inner="pi"``, ``outer_only`` False) this is the camera-run gait
+    (:func:`controllers.curvature_gait.design_curvature_gait`: the registry's ``curvature``),
+    whose schedule the camera corrects and which the thermometer's noise and bias do not reach;
+    with ``outer_only`` (or ``inner="cycle"``) the once-per-cycle outer loop
+    :class:`CurvatureLoop` around the inner temperature loop.
 
     Parameters
     ----------
@@ -581,10 +586,12 @@ def design_curvature_loop(
         Time constant [s] of the PI hold's camera blend (:class:`CurvatureLoopDesign`; 0, the
         default: the hold reads the thermometer alone and the hot aim follows the camera once
         per cycle; 6 s measured no better on the default set, docs/controllers.md).
+    outer_only : bool
+        The outer loop around the inner one (the design before the camera-run gait).
 
     Returns
     -------
-    CurvatureLoop
+    CurvatureGait or CurvatureLoop
 
     Raises
     ------
@@ -593,6 +600,8 @@ def design_curvature_loop(
     Infeasible
         From the inner loop's design.
     """
+    if inner == "pi" and not outer_only:
+        return design_curvature_gait(plant, spec=spec)
     if not 0.0 < gain <= 1.0:
         raise ValueError(f"gain must lie in (0, 1], got {gain!r}")
     if not hot_halfwidth > 0.0:
