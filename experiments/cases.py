@@ -41,6 +41,7 @@ __all__ = [
     "print_table",
     "run_case",
     "run_cases",
+    "true_overrides",
 ]
 
 DEFAULT_SCENE = "gait-default"
@@ -92,8 +93,22 @@ def design_controllers(scene: plant.Scene) -> dict[str, Controller]:
     return named_designs(scene, DEFAULT_CONTROLLERS)
 
 
-def _true_overrides(scene: plant.Scene, overrides: Mapping[str, Any]) -> dict[str, float]:
-    """Turn the case shorthands (h_scale, power_max_scale) into override keys."""
+def true_overrides(scene: plant.Scene, overrides: Mapping[str, Any]) -> dict[str, float]:
+    """Turn the case shorthands (h_scale, power_max_scale) into override keys.
+
+    Parameters
+    ----------
+    scene : Scene
+        The design scene (its h and ``power_max`` scale the shorthands).
+    overrides : mapping
+        :func:`plant.scene.override` keys and the shorthands ``h_scale``, ``power_max_scale``
+        [-].
+
+    Returns
+    -------
+    dict of str to float
+        Override keys only (``h_top``/``h_bottom`` [W/(m² K)], ``power_max`` [W], ...).
+    """
     out: dict[str, float] = {}
     env = scene.environment
     for key, value in overrides.items():
@@ -147,7 +162,7 @@ def run_case(
     result = simulate_closed_loop(
         scene,
         controller,
-        plant_overrides=_true_overrides(scene, overrides),
+        plant_overrides=true_overrides(scene, overrides),
         sensor=thermometer,
         curvature_sensor=camera,
         cycles=cycles + startup_cycles,

@@ -28,6 +28,7 @@ from .cases import (
     metrics,
     run_case,
     run_cases,
+    true_overrides,
 )
 
 __all__ = [
@@ -126,6 +127,8 @@ def design_report(
         Naming an unknown controller of ``names``.
     """
     scene = plant.load_scene(scene_source)
+    if plant_overrides:  # a bad key is an error now, not after the designs
+        plant.override(scene, true_overrides(scene, plant_overrides))
     if names is not None:
         chosen = check_controller_names(names)
         include_mpc = "mpc" in chosen
