@@ -17,7 +17,6 @@ the measured cooling curve.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,13 +25,14 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from plant import Plant, radius_mm
-from plant.export import to_statespace
 
 from .actuators import Heater
+from .cold_hold import ColdHoldPhase, ColdHoldPoint, cold_hold_point, hold_duty
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
 from .feedforward import Infeasible, power_limit, static_inverse
 from .goal import GaitSpec
+from .pi_loop import PIController, PIGains, PISpec, design_pi, discrete_gain_margin
 
 __all__ = [
     "PIController",
@@ -46,212 +46,6 @@ __all__ = [
     "fit_trough",
     "pi_gait_targets",
 ]
-
-
-@dataclass(frozen=True)
-class PISpec:
-    """Loop-shape targets for :func:`design_pi`.
-
-    Attributes
-    ----------
-    crossover : float
-        Gain-crossover frequency [rad/s].
-    phase_margin : float
-        [deg].
-    sample_time : float
-        Control slot [s].
-    """
-
-    crossover: float = 1.0
-    phase_margin: float = 60.0
-    sample_time: float = 0.5
-
-
-@dataclass(frozen=True)
-class PIGains:
-    """A discrete PI u = kp·e + Σ ki·Ts·e and its verified margins.
-
-    Attributes
-    ----------
-    kp : float
-        [W/K].
-    ki : float
-        [W/(K s)].
-    sample_time : float
-        [s].
-    gain_margin : float
-        [-] (inf if the phase never crosses −180° at 0 < ω ≤ π/Ts); see
-        :func:`discrete_gain_margin`.
-    phase_margin : float
-        [deg].
-    crossover : float
-        Measured gain-crossover frequency [rad/s].
-    """
-
-    kp: float
-    ki: float
-    sample_time: float
-    gain_margin: float
-    phase_margin: float
-    crossover: float
-
-
-def discrete_gain_margin(
-    response: Callable[[NDArray[np.complex128]], Any], sample_time: float, points: int = 4000
-) -> float:
-    """Gain margin [-] of a discrete loop from its phase crossovers at 0 < ω ≤ π/Ts.
-
-    ``control.stability_margins`` counts a phase crossing at ω = 0 for a type-1 discrete loop
-    (a PI on a sampled plant) and reports a near-zero margin; this looks only at ω > 0: the
-    loop's response L(e^{jωTs}) on a log-spaced grid of ``points`` frequencies from
-    1e-6·π/Ts to the Nyquist frequency π/Ts, each sign change of Im L with Re L < 0 refined by
-    a root search, plus the Nyquist frequency itself (where L is real).
-
-    Parameters
-    ----------
-    response : callable
-        L(z) for an array of complex z (a python-control discrete system is such a callable).
-    sample_time : float
-        Ts [s].
-    points : int
-        Frequency grid size [-].
-
-    Returns
-    -------
-    float
-        min over the crossovers of 1/abs(L) [-]; inf if the phase never reaches −180°.
-    """
-    nyquist = math.pi / sample_time
-
-    def loop(w: NDArray[np.float64]) -> NDArray[np.complex128]:
-        out = np.asarray(response(np.exp(1j * w * sample_time)), dtype=complex)
-        return out.reshape(w.shape)
-
-    def imag(w: float) -> float:
-        return float(loop(np.array([w]))[0].imag)
-
-    w = np.logspace(math.log10(nyquist) - 6.0, math.log10(nyquist), points)
-    val = loop(w)
-    gains = []
-    # the grid without its Nyquist end, where Im L = 0 up to rounding
-    im, re = val.imag[:-1], val.real[:-1]
-    for i in np.nonzero((np.sign(im[:-1]) != np.sign(im[1:])) & (re[:-1] + re[1:] < 0))[0]:
-        root = brentq(imag, w[i], w[i + 1], xtol=1e-12 * w[i + 1])
-        gains.append(abs(complex(loop(np.array([root]))[0])))
-    if val[-1].real < 0:
-        gains.append(abs(val[-1].real))
-    return 1.0 / max(gains) if gains else math.inf
-
-
-def design_pi(plant: Plant, spec: PISpec | None = None) -> PIGains:
-    """PI gains meeting a crossover and phase margin on the sampled thermal plant.
-
-    Parameters
-    ----------
-    plant : Plant
-        Nominal plant; the loop is power [W] → heater-plane temperature [K].
-    spec : PISpec
-
-    Returns
-    -------
-    PIGains
-
-    Raises
-    ------
-    ValueError
-        If the specification needs a negative gain (crossover beyond what a PI can reach with
-        that margin) or the verified margins miss the targets by more than 2°/5 %.
-    """
-    import control
-
-    spec = spec or PISpec()
-    ts = spec.sample_time
-    g = control.c2d(to_statespace(plant, outputs=["T_heater"]), ts, "zoh")
-    w = spec.crossover
-    z = np.exp(1j * w * ts)
-    g_w = complex(np.squeeze(g(z)))
-    # C(z) = kp + ki·Ts·z/(z − 1) must equal e^{j(φm − π)} / G at the crossover
-    target = np.exp(1j * (math.radians(spec.phase_margin) - math.pi)) / g_w
-    integ = ts * z / (z - 1)
-    # target = kp + ki·integ, with kp, ki real: two real equations
-    m = np.array([[1.0, integ.real], [0.0, integ.imag]])
-    kp, ki = np.linalg.solve(m, np.array([target.real, target.imag]))
-    if not (kp > 0 and ki > 0):
-        raise ValueError(
-            f"crossover {w:g} rad/s with {spec.phase_margin:g}° margin needs kp={kp:.3g}, "
-            f"ki={ki:.3g}; choose a lower crossover or margin"
-        )
-    c = control.tf([kp + ki * ts, -kp], [1.0, -1.0], ts)
-    _, pm, _, _, wgc, _ = control.stability_margins(c * g)
-    # python-control's gain margin sees the integrator's phase at ω = 0; ours does not
-    gm = discrete_gain_margin(c * g, ts)
-    if abs(float(pm) - spec.phase_margin) > 2.0 or abs(float(wgc) / w - 1.0) > 0.05:
-        raise ValueError(
-            f"verified margins (pm {float(pm):.1f}°, crossover {float(wgc):.3g} rad/s) miss the "
-            f"specification ({spec.phase_margin:g}°, {w:g} rad/s)"
-        )
-    return PIGains(float(kp), float(ki), ts, gm, float(pm), float(wgc))
-
-
-@dataclass
-class PIController:
-    """Discrete PI with back-calculation anti-windup and setpoint weighting.
-
-    u = u_ff + kp·(β·r − y) + I,  clipped to [u_min, u_max];
-    I ← I + ki·Ts·(r − y) + (Ts / T_t)·(u − v), where v is the unclipped output.
-
-    Attributes
-    ----------
-    gains : PIGains
-    u_min, u_max : float
-        Actuator limits [W].
-    setpoint_weight : float
-        β ∈ [0, 1]: 1 is a plain PI, smaller values cut the overshoot after set-point steps.
-    tracking_time : float or None
-        T_t [s]; default kp/ki (the integral time).
-    """
-
-    gains: PIGains
-    u_min: float
-    u_max: float
-    setpoint_weight: float = 0.5
-    tracking_time: float | None = None
-    integral: float = 0.0
-
-    def reset(self, integral: float = 0.0) -> None:
-        """Set the integrator state [W].
-
-        Parameters
-        ----------
-        integral : float
-            Integrator state [W].
-        """
-        self.integral = integral
-
-    def update(self, reference: float, measurement: float, feedforward: float = 0.0) -> float:
-        """One sample: the saturated actuator command [W].
-
-        Parameters
-        ----------
-        reference : float
-            Setpoint [°C].
-        measurement : float
-            Reading [°C].
-        feedforward : float
-            Feedforward power [W].
-
-        Returns
-        -------
-        float
-            The command [W], clipped to [u_min, u_max].
-        """
-        g = self.gains
-        error = reference - measurement
-        v = feedforward + g.kp * (self.setpoint_weight * reference - measurement) + self.integral
-        u = min(self.u_max, max(self.u_min, v))
-        t_t = self.tracking_time or g.kp / g.ki
-        self.integral += g.ki * g.sample_time * error + g.sample_time / t_t * (u - v)
-        return u
 
 
 @dataclass(frozen=True)
@@ -281,6 +75,7 @@ class PIGaitTargets:
     T_trough: float
     trough_sensitivity: float
     heat_time: float
+    cold: ColdHoldPoint | None = None
 
 
 @dataclass
@@ -352,6 +147,12 @@ class PIGait:
     profile_gain: float = 0.2
     secant_step: float = 0.25
     excursion_from: int = 2
+    cold_hold: float = 0.0
+    shape_gain: float = 0.2
+    hold_readings: bool = True
+    _phase: ColdHoldPhase = field(default_factory=ColdHoldPhase, repr=False)
+    _shape: dict[int, float] = field(default_factory=dict, repr=False)
+    _shape_cycles: int = field(default=0, repr=False)
     _end: float | None = field(default=None, repr=False)
     _averaged: int = field(default=0, repr=False)
     _retargeted: bool = False
@@ -412,6 +213,8 @@ class PIGait:
         self._profile, self._profile_cycles = None, 0
         self._hold_powers, self._heating_done = [], False
         self._averaged = 0
+        self._phase = ColdHoldPhase()
+        self._shape, self._shape_cycles = {}, 0
 
     def _update_profile(self) -> None:
         """Fold the ended cycle's hold powers into the per-slot running mean [W]."""
@@ -446,7 +249,9 @@ class PIGait:
         self._update_profile()
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
         trough = self.cooling.trough()
-        if k >= 2 and trough is not None:
+        if self.cold_hold > 0:
+            self._cold_cycle_end(t, k)
+        elif k >= 2 and trough is not None:
             self.trough_error = (t, trough - self.targets.T_trough)
             error = trough - (self.targets.T_trough + self.shift_cold)
             last = self.history[-1] if self.history else None
@@ -491,8 +296,12 @@ class PIGait:
         if self.cycle_starts:
             # the heating may have ended later than planned (the excursion compensation)
             heat_end = max(self.cycle_starts[-1] + self.heat_time, self._end or -math.inf)
-            if t >= heat_end + slot:
+            if t >= heat_end + slot and self._phase.start is None:
                 self.cooling.record(self.estimator, measurement, slot)
+            if t >= heat_end + slot and self.cold_hold > 0:
+                j = round((t - self.cycle_starts[-1]) / slot)
+                if self.hold_readings or self._phase.start is None:
+                    self._phase.record(self.model, self.estimator.x[:-1], measurement, j)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
             self._new_cycle(t)
         start = self.cycle_starts[-1]
@@ -506,10 +315,12 @@ class PIGait:
         elif not self._heating_done and t < heat_end + 2 * slot:
             duty, reference = self._hold_duty(t, reading)
         else:
-            duty = 0.0
+            duty = self._cold_duty(t) if self.cold_hold > 0 else 0.0
             self._heating_done = True
         duty = self.heater.quantise(duty)
         segments = self.heater.segments(duty, slot)
+        if self.cold_hold > 0:
+            self._phase.advance(self.model, segments)
         m = self.model
         if reference is not None:
             zero = np.zeros_like(self._excursion)
@@ -518,6 +329,56 @@ class PIGait:
             self._excursion = m.advance(self._excursion, slot, 0.0)
         self.estimator.predict(segments)
         return duty
+
+    def _cold_slope(self) -> float:
+        """The strip's cooling rate relative to the design [-] (the cooling fits' average)."""
+        return float(np.clip(self.cooling.slope or 1.0, 0.5, 1.5))
+
+    def _cold_duty(self, t: float) -> float:
+        """Duty [-] of a slot after heating: off until the aim is crossed, then the cold hold."""
+        cold, phase, slot = self.targets.cold, self._phase, self.sample_time
+        level = phase.level(self._cold_slope(), self._shape)
+        if cold is None or level is None or phase.state is None:
+            return 0.0
+        a, beta = level
+        j = round((t - self.cycle_starts[-1]) / slot) + 1  # the reading the slot ends at
+        aim = (cold.T_cold + self.shift_cold - a - self._shape.get(j, 0.0)) / beta
+        m = self.model
+        if phase.start is None:
+            now = float(m.heater_temperature(phase.state, 0.0)[0])
+            off = float(m.heater_temperature(m.advance(phase.state, slot, 0.0), 0.0)[0])
+            if off > aim:
+                return 0.0
+            phase.start = t + slot * min(1.0, max(0.0, (now - aim) / max(now - off, 1e-9)))
+        return hold_duty(m, self.heater, phase.state, slot, aim)
+
+    def _cold_cycle_end(self, t: float, k: int) -> None:
+        """Correct the heat time from the ended cycle's cold hold (its length against the aim)."""
+        phase, cold = self._phase, self.targets.cold
+        level = phase.level(self._cold_slope(), self._shape)
+        self._phase = ColdHoldPhase()
+        if cold is None or level is None or phase.state is None or k < 2:
+            return
+        self._shape_cycles += 1
+        w = max(self.shape_gain, 1.0 / self._shape_cycles)
+        for j, r in phase.residuals(level).items():
+            self._shape[j] = self._shape.get(j, r) + w * (r - self._shape.get(j, r))
+        a, beta = level
+        end = a + beta * float(self.model.heater_temperature(phase.state, 0.0)[0])
+        self.trough_error = (t, end - self.targets.T_trough)
+        before = self.heat_time
+        if phase.start is None:
+            # the aim was not reached: a full step from the trough, plus the hold's length
+            step = -(end - cold.T_cold - self.shift_cold) / self.sensitivity - self.cold_hold
+            self._averaged = 0
+        else:
+            gain = self._trough_step_gain(k, False)
+            step = gain * (t - phase.start - self.cold_hold)
+        limit = self.period - 2 * self.sample_time
+        self.heat_time = float(min(limit, max(2 * self.sample_time, before + step)))
+        self.history.append(
+            {"t": t, "trough": end, "heat_time_before": before, "heat_time": self.heat_time}
+        )
 
     def _boost_duty(self, reading: float) -> float:
         """Full power until the model says the boost threshold is crossed within the slot [-]."""
@@ -550,7 +411,8 @@ class PIGait:
         j = round((t - start) / slot)
         self._hold_powers.append((j, power))
         duty = self.heater.quantise(power / self.power_max)
-        if self._profile is None or len(self.cycle_starts) <= self.excursion_from:
+        late = len(self.cycle_starts) <= self.excursion_from
+        if self._profile is None or late or self.cold_hold > 0:
             duty *= min(1.0, max(0.0, (heat_end - t) / slot))
             self._heating_done = t + slot >= heat_end
             return duty, None
@@ -640,6 +502,7 @@ def pi_gait_targets(
     goal: GaitSpec,
     radii: tuple[float, float],
     boost_fraction: float = 0.95,
+    cold_hold: float = 0.0,
 ) -> PIGaitTargets:
     """The nominal orbit of the PI gait whose extremes sit on ``radii`` (small, large) [mm].
 
@@ -690,13 +553,19 @@ def pi_gait_targets(
     delta = 1e-3
     earlier = float(model.outputs(model.advance(x_hot, t_cool - delta, 0.0), 0.0).T_heater[0])
     x_trough = model.advance(x_hot, t_cool, 0.0)
+    sensitivity = (earlier - t_trough) / delta
+    cold = None
+    if cold_hold > 0:
+        cold = cold_hold_point(model, goal.heater(), slot, r_hi, x_hot)
+        t_trough, t_cool = cold.T_cold, cold.cool_time + cold_hold
     return PIGaitTargets(
         T_hot=t_hot,
         power_hot=power_hot,
         T_boost=_boost_threshold(model, x_trough, power_hot, power_max, boost_fraction),
         T_trough=t_trough,
-        trough_sensitivity=(earlier - t_trough) / delta,
+        trough_sensitivity=sensitivity,
         heat_time=period - t_cool,
+        cold=cold,
     )
 
 
@@ -709,6 +578,7 @@ def design_pi_gait(
     margin: tuple[float, float] = (0.01, 0.015),
     boost_fraction: float = 0.95,
     estimator: EstimatorSettings | None = None,
+    cold_hold: float = 0.0,
     **goal: Any,
 ) -> PIGait:
     """Design the PI gait on the nominal plant.
@@ -769,7 +639,7 @@ def design_pi_gait(
     base = loop or PISpec(crossover=0.3)
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
     radii = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
-    targets = pi_gait_targets(model, resolved, radii, boost_fraction)
+    targets = pi_gait_targets(model, resolved, radii, boost_fraction, cold_hold)
     settings = estimator or EstimatorSettings()
     return PIGait(
         pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),
@@ -780,4 +650,5 @@ def design_pi_gait(
         power_max=power_max,
         heater=resolved.heater(),
         sample_time=slot,
+        cold_hold=cold_hold,
     )
