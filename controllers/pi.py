@@ -27,7 +27,7 @@ from scipy.optimize import brentq
 from plant import Plant, radius_mm
 
 from .actuators import Heater
-from .cold_hold import ColdHoldPhase, ColdHoldPoint, cold_hold_point, hold_duty
+from .cold_hold import ColdHoldFilter, ColdHoldModel, ColdHoldPhase, ColdHoldRegression, ColdHoldPoint, cold_hold_point, hold_duty
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
 from .feedforward import Infeasible, power_limit, static_inverse
@@ -150,6 +150,13 @@ class PIGait:
     cold_hold: float = 0.0
     shape_gain: float = 0.2
     hold_readings: bool = True
+    cold_slope: float | None = None
+    hold_line: bool = False
+    _line: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2), repr=False)
+    _hold_slot: int = field(default=0, repr=False)
+    cold_filter: ColdHoldFilter | None = None
+    cold_model: ColdHoldModel | None = None
+    cold_regression: ColdHoldRegression | None = None
     _phase: ColdHoldPhase = field(default_factory=ColdHoldPhase, repr=False)
     _shape: dict[int, float] = field(default_factory=dict, repr=False)
     _shape_cycles: int = field(default=0, repr=False)
@@ -215,6 +222,13 @@ class PIGait:
         self._averaged = 0
         self._phase = ColdHoldPhase()
         self._shape, self._shape_cycles = {}, 0
+        self._line = np.zeros(2)
+        if self.cold_filter is not None:
+            self.cold_filter.reset()
+        if self.cold_model is not None:
+            self.cold_model.reset()
+        if self.cold_regression is not None:
+            self.cold_regression.reset()
 
     def _update_profile(self) -> None:
         """Fold the ended cycle's hold powers into the per-slot running mean [W]."""
@@ -293,6 +307,15 @@ class PIGait:
         """
         self.estimator.correct(measurement)
         slot = self.sample_time
+        if self.cold_model is not None and self.cycle_starts:
+            index = (t - self.cycle_starts[-1] - self.period) / slot
+            self.cold_model.observe(measurement, index)
+        if self.cold_regression is not None:
+            self.cold_regression.observe(measurement)
+        if self.cold_filter is not None:
+            innovation = self.cold_filter.filter.correct(measurement)
+            if self.cold_filter.start is not None and innovation is not None:
+                self.cold_filter.innovations.append(innovation)
         if self.cycle_starts:
             # the heating may have ended later than planned (the excursion compensation)
             heat_end = max(self.cycle_starts[-1] + self.heat_time, self._end or -math.inf)
@@ -300,8 +323,9 @@ class PIGait:
                 self.cooling.record(self.estimator, measurement, slot)
             if t >= heat_end + slot and self.cold_hold > 0:
                 j = round((t - self.cycle_starts[-1]) / slot)
-                if self.hold_readings or self._phase.start is None:
-                    self._phase.record(self.model, self.estimator.x[:-1], measurement, j)
+                if not self.hold_readings and self._phase.start is not None:
+                    self._phase.used = self._phase.used or len(self._phase.readings)
+                self._phase.record(self.model, self.estimator.x[:-1], measurement, j)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
             self._new_cycle(t)
         start = self.cycle_starts[-1]
@@ -321,6 +345,12 @@ class PIGait:
         segments = self.heater.segments(duty, slot)
         if self.cold_hold > 0:
             self._phase.advance(self.model, segments)
+        if self.cold_filter is not None:
+            self.cold_filter.filter.predict(segments)
+        if self.cold_model is not None:
+            self.cold_model.filter.predict(segments)
+        if self.cold_regression is not None:
+            self.cold_regression.predict(segments)
         m = self.model
         if reference is not None:
             zero = np.zeros_like(self._excursion)
@@ -332,17 +362,33 @@ class PIGait:
 
     def _cold_slope(self) -> float:
         """The strip's cooling rate relative to the design [-] (the cooling fits' average)."""
+        if self.cold_slope is not None:
+            return self.cold_slope
         return float(np.clip(self.cooling.slope or 1.0, 0.5, 1.5))
 
     def _cold_duty(self, t: float) -> float:
         """Duty [-] of a slot after heating: off until the aim is crossed, then the cold hold."""
         cold, phase, slot = self.targets.cold, self._phase, self.sample_time
+        if self.cold_regression is not None and cold is not None:
+            aim_T = cold.T_cold + self.shift_cold
+            return self.cold_regression.duty(self.heater, t, slot, aim_T)
+        if self.cold_model is not None and cold is not None:
+            index = (t + slot - self.cycle_starts[-1] - self.period) / slot
+            aim_T = cold.T_cold + self.shift_cold
+            return self.cold_model.duty(self.heater, t, slot, aim_T, index)
+        if self.cold_filter is not None and cold is not None:
+            aim_T = cold.T_cold + self.shift_cold
+            return self.cold_filter.duty(self.heater, t, slot, aim_T)
         level = phase.level(self._cold_slope(), self._shape)
         if cold is None or level is None or phase.state is None:
             return 0.0
         a, beta = level
         j = round((t - self.cycle_starts[-1]) / slot) + 1  # the reading the slot ends at
-        aim = (cold.T_cold + self.shift_cold - a - self._shape.get(j, 0.0)) / beta
+        if self.hold_line:
+            i = 1 if phase.start is None else j - self._hold_slot
+            aim = (cold.T_cold + self.shift_cold - a - self._line[0] - self._line[1] * i) / beta
+        else:
+            aim = (cold.T_cold + self.shift_cold - a - self._shape.get(j, 0.0)) / beta
         m = self.model
         if phase.start is None:
             now = float(m.heater_temperature(phase.state, 0.0)[0])
@@ -350,18 +396,52 @@ class PIGait:
             if off > aim:
                 return 0.0
             phase.start = t + slot * min(1.0, max(0.0, (now - aim) / max(now - off, 1e-9)))
+            self._hold_slot = j - 1
         return hold_duty(m, self.heater, phase.state, slot, aim)
 
     def _cold_cycle_end(self, t: float, k: int) -> None:
         """Correct the heat time from the ended cycle's cold hold (its length against the aim)."""
         phase, cold = self._phase, self.targets.cold
-        level = phase.level(self._cold_slope(), self._shape)
+        if self.cold_regression is not None:
+            cr = self.cold_regression
+            blind = cr.fits == 0  # this cycle's hold was planned on the bare model
+            phase.start = cr.end_cycle(k >= 2)
+            if blind:
+                k = 0
+            if phase.start is not None:
+                level = (cr.filter.T_heater + cr.correction(), 0.0)
+            else:
+                level = phase.level(self._cold_slope(), {})
+        elif self.cold_model is not None:
+            cm = self.cold_model
+            phase.start = cm.end_cycle(k >= 2)
+            if phase.start is not None:
+                level = (cm.filter.T_heater + cm.correction(0.0), 0.0)
+            else:
+                level = phase.level(self._cold_slope(), {})
+        elif self.cold_filter is not None:
+            f = self.cold_filter
+            phase.start = f.end_cycle(k >= 2)
+            if phase.start is not None:
+                level = (f.filter.T_heater + f.bias, 0.0)  # the trough: A + 0·m
+            else:
+                level = phase.level(self._cold_slope(), {})
+        else:
+            level = phase.level(self._cold_slope(), self._shape)
         self._phase = ColdHoldPhase()
         if cold is None or level is None or phase.state is None or k < 2:
             return
         self._shape_cycles += 1
         w = max(self.shape_gain, 1.0 / self._shape_cycles)
-        for j, r in phase.residuals(level).items():
+        res = phase.residuals(level)
+        if self.hold_line and phase.start is not None:
+            hold = {j - self._hold_slot: r for j, r in res.items() if j > self._hold_slot}
+            res = {j: r for j, r in res.items() if j <= self._hold_slot}
+            if len(hold) >= 2:
+                i = np.array(list(hold), dtype=float)
+                line = np.polyfit(i, np.array(list(hold.values())), 1)[::-1]
+                self._line = self._line + w * (line - self._line)
+        for j, r in res.items():
             self._shape[j] = self._shape.get(j, r) + w * (r - self._shape.get(j, r))
         a, beta = level
         end = a + beta * float(self.model.heater_temperature(phase.state, 0.0)[0])
