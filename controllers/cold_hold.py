@@ -1,20 +1,21 @@
 """The cold hold of the PI gait: the trough regulated within the cycle instead of predicted.
 
-With a cold hold of ``aim`` seconds the gait cools with the heater off until the heater-plane
-temperature reaches the cold aim, then holds it until the period ends.  On ``gait-default`` the
-cold edge's radius is set by the heater-plane temperature at the hold (the LCE follows the heater
-plane within a slot: from any cooling state above the aim, a model hold that brings the
-heater-plane temperature to the aim at every slot end peaks at the same radius to 0.02 mm), so a
-strip that cools faster than the design just holds longer and one that cools slower holds
-shorter.
+With a cold hold of ``cold_hold`` seconds the gait cools with the heater off until the
+heater-plane temperature reaches the cold aim, then holds it there until the period ends.  The
+cold edge's radius is set by the heater-plane temperature at the hold (on ``gait-default`` the
+LCE follows the heater plane within a slot: from any cooling state above the aim, a model hold
+that brings the heater plane to the aim at every slot end peaks at the same radius, to
+0.02 mm), so a strip that cools faster than the design holds longer and one that cools slower
+holds shorter, and the start-up needs no full-gain correction from one noisy trough.
 
-The hold is a one-slot deadbeat on the design model: the model state is the open-loop curve of
-the phase (from the filter's state when cooling began, advanced with the power applied), and the
-readings of the phase — cooling and hold alike — give the strip's temperature as that curve
-shifted by a fitted offset (the fixed-slope fit of :func:`~controllers.estimator.fit_cooling`,
-slope from :class:`~controllers.estimator.CoolingLog`), so every hold slot uses every reading of
-the phase so far.  :func:`cold_hold_point` designs the aim, :func:`hold_duty` is the per-slot
-law, :class:`ColdHoldPhase` keeps one cycle's readings.
+The hold temperature must still be known to about ±0.1 K from readings with 0.3 K noise.
+:class:`ColdHoldRegression` runs the design model open loop on exactly the power applied (so it
+carries the state that the hot hold's reaction to noise left, without taking noise from the
+readings) and regresses the readings' output error on three terms — an offset, the slow mode
+(an input-gain error) and the slow mode's sensitivity to its rate (a cooling-rate error) — over
+every reading of every cycle after the first, so about fifty readings a cycle set the
+correction at the cold level.  :func:`cold_hold_point` designs the aim, :func:`hold_duty` is the
+one-slot deadbeat on the model, :func:`slow_sensitivity` the sensitivity's exact step.
 """
 
 from __future__ import annotations
@@ -30,9 +31,14 @@ from plant import radius_mm
 
 from .actuators import Heater
 from .design_model import ModalModel
-from .estimator import ModalKalmanFilter
 
-__all__ = ["ColdHoldFilter", "ColdHoldModel", "ColdHoldPhase", "ColdHoldRegression", "slow_sensitivity", "soft_threshold", "ColdHoldPoint", "cold_hold_point", "hold_duty"]
+__all__ = [
+    "ColdHoldPoint",
+    "ColdHoldRegression",
+    "cold_hold_point",
+    "hold_duty",
+    "slow_sensitivity",
+]
 
 
 @dataclass(frozen=True)
@@ -136,345 +142,6 @@ def hold_duty(
     return float(brentq(end, 0.0, 1.0, xtol=1e-6))
 
 
-@dataclass
-class ColdHoldPhase:
-    """One cycle's cooling and cold hold: the model curve and the readings beside it.
-
-    Attributes
-    ----------
-    state : ndarray or None
-        Model state at the current slot start (``None`` before cooling began).
-    readings : list of (float, float)
-        (reading [°C], model heater-plane temperature [°C]) of the phase's slots.
-    start : float or None
-        Time at which the hold began [s] (the crossing of the aim, interpolated in its slot).
-    trough : float or None
-        The strip's heater-plane temperature at the end of the phase [°C] (set by
-        :meth:`finish`).
-    """
-
-    state: NDArray[np.float64] | None = None
-    readings: list[tuple[float, float]] = field(default_factory=list)
-    slots: list[int] = field(default_factory=list)
-    start: float | None = None
-    trough: float | None = None
-    used: int | None = None
-
-    def record(
-        self, model: ModalModel, x_filter: NDArray[np.float64], reading: float | None, slot: int
-    ) -> None:
-        """Add the reading at a slot start (``None``: lost); the first call starts the curve.
-
-        Parameters
-        ----------
-        model : ModalModel
-            The design model.
-        x_filter : ndarray
-            The filter's modal state (taken when the curve starts).
-        reading : float or None
-            Heater-plane reading [°C].
-        slot : int
-            Index of the slot in its cycle [-].
-        """
-        if self.state is None:
-            self.state = np.array(x_filter, dtype=float)
-        if reading is not None and math.isfinite(reading):
-            curve = float(model.heater_temperature(self.state, 0.0)[0])
-            self.readings.append((float(reading), curve))
-            self.slots.append(slot)
-
-    def level(self, slope: float, profile: dict[int, float]) -> tuple[float, float] | None:
-        """(A [°C], β [-]) of the strip's temperature A + β·m on the model curve m, or ``None``.
-
-        β is the strip's cooling rate relative to the design (held fixed); A is the mean of
-        the phase's readings less β times their model temperature.
-
-        Parameters
-        ----------
-        slope : float
-            β [-].
-        profile : dict of int to float
-            The readings' mean residual per slot of the cycle over the past cycles [K]
-            (the model's shape error on this strip), taken off each reading.
-
-        Returns
-        -------
-        (float, float) or None
-            ``None`` with fewer than three readings.
-        """
-        n = len(self.readings) if self.used is None else self.used
-        if n < 3:
-            return None
-        pairs = zip(self.readings[:n], self.slots[:n], strict=True)
-        y = np.array([r[0] - profile.get(j, 0.0) for r, j in pairs])
-        m = np.array([r[1] for r in self.readings[:n]])
-        return float(np.mean(y - slope * m)), slope
-
-    def residuals(self, level: tuple[float, float]) -> dict[int, float]:
-        """Each reading less the fitted level A + β·m, by slot of the cycle [K].
-
-        Parameters
-        ----------
-        level : (float, float)
-            (A [°C], β [-]) of :meth:`level`.
-
-        Returns
-        -------
-        dict of int to float
-        """
-        a, beta = level
-        return {j: y - a - beta * m for (y, m), j in zip(self.readings, self.slots, strict=True)}
-
-    def advance(self, model: ModalModel, segments: list[tuple[float, float]]) -> None:
-        """Advance the model curve over the slot's applied (duration [s], power [W]) segments.
-
-        Parameters
-        ----------
-        model : ModalModel
-            The design model.
-        segments : list of (float, float)
-            The slot's power pieces.
-        """
-        if self.state is not None:
-            self.state = model.run(self.state, segments)
-
-
-@dataclass
-class ColdHoldFilter:
-    """The cold hold on a low-gain filter: the strip's state from the power applied.
-
-    The filter (small ``model_error``) is driven by the power actually applied, so a hold slot's
-    prediction carries the state that the hot hold's reaction to noise left, without taking that
-    noise from the readings; what it does not know — the strip's shape error at the cold level —
-    is the mean innovation of the hold readings, a running mean over the cycles (weight
-    max(``bias_gain``, 1/n)).
-
-    Attributes
-    ----------
-    filter : ModalKalmanFilter
-        The low-gain filter.
-    bias_gain : float
-        Floor of a cycle's weight in the running mean [-].
-    bias : float
-        Mean innovation of the hold readings over the past cycles [K].
-    cycles : int
-        Cycles in that mean.
-    start : float or None
-        When this cycle's hold began [s].
-    innovations : list of float
-        This cycle's hold innovations [K].
-    """
-
-    filter: ModalKalmanFilter
-    bias_gain: float = 0.2
-    bias: float = 0.0
-    cycles: int = 0
-    start: float | None = None
-    innovations: list[float] = field(default_factory=list)
-
-    def reset(self) -> None:
-        """A new run from ambient."""
-        self.filter.reset()
-        self.bias, self.cycles, self.start, self.innovations = 0.0, 0, None, []
-
-    def duty(self, heater: Heater, t: float, slot: float, aim: float) -> float:
-        """Duty [-] of a slot after heating: off until the aim [°C] is crossed, then the hold.
-
-        Parameters
-        ----------
-        heater : Heater
-            The PWM heater.
-        t : float
-            Slot start [s].
-        slot : float
-            Slot length [s].
-        aim : float
-            Heater-plane temperature to hold [°C].
-
-        Returns
-        -------
-        float
-            The duty [-].
-        """
-        f = self.filter
-        model = f.model
-        target = aim - f.offset - self.bias  # on the model's scale
-        x = f.x[:-1]
-        if self.start is None:
-            now = float(model.heater_temperature(x, 0.0)[0])
-            off = float(model.heater_temperature(model.advance(x, slot, 0.0), 0.0)[0])
-            if off > target:
-                return 0.0
-            self.start = t + slot * min(1.0, max(0.0, (now - target) / max(now - off, 1e-9)))
-        return hold_duty(model, heater, x, slot, target)
-
-    def end_cycle(self, learn: bool) -> float | None:
-        """Fold the cycle's hold innovations into the bias; return when the hold began [s].
-
-        Parameters
-        ----------
-        learn : bool
-            Whether the cycle counts (the first, from ambient, does not).
-
-        Returns
-        -------
-        float or None
-            The hold's start [s] (``None``: the aim was not reached).
-        """
-        if learn and self.innovations:
-            self.cycles += 1
-            w = max(self.bias_gain, 1.0 / self.cycles)
-            self.bias += w * (float(np.mean(self.innovations)) - self.bias)
-        start, self.start, self.innovations = self.start, None, []
-        return start
-
-
-def soft_threshold(value: float, width: float) -> float:
-    """``value`` moved towards 0 by ``width`` (0 inside ±width) [same unit as ``value``].
-
-    Parameters
-    ----------
-    value : float
-    width : float
-
-    Returns
-    -------
-    float
-    """
-    return math.copysign(max(abs(value) - width, 0.0), value)
-
-
-@dataclass
-class ColdHoldModel:
-    """The cold hold on the design model run open loop, plus a significant learnt residual.
-
-    The model, driven by exactly the power applied, knows the state the hot hold's reaction to
-    noise left; on the design strip it is exact and nothing need be learnt.  What a mismatched
-    strip does differently at the cold level is the residual of the hold readings (reading less
-    the open-loop prediction), fitted over the cycles as a line in the slot index counted from the
-    period end (weighted least squares, each cycle's weight scaled by 1 − ``forget``); each
-    coefficient is applied only by how far it exceeds ``z`` standard errors of the sensor noise.
-
-    Attributes
-    ----------
-    filter : ModalKalmanFilter
-        Used open loop (only its prediction): the model state and the heater-plane temperature.
-    noise : float
-        Sensor noise assumed [K RMS].
-    z : float
-        Significance threshold [standard errors].
-    forget : float
-        Per-cycle forgetting of the past cycles' readings [-].
-    start : float or None
-        When this cycle's hold began [s].
-    residuals : list of (float, float)
-        This cycle's (slot index from the period end [-], residual [K]).
-    """
-
-    filter: ModalKalmanFilter
-    noise: float = 0.3
-    z: float = 2.0
-    forget: float = 0.1
-    start: float | None = None
-    residuals: list[tuple[float, float]] = field(default_factory=list)
-    _gram: NDArray[np.float64] = field(default_factory=lambda: np.zeros((2, 2)), repr=False)
-    _moment: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2), repr=False)
-    line: tuple[float, float] = (0.0, 0.0)
-
-    def reset(self) -> None:
-        """A new run from ambient."""
-        self.filter.reset()
-        self.start, self.residuals, self.line = None, [], (0.0, 0.0)
-        self._gram, self._moment = np.zeros((2, 2)), np.zeros(2)
-
-    def observe(self, reading: float | None, index: float) -> None:
-        """Keep a hold reading's residual [K] at slot ``index`` from the period end [-].
-
-        Parameters
-        ----------
-        reading : float or None
-            Heater-plane reading [°C].
-        index : float
-            Slot index counted from the period end (0 at the end, negative before) [-].
-        """
-        if reading is not None and math.isfinite(reading) and self.start is not None:
-            self.residuals.append((index, float(reading) - self.filter.T_heater))
-
-    def correction(self, index: float) -> float:
-        """The learnt residual at slot ``index`` from the period end [K]."""
-        return self.line[0] + self.line[1] * index
-
-    def duty(self, heater: Heater, t: float, slot: float, aim: float, index: float) -> float:
-        """Duty [-] of a slot after heating: off until the aim [°C] is crossed, then the hold.
-
-        Parameters
-        ----------
-        heater : Heater
-            The PWM heater.
-        t : float
-            Slot start [s].
-        slot : float
-            Slot length [s].
-        aim : float
-            Heater-plane temperature to hold [°C].
-        index : float
-            The slot end's index from the period end [-].
-
-        Returns
-        -------
-        float
-            The duty [-].
-        """
-        f = self.filter
-        model = f.model
-        target = aim - f.offset - self.correction(index)
-        x = f.x[:-1]
-        if self.start is None:
-            now = float(model.heater_temperature(x, 0.0)[0])
-            off = float(model.heater_temperature(model.advance(x, slot, 0.0), 0.0)[0])
-            if off > target:
-                return 0.0
-            self.start = t + slot * min(1.0, max(0.0, (now - target) / max(now - off, 1e-9)))
-        return hold_duty(model, heater, x, slot, target)
-
-    def end_cycle(self, learn: bool) -> float | None:
-        """Fold the cycle's hold residuals into the fit; return when the hold began [s].
-
-        Parameters
-        ----------
-        learn : bool
-            Whether the cycle counts (the first, from ambient, does not).
-
-        Returns
-        -------
-        float or None
-            The hold's start [s] (``None``: the aim was not reached).
-        """
-        if learn and self.residuals:
-            i = np.array([r[0] for r in self.residuals])
-            e = np.array([r[1] for r in self.residuals])
-            design = np.column_stack([np.ones_like(i), i])
-            self._gram = (1.0 - self.forget) * self._gram + design.T @ design
-            self._moment = (1.0 - self.forget) * self._moment + design.T @ e
-            self.line = self._fitted()
-        start, self.start, self.residuals = self.start, None, []
-        return start
-
-    def _fitted(self) -> tuple[float, float]:
-        """The thresholded (level [K], slope [K per slot]) of the weighted fit."""
-        if np.linalg.matrix_rank(self._gram) < 2:
-            level = self._moment[0] / max(self._gram[0, 0], 1e-12)
-            se = self.noise / math.sqrt(max(self._gram[0, 0], 1e-12))
-            return soft_threshold(float(level), self.z * se), 0.0
-        cov = np.linalg.inv(self._gram)
-        coef = cov @ self._moment
-        se = self.noise * np.sqrt(np.diag(cov))
-        return (
-            soft_threshold(float(coef[0]), self.z * float(se[0])),
-            soft_threshold(float(coef[1]), self.z * float(se[1])),
-        )
-
-
 def slow_sensitivity(
     x0: float, s0: float, rate: float, gain: float, duration: float, power: float
 ) -> tuple[float, float]:
@@ -509,126 +176,100 @@ def slow_sensitivity(
 
 @dataclass
 class ColdHoldRegression:
-    """The cold hold on the design model run open loop, its error regressed on every reading.
+    """The cold hold on the design model run open loop, its output error regressed.
 
-    The open-loop model, driven by exactly the power applied, carries the state the hot hold's
-    reaction to noise left.  A mismatched strip (another h, ambient or heater power) differs
-    from it by an output error that is, to first order, an offset, the slow mode scaled (its
-    input gain) and the slow mode's sensitivity to its rate; every reading of every cycle but
-    the first is regressed on those three (least squares, each past cycle's weight scaled by
-    1 − ``forget``), so about fifty readings a cycle, not the few of one cooling phase, set the
-    correction at the cold level.
+    The model state advances on exactly the power applied; each reading's output error (reading
+    less the model's heater-plane temperature) is kept with its regressors [1, slow mode, the
+    slow mode's derivative by its rate] and, at each cycle's end (all but the first, from
+    ambient), added to a least-squares fit in which every past cycle's weight is scaled by
+    1 − ``forget``.  The hold slots aim the model at the cold aim less the fitted error at the
+    slot's end (:func:`hold_duty`, the error evaluated under the chosen duty and the duty solved
+    again).  Off until the model, so corrected, would end a slot below the aim.
 
     Attributes
     ----------
-    filter : ModalKalmanFilter
-        Used open loop (only its prediction): the model state and the heater-plane temperature.
+    model : ModalModel
+        The design model.
     forget : float
-        Per-cycle forgetting of the past cycles' readings [-].
+        Per-cycle forgetting of the past cycles' readings in the fit [-].
+    state : ndarray
+        Model state (rise above ambient) at the current slot start.
+    last_power : float
+        Power of the last segment applied [W] (the sensor's feedthrough).
+    sensitivity : float
+        The slow mode's derivative by its rate at the current slot start [state·s].
     start : float or None
-        When this cycle's hold began [s].
+        When this cycle's hold began [s] (the crossing, interpolated within its slot).
+    fits : int
+        Cycles folded into the fit.
+    coef : ndarray
+        Fitted [offset [K], slow-mode gain [K/state], rate term [K/(state·s)]].
     """
 
-    filter: ModalKalmanFilter
+    model: ModalModel
     forget: float = 0.3
-    terms: tuple[str, ...] = ("offset", "slow", "rate")
-    start: float | None = None
+    state: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    last_power: float = 0.0
     sensitivity: float = 0.0
-    second: float = 0.0
-    mean_power: float = 0.0
-    aim: float = math.nan
-    width: float = math.inf
+    start: float | None = None
     fits: int = 0
-    coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3), repr=False)
-    _rows: list[tuple[NDArray[np.float64], float, float]] = field(
-        default_factory=list, repr=False
-    )
+    coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    _rows: list[tuple[NDArray[np.float64], float]] = field(default_factory=list, repr=False)
     _gram: NDArray[np.float64] = field(default_factory=lambda: np.zeros((3, 3)), repr=False)
     _moment: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3), repr=False)
 
     def reset(self) -> None:
-        """A new run from ambient."""
-        self.filter.reset()
-        self.start, self.sensitivity, self.second, self._rows = None, 0.0, 0.0, []
-        self.fits = 0
-        n = len(self.terms)
-        self.coef, self._gram, self._moment = np.zeros(n), np.zeros((n, n)), np.zeros(n)
+        """A new run from ambient: the model at rest, nothing learnt."""
+        self.state = np.zeros(self.model.n_states)
+        self.last_power = self.sensitivity = 0.0
+        self.start, self.fits, self._rows = None, 0, []
+        self.coef, self._gram, self._moment = np.zeros(3), np.zeros((3, 3)), np.zeros(3)
 
-    def regressors(self) -> NDArray[np.float64]:
-        """[1, slow mode, its rate sensitivity] at the current state [-]."""
-        f = self.filter
-        values = {
-            "offset": 1.0,
-            "slow": float(f.x[0]),
-            "rate": self.sensitivity,
-            "rate2": self.second,
-            "model": f.T_heater - f.model.ambient,
-            "power": self.mean_power,
-        }
-        return np.array([values[t] for t in self.terms])
+    def _regressors(self, state: NDArray[np.float64], sensitivity: float) -> NDArray[np.float64]:
+        return np.array([1.0, float(state[0]), sensitivity])
 
-    def correction(self) -> float:
-        """The regressed output error at the current state [K]."""
-        return float(self.coef @ self.regressors())
+    def heater_temperature(self) -> float:
+        """The model's heater-plane temperature at the current slot start [°C]."""
+        return float(self.model.heater_temperature(self.state, self.last_power)[0])
+
+    def level(self) -> float:
+        """The strip's heater-plane temperature at the current slot start: model + error [°C]."""
+        error = float(self.coef @ self._regressors(self.state, self.sensitivity))
+        return self.heater_temperature() + error
 
     def observe(self, reading: float | None) -> None:
-        """Keep a reading's output error [K] and regressors.
+        """Keep a reading's output error [K] with its regressors (``None``: lost, skipped).
 
         Parameters
         ----------
         reading : float or None
-            Heater-plane reading [°C].
+            Heater-plane reading [°C] at the current slot start.
         """
         if reading is not None and math.isfinite(reading):
-            weight = 1.0
-            if math.isfinite(self.width) and math.isfinite(self.aim):
-                weight = 1.0 / (1.0 + ((float(reading) - self.aim) / self.width) ** 2)
-            error = float(reading) - self.filter.T_heater
-            self._rows.append((self.regressors(), error, weight))
+            error = float(reading) - self.heater_temperature()
+            self._rows.append((self._regressors(self.state, self.sensitivity), error))
+
+    def _advanced(
+        self, segments: list[tuple[float, float]]
+    ) -> tuple[NDArray[np.float64], float, float]:
+        """(state, sensitivity, last power [W]) after the slot's segments."""
+        m = self.model
+        rate, gain = float(m.rates[0]), float(m.gain_per_watt[0])
+        x, s = self.state, self.sensitivity
+        for duration, power in segments:
+            _, s = slow_sensitivity(float(x[0]), s, rate, gain, duration, power)
+            x = m.advance(x, duration, power)
+        return x, s, float(segments[-1][1]) if segments else self.last_power
 
     def predict(self, segments: list[tuple[float, float]]) -> None:
-        """Advance the model and the sensitivity over the slot's (duration [s], power [W]).
+        """Advance over the slot's applied (duration [s], power [W]) segments.
 
         Parameters
         ----------
         segments : list of (float, float)
             The slot's power pieces.
         """
-        self.sensitivity, self.second = self._propagate(segments)
-        total = sum(d for d, _ in segments)
-        self.mean_power = sum(d * p for d, p in segments) / total if total > 0 else 0.0
-        self.filter.predict(segments)
-
-    def _propagate(self, segments: list[tuple[float, float]]) -> tuple[float, float]:
-        """The rate sensitivities (first, second) after the slot's segments."""
-        from scipy.linalg import expm
-
-        m = self.filter.model
-        rate, gain = float(m.rates[0]), float(m.gain_per_watt[0])
-        z = np.array([float(self.filter.x[0]), self.sensitivity, self.second, 1.0])
-        for duration, power in segments:
-            a = np.array(
-                [
-                    [-rate, 0.0, 0.0, gain * power],
-                    [-1.0, -rate, 0.0, 0.0],
-                    [0.0, -2.0, -rate, 0.0],
-                    [0.0, 0.0, 0.0, 0.0],
-                ]
-            )
-            z = expm(a * duration) @ z
-        return float(z[1]), float(z[2])
-
-    def correction_after(self, segments: list[tuple[float, float]]) -> float:
-        """The regressed output error [K] at the end of a slot of ``segments`` [(s, W)]."""
-        f = self.filter
-        m = f.model
-        saved = (f.x.copy(), f.last_power, self.sensitivity, self.second, self.mean_power)
-        try:
-            self.predict(segments)
-            return self.correction()
-        finally:
-            f.x, f.last_power, self.sensitivity, self.second, self.mean_power = saved
-            del m
+        self.state, self.sensitivity, self.last_power = self._advanced(segments)
 
     def duty(self, heater: Heater, t: float, slot: float, aim: float) -> float:
         """Duty [-] of a slot after heating: off until the aim [°C] is crossed, then the hold.
@@ -642,47 +283,49 @@ class ColdHoldRegression:
         slot : float
             Slot length [s].
         aim : float
-            Heater-plane temperature to hold [°C].
+            Heater-plane temperature to hold at the slot ends [°C].
 
         Returns
         -------
         float
             The duty [-].
         """
-        f = self.filter
-        model = f.model
-        target = aim - f.offset - self.correction_after(heater.segments(0.0, slot))
-        x = f.x[:-1].copy()
+        m = self.model
+
+        def target(duty: float) -> float:
+            # the aim on the model's scale: less the fitted error at the slot's end
+            x, s, _ = self._advanced(heater.segments(duty, slot))
+            return aim - float(self.coef @ self._regressors(x, s))
+
         if self.start is None:
-            now = float(model.heater_temperature(x, 0.0)[0])
-            off = float(model.heater_temperature(model.advance(x, slot, 0.0), 0.0)[0])
-            if off > target:
+            now = self.level()
+            off = float(m.heater_temperature(m.advance(self.state, slot, 0.0), 0.0)[0])
+            lowest = off - target(0.0) + aim  # the strip's temperature at the slot end, off
+            if lowest > aim:
                 return 0.0
-            self.start = t + slot * min(1.0, max(0.0, (now - target) / max(now - off, 1e-9)))
-        duty = hold_duty(model, heater, x, slot, target)
-        # the error at the slot end under that duty, then the duty again
-        target = aim - f.offset - self.correction_after(heater.segments(duty, slot))
-        return hold_duty(model, heater, x, slot, target)
+            self.start = t + slot * min(1.0, max(0.0, (now - aim) / max(now - lowest, 1e-9)))
+        first = hold_duty(m, heater, self.state, slot, target(0.0))
+        return hold_duty(m, heater, self.state, slot, target(first))
 
     def end_cycle(self, learn: bool) -> float | None:
-        """Fold the cycle's readings into the regression; return when the hold began [s].
+        """Fold the cycle's readings into the fit; return when the cycle's hold began [s].
 
         Parameters
         ----------
         learn : bool
-            Whether the cycle counts (the first, from ambient, does not).
+            Whether the cycle's readings count (not those of the first, from ambient).
 
         Returns
         -------
         float or None
-            The hold's start [s] (``None``: the aim was not reached).
+            The hold's start [s]; ``None`` if the aim was not reached.
         """
         if learn and self._rows:
             phi = np.array([r[0] for r in self._rows])
             e = np.array([r[1] for r in self._rows])
-            w = np.array([r[2] for r in self._rows])
-            self._gram = (1.0 - self.forget) * self._gram + phi.T @ (w[:, None] * phi)
-            self._moment = (1.0 - self.forget) * self._moment + phi.T @ (w * e)
+            self._gram = (1.0 - self.forget) * self._gram + phi.T @ phi
+            self._moment = (1.0 - self.forget) * self._moment + phi.T @ e
+            # scaled normal equations: the three regressors differ by orders of magnitude
             scale = np.sqrt(np.maximum(np.diag(self._gram), 1e-12))
             g = self._gram / np.outer(scale, scale)
             self.coef = np.linalg.lstsq(g, self._moment / scale, rcond=1e-9)[0] / scale

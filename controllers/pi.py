@@ -27,7 +27,7 @@ from scipy.optimize import brentq
 from plant import Plant, radius_mm
 
 from .actuators import Heater
-from .cold_hold import ColdHoldFilter, ColdHoldModel, ColdHoldPhase, ColdHoldRegression, ColdHoldPoint, cold_hold_point, hold_duty
+from .cold_hold import ColdHoldPoint, ColdHoldRegression, cold_hold_point
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
 from .feedforward import Infeasible, power_limit, static_inverse
@@ -67,6 +67,8 @@ class PIGaitTargets:
         d(trough temperature)/d(heat time) on the nominal orbit [K/s].
     heat_time : float
         Nominal heating time per cycle [s].
+    cold : ColdHoldPoint or None
+        The cold hold's aim (``T_trough`` is then its temperature), ``None`` without a cold hold.
     """
 
     T_hot: float
@@ -120,6 +122,12 @@ class PIGait:
     ``shift_cold`` [K] to the trough target; ``trough_error`` is the last cycle's (time [s],
     measured trough − nominal target ``targets.T_trough`` [K], without the shift).
 
+    With a *cold hold* (``cold_hold`` > 0 [s], :mod:`controllers.cold_hold`) the cooling ends
+    when the heater plane reaches the cold aim (``targets.T_trough``) and :attr:`cold` holds it
+    there until the period ends; ``heat_time`` is then corrected once per cycle by the hold's
+    length against ``cold_hold`` (same gains as the trough law), or from the trough if the aim
+    was not reached, and the excursion compensation is off (the hold regulates the trough).
+
     Use :func:`design_pi_gait` to build it.
     """
 
@@ -148,18 +156,7 @@ class PIGait:
     secant_step: float = 0.25
     excursion_from: int = 2
     cold_hold: float = 0.0
-    shape_gain: float = 0.2
-    hold_readings: bool = True
-    cold_slope: float | None = None
-    hold_line: bool = False
-    _line: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2), repr=False)
-    _hold_slot: int = field(default=0, repr=False)
-    cold_filter: ColdHoldFilter | None = None
-    cold_model: ColdHoldModel | None = None
-    cold_regression: ColdHoldRegression | None = None
-    _phase: ColdHoldPhase = field(default_factory=ColdHoldPhase, repr=False)
-    _shape: dict[int, float] = field(default_factory=dict, repr=False)
-    _shape_cycles: int = field(default=0, repr=False)
+    cold: ColdHoldRegression | None = None
     _end: float | None = field(default=None, repr=False)
     _averaged: int = field(default=0, repr=False)
     _retargeted: bool = False
@@ -220,15 +217,8 @@ class PIGait:
         self._profile, self._profile_cycles = None, 0
         self._hold_powers, self._heating_done = [], False
         self._averaged = 0
-        self._phase = ColdHoldPhase()
-        self._shape, self._shape_cycles = {}, 0
-        self._line = np.zeros(2)
-        if self.cold_filter is not None:
-            self.cold_filter.reset()
-        if self.cold_model is not None:
-            self.cold_model.reset()
-        if self.cold_regression is not None:
-            self.cold_regression.reset()
+        if self.cold is not None:
+            self.cold.reset()
 
     def _update_profile(self) -> None:
         """Fold the ended cycle's hold powers into the per-slot running mean [W]."""
@@ -263,8 +253,8 @@ class PIGait:
         self._update_profile()
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
         trough = self.cooling.trough()
-        if self.cold_hold > 0:
-            self._cold_cycle_end(t, k)
+        if self.cold is not None:
+            self._cold_cycle_end(t, k, trough)
         elif k >= 2 and trough is not None:
             self.trough_error = (t, trough - self.targets.T_trough)
             error = trough - (self.targets.T_trough + self.shift_cold)
@@ -307,25 +297,13 @@ class PIGait:
         """
         self.estimator.correct(measurement)
         slot = self.sample_time
-        if self.cold_model is not None and self.cycle_starts:
-            index = (t - self.cycle_starts[-1] - self.period) / slot
-            self.cold_model.observe(measurement, index)
-        if self.cold_regression is not None:
-            self.cold_regression.observe(measurement)
-        if self.cold_filter is not None:
-            innovation = self.cold_filter.filter.correct(measurement)
-            if self.cold_filter.start is not None and innovation is not None:
-                self.cold_filter.innovations.append(innovation)
+        if self.cold is not None:
+            self.cold.observe(measurement)
         if self.cycle_starts:
             # the heating may have ended later than planned (the excursion compensation)
             heat_end = max(self.cycle_starts[-1] + self.heat_time, self._end or -math.inf)
-            if t >= heat_end + slot and self._phase.start is None:
+            if t >= heat_end + slot and not self._holding_cold():
                 self.cooling.record(self.estimator, measurement, slot)
-            if t >= heat_end + slot and self.cold_hold > 0:
-                j = round((t - self.cycle_starts[-1]) / slot)
-                if not self.hold_readings and self._phase.start is not None:
-                    self._phase.used = self._phase.used or len(self._phase.readings)
-                self._phase.record(self.model, self.estimator.x[:-1], measurement, j)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
             self._new_cycle(t)
         start = self.cycle_starts[-1]
@@ -339,18 +317,12 @@ class PIGait:
         elif not self._heating_done and t < heat_end + 2 * slot:
             duty, reference = self._hold_duty(t, reading)
         else:
-            duty = self._cold_duty(t) if self.cold_hold > 0 else 0.0
+            duty = self._cold_duty(t)
             self._heating_done = True
         duty = self.heater.quantise(duty)
         segments = self.heater.segments(duty, slot)
-        if self.cold_hold > 0:
-            self._phase.advance(self.model, segments)
-        if self.cold_filter is not None:
-            self.cold_filter.filter.predict(segments)
-        if self.cold_model is not None:
-            self.cold_model.filter.predict(segments)
-        if self.cold_regression is not None:
-            self.cold_regression.predict(segments)
+        if self.cold is not None:
+            self.cold.predict(segments)
         m = self.model
         if reference is not None:
             zero = np.zeros_like(self._excursion)
@@ -360,100 +332,42 @@ class PIGait:
         self.estimator.predict(segments)
         return duty
 
-    def _cold_slope(self) -> float:
-        """The strip's cooling rate relative to the design [-] (the cooling fits' average)."""
-        if self.cold_slope is not None:
-            return self.cold_slope
-        return float(np.clip(self.cooling.slope or 1.0, 0.5, 1.5))
+    def _holding_cold(self) -> bool:
+        """Whether this cycle's cold hold has begun."""
+        return self.cold is not None and self.cold.start is not None
 
     def _cold_duty(self, t: float) -> float:
-        """Duty [-] of a slot after heating: off until the aim is crossed, then the cold hold."""
-        cold, phase, slot = self.targets.cold, self._phase, self.sample_time
-        if self.cold_regression is not None and cold is not None:
-            aim_T = cold.T_cold + self.shift_cold
-            return self.cold_regression.duty(self.heater, t, slot, aim_T)
-        if self.cold_model is not None and cold is not None:
-            index = (t + slot - self.cycle_starts[-1] - self.period) / slot
-            aim_T = cold.T_cold + self.shift_cold
-            return self.cold_model.duty(self.heater, t, slot, aim_T, index)
-        if self.cold_filter is not None and cold is not None:
-            aim_T = cold.T_cold + self.shift_cold
-            return self.cold_filter.duty(self.heater, t, slot, aim_T)
-        level = phase.level(self._cold_slope(), self._shape)
-        if cold is None or level is None or phase.state is None:
+        """Duty [-] after heating: off, or the cold hold's once the aim is crossed."""
+        if self.cold is None:
             return 0.0
-        a, beta = level
-        j = round((t - self.cycle_starts[-1]) / slot) + 1  # the reading the slot ends at
-        if self.hold_line:
-            i = 1 if phase.start is None else j - self._hold_slot
-            aim = (cold.T_cold + self.shift_cold - a - self._line[0] - self._line[1] * i) / beta
-        else:
-            aim = (cold.T_cold + self.shift_cold - a - self._shape.get(j, 0.0)) / beta
-        m = self.model
-        if phase.start is None:
-            now = float(m.heater_temperature(phase.state, 0.0)[0])
-            off = float(m.heater_temperature(m.advance(phase.state, slot, 0.0), 0.0)[0])
-            if off > aim:
-                return 0.0
-            phase.start = t + slot * min(1.0, max(0.0, (now - aim) / max(now - off, 1e-9)))
-            self._hold_slot = j - 1
-        return hold_duty(m, self.heater, phase.state, slot, aim)
+        aim = self.targets.T_trough + self.shift_cold
+        return self.cold.duty(self.heater, t, self.sample_time, aim)
 
-    def _cold_cycle_end(self, t: float, k: int) -> None:
-        """Correct the heat time from the ended cycle's cold hold (its length against the aim)."""
-        phase, cold = self._phase, self.targets.cold
-        if self.cold_regression is not None:
-            cr = self.cold_regression
-            blind = cr.fits == 0  # this cycle's hold was planned on the bare model
-            phase.start = cr.end_cycle(k >= 2)
-            if blind:
-                k = 0
-            if phase.start is not None:
-                level = (cr.filter.T_heater + cr.correction(), 0.0)
-            else:
-                level = phase.level(self._cold_slope(), {})
-        elif self.cold_model is not None:
-            cm = self.cold_model
-            phase.start = cm.end_cycle(k >= 2)
-            if phase.start is not None:
-                level = (cm.filter.T_heater + cm.correction(0.0), 0.0)
-            else:
-                level = phase.level(self._cold_slope(), {})
-        elif self.cold_filter is not None:
-            f = self.cold_filter
-            phase.start = f.end_cycle(k >= 2)
-            if phase.start is not None:
-                level = (f.filter.T_heater + f.bias, 0.0)  # the trough: A + 0·m
-            else:
-                level = phase.level(self._cold_slope(), {})
-        else:
-            level = phase.level(self._cold_slope(), self._shape)
-        self._phase = ColdHoldPhase()
-        if cold is None or level is None or phase.state is None or k < 2:
+    def _cold_cycle_end(self, t: float, k: int, trough: float | None) -> None:
+        """Correct the heat time by the ended cycle's cold-hold length against its aim.
+
+        Not after the first cycle (from ambient) nor after one whose hold was planned on the
+        bare model (nothing fitted yet: its hold length says nothing about the strip).  If the
+        aim was not reached, a full step from the fitted trough plus the hold's length.
+        """
+        if self.cold is None:
             return
-        self._shape_cycles += 1
-        w = max(self.shape_gain, 1.0 / self._shape_cycles)
-        res = phase.residuals(level)
-        if self.hold_line and phase.start is not None:
-            hold = {j - self._hold_slot: r for j, r in res.items() if j > self._hold_slot}
-            res = {j: r for j, r in res.items() if j <= self._hold_slot}
-            if len(hold) >= 2:
-                i = np.array(list(hold), dtype=float)
-                line = np.polyfit(i, np.array(list(hold.values())), 1)[::-1]
-                self._line = self._line + w * (line - self._line)
-        for j, r in res.items():
-            self._shape[j] = self._shape.get(j, r) + w * (r - self._shape.get(j, r))
-        a, beta = level
-        end = a + beta * float(self.model.heater_temperature(phase.state, 0.0)[0])
-        self.trough_error = (t, end - self.targets.T_trough)
-        before = self.heat_time
-        if phase.start is None:
-            # the aim was not reached: a full step from the trough, plus the hold's length
-            step = -(end - cold.T_cold - self.shift_cold) / self.sensitivity - self.cold_hold
+        blind = self.cold.fits == 0
+        start = self.cold.end_cycle(k >= 2)
+        if k < 2 or blind:
+            return
+        target = self.targets.T_trough + self.shift_cold
+        if start is not None:
+            end = self.cold.level()
+            step = self._trough_step_gain(k, False) * (t - start - self.cold_hold)
+        elif trough is not None:
+            end = trough
+            step = -(trough - target) / self.sensitivity - self.cold_hold
             self._averaged = 0
         else:
-            gain = self._trough_step_gain(k, False)
-            step = gain * (t - phase.start - self.cold_hold)
+            return
+        self.trough_error = (t, end - self.targets.T_trough)
+        before = self.heat_time
         limit = self.period - 2 * self.sample_time
         self.heat_time = float(min(limit, max(2 * self.sample_time, before + step)))
         self.history.append(
@@ -491,8 +405,8 @@ class PIGait:
         j = round((t - start) / slot)
         self._hold_powers.append((j, power))
         duty = self.heater.quantise(power / self.power_max)
-        late = len(self.cycle_starts) <= self.excursion_from
-        if self._profile is None or late or self.cold_hold > 0:
+        early = len(self.cycle_starts) <= self.excursion_from
+        if self._profile is None or early or self.cold is not None:
             duty *= min(1.0, max(0.0, (heat_end - t) / slot))
             self._heating_done = t + slot >= heat_end
             return duty, None
@@ -597,6 +511,11 @@ def pi_gait_targets(
     boost_fraction : float
         The boost ends when the slowest mode has covered this fraction of its way to its value
         at the hold power [-].
+    cold_hold : float
+        Length of the cold hold on the nominal orbit [s] (0: none, cooling to the period end).
+        With a hold, ``T_trough`` is the heater-plane temperature whose PWM hold peaks at the
+        large radius (:func:`~controllers.cold_hold.cold_hold_point`) and the heat time leaves
+        the cooling to it and the hold.
 
     Returns
     -------
@@ -659,6 +578,7 @@ def design_pi_gait(
     boost_fraction: float = 0.95,
     estimator: EstimatorSettings | None = None,
     cold_hold: float = 0.0,
+    cold_forget: float = 0.3,
     **goal: Any,
 ) -> PIGait:
     """Design the PI gait on the nominal plant.
@@ -693,6 +613,11 @@ def design_pi_gait(
     estimator : EstimatorSettings, optional
         Noise model of the Kalman filter (it predicts the boost's end and stands in for lost
         samples).
+    cold_hold : float
+        Length of the cold hold at the end of each cycle [s] (0: none; see :class:`PIGait`).
+    cold_forget : float
+        Per-cycle forgetting of the cold hold's output-error fit [-]
+        (:class:`~controllers.cold_hold.ColdHoldRegression`).
     **goal
         ``period``, ``power_max``, ``pwm_period`` or ``temperature_limit`` in place of the
         goal's (:meth:`~controllers.GaitSpec.resolve`).
@@ -731,4 +656,5 @@ def design_pi_gait(
         heater=resolved.heater(),
         sample_time=slot,
         cold_hold=cold_hold,
+        cold=ColdHoldRegression(model, forget=cold_forget) if cold_hold > 0 else None,
     )
