@@ -27,10 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from plant import radius_mm
-
 from .actuators import Heater
 from .design_model import ModalModel
+from .feedforward import Infeasible
 
 __all__ = [
     "ColdHoldPoint",
@@ -83,23 +82,35 @@ def cold_hold_point(
     -------
     ColdHoldPoint
         The hold temperature [°C], its power [W] and the nominal cooling time [s].
+
+    Raises
+    ------
+    Infeasible
+        If no hold power peaks at ``r_target`` or the end of heating is not above that hold.
     """
 
     def orbit(power: float) -> tuple[float, float]:
+        # (smallest curvature [1/m], sampled heater-plane temperature [°C]) of the PWM hold
         segs = heater.segments(power / heater.power_max, slot)
         x0 = model.periodic_start(segs)
         _, xs, ps = model.trajectory(x0, segs, 16, power_before=segs[-1][1])
         out = model.outputs(xs, ps)
-        return float(np.max(radius_mm(out.curvature))), float(out.T_heater[0])
+        return float(np.min(out.curvature)), float(out.T_heater[0])
 
     lo, hi = 1e-3 * heater.power_max, heater.power_max
-    # the radius falls as the power rises; a hold colder than ambient is no hold
-    power = brentq(lambda p: orbit(p)[0] - r_target, lo, hi, xtol=1e-9)
+    wanted = 1e3 / r_target
+    if not orbit(lo)[0] < wanted < orbit(hi)[0]:
+        raise Infeasible(f"no cold hold peaks at {r_target:.4g} mm", (0.0, r_target))
+    power = brentq(lambda p: orbit(p)[0] - wanted, lo, hi, xtol=1e-9)
     t_cold = orbit(power)[1]
 
     def above(t: float) -> float:
         return float(model.heater_temperature(model.advance(x_hot, t, 0.0), 0.0)[0]) - t_cold
 
+    if above(0.0) <= 0.0:
+        raise Infeasible(
+            f"the hot hold is not above the cold hold at {t_cold:.4g} °C", (0.0, r_target)
+        )
     hi_t = 1.0
     while above(hi_t) > 0.0:
         hi_t *= 2.0
@@ -192,6 +203,10 @@ class ColdHoldRegression:
         The design model.
     forget : float
         Per-cycle forgetting of the past cycles' readings in the fit [-].
+    prior : float
+        Prior RMS effect of each term on a reading [K] (inf: plain least squares).
+    noise : float
+        Sensor noise the prior is weighed against [K RMS].
     state : ndarray
         Model state (rise above ambient) at the current slot start.
     last_power : float
@@ -208,6 +223,8 @@ class ColdHoldRegression:
 
     model: ModalModel
     forget: float = 0.3
+    prior: float = math.inf
+    noise: float = 0.3
     state: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     last_power: float = 0.0
     sensitivity: float = 0.0
@@ -328,6 +345,8 @@ class ColdHoldRegression:
             # scaled normal equations: the three regressors differ by orders of magnitude
             scale = np.sqrt(np.maximum(np.diag(self._gram), 1e-12))
             g = self._gram / np.outer(scale, scale)
+            # each term's prior: about ``prior`` [K] of effect on a reading (ridge)
+            g = g + (self.noise / self.prior) ** 2 / self._gram[0, 0] * np.eye(3)
             self.coef = np.linalg.lstsq(g, self._moment / scale, rcond=1e-9)[0] / scale
             self.fits += 1
         start, self.start, self._rows = self.start, None, []

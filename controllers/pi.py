@@ -557,6 +557,12 @@ def pi_gait_targets(
     if cold_hold > 0:
         cold = cold_hold_point(model, goal.heater(), slot, r_hi, x_hot)
         t_trough, t_cool = cold.T_cold, cold.cool_time + cold_hold
+        if period - t_cool <= 2 * slot:
+            raise Infeasible(
+                f"cooling to the cold hold and holding it {cold_hold:g} s take {t_cool:.3g} s, "
+                f"leaving no time to heat within the {period:g} s period",
+                (r_lo, r_hi),
+            )
     return PIGaitTargets(
         T_hot=t_hot,
         power_hot=power_hot,
@@ -579,6 +585,7 @@ def design_pi_gait(
     estimator: EstimatorSettings | None = None,
     cold_hold: float = 0.0,
     cold_forget: float = 0.3,
+    cold_prior: float = math.inf,
     **goal: Any,
 ) -> PIGait:
     """Design the PI gait on the nominal plant.
@@ -618,6 +625,8 @@ def design_pi_gait(
     cold_forget : float
         Per-cycle forgetting of the cold hold's output-error fit [-]
         (:class:`~controllers.cold_hold.ColdHoldRegression`).
+    cold_prior : float
+        Prior RMS effect of each term of that fit on a reading [K] (inf: plain least squares).
     **goal
         ``period``, ``power_max``, ``pwm_period`` or ``temperature_limit`` in place of the
         goal's (:meth:`~controllers.GaitSpec.resolve`).
@@ -656,5 +665,5 @@ def design_pi_gait(
         heater=resolved.heater(),
         sample_time=slot,
         cold_hold=cold_hold,
-        cold=ColdHoldRegression(model, forget=cold_forget) if cold_hold > 0 else None,
+        cold=ColdHoldRegression(model, cold_forget, cold_prior) if cold_hold > 0 else None,
     )

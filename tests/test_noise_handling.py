@@ -55,3 +55,89 @@ def test_heating_end_cancels_the_holds_reaction_to_a_bad_reading(scene) -> None:
     assert plain > 0.05
     assert abs(_trough_shift(scene, pi, 0.7)) < 0.4 * plain
     assert abs(_trough_shift(scene, pi, 1.0)) < 0.25 * plain
+
+
+# --- the cold hold (controllers/cold_hold.py) ---------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def design(scene):
+    from experiments.cases import design_plant
+
+    return design_plant(scene)
+
+
+def test_cold_hold_peaks_at_the_target_from_any_cooling_state(design) -> None:
+    # The premise of the cold hold: once the heater plane is held at the aim, the cold-edge
+    # radius no longer depends on the state cooling left.  Aim: the band's large edge 1.5 %
+    # inside (the design margin), 27.4 * 0.985 = 26.989 mm.
+    from controllers import ModalModel
+    from controllers.cold_hold import cold_hold_point, hold_duty
+    from controllers.pi import design_pi_gait
+    from plant import radius_mm
+
+    gait = design_pi_gait(design)
+    model, heater, slot = ModalModel(design), gait.heater, gait.sample_time
+    x_hot = model.steady_state(gait.targets.power_hot)
+    point = cold_hold_point(model, heater, slot, 27.4 * 0.985, x_hot)
+    assert point.T_cold == pytest.approx(gait.targets.T_trough, abs=0.1)  # cooling's own trough
+    peaks = []
+    for cooling in (4.0, 4.3, 4.6):  # 0.9-3.4 K above the aim when the hold starts
+        x = model.advance(x_hot, cooling, 0.0)
+        assert float(model.heater_temperature(x, 0.0)[0]) > point.T_cold + 0.9
+        for _ in range(4):
+            segments = heater.segments(hold_duty(model, heater, x, slot, point.T_cold), slot)
+            _, xs, ps = model.trajectory(x, segments, 16, power_before=0.0)
+            x = model.run(x, segments)
+        assert float(model.heater_temperature(x, 0.0)[0]) == pytest.approx(point.T_cold, abs=1e-4)
+        peaks.append(float(np.max(radius_mm(model.outputs(xs, ps).curvature))))
+    assert peaks == pytest.approx([27.4 * 0.985] * 3, abs=0.05)
+
+
+def test_slow_sensitivity_is_the_derivative_by_the_rate() -> None:
+    from controllers.cold_hold import slow_sensitivity
+
+    def x_end(rate: float) -> float:  # x' = -rate x + b p over 1.5 s at 0.3 W, then 0.7 s off
+        b, x = 2.0, 5.0
+        for duration, power in ((1.5, 0.3), (0.7, 0.0)):
+            steady = b * power / rate
+            x = steady + (x - steady) * np.exp(-rate * duration)
+        return float(x)
+
+    x, s = 5.0, 0.0
+    for duration, power in ((1.5, 0.3), (0.7, 0.0)):
+        x, s = slow_sensitivity(x, s, 0.4, 2.0, duration, power)
+    assert x == pytest.approx(x_end(0.4), rel=1e-12)
+    assert s == pytest.approx((x_end(0.4 + 1e-6) - x_end(0.4 - 1e-6)) / 2e-6, rel=1e-6)
+
+
+def test_cold_hold_regression_recovers_an_output_error(design) -> None:
+    # readings = model + 0.4 K + 0.01 K per unit of the slow mode, noise-free: one cycle's fit
+    from controllers import ModalModel
+    from controllers.cold_hold import ColdHoldRegression
+
+    reg = ColdHoldRegression(ModalModel(design))
+    reg.reset()
+    for k in range(40):
+        reading = reg.heater_temperature() + 0.4 + 0.01 * float(reg.state[0])
+        reg.observe(reading)
+        reg.predict([(0.5, 0.3 if k % 10 < 6 else 0.0)])
+    reg.end_cycle(learn=True)
+    assert reg.coef == pytest.approx([0.4, 0.01, 0.0], abs=1e-6)
+    assert reg.level() - reg.heater_temperature() == pytest.approx(
+        0.4 + 0.01 * float(reg.state[0]), abs=1e-6
+    )
+
+
+@pytest.mark.parametrize("case", ["nominal", "h x0.75", "h x1.25", "P_max x0.9"])
+def test_cold_hold_keeps_the_band_on_mismatched_strips(scene, design, case) -> None:
+    from controllers import band_check
+    from controllers.pi import design_pi_gait
+    from experiments.cases import CASES, run_case
+
+    gait = design_pi_gait(design, cold_hold=2.0)
+    overrides, sensor = CASES[case]
+    summary = run_case(scene, gait, overrides, sensor, cycles=10).summary
+    assert band_check(summary, (4.2, 27.4))
+    if case == "nominal":  # the hold is at the aim from the first evaluated cycle
+        assert summary["cycle_max_radius_mm"] == pytest.approx([27.4 * 0.985] * 10, abs=0.05)
