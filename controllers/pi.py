@@ -583,7 +583,7 @@ def design_pi_gait(
     margin: tuple[float, float] = (0.01, 0.015),
     boost_fraction: float = 0.95,
     estimator: EstimatorSettings | None = None,
-    cold_hold: float = 0.0,
+    cold_hold: float = 2.0,
     cold_forget: float = 0.3,
     cold_prior: float = math.inf,
     **goal: Any,
@@ -621,7 +621,10 @@ def design_pi_gait(
         Noise model of the Kalman filter (it predicts the boost's end and stands in for lost
         samples).
     cold_hold : float
-        Length of the cold hold at the end of each cycle [s] (0: none; see :class:`PIGait`).
+        Length of the cold hold at the end of each cycle [s] (0: none, cooling to the period
+        end; see :class:`PIGait`).  Default 2 s: at 0.3 K thermometer noise the band held on
+        47 of 48 held-out noise seeds (33 of 48 without the hold), every mismatch case of
+        ``experiments.cases.CASES`` kept.
     cold_forget : float
         Per-cycle forgetting of the cold hold's output-error fit [-]
         (:class:`~controllers.cold_hold.ColdHoldRegression`).

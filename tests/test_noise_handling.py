@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import plant
-from controllers import HeaterSensor, design_controller, simulate_closed_loop
+from controllers import HeaterSensor, simulate_closed_loop
 
 
 class _KickedSensor(HeaterSensor):
@@ -50,7 +50,10 @@ def test_heating_end_cancels_the_holds_reaction_to_a_bad_reading(scene) -> None:
     # Ending the heating by the model-predicted effect of that power cancels the weight's share:
     # measured +0.10 K without the compensation, +0.02 K at 0.7, -0.01 K at 1 (the design model
     # has 12 modes, the true strip 24).
-    pi = design_controller(scene, "pi")
+    from controllers.pi import design_pi_gait
+    from experiments.cases import design_plant
+
+    pi = design_pi_gait(design_plant(scene), cold_hold=0.0)  # the compensation is for cooling
     plain = _trough_shift(scene, pi, 0.0)
     assert plain > 0.05
     assert abs(_trough_shift(scene, pi, 0.7)) < 0.4 * plain
@@ -76,7 +79,7 @@ def test_cold_hold_peaks_at_the_target_from_any_cooling_state(design) -> None:
     from controllers.pi import design_pi_gait
     from plant import radius_mm
 
-    gait = design_pi_gait(design)
+    gait = design_pi_gait(design, cold_hold=0.0)
     model, heater, slot = ModalModel(design), gait.heater, gait.sample_time
     x_hot = model.steady_state(gait.targets.power_hot)
     point = cold_hold_point(model, heater, slot, 27.4 * 0.985, x_hot)
