@@ -624,7 +624,9 @@ def design_pi_gait(
         Length of the cold hold at the end of each cycle [s] (0: none, cooling to the period
         end; see :class:`PIGait`).  Default 2 s: at 0.3 K thermometer noise the band held on
         47 of 48 held-out noise seeds (33 of 48 without the hold), every mismatch case of
-        ``experiments.cases.CASES`` kept.
+        ``experiments.cases.CASES`` kept.  If the hold does not fit the period (or no hold
+        power peaks at the cold target) the gait is designed without it: its ``cold_hold`` is
+        then 0 and ``targets.cold`` ``None``.
     cold_forget : float
         Per-cycle forgetting of the cold hold's output-error fit [-]
         (:class:`~controllers.cold_hold.ColdHoldRegression`).
@@ -656,7 +658,15 @@ def design_pi_gait(
     base = loop or PISpec(crossover=0.3)
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
     radii = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
-    targets = pi_gait_targets(model, resolved, radii, boost_fraction, cold_hold)
+    try:
+        targets = pi_gait_targets(model, resolved, radii, boost_fraction, cold_hold)
+    except Infeasible:
+        if cold_hold <= 0:
+            raise
+        # a period too short for the hold (or no hold power that peaks at the cold target):
+        # the gait without it, which says so by its zero cold_hold and targets.cold None
+        targets = pi_gait_targets(model, resolved, radii, boost_fraction, 0.0)
+        cold_hold = 0.0
     settings = estimator or EstimatorSettings()
     return PIGait(
         pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),

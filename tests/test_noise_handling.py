@@ -144,3 +144,26 @@ def test_cold_hold_keeps_the_band_on_mismatched_strips(scene, design, case) -> N
     assert band_check(summary, (4.2, 27.4))
     if case == "nominal":  # the hold is at the aim from the first evaluated cycle
         assert summary["cycle_max_radius_mm"] == pytest.approx([27.4 * 0.985] * 10, abs=0.05)
+
+
+def test_a_period_too_short_for_the_cold_hold_gives_the_gait_without_it(design) -> None:
+    from controllers import Infeasible
+    from controllers.pi import design_pi_gait, pi_gait_targets
+
+    plain = design_pi_gait(design, cold_hold=0.0, period=6.5)  # 1.66 s of heating
+    assert plain.targets.heat_time < 2.0  # so a 2 s hold leaves no time to heat
+    with pytest.raises(Infeasible, match="cold hold"):
+        pi_gait_targets(plain.model, plain_goal(design, 6.5), radii(), 0.95, 2.0)
+    gait = design_pi_gait(design, period=6.5)
+    assert gait.cold_hold == 0.0 and gait.cold is None and gait.targets.cold is None
+    assert gait.targets == plain.targets
+
+
+def plain_goal(design, period: float):
+    from controllers import GaitSpec
+
+    return GaitSpec.resolve(design.scene, None, period=period)
+
+
+def radii() -> tuple[float, float]:
+    return (4.2 * 1.01, 27.4 * 0.985)
