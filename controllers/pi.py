@@ -574,6 +574,24 @@ def pi_gait_targets(
     )
 
 
+def _targets_with_hold(
+    model: ModalModel,
+    goal: GaitSpec,
+    radii: tuple[float, float],
+    boost_fraction: float,
+    cold_hold: float,
+) -> PIGaitTargets:
+    """:func:`pi_gait_targets` with the cold hold, or without it if it does not fit."""
+    try:
+        return pi_gait_targets(model, goal, radii, boost_fraction, cold_hold)
+    except Infeasible:
+        if cold_hold <= 0:
+            raise
+        # a period too short for the hold (or no hold power that peaks at the cold target):
+        # the gait without it, which says so by its zero cold_hold and targets.cold None
+        return pi_gait_targets(model, goal, radii, boost_fraction, 0.0)
+
+
 def design_pi_gait(
     plant: Plant,
     band_mm: tuple[float, float] | None = None,
@@ -658,15 +676,8 @@ def design_pi_gait(
     base = loop or PISpec(crossover=0.3)
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
     radii = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
-    try:
-        targets = pi_gait_targets(model, resolved, radii, boost_fraction, cold_hold)
-    except Infeasible:
-        if cold_hold <= 0:
-            raise
-        # a period too short for the hold (or no hold power that peaks at the cold target):
-        # the gait without it, which says so by its zero cold_hold and targets.cold None
-        targets = pi_gait_targets(model, resolved, radii, boost_fraction, 0.0)
-        cold_hold = 0.0
+    targets = _targets_with_hold(model, resolved, radii, boost_fraction, cold_hold)
+    cold_hold = cold_hold if targets.cold is not None else 0.0
     settings = estimator or EstimatorSettings()
     return PIGait(
         pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),
