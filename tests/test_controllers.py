@@ -202,8 +202,8 @@ def test_feedforward_alone_leaves_the_band_under_mismatch(scene, controllers) ->
 # The 0.3 K noise case is marginal for every controller: the cold-edge radius moves by about
 # 5.5 mm per kelvin of trough, so the ±2 % criterion asks for the trough within ±0.17 K in each of
 # the 10 cycles.  Held-out seeds 48-95 (never used for tuning; experiments/noise_study.py): PI gait
-# 47/48 with its 2 s cold hold (33/48 without it), cycle regulator 35/48 (24/48 and 28/48 before
-# the noise handling of issue 11 item 8).  The seeded case below is the acceptance run; the rate
+# 47/48 with its 2 s cold hold (33/48 without it), cycle regulator 48/48 with its cold hold
+# (35/48 without it; 24/48 and 28/48 before the noise handling of issue 11 item 8).  The seeded case below is the acceptance run; the rate
 # is tested on a held-out subset below.
 KNOWN_GAPS: set[tuple[str, str]] = set()
 
@@ -265,8 +265,8 @@ def test_noise_sensor_model_is_reproducible_and_drops_samples() -> None:
 @pytest.mark.parametrize(("name", "passes"), [("pi", 8), ("cycle", 8)])
 def test_noise_pass_count_on_held_out_seeds(scene, controllers, name, passes) -> None:
     # held-out noise seeds 56-63 at 0.3 K, 10 cycles after 3 start-up cycles: measured 8/8 (PI,
-    # with the cold hold; 6/8 without it) and 8/8 (cycle regulator) with the noise handling,
-    # 4/8 and 5/8 without it
+    # with the cold hold; 6/8 without it) and 8/8 (cycle regulator, with and without its cold
+    # hold), 4/8 and 5/8 without any noise handling
     from experiments.noise_study import noise_pass_count
 
     study = noise_pass_count(scene, controllers[name], range(56, 64), noise=0.3, cycles=10)

@@ -167,3 +167,20 @@ def plain_goal(design, period: float):
 
 def radii() -> tuple[float, float]:
     return (4.2 * 1.01, 27.4 * 0.985)
+
+
+@pytest.mark.parametrize("case", ["nominal", "h x0.75", "h x1.25", "ambient 20 C"])
+def test_cycle_regulator_cold_hold_keeps_the_band(scene, design, case) -> None:
+    from controllers import band_check
+    from controllers.cycle import design_cycle_regulator
+    from experiments.cases import CASES, run_case
+
+    regulator = design_cycle_regulator(design)  # the 2 s cold hold is the default
+    assert regulator.cold_hold == 2.0 and regulator.cold is not None
+    overrides, sensor = CASES[case]
+    summary = run_case(scene, regulator, overrides, sensor, cycles=10).summary
+    assert band_check(summary, (4.2, 27.4))
+    if case == "nominal":
+        assert summary["cycle_max_radius_mm"] == pytest.approx([27.4 * 0.985] * 10, abs=0.05)
+    plain = design_cycle_regulator(design, cold_hold=0.0)
+    assert plain.cold is None and plain.y_ref[1] != regulator.y_ref[1]
