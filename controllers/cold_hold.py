@@ -141,16 +141,31 @@ def hold_duty(
         The duty in [0, 1] (0 if even the heater off ends above the target, 1 if full power
         ends below it).
     """
+    # exact modal steps, on for d·slot then off (Heater.segments' layout), one mode at a time:
+    # x_end = e^{-μ s} x + (e^{-μ (1 - d) s} - e^{-μ s}) b P / μ
+    rates = model.rates
+    row, _ = model.heater_output
+    decay = np.exp(-rates * slot)
+    free = float(row @ (decay * x)) + _heater_base(model)
+    forced = row * model.gain_per_watt * heater.power_max / rates
+    constant = heater.pwm_period == 0.0
 
     def end(d: float) -> float:
-        x_end = model.run(x, heater.segments(d, slot))
-        return float(model.heater_temperature(x_end, 0.0)[0]) - target
+        d = heater.quantise(d) if heater.resolution else d
+        if constant:  # the whole slot at d·P
+            return free + float(forced @ (1.0 - decay)) * d - target
+        return free + float(forced @ (np.exp(-rates * (1.0 - d) * slot) - decay)) - target
 
     if end(0.0) >= 0.0:
         return 0.0
     if end(1.0) <= 0.0:
         return 1.0
     return float(brentq(end, 0.0, 1.0, xtol=1e-6))
+
+
+def _heater_base(model: ModalModel) -> float:
+    """The heater plane's temperature at rest [°C] (the output's constant part)."""
+    return float(model.base_temperature[model.layout.heater])
 
 
 def slow_sensitivity(
@@ -247,7 +262,9 @@ class ColdHoldRegression:
 
     def heater_temperature(self) -> float:
         """The model's heater-plane temperature at the current slot start [°C]."""
-        return float(self.model.heater_temperature(self.state, self.last_power)[0])
+        row, feedthrough = self.model.heater_output
+        base = _heater_base(self.model)
+        return float(row @ self.state) + feedthrough * self.last_power + base
 
     def level(self) -> float:
         """The strip's heater-plane temperature at the current slot start: model + error [°C]."""
@@ -316,7 +333,8 @@ class ColdHoldRegression:
 
         if self.start is None:
             now = self.level()
-            off = float(m.heater_temperature(m.advance(self.state, slot, 0.0), 0.0)[0])
+            row, _ = m.heater_output
+            off = float(row @ m.advance(self.state, slot, 0.0)) + _heater_base(m)
             lowest = off - target(0.0) + aim  # the strip's temperature at the slot end, off
             if lowest > aim:
                 return 0.0
