@@ -28,7 +28,11 @@ With ``replan_every_cycle`` off it applies, after start-up, the integral law
 with S = ∂y/∂θ the sensitivity of the exact periodic solution at the nominal orbit and g < 1, whose
 pole 1 − g averages sensor noise over cycles (:func:`learning_noise_gain`).  Either way a strip
 that differs from the design (h, ambient, heater capability) ends with its extremes on the
-targets.  No intra-cycle feedback is used: each cycle itself is open loop.
+targets.  Without a cold hold (``cold_hold=0``) no intra-cycle feedback is used: each cycle itself
+is open loop.  With it (the default, 2 s) the trough is planned ``cold_hold`` before the period
+end at the cold aim, and :class:`~controllers.cold_hold.ColdHoldRegression` holds the heater
+plane there from the crossing to the period end; the trough learnt is the temperature at the
+planned start of the hold, from when the hold began.
 """
 
 from __future__ import annotations

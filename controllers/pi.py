@@ -9,9 +9,13 @@ plant (power → heater-plane temperature, ZOH at the control slot) and verifies
 :class:`PIGait` turns it into a gait: each cycle boosts, then *holds* the heater temperature at
 the value whose profile gives the small-radius band edge (the reference comes from the curvature
 target through the inverse static map, the hold power is its feedforward, and integral action
-makes the hold exact whatever h, ambient or P_max are), then cools with the heater off until the
-period ends.  The cooling length sets the large-radius edge; it is corrected once per cycle from
-the measured cooling curve.
+makes the hold exact whatever h, ambient or P_max are), then cools with the heater off.  By
+default the cooling ends at the cold aim, which a *cold hold* keeps until the period ends
+(:mod:`controllers.cold_hold`): the large-radius edge is then regulated within the cycle, and the
+heat time is corrected once per cycle by the hold's length.  Without the hold (``cold_hold=0``)
+the cooling runs to the period end and its length, which sets the large-radius edge, is corrected
+once per cycle from the measured cooling curve.  The loop design itself is in
+:mod:`controllers.pi_loop` (re-exported here).
 """
 
 from __future__ import annotations
