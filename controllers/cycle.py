@@ -183,6 +183,14 @@ class CycleRegulator:
         :attr:`target`.
     trough_error : (float, float) or None
         The last cycle's (time [s], measured trough − ``y_ref[1]`` [K], without the shift).
+    cold_hold : float
+        Length of the cold hold [s] (0: none); ``y_ref[1]`` is then the cold aim, planned that
+        long before the period end.
+    cold : ColdHoldRegression or None
+        The cold hold (:mod:`controllers.cold_hold`).
+    cold_rate : float
+        The model's cooling rate at the cold aim [K/s]: the hold's start, early or late, is
+        turned into the trough at its planned start.
     """
 
     gait: PulsedGait
