@@ -203,8 +203,8 @@ def test_feedforward_alone_leaves_the_band_under_mismatch(scene, controllers) ->
 # 5.5 mm per kelvin of trough, so the ±2 % criterion asks for the trough within ±0.17 K in each of
 # the 10 cycles.  Held-out seeds 48-95 (never used for tuning; experiments/noise_study.py): PI gait
 # 47/48 with its 2 s cold hold (33/48 without it), cycle regulator 48/48 with its cold hold
-# (35/48 without it; 24/48 and 28/48 before the noise handling of issue 11 item 8).  The seeded case below is the acceptance run; the rate
-# is tested on a held-out subset below.
+# (35/48 without it; 24/48 and 28/48 before the noise handling of issue 11 item 8).  The seeded
+# case below is the acceptance run; the rate is tested on a held-out subset below.
 KNOWN_GAPS: set[tuple[str, str]] = set()
 
 
