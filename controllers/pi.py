@@ -9,15 +9,18 @@ plant (power → heater-plane temperature, ZOH at the control slot) and verifies
 :class:`PIGait` turns it into a gait: each cycle boosts, then *holds* the heater temperature at
 the value whose profile gives the small-radius band edge (the reference comes from the curvature
 target through the inverse static map, the hold power is its feedforward, and integral action
-makes the hold exact whatever h, ambient or P_max are), then cools with the heater off until the
-period ends.  The cooling length sets the large-radius edge; it is corrected once per cycle from
-the measured cooling curve.
+makes the hold exact whatever h, ambient or P_max are), then cools with the heater off.  By
+default the cooling ends at the cold aim, which a *cold hold* keeps until the period ends
+(:mod:`controllers.cold_hold`): the large-radius edge is then regulated within the cycle, and the
+heat time is corrected once per cycle by the hold's length.  Without the hold (``cold_hold=0``)
+the cooling runs to the period end and its length, which sets the large-radius edge, is corrected
+once per cycle from the measured cooling curve.  The loop design itself is in
+:mod:`controllers.pi_loop` (re-exported here).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,13 +29,14 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from plant import Plant, radius_mm
-from plant.export import to_statespace
 
 from .actuators import Heater
+from .cold_hold import ColdHoldPoint, ColdHoldRegression, cold_hold_point
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
 from .feedforward import Infeasible, power_limit, static_inverse
 from .goal import GaitSpec
+from .pi_loop import PIController, PIGains, PISpec, design_pi, discrete_gain_margin
 
 __all__ = [
     "PIController",
@@ -46,212 +50,6 @@ __all__ = [
     "fit_trough",
     "pi_gait_targets",
 ]
-
-
-@dataclass(frozen=True)
-class PISpec:
-    """Loop-shape targets for :func:`design_pi`.
-
-    Attributes
-    ----------
-    crossover : float
-        Gain-crossover frequency [rad/s].
-    phase_margin : float
-        [deg].
-    sample_time : float
-        Control slot [s].
-    """
-
-    crossover: float = 1.0
-    phase_margin: float = 60.0
-    sample_time: float = 0.5
-
-
-@dataclass(frozen=True)
-class PIGains:
-    """A discrete PI u = kp·e + Σ ki·Ts·e and its verified margins.
-
-    Attributes
-    ----------
-    kp : float
-        [W/K].
-    ki : float
-        [W/(K s)].
-    sample_time : float
-        [s].
-    gain_margin : float
-        [-] (inf if the phase never crosses −180° at 0 < ω ≤ π/Ts); see
-        :func:`discrete_gain_margin`.
-    phase_margin : float
-        [deg].
-    crossover : float
-        Measured gain-crossover frequency [rad/s].
-    """
-
-    kp: float
-    ki: float
-    sample_time: float
-    gain_margin: float
-    phase_margin: float
-    crossover: float
-
-
-def discrete_gain_margin(
-    response: Callable[[NDArray[np.complex128]], Any], sample_time: float, points: int = 4000
-) -> float:
-    """Gain margin [-] of a discrete loop from its phase crossovers at 0 < ω ≤ π/Ts.
-
-    ``control.stability_margins`` counts a phase crossing at ω = 0 for a type-1 discrete loop
-    (a PI on a sampled plant) and reports a near-zero margin; this looks only at ω > 0: the
-    loop's response L(e^{jωTs}) on a log-spaced grid of ``points`` frequencies from
-    1e-6·π/Ts to the Nyquist frequency π/Ts, each sign change of Im L with Re L < 0 refined by
-    a root search, plus the Nyquist frequency itself (where L is real).
-
-    Parameters
-    ----------
-    response : callable
-        L(z) for an array of complex z (a python-control discrete system is such a callable).
-    sample_time : float
-        Ts [s].
-    points : int
-        Frequency grid size [-].
-
-    Returns
-    -------
-    float
-        min over the crossovers of 1/abs(L) [-]; inf if the phase never reaches −180°.
-    """
-    nyquist = math.pi / sample_time
-
-    def loop(w: NDArray[np.float64]) -> NDArray[np.complex128]:
-        out = np.asarray(response(np.exp(1j * w * sample_time)), dtype=complex)
-        return out.reshape(w.shape)
-
-    def imag(w: float) -> float:
-        return float(loop(np.array([w]))[0].imag)
-
-    w = np.logspace(math.log10(nyquist) - 6.0, math.log10(nyquist), points)
-    val = loop(w)
-    gains = []
-    # the grid without its Nyquist end, where Im L = 0 up to rounding
-    im, re = val.imag[:-1], val.real[:-1]
-    for i in np.nonzero((np.sign(im[:-1]) != np.sign(im[1:])) & (re[:-1] + re[1:] < 0))[0]:
-        root = brentq(imag, w[i], w[i + 1], xtol=1e-12 * w[i + 1])
-        gains.append(abs(complex(loop(np.array([root]))[0])))
-    if val[-1].real < 0:
-        gains.append(abs(val[-1].real))
-    return 1.0 / max(gains) if gains else math.inf
-
-
-def design_pi(plant: Plant, spec: PISpec | None = None) -> PIGains:
-    """PI gains meeting a crossover and phase margin on the sampled thermal plant.
-
-    Parameters
-    ----------
-    plant : Plant
-        Nominal plant; the loop is power [W] → heater-plane temperature [K].
-    spec : PISpec
-
-    Returns
-    -------
-    PIGains
-
-    Raises
-    ------
-    ValueError
-        If the specification needs a negative gain (crossover beyond what a PI can reach with
-        that margin) or the verified margins miss the targets by more than 2°/5 %.
-    """
-    import control
-
-    spec = spec or PISpec()
-    ts = spec.sample_time
-    g = control.c2d(to_statespace(plant, outputs=["T_heater"]), ts, "zoh")
-    w = spec.crossover
-    z = np.exp(1j * w * ts)
-    g_w = complex(np.squeeze(g(z)))
-    # C(z) = kp + ki·Ts·z/(z − 1) must equal e^{j(φm − π)} / G at the crossover
-    target = np.exp(1j * (math.radians(spec.phase_margin) - math.pi)) / g_w
-    integ = ts * z / (z - 1)
-    # target = kp + ki·integ, with kp, ki real: two real equations
-    m = np.array([[1.0, integ.real], [0.0, integ.imag]])
-    kp, ki = np.linalg.solve(m, np.array([target.real, target.imag]))
-    if not (kp > 0 and ki > 0):
-        raise ValueError(
-            f"crossover {w:g} rad/s with {spec.phase_margin:g}° margin needs kp={kp:.3g}, "
-            f"ki={ki:.3g}; choose a lower crossover or margin"
-        )
-    c = control.tf([kp + ki * ts, -kp], [1.0, -1.0], ts)
-    _, pm, _, _, wgc, _ = control.stability_margins(c * g)
-    # python-control's gain margin sees the integrator's phase at ω = 0; ours does not
-    gm = discrete_gain_margin(c * g, ts)
-    if abs(float(pm) - spec.phase_margin) > 2.0 or abs(float(wgc) / w - 1.0) > 0.05:
-        raise ValueError(
-            f"verified margins (pm {float(pm):.1f}°, crossover {float(wgc):.3g} rad/s) miss the "
-            f"specification ({spec.phase_margin:g}°, {w:g} rad/s)"
-        )
-    return PIGains(float(kp), float(ki), ts, gm, float(pm), float(wgc))
-
-
-@dataclass
-class PIController:
-    """Discrete PI with back-calculation anti-windup and setpoint weighting.
-
-    u = u_ff + kp·(β·r − y) + I,  clipped to [u_min, u_max];
-    I ← I + ki·Ts·(r − y) + (Ts / T_t)·(u − v), where v is the unclipped output.
-
-    Attributes
-    ----------
-    gains : PIGains
-    u_min, u_max : float
-        Actuator limits [W].
-    setpoint_weight : float
-        β ∈ [0, 1]: 1 is a plain PI, smaller values cut the overshoot after set-point steps.
-    tracking_time : float or None
-        T_t [s]; default kp/ki (the integral time).
-    """
-
-    gains: PIGains
-    u_min: float
-    u_max: float
-    setpoint_weight: float = 0.5
-    tracking_time: float | None = None
-    integral: float = 0.0
-
-    def reset(self, integral: float = 0.0) -> None:
-        """Set the integrator state [W].
-
-        Parameters
-        ----------
-        integral : float
-            Integrator state [W].
-        """
-        self.integral = integral
-
-    def update(self, reference: float, measurement: float, feedforward: float = 0.0) -> float:
-        """One sample: the saturated actuator command [W].
-
-        Parameters
-        ----------
-        reference : float
-            Setpoint [°C].
-        measurement : float
-            Reading [°C].
-        feedforward : float
-            Feedforward power [W].
-
-        Returns
-        -------
-        float
-            The command [W], clipped to [u_min, u_max].
-        """
-        g = self.gains
-        error = reference - measurement
-        v = feedforward + g.kp * (self.setpoint_weight * reference - measurement) + self.integral
-        u = min(self.u_max, max(self.u_min, v))
-        t_t = self.tracking_time or g.kp / g.ki
-        self.integral += g.ki * g.sample_time * error + g.sample_time / t_t * (u - v)
-        return u
 
 
 @dataclass(frozen=True)
@@ -273,6 +71,8 @@ class PIGaitTargets:
         d(trough temperature)/d(heat time) on the nominal orbit [K/s].
     heat_time : float
         Nominal heating time per cycle [s].
+    cold : ColdHoldPoint or None
+        The cold hold's aim (``T_trough`` is then its temperature), ``None`` without a cold hold.
     """
 
     T_hot: float
@@ -281,6 +81,7 @@ class PIGaitTargets:
     T_trough: float
     trough_sensitivity: float
     heat_time: float
+    cold: ColdHoldPoint | None = None
 
 
 @dataclass
@@ -325,6 +126,12 @@ class PIGait:
     ``shift_cold`` [K] to the trough target; ``trough_error`` is the last cycle's (time [s],
     measured trough − nominal target ``targets.T_trough`` [K], without the shift).
 
+    With a *cold hold* (``cold_hold`` > 0 [s], :mod:`controllers.cold_hold`) the cooling ends
+    when the heater plane reaches the cold aim (``targets.T_trough``) and :attr:`cold` holds it
+    there until the period ends; ``heat_time`` is then corrected once per cycle by the hold's
+    length against ``cold_hold`` (same gains as the trough law), or from the trough if the aim
+    was not reached, and the excursion compensation is off (the hold regulates the trough).
+
     Use :func:`design_pi_gait` to build it.
     """
 
@@ -352,6 +159,8 @@ class PIGait:
     profile_gain: float = 0.2
     secant_step: float = 0.25
     excursion_from: int = 2
+    cold_hold: float = 0.0
+    cold: ColdHoldRegression | None = None
     _end: float | None = field(default=None, repr=False)
     _averaged: int = field(default=0, repr=False)
     _retargeted: bool = False
@@ -412,6 +221,8 @@ class PIGait:
         self._profile, self._profile_cycles = None, 0
         self._hold_powers, self._heating_done = [], False
         self._averaged = 0
+        if self.cold is not None:
+            self.cold.reset()
 
     def _update_profile(self) -> None:
         """Fold the ended cycle's hold powers into the per-slot running mean [W]."""
@@ -446,7 +257,9 @@ class PIGait:
         self._update_profile()
         k = len(self.cycle_starts)  # troughs seen so far; the first follows a start from ambient
         trough = self.cooling.trough()
-        if k >= 2 and trough is not None:
+        if self.cold is not None:
+            self._cold_cycle_end(t, k, trough)
+        elif k >= 2 and trough is not None:
             self.trough_error = (t, trough - self.targets.T_trough)
             error = trough - (self.targets.T_trough + self.shift_cold)
             last = self.history[-1] if self.history else None
@@ -488,10 +301,12 @@ class PIGait:
         """
         self.estimator.correct(measurement)
         slot = self.sample_time
+        if self.cold is not None:
+            self.cold.observe(measurement)
         if self.cycle_starts:
             # the heating may have ended later than planned (the excursion compensation)
             heat_end = max(self.cycle_starts[-1] + self.heat_time, self._end or -math.inf)
-            if t >= heat_end + slot:
+            if t >= heat_end + slot and not self._holding_cold():
                 self.cooling.record(self.estimator, measurement, slot)
         if not self.cycle_starts or t >= self.cycle_starts[-1] + self.period - 1e-9:
             self._new_cycle(t)
@@ -506,10 +321,12 @@ class PIGait:
         elif not self._heating_done and t < heat_end + 2 * slot:
             duty, reference = self._hold_duty(t, reading)
         else:
-            duty = 0.0
+            duty = self._cold_duty(t)
             self._heating_done = True
         duty = self.heater.quantise(duty)
         segments = self.heater.segments(duty, slot)
+        if self.cold is not None:
+            self.cold.predict(segments)
         m = self.model
         if reference is not None:
             zero = np.zeros_like(self._excursion)
@@ -518,6 +335,48 @@ class PIGait:
             self._excursion = m.advance(self._excursion, slot, 0.0)
         self.estimator.predict(segments)
         return duty
+
+    def _holding_cold(self) -> bool:
+        """Whether this cycle's cold hold has begun."""
+        return self.cold is not None and self.cold.start is not None
+
+    def _cold_duty(self, t: float) -> float:
+        """Duty [-] after heating: off, or the cold hold's once the aim is crossed."""
+        if self.cold is None:
+            return 0.0
+        aim = self.targets.T_trough + self.shift_cold
+        return self.cold.duty(self.heater, t, self.sample_time, aim)
+
+    def _cold_cycle_end(self, t: float, k: int, trough: float | None) -> None:
+        """Correct the heat time by the ended cycle's cold-hold length against its aim.
+
+        Not after the first cycle (from ambient) nor after one whose hold was planned on the
+        bare model (nothing fitted yet: its hold length says nothing about the strip).  If the
+        aim was not reached, a full step from the fitted trough plus the hold's length.
+        """
+        if self.cold is None:
+            return
+        blind = self.cold.fits == 0
+        start = self.cold.end_cycle(k >= 2)
+        if k < 2 or blind:
+            return
+        target = self.targets.T_trough + self.shift_cold
+        if start is not None:
+            end = self.cold.level()
+            step = self._trough_step_gain(k, False) * (t - start - self.cold_hold)
+        elif trough is not None:
+            end = trough
+            step = -(trough - target) / self.sensitivity - self.cold_hold
+            self._averaged = 0
+        else:
+            return
+        self.trough_error = (t, end - self.targets.T_trough)
+        before = self.heat_time
+        limit = self.period - 2 * self.sample_time
+        self.heat_time = float(min(limit, max(2 * self.sample_time, before + step)))
+        self.history.append(
+            {"t": t, "trough": end, "heat_time_before": before, "heat_time": self.heat_time}
+        )
 
     def _boost_duty(self, reading: float) -> float:
         """Full power until the model says the boost threshold is crossed within the slot [-]."""
@@ -550,7 +409,8 @@ class PIGait:
         j = round((t - start) / slot)
         self._hold_powers.append((j, power))
         duty = self.heater.quantise(power / self.power_max)
-        if self._profile is None or len(self.cycle_starts) <= self.excursion_from:
+        early = len(self.cycle_starts) <= self.excursion_from
+        if self._profile is None or early or self.cold is not None:
             duty *= min(1.0, max(0.0, (heat_end - t) / slot))
             self._heating_done = t + slot >= heat_end
             return duty, None
@@ -640,6 +500,7 @@ def pi_gait_targets(
     goal: GaitSpec,
     radii: tuple[float, float],
     boost_fraction: float = 0.95,
+    cold_hold: float = 0.0,
 ) -> PIGaitTargets:
     """The nominal orbit of the PI gait whose extremes sit on ``radii`` (small, large) [mm].
 
@@ -654,6 +515,11 @@ def pi_gait_targets(
     boost_fraction : float
         The boost ends when the slowest mode has covered this fraction of its way to its value
         at the hold power [-].
+    cold_hold : float
+        Length of the cold hold on the nominal orbit [s] (0: none, cooling to the period end).
+        With a hold, ``T_trough`` is the heater-plane temperature whose PWM hold peaks at the
+        large radius (:func:`~controllers.cold_hold.cold_hold_point`) and the heat time leaves
+        the cooling to it and the hold.
 
     Returns
     -------
@@ -690,14 +556,44 @@ def pi_gait_targets(
     delta = 1e-3
     earlier = float(model.outputs(model.advance(x_hot, t_cool - delta, 0.0), 0.0).T_heater[0])
     x_trough = model.advance(x_hot, t_cool, 0.0)
+    sensitivity = (earlier - t_trough) / delta
+    cold = None
+    if cold_hold > 0:
+        cold = cold_hold_point(model, goal.heater(), slot, r_hi, x_hot)
+        t_trough, t_cool = cold.T_cold, cold.cool_time + cold_hold
+        if period - t_cool <= 2 * slot:
+            raise Infeasible(
+                f"cooling to the cold hold and holding it {cold_hold:g} s take {t_cool:.3g} s, "
+                f"leaving no time to heat within the {period:g} s period",
+                (r_lo, r_hi),
+            )
     return PIGaitTargets(
         T_hot=t_hot,
         power_hot=power_hot,
         T_boost=_boost_threshold(model, x_trough, power_hot, power_max, boost_fraction),
         T_trough=t_trough,
-        trough_sensitivity=(earlier - t_trough) / delta,
+        trough_sensitivity=sensitivity,
         heat_time=period - t_cool,
+        cold=cold,
     )
+
+
+def _targets_with_hold(
+    model: ModalModel,
+    goal: GaitSpec,
+    radii: tuple[float, float],
+    boost_fraction: float,
+    cold_hold: float,
+) -> PIGaitTargets:
+    """:func:`pi_gait_targets` with the cold hold, or without it if it does not fit."""
+    try:
+        return pi_gait_targets(model, goal, radii, boost_fraction, cold_hold)
+    except Infeasible:
+        if cold_hold <= 0:
+            raise
+        # a period too short for the hold (or no hold power that peaks at the cold target):
+        # the gait without it, which says so by its zero cold_hold and targets.cold None
+        return pi_gait_targets(model, goal, radii, boost_fraction, 0.0)
 
 
 def design_pi_gait(
@@ -709,6 +605,9 @@ def design_pi_gait(
     margin: tuple[float, float] = (0.01, 0.015),
     boost_fraction: float = 0.95,
     estimator: EstimatorSettings | None = None,
+    cold_hold: float = 2.0,
+    cold_forget: float = 0.3,
+    cold_prior: float = math.inf,
     **goal: Any,
 ) -> PIGait:
     """Design the PI gait on the nominal plant.
@@ -743,6 +642,18 @@ def design_pi_gait(
     estimator : EstimatorSettings, optional
         Noise model of the Kalman filter (it predicts the boost's end and stands in for lost
         samples).
+    cold_hold : float
+        Length of the cold hold at the end of each cycle [s] (0: none, cooling to the period
+        end; see :class:`PIGait`).  Default 2 s: at 0.3 K thermometer noise the band held on
+        47 of 48 held-out noise seeds (33 of 48 without the hold), every mismatch case of
+        ``experiments.cases.CASES`` kept.  If the hold does not fit the period (or no hold
+        power peaks at the cold target) the gait is designed without it: its ``cold_hold`` is
+        then 0 and ``targets.cold`` ``None``.
+    cold_forget : float
+        Per-cycle forgetting of the cold hold's output-error fit [-]
+        (:class:`~controllers.cold_hold.ColdHoldRegression`).
+    cold_prior : float
+        Prior RMS effect of each term of that fit on a reading [K] (inf: plain least squares).
     **goal
         ``period``, ``power_max``, ``pwm_period`` or ``temperature_limit`` in place of the
         goal's (:meth:`~controllers.GaitSpec.resolve`).
@@ -769,7 +680,8 @@ def design_pi_gait(
     base = loop or PISpec(crossover=0.3)
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
     radii = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
-    targets = pi_gait_targets(model, resolved, radii, boost_fraction)
+    targets = _targets_with_hold(model, resolved, radii, boost_fraction, cold_hold)
+    cold_hold = cold_hold if targets.cold is not None else 0.0
     settings = estimator or EstimatorSettings()
     return PIGait(
         pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),
@@ -780,4 +692,6 @@ def design_pi_gait(
         power_max=power_max,
         heater=resolved.heater(),
         sample_time=slot,
+        cold_hold=cold_hold,
+        cold=ColdHoldRegression(model, cold_forget, cold_prior) if cold_hold > 0 else None,
     )

@@ -1,0 +1,371 @@
+"""The cold hold of the PI gait: the trough regulated within the cycle instead of predicted.
+
+With a cold hold of ``cold_hold`` seconds the gait cools with the heater off until the
+heater-plane temperature reaches the cold aim, then holds it there until the period ends.  The
+cold edge's radius is set by the heater-plane temperature at the hold (on ``gait-default`` the
+LCE follows the heater plane within a slot: from any cooling state above the aim, a model hold
+that brings the heater plane to the aim at every slot end peaks at the same radius, to
+0.02 mm), so a strip that cools faster than the design holds longer and one that cools slower
+holds shorter, and the start-up needs no full-gain correction from one noisy trough.
+
+The hold temperature must still be known to about ±0.1 K from readings with 0.3 K noise.
+:class:`ColdHoldRegression` runs the design model open loop on exactly the power applied (so it
+carries the state that the hot hold's reaction to noise left, without taking noise from the
+readings) and regresses the readings' output error on three terms — an offset, the slow mode
+(an input-gain error) and the slow mode's sensitivity to its rate (a cooling-rate error) — over
+every reading of every cycle after the first, so about fifty readings a cycle set the
+correction at the cold level.  :func:`cold_hold_point` designs the aim, :func:`hold_duty` is the
+one-slot deadbeat on the model, :func:`slow_sensitivity` the sensitivity's exact step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from .actuators import Heater
+from .design_model import ModalModel
+from .feedforward import Infeasible
+
+__all__ = [
+    "ColdHoldPoint",
+    "ColdHoldRegression",
+    "cold_hold_point",
+    "hold_duty",
+    "slow_sensitivity",
+]
+
+
+@dataclass(frozen=True)
+class ColdHoldPoint:
+    """The cold aim of a gait with a cold hold.
+
+    Attributes
+    ----------
+    T_cold : float
+        Heater-plane temperature held at the slot ends [°C]: its PWM orbit peaks at the
+        large-radius target.
+    power_cold : float
+        The hold's mean power on that orbit [W].
+    cool_time : float
+        Nominal cooling time from the hot hold's steady state down to ``T_cold`` [s].
+    """
+
+    T_cold: float
+    power_cold: float
+    cool_time: float
+
+
+def cold_hold_point(
+    model: ModalModel, heater: Heater, slot: float, r_target: float, x_hot: NDArray[np.float64]
+) -> ColdHoldPoint:
+    """The heater-plane temperature whose PWM hold peaks at ``r_target`` [mm], and cooling to it.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    heater : Heater
+        The PWM heater.
+    slot : float
+        Control slot [s].
+    r_target : float
+        Large-radius target [mm].
+    x_hot : ndarray
+        Modal state at the end of heating (the hot hold's steady state).
+
+    Returns
+    -------
+    ColdHoldPoint
+        The hold temperature [°C], its power [W] and the nominal cooling time [s].
+
+    Raises
+    ------
+    Infeasible
+        If no hold power peaks at ``r_target`` or the end of heating is not above that hold.
+    """
+
+    def orbit(power: float) -> tuple[float, float]:
+        # (smallest curvature [1/m], sampled heater-plane temperature [°C]) of the PWM hold
+        segs = heater.segments(power / heater.power_max, slot)
+        x0 = model.periodic_start(segs)
+        _, xs, ps = model.trajectory(x0, segs, 16, power_before=segs[-1][1])
+        out = model.outputs(xs, ps)
+        return float(np.min(out.curvature)), float(out.T_heater[0])
+
+    lo, hi = 1e-3 * heater.power_max, heater.power_max
+    wanted = 1e3 / r_target
+    if not orbit(lo)[0] < wanted < orbit(hi)[0]:
+        raise Infeasible(f"no cold hold peaks at {r_target:.4g} mm", (0.0, r_target))
+    power = brentq(lambda p: orbit(p)[0] - wanted, lo, hi, xtol=1e-9)
+    t_cold = orbit(power)[1]
+
+    def above(t: float) -> float:
+        return float(model.heater_temperature(model.advance(x_hot, t, 0.0), 0.0)[0]) - t_cold
+
+    if above(0.0) <= 0.0:
+        raise Infeasible(
+            f"the hot hold is not above the cold hold at {t_cold:.4g} °C", (0.0, r_target)
+        )
+    hi_t = 1.0
+    while above(hi_t) > 0.0:
+        hi_t *= 2.0
+    return ColdHoldPoint(t_cold, float(power), float(brentq(above, 0.0, hi_t, xtol=1e-9)))
+
+
+def hold_duty(
+    model: ModalModel, heater: Heater, x: NDArray[np.float64], slot: float, target: float
+) -> float:
+    """Duty [-] that brings the model's heater plane from ``x`` to ``target`` [°C] at the slot end.
+
+    Parameters
+    ----------
+    model : ModalModel
+        The design model.
+    heater : Heater
+        The PWM heater (the duty is its on fraction of the slot).
+    x : ndarray
+        Model state at the slot start.
+    slot : float
+        Slot length [s].
+    target : float
+        Heater-plane temperature wanted at the slot end [°C] (model scale).
+
+    Returns
+    -------
+    float
+        The duty in [0, 1] (0 if even the heater off ends above the target, 1 if full power
+        ends below it).
+    """
+    # exact modal steps, on for d·slot then off (Heater.segments' layout), one mode at a time:
+    # x_end = e^{-μ s} x + (e^{-μ (1 - d) s} - e^{-μ s}) b P / μ
+    rates = model.rates
+    row, _ = model.heater_output
+    decay = np.exp(-rates * slot)
+    free = float(row @ (decay * x)) + _heater_base(model)
+    forced = row * model.gain_per_watt * heater.power_max / rates
+    constant = heater.pwm_period == 0.0
+
+    def end(d: float) -> float:
+        d = heater.quantise(d) if heater.resolution else d
+        if constant:  # the whole slot at d·P
+            return free + float(forced @ (1.0 - decay)) * d - target
+        return free + float(forced @ (np.exp(-rates * (1.0 - d) * slot) - decay)) - target
+
+    if end(0.0) >= 0.0:
+        return 0.0
+    if end(1.0) <= 0.0:
+        return 1.0
+    return float(brentq(end, 0.0, 1.0, xtol=1e-6))
+
+
+def _heater_base(model: ModalModel) -> float:
+    """The heater plane's temperature at rest [°C] (the output's constant part)."""
+    return float(model.base_temperature[model.layout.heater])
+
+
+def slow_sensitivity(
+    x0: float, s0: float, rate: float, gain: float, duration: float, power: float
+) -> tuple[float, float]:
+    """Slow mode and its derivative by the rate after ``duration`` [s] at ``power`` [W] (exact).
+
+    x' = −μ·x + b·p and s = ∂x/∂μ, s' = −μ·s − x, integrated in closed form.
+
+    Parameters
+    ----------
+    x0, s0 : float
+        Slow mode [K-like state] and its sensitivity [state·s] at the start.
+    rate : float
+        μ [1/s].
+    gain : float
+        b [state/(s W)].
+    duration : float
+        [s].
+    power : float
+        [W].
+
+    Returns
+    -------
+    (float, float)
+        (x, s) at the end.
+    """
+    decay = math.exp(-rate * duration)
+    steady = gain * power / rate
+    x = steady + (x0 - steady) * decay
+    s = decay * s0 - steady * (1.0 - decay) / rate - (x0 - steady) * duration * decay
+    return x, s
+
+
+@dataclass
+class ColdHoldRegression:
+    """The cold hold on the design model run open loop, its output error regressed.
+
+    The model state advances on exactly the power applied; each reading's output error (reading
+    less the model's heater-plane temperature) is kept with its regressors [1, slow mode, the
+    slow mode's derivative by its rate] and, at each cycle's end (all but the first, from
+    ambient), added to a least-squares fit in which every past cycle's weight is scaled by
+    1 − ``forget``.  The hold slots aim the model at the cold aim less the fitted error at the
+    slot's end (:func:`hold_duty`, the error evaluated under the chosen duty and the duty solved
+    again).  Off until the model, so corrected, would end a slot below the aim.
+
+    Attributes
+    ----------
+    model : ModalModel
+        The design model.
+    forget : float
+        Per-cycle forgetting of the past cycles' readings in the fit [-].
+    prior : float
+        Prior RMS effect of each term on a reading [K] (inf: plain least squares).
+    noise : float
+        Sensor noise the prior is weighed against [K RMS].
+    state : ndarray
+        Model state (rise above ambient) at the current slot start.
+    last_power : float
+        Power of the last segment applied [W] (the sensor's feedthrough).
+    sensitivity : float
+        The slow mode's derivative by its rate at the current slot start [state·s].
+    start : float or None
+        When this cycle's hold began [s] (the crossing, interpolated within its slot).
+    fits : int
+        Cycles folded into the fit.
+    coef : ndarray
+        Fitted [offset [K], slow-mode gain [K/state], rate term [K/(state·s)]].
+    """
+
+    model: ModalModel
+    forget: float = 0.3
+    prior: float = math.inf
+    noise: float = 0.3
+    state: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    last_power: float = 0.0
+    sensitivity: float = 0.0
+    start: float | None = None
+    fits: int = 0
+    coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    _rows: list[tuple[NDArray[np.float64], float]] = field(default_factory=list, repr=False)
+    _gram: NDArray[np.float64] = field(default_factory=lambda: np.zeros((3, 3)), repr=False)
+    _moment: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3), repr=False)
+
+    def reset(self) -> None:
+        """A new run from ambient: the model at rest, nothing learnt."""
+        self.state = np.zeros(self.model.n_states)
+        self.last_power = self.sensitivity = 0.0
+        self.start, self.fits, self._rows = None, 0, []
+        self.coef, self._gram, self._moment = np.zeros(3), np.zeros((3, 3)), np.zeros(3)
+
+    def _regressors(self, state: NDArray[np.float64], sensitivity: float) -> NDArray[np.float64]:
+        return np.array([1.0, float(state[0]), sensitivity])
+
+    def heater_temperature(self) -> float:
+        """The model's heater-plane temperature at the current slot start [°C]."""
+        row, feedthrough = self.model.heater_output
+        base = _heater_base(self.model)
+        return float(row @ self.state) + feedthrough * self.last_power + base
+
+    def level(self) -> float:
+        """The strip's heater-plane temperature at the current slot start: model + error [°C]."""
+        error = float(self.coef @ self._regressors(self.state, self.sensitivity))
+        return self.heater_temperature() + error
+
+    def observe(self, reading: float | None) -> None:
+        """Keep a reading's output error [K] with its regressors (``None``: lost, skipped).
+
+        Parameters
+        ----------
+        reading : float or None
+            Heater-plane reading [°C] at the current slot start.
+        """
+        if reading is not None and math.isfinite(reading):
+            error = float(reading) - self.heater_temperature()
+            self._rows.append((self._regressors(self.state, self.sensitivity), error))
+
+    def _advanced(
+        self, segments: list[tuple[float, float]]
+    ) -> tuple[NDArray[np.float64], float, float]:
+        """(state, sensitivity, last power [W]) after the slot's segments."""
+        m = self.model
+        rate, gain = float(m.rates[0]), float(m.gain_per_watt[0])
+        x, s = self.state, self.sensitivity
+        for duration, power in segments:
+            _, s = slow_sensitivity(float(x[0]), s, rate, gain, duration, power)
+            x = m.advance(x, duration, power)
+        return x, s, float(segments[-1][1]) if segments else self.last_power
+
+    def predict(self, segments: list[tuple[float, float]]) -> None:
+        """Advance over the slot's applied (duration [s], power [W]) segments.
+
+        Parameters
+        ----------
+        segments : list of (float, float)
+            The slot's power pieces.
+        """
+        self.state, self.sensitivity, self.last_power = self._advanced(segments)
+
+    def duty(self, heater: Heater, t: float, slot: float, aim: float) -> float:
+        """Duty [-] of a slot after heating: off until the aim [°C] is crossed, then the hold.
+
+        Parameters
+        ----------
+        heater : Heater
+            The PWM heater.
+        t : float
+            Slot start [s].
+        slot : float
+            Slot length [s].
+        aim : float
+            Heater-plane temperature to hold at the slot ends [°C].
+
+        Returns
+        -------
+        float
+            The duty [-].
+        """
+        m = self.model
+
+        def target(duty: float) -> float:
+            # the aim on the model's scale: less the fitted error at the slot's end
+            x, s, _ = self._advanced(heater.segments(duty, slot))
+            return aim - float(self.coef @ self._regressors(x, s))
+
+        if self.start is None:
+            now = self.level()
+            row, _ = m.heater_output
+            off = float(row @ m.advance(self.state, slot, 0.0)) + _heater_base(m)
+            lowest = off - target(0.0) + aim  # the strip's temperature at the slot end, off
+            if lowest > aim:
+                return 0.0
+            self.start = t + slot * min(1.0, max(0.0, (now - aim) / max(now - lowest, 1e-9)))
+        first = hold_duty(m, heater, self.state, slot, target(0.0))
+        return hold_duty(m, heater, self.state, slot, target(first))
+
+    def end_cycle(self, learn: bool) -> float | None:
+        """Fold the cycle's readings into the fit; return when the cycle's hold began [s].
+
+        Parameters
+        ----------
+        learn : bool
+            Whether the cycle's readings count (not those of the first, from ambient).
+
+        Returns
+        -------
+        float or None
+            The hold's start [s]; ``None`` if the aim was not reached.
+        """
+        if learn and self._rows:
+            phi = np.array([r[0] for r in self._rows])
+            e = np.array([r[1] for r in self._rows])
+            self._gram = (1.0 - self.forget) * self._gram + phi.T @ phi
+            self._moment = (1.0 - self.forget) * self._moment + phi.T @ e
+            # scaled normal equations: the three regressors differ by orders of magnitude
+            scale = np.sqrt(np.maximum(np.diag(self._gram), 1e-12))
+            g = self._gram / np.outer(scale, scale)
+            # each term's prior: about ``prior`` [K] of effect on a reading (ridge)
+            g = g + (self.noise / self.prior) ** 2 / self._gram[0, 0] * np.eye(3)
+            self.coef = np.linalg.lstsq(g, self._moment / scale, rcond=1e-9)[0] / scale
+            self.fits += 1
+        start, self.start, self._rows = self.start, None, []
+        return start
