@@ -18,6 +18,9 @@ from plant import Plant
 
 __all__ = ["ModalModel", "Outputs"]
 
+# durations whose transitions a ModalModel keeps (more distinct ones: the cache starts over)
+_DECAY_CACHE = 512
+
 
 @dataclass(frozen=True)
 class Outputs:
@@ -51,6 +54,8 @@ class ModalModel:
         )
         self.layout = plant.layout
         self.cmap = plant.curvature
+        # e^(−μ·duration) by duration: a gait repeats a few slot and PWM lengths thousands of times
+        self._decays: dict[float, NDArray[np.float64]] = {}
 
     @property
     def n_profile(self) -> int:
@@ -73,9 +78,16 @@ class ModalModel:
         Returns
         -------
         ndarray
-            e^(−μₙ·duration) per mode [-].
+            e^(−μₙ·duration) per mode [-] (read-only: it is shared between calls).
         """
-        return np.exp(-self.rates * duration)
+        decay = self._decays.get(duration)
+        if decay is None:
+            if len(self._decays) >= _DECAY_CACHE:
+                self._decays.clear()
+            decay = np.exp(-self.rates * duration)
+            decay.setflags(write=False)
+            self._decays[duration] = decay
+        return decay
 
     @property
     def heater_output(self) -> tuple[NDArray[np.float64], float]:
