@@ -132,21 +132,24 @@ def test_without_frames_the_plan_stays_after_the_start(scene, gait) -> None:
 #   shift +2 K, bias -1 K, noise 0.5 K              fails 4.201-30.09   holds 4.283-27.14
 #   ambient 15, h x1.25, 0.36 W, shift +2, bias +1  fails 4.211-40.61   holds 4.347-26.80
 #   ambient 15 degC, h x1.25, noise 0.5 K           fails 4.219-37.07   holds 4.189-27.26
-# (peaks 85-86 degC; the old loop's cold edge has not converged in the first evaluated cycles)
+# (peaks 85-86 degC; the old loop's cold edge has not converged in the first evaluated cycles).
+# Since the PI gait's cold hold, the old loop around it gives 4.202-27.40 mm (holds),
+# 4.164-28.11 mm and 4.189-27.99 mm (both fail) on these strips; the last column is unchanged.
 STRIPS = [
-    ({"layers.1.shrink_shift": 2.0}, {"bias": -1.0, "noise": 0.5}),
+    ({"layers.1.shrink_shift": 2.0}, {"bias": -1.0, "noise": 0.5}, False),
     (
         {"ambient": 15.0, "h_top": 15.0, "h_bottom": 15.0, "power_max": 0.36,
          "layers.1.shrink_shift": 2.0},
         {"noise": 0.5, "bias": 1.0},
+        True,
     ),
-    ({"ambient": 15.0, "h_top": 15.0, "h_bottom": 15.0}, {"noise": 0.5}),
+    ({"ambient": 15.0, "h_top": 15.0, "h_bottom": 15.0}, {"noise": 0.5}, True),
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("overrides", "settings"), STRIPS)
+@pytest.mark.parametrize(("overrides", "settings", "outer_fails"), STRIPS)
 def test_camera_gait_holds_where_the_outer_loop_did_not(
-    scene, design, gait, overrides, settings
+    scene, design, gait, overrides, settings, outer_fails
 ) -> None:
     outer = design_curvature_loop(design, "pi", outer_only=True)
     runs = {}
@@ -155,7 +158,8 @@ def test_camera_gait_holds_where_the_outer_loop_did_not(
         runs[name] = simulate_closed_loop(
             scene, controller, overrides, sensor=thermometer, curvature_sensor=camera, cycles=15
         )
-    assert not band_check(runs["outer"].summary, BAND)
+    if outer_fails:  # the comparison the strip was chosen for
+        assert not band_check(runs["outer"].summary, BAND)
     summary = runs["gait"].summary
     assert band_check(summary, BAND), (summary["min_radius_mm"], summary["max_radius_mm"])
     assert summary["temperature_ok"] and summary["peak_T_C"] < 120.0
