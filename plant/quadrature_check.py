@@ -23,6 +23,7 @@ from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map, eigenstrain
 from .drive import HeaterSegments
 from .initial_state import initial_rise
 from .modes import ModalBasis, base_profile, modal_rates, steady_profile
+from .quadrature_reference import split_reference
 from .response import segment_start_states
 from .scene import Scene
 
@@ -30,6 +31,7 @@ __all__ = [
     "QUADRATURE_CANDIDATES",
     "QUADRATURE_REFERENCE",
     "QuadratureCheck",
+    "SPLIT_POINTS",
     "quadrature_nodes",
     "sum_by_sample",
 ]
@@ -38,7 +40,11 @@ __all__ = [
 QUADRATURE_CANDIDATES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
 #: Gauss count of the reference the others are measured against.
 QUADRATURE_REFERENCE = 64
-_QUADRATURE_ALLOWANCE = 32  # |κ₃₂ − κ₆₄| is added for the reference's own error
+_QUADRATURE_ALLOWANCE = 32  # |κ₃₂ − κ₆₄| is added for the fallback reference's own error
+#: Gauss points of the split reference's interpolant across each layer (plant.quadrature_reference)
+SPLIT_POINTS = 24
+# the split reference's own error estimate (relative) above which the 64-point one is used
+_SPLIT_ALLOWANCE = 1e-6
 _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement
 _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 # up to this many samples the curvature is summed sample by sample (measured on
@@ -165,10 +171,28 @@ class _Samples:
         design[n + 3] = 1.0
         self.design = design  # C order: a product with it is several times faster than with .T
         self.cache: dict[int, NDArray[np.float64]] = {}
+        self.reference, self.allowance = self._reference()
+        self.scored = np.abs(self.reference) >= CURVATURE_FLOOR
+        self.scale = np.where(self.scored, np.abs(self.reference), 1.0)
+
+    def _reference(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(Reference curvature [1/m], an estimate of its own error [1/m]) at the samples.
+
+        The curvature of the profile's ``SPLIT_POINTS``-point interpolant across each layer,
+        integrated exactly between the shrink curve's knots (:func:`split_reference`); where
+        that cannot be used (an unusual table, non-finite temperatures) or its own error
+        estimate exceeds ``_SPLIT_ALLOWANCE`` relative, the 64-point Gauss quadrature with
+        |κ₃₂ − κ₆₄| added as before.
+        """
+        cmap = self.owner.nodes(SPLIT_POINTS)[0].cmap
+        split = split_reference(cmap, self.owner.columns(SPLIT_POINTS) @ self.design)
+        if split is not None:
+            kappa, allowance = split
+            scale = np.maximum(np.abs(kappa), CURVATURE_FLOOR)
+            if float(np.max(allowance / scale, initial=0.0)) <= _SPLIT_ALLOWANCE:
+                return kappa, allowance
         ref = self.kappa(QUADRATURE_REFERENCE)
-        self.scored = np.abs(ref) >= CURVATURE_FLOOR
-        self.scale = np.where(self.scored, np.abs(ref), 1.0)
-        self.allowance = np.abs(self.kappa(_QUADRATURE_ALLOWANCE) - ref)
+        return ref, np.abs(self.kappa(_QUADRATURE_ALLOWANCE) - ref)
 
     def kappa(self, points: int) -> NDArray[np.float64]:
         """Curvature [1/m] with ``points`` Gauss points at the samples (then the steady state)."""
@@ -183,8 +207,7 @@ class _Samples:
 
     def deviation(self, points: int) -> NDArray[np.float64]:
         """Estimated relative curvature error of ``points`` at each scored sample (else 0)."""
-        ref = self.kappa(QUADRATURE_REFERENCE)
-        dev = (np.abs(self.kappa(points) - ref) + self.allowance) / self.scale
+        dev = (np.abs(self.kappa(points) - self.reference) + self.allowance) / self.scale
         return np.asarray(np.where(self.scored, dev, 0.0), dtype=float)
 
 
