@@ -42,7 +42,7 @@ QUADRATURE_CANDIDATES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
 QUADRATURE_REFERENCE = 64
 _QUADRATURE_ALLOWANCE = 32  # |κ₃₂ − κ₆₄| is added for the fallback reference's own error
 #: Gauss points of the split reference's interpolant across each layer (plant.quadrature_reference)
-SPLIT_POINTS = 24
+SPLIT_POINTS = 16
 # the split reference's own error estimate (relative) above which the 64-point one is used
 _SPLIT_ALLOWANCE = 1e-6
 _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement

@@ -30,7 +30,8 @@ from .curvature import CurvatureMap, _curve_pieces
 
 __all__ = ["split_reference"]
 
-_NEWTON_STEPS = 2  # per root, from the secant: converged to 1e-16 relative on the calibrated scene
+_NEWTON_STEPS = 40  # at most, per root (bisection where Newton fails: 2⁻⁴⁰ of a cell); the
+# integral's error is O(δ²) in a root's error δ
 
 
 @lru_cache(maxsize=64)
@@ -88,20 +89,33 @@ def _roots(
 ) -> NDArray[np.float64]:
     """Roots in [a, b] of the polynomials ``coeffs`` (degree + 1, roots), g(a)·g(b) ≤ 0.
 
-    Newton's method from the secant through the bracket's ends, kept inside the bracket: the
-    profile is nearly linear across a cell between two Gauss points.
+    Newton's method from the secant through the bracket's ends, the bracket kept and halved
+    where a step would leave it; until every step is below 1e-10 or |g| ≤ 1e-10 K (two or three steps on the
+    bundled scenes: the profile is nearly linear across a cell between two Gauss points).
     """
     q = coeffs.shape[0]
     slope_coeffs = coeffs[1:] * np.arange(1, q)[:, None]
-    x = np.clip(a - ga * (b - a) / (gb - ga), a, b)
-    for _ in range(_NEWTON_STEPS):
-        powers = _powers(x, q)
-        g = np.einsum("kp,kp->p", powers, coeffs)
-        slope = np.einsum("kp,kp->p", powers[:-1], slope_coeffs)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(slope != 0.0, g / slope, 0.0)
-        x = np.clip(x - step, a, b)
-    return x
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.clip(a - ga * (b - a) / (gb - ga), a, b)
+        x = np.where(np.isfinite(x), x, 0.5 * (a + b))
+        for _ in range(_NEWTON_STEPS):
+            powers = _powers(x, q)
+            g = np.einsum("kp,kp->p", powers, coeffs)
+            slope = np.einsum("kp,kp->p", powers[:-1], slope_coeffs)
+            left = np.signbit(g) == np.signbit(ga)  # the root lies right of x
+            a, ga = np.where(left, x, a), np.where(left, g, ga)
+            b = np.where(left, b, x)
+            step = x - g / slope
+            inside = (step > a) & (step < b)  # False for NaN
+            new = np.where(inside, step, 0.5 * (a + b))
+            # |g| ≤ 1e-10 K: within the evaluation's rounding (the root then matters to O(g²))
+            settled = np.abs(g) <= 1e-10
+            new = np.where(settled, x, new)
+            done = bool(np.all(settled | (np.abs(new - x) <= 1e-10)))
+            x = new
+            if done:
+                break
+    return np.asarray(x, dtype=float)
 
 
 def _hinges(
