@@ -1,12 +1,15 @@
 """The curvature quadrature's error, measured on the N-mode model's profile.
 
-The curvature with n Gauss points is compared with 64 points on the N-mode model's
-profile at the output samples (all of them up to 1024, else a uniform subset plus samples right
-after switches, refined at full resolution around the largest deviations), scored like the radius
-error (relative, where |κ| ≥ 1 1/m).  The 64-point reference has an error of its own (Gauss
-quadrature of a kinked integrand converges only like n⁻²); |κ₃₂ − κ₆₄|, about three times that
-error, is added to every deviation.  :func:`plant.choose_fidelity` keeps the smallest n within half
-the radius tolerance.
+The curvature with n Gauss points is compared with a reference on the N-mode model's profile
+at the output samples (all of them up to 1024, else a uniform subset plus samples right after
+switches, refined at full resolution around the largest deviations), scored like the radius
+error (relative, where |κ| ≥ 1 1/m).  On 512 samples or more the reference is the profile's
+16-point interpolant across each layer integrated exactly between the shrink curve's knots
+(:mod:`plant.quadrature_reference`: within 1e-13 relative of brute force on the calibrated
+scene), plus its own error estimate.  On fewer samples, where it is cheaper, it is 64-point Gauss
+quadrature, whose error is larger (a kinked integrand converges only like n⁻²): |κ₃₂ − κ₆₄|,
+about three times that error, is added to every deviation.  :func:`plant.choose_fidelity` keeps
+the smallest n within half the radius tolerance.
 This part is measured, not bounded: a kink crossing the layer between evaluated samples could be
 missed (the refinement makes that unlikely).
 """
@@ -30,8 +33,8 @@ from .scene import Scene
 __all__ = [
     "QUADRATURE_CANDIDATES",
     "QUADRATURE_REFERENCE",
-    "QuadratureCheck",
     "SPLIT_POINTS",
+    "QuadratureCheck",
     "quadrature_nodes",
     "sum_by_sample",
 ]
@@ -45,6 +48,11 @@ _QUADRATURE_ALLOWANCE = 32  # |κ₃₂ − κ₆₄| is added for the fallback 
 SPLIT_POINTS = 16
 # the split reference's own error estimate (relative) above which the 64-point one is used
 _SPLIT_ALLOWANCE = 1e-6
+# fewer samples: the 64- and 32-point references cost less than the split one's fixed cost
+# (measured on paper-calibrated-pulsed: 77 samples 0.05 against 0.16 ms; 364 and 411 samples
+# next to the largest deviations, most of them crossing a knot, 0.18–0.21 against 0.36–0.39 ms;
+# 752 samples 0.48 against 0.23 ms, 1100 samples 0.81 against 0.24 ms)
+_SPLIT_SAMPLES = 512
 _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement
 _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 # up to this many samples the curvature is summed sample by sample (measured on
@@ -178,14 +186,16 @@ class _Samples:
     def _reference(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(Reference curvature [1/m], an estimate of its own error [1/m]) at the samples.
 
-        The curvature of the profile's ``SPLIT_POINTS``-point interpolant across each layer,
-        integrated exactly between the shrink curve's knots (:func:`split_reference`); where
-        that cannot be used (an unusual table, non-finite temperatures) or its own error
-        estimate exceeds ``_SPLIT_ALLOWANCE`` relative, the 64-point Gauss quadrature with
-        |κ₃₂ − κ₆₄| added as before.
+        On at least ``_SPLIT_SAMPLES`` samples: the curvature of the profile's
+        ``SPLIT_POINTS``-point interpolant across each layer, integrated exactly between the
+        shrink curve's knots (:func:`split_reference`).  On fewer samples, where that cannot be
+        used (an unusual table, non-finite temperatures) or where its own error estimate exceeds
+        ``_SPLIT_ALLOWANCE`` relative: the 64-point Gauss quadrature with |κ₃₂ − κ₆₄| added.
         """
-        cmap = self.owner.nodes(SPLIT_POINTS)[0].cmap
-        split = split_reference(cmap, self.owner.columns(SPLIT_POINTS) @ self.design)
+        split = None
+        if self.design.shape[1] >= _SPLIT_SAMPLES:
+            cmap = self.owner.nodes(SPLIT_POINTS)[0].cmap
+            split = split_reference(cmap, self.owner.columns(SPLIT_POINTS) @ self.design)
         if split is not None:
             kappa, allowance = split
             scale = np.maximum(np.abs(kappa), CURVATURE_FLOOR)

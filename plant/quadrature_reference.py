@@ -53,8 +53,18 @@ def _interpolation_data(q: int) -> tuple[NDArray[np.float64], ...]:
     integrals = np.zeros((2, q + 2, q))
     integrals[0, k + 1, k] = 1.0 / (k + 1)  # ∫ xᵏ dx = xᵏ⁺¹/(k + 1)
     integrals[1, k + 2, k] = 1.0 / (k + 2)  # ∫ xᵏ⁺¹ dx
-    out = (x, lam, to_coeffs[-2:], edge_rows, to_monomial, integrals[0] @ to_monomial,
-           integrals[1] @ to_monomial)
+    out: tuple[NDArray[np.float64], ...] = tuple(
+        np.asarray(item, dtype=float)
+        for item in (
+            x,
+            lam,
+            to_coeffs[-2:],
+            edge_rows,
+            to_monomial,
+            integrals[0] @ to_monomial,
+            integrals[1] @ to_monomial,
+        )
+    )
     for item in out:
         item.setflags(write=False)
     return out
@@ -80,6 +90,22 @@ def _poly(coeffs: NDArray[np.float64], at: NDArray[np.float64]) -> NDArray[np.fl
     return np.asarray(powers.sum(axis=0), dtype=float)
 
 
+def _newton(
+    coeffs: NDArray[np.float64],
+    slope_coeffs: NDArray[np.float64],
+    x: NDArray[np.float64],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """One Newton step on each polynomial, kept inside [a, b]; (new x, g at the old x)."""
+    powers = _powers(x, coeffs.shape[0])
+    g = np.einsum("kp,kp->p", powers, coeffs)
+    slope = np.einsum("kp,kp->p", powers[:-1], slope_coeffs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        step = np.where(slope != 0.0, g / slope, 0.0)
+    return np.clip(x - step, a, b), g
+
+
 def _roots(
     coeffs: NDArray[np.float64],
     a: NDArray[np.float64],
@@ -89,32 +115,51 @@ def _roots(
 ) -> NDArray[np.float64]:
     """Roots in [a, b] of the polynomials ``coeffs`` (degree + 1, roots), g(a)·g(b) ≤ 0.
 
-    Newton's method from the secant through the bracket's ends, the bracket kept and halved
-    where a step would leave it; until every step is below 1e-10 or |g| ≤ 1e-10 K (two or three steps on the
-    bundled scenes: the profile is nearly linear across a cell between two Gauss points).
+    Two Newton steps from the secant through the bracket's ends (the profile is nearly linear
+    across a cell between two Gauss points: on the bundled scenes that is converged); the roots
+    where |g| is still above 1e-10 K then go through a bracketed search (:func:`_bracketed`).
     """
     q = coeffs.shape[0]
     slope_coeffs = coeffs[1:] * np.arange(1, q)[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         x = np.clip(a - ga * (b - a) / (gb - ga), a, b)
-        x = np.where(np.isfinite(x), x, 0.5 * (a + b))
-        for _ in range(_NEWTON_STEPS):
-            powers = _powers(x, q)
-            g = np.einsum("kp,kp->p", powers, coeffs)
-            slope = np.einsum("kp,kp->p", powers[:-1], slope_coeffs)
-            left = np.signbit(g) == np.signbit(ga)  # the root lies right of x
-            a, ga = np.where(left, x, a), np.where(left, g, ga)
-            b = np.where(left, b, x)
+    x = np.where(np.isfinite(x), x, 0.5 * (a + b))
+    x = _newton(coeffs, slope_coeffs, x, a, b)[0]
+    x = _newton(coeffs, slope_coeffs, x, a, b)[0]
+    g = _poly(coeffs, x)
+    loose = np.flatnonzero(~(np.abs(g) <= 1e-10))
+    if loose.size:
+        x[loose] = _bracketed(coeffs[:, loose], a[loose], b[loose], ga[loose])
+    return x
+
+
+def _bracketed(
+    coeffs: NDArray[np.float64],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    ga: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Roots in [a, b] by Newton steps, the bracket kept and halved where a step leaves it."""
+    q = coeffs.shape[0]
+    slope_coeffs = coeffs[1:] * np.arange(1, q)[:, None]
+    x = 0.5 * (a + b)
+    for _ in range(_NEWTON_STEPS):
+        powers = _powers(x, q)
+        g = np.einsum("kp,kp->p", powers, coeffs)
+        slope = np.einsum("kp,kp->p", powers[:-1], slope_coeffs)
+        left = np.signbit(g) == np.signbit(ga)  # the root lies right of x
+        a, ga = np.where(left, x, a), np.where(left, g, ga)
+        b = np.where(left, b, x)
+        with np.errstate(divide="ignore", invalid="ignore"):
             step = x - g / slope
-            inside = (step > a) & (step < b)  # False for NaN
-            new = np.where(inside, step, 0.5 * (a + b))
-            # |g| ≤ 1e-10 K: within the evaluation's rounding (the root then matters to O(g²))
-            settled = np.abs(g) <= 1e-10
-            new = np.where(settled, x, new)
-            done = bool(np.all(settled | (np.abs(new - x) <= 1e-10)))
-            x = new
-            if done:
-                break
+        inside = (step > a) & (step < b)  # False for NaN
+        # |g| ≤ 1e-10 K: within the evaluation's rounding (the root then matters to O(g²))
+        settled = np.abs(g) <= 1e-10
+        new = np.where(settled, x, np.where(inside, step, 0.5 * (a + b)))
+        done = bool(np.all(settled | (np.abs(new - x) <= 1e-10)))
+        x = new
+        if done:
+            break
     return np.asarray(x, dtype=float)
 
 

@@ -43,10 +43,11 @@ def _brute(layers: tuple[Layer, ...], ambient: float, profile: Any, knots_of: An
         for knot in knots_of(layer):
             g = temps - knot
             for j in np.flatnonzero(np.signbit(g[:-1]) != np.signbit(g[1:])):
-                breaks.append(
-                    brentq(lambda x: float(profile(i, np.array([x]))[0]) - knot, z[j], z[j + 1],
-                           xtol=1e-22, rtol=1e-15)
-                )
+
+                def gap(x: float, i: int = i, knot: float = knot) -> float:
+                    return float(profile(i, np.array([x]))[0]) - knot
+
+                breaks.append(brentq(gap, z[j], z[j + 1], xtol=1e-22, rtol=1e-15))
 
         def integrand(x: float, i: int = i, layer: Layer = layer) -> float:
             strain = eigenstrain(layer, profile(i, np.array([x])), ambient)[0]
@@ -70,7 +71,8 @@ def _double_crossing(layers: tuple[Layer, ...], profile: Any, q: int, edges: Any
         temps = profile(i, edges[i] + 0.5 * (fine + 1.0) * layer.thickness)
         for knot in _knots(layer):
             g = temps - knot
-            cells = np.searchsorted(grid, fine[np.flatnonzero(np.signbit(g[:-1]) != np.signbit(g[1:]))])
+            change = np.flatnonzero(np.signbit(g[:-1]) != np.signbit(g[1:]))
+            cells = np.searchsorted(grid, fine[change])
             if np.unique(cells).size < cells.size:
                 return True
     return False
@@ -173,7 +175,11 @@ def _profile_of(owner: QuadratureCheck, column: np.ndarray) -> Any:
             gauss.u_before,
         )
         check = QuadratureCheck(
-            sc, pool, owner.correction, owner.sorted_t, owner.basis.n_modes,
+            sc,
+            pool,
+            owner.correction,
+            owner.sorted_t,
+            owner.basis.n_modes,
             HeaterSegments(owner.starts, owner.levels, float(owner.sorted_t[-1])),
             node_data=lambda points: nodes,
         )
@@ -201,8 +207,9 @@ def test_reference_on_the_scene_against_quad(recorded: list[tuple[QuadratureChec
     picked = np.concatenate([crossing[:: max(crossing.size // 12, 1)], plain[:: plain.size // 4]])
     worst_new = worst_old = 0.0
     for j in picked:
-        exact = _brute(sc.layers, sc.environment.ambient, _profile_of(owner, samples.design[:, j]),
-                       _knots)
+        exact = _brute(
+            sc.layers, sc.environment.ambient, _profile_of(owner, samples.design[:, j]), _knots
+        )
         scale = max(abs(exact), 1.0)
         err = abs(samples.reference[j] - exact)
         # its own error estimate covers it, up to rounding (the brute force is good to 1e-13)
