@@ -218,3 +218,24 @@ def test_reference_on_the_scene_against_quad(recorded: list[tuple[QuadratureChec
         worst_old = max(worst_old, abs(samples.kappa(64)[j] - exact) / scale)
     assert worst_new <= 1e-9
     assert worst_old > 1e3 * worst_new  # the 64-point reference it replaces was much further off
+
+
+def test_a_kinked_profile_gets_a_large_error_estimate() -> None:
+    """A profile that is not smooth inside the layer: the estimate sends the check back to Gauss.
+
+    Its interpolant's last Legendre coefficients stay large, so the estimate exceeds the 1e-6
+    relative above which :class:`plant.quadrature_check.QuadratureCheck` uses 64 points, while a
+    smooth profile of the same range stays far below it.
+    """
+    sc = plant.load_scene(SCENE)
+    cmap = curvature_map(sc.layers, sc.environment.ambient, SPLIT_POINTS)
+    lce = cmap.layer_of_node == 1
+    x = 2.0 * (cmap.z[lce] - sc.layers[0].thickness) / sc.layers[1].thickness - 1.0
+    kinked = 60.0 + 3.0 * np.abs(x - 0.1)
+    smooth = 60.0 + 3.0 * np.cos(1.5 * (x - 0.1))
+    out = split_reference(cmap, np.stack([kinked, smooth], axis=1))
+    assert out is not None
+    kappa, allowance = out
+    rel = allowance / np.maximum(np.abs(kappa), 1.0)
+    assert rel[0] > 1e-6
+    assert rel[1] < 1e-10
