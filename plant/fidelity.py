@@ -10,9 +10,11 @@ The choice rests on three error estimates, each in its own module:
   every output sample that can be scored (:func:`radius_error_bound`,
   ``radius_rel_modal``); where its cheap form is already below 1e-6 of the radius tolerance at
   every sample, that form is reported (``radius_samples_evaluated`` 0).
-- :mod:`plant.quadrature_check`: the curvature quadrature's error, measured against 64 Gauss
-  points on the N-mode model's profile (``quadrature_rel``); the smallest Gauss count within
-  half the radius tolerance is kept.
+- :mod:`plant.quadrature_check`: the curvature quadrature's error, measured against a reference
+  on the N-mode model's profile (``quadrature_rel``): the knot-split integral of
+  :mod:`plant.quadrature_reference` on sets of 512 samples or more, 64 Gauss points with
+  |κ₃₂ − κ₆₄| added on smaller ones; the smallest Gauss count within half the radius tolerance
+  is kept.
 
 The mode count must meet the radius tolerance too: if the modal radius bound plus the quadrature
 estimate exceeds it, a larger Gauss count (at most twice the first choice) is tried first, then

@@ -118,7 +118,11 @@ def test_orbit_scenes_with_other_schedules_do_not_share_a_plant() -> None:
 # times=grid): (scene, output spacing [s] or None for the scene's grid, n_modes,
 # quadrature_points, estimated T_heater_K, estimated radius_rel, sum of T_heater, sum of
 # curvature).  A regression table, not a reference: scenes without the new keys keep their
-# choices and outputs (T_max is not in it: its search grid is finer now, by design).
+# choices and outputs (T_max is not in it: its search grid is finer now, by design).  Two
+# radius_rel values at 0.1 s output were updated when the quadrature check's reference became
+# the knot-split one (plant.quadrature_reference, more accurate than 64-point Gauss; measured
+# against scipy quad in tests/test_quadrature_reference.py): 1.2403e-4 -> 1.1993e-4 and
+# 1.3726e-4 -> 1.3673e-4.
 # fmt: off
 PREVIOUS: list[tuple[str, float | None, int, int, float, float, float, float]] = [
     ("gait-default", None, 2, 6, 3.071697120889282e-05, 0.00014058384514134052,
@@ -131,13 +135,13 @@ PREVIOUS: list[tuple[str, float | None, int, int, float, float, float, float]] =
      94193.34240407174, 237924.8960611021),
     ("paper-calibrated-constant", 1.0, 1, 2, 2.996714778092104e-13, 0.00015562756085560315,
      4762.312823615848, 12017.522266776881),
-    ("paper-calibrated-constant", 0.1, 2, 6, 7.583936499369624e-08, 0.00012402740756591412,
+    ("paper-calibrated-constant", 0.1, 2, 6, 7.583936499369624e-08, 0.00011992984623214322,
      47124.66176596401, 119026.07195694401),
     ("paper-calibrated-pulsed", None, 2, 6, 3.071697120889282e-05, 0.0002107062491557517,
      106670.1387093142, 212669.1608727096),
     ("paper-calibrated-pulsed", 1.0, 1, 3, 2.996714778092104e-13, 0.00045332820359932573,
      5372.744627139779, 10656.820918665264),
-    ("paper-calibrated-pulsed", 0.1, 2, 6, 7.583936499369624e-08, 0.0001372633534495907,
+    ("paper-calibrated-pulsed", 0.1, 2, 6, 7.583936499369624e-08, 0.00013673101850347785,
      53355.86476726447, 106343.62608269433),
     ("paper-printed-constant", None, 1, 2, 5.771966695353105e-08, 1.2927235508685088e-06,
      100822.86688155483, 286049.88519034913),
