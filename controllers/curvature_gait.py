@@ -59,6 +59,7 @@ __all__ = ["CurvatureGait", "design_curvature_gait"]
 
 _FLAT_MM = 400.0  # a flat frame counts as this radius [mm] in the design's log statistics
 
+
 @dataclass
 class CurvatureGait:
     """A fixed-period gait whose schedule the camera's frames correct once per cycle.
@@ -95,6 +96,7 @@ class CurvatureGait:
     boost_offset: float = 0.0
     _boost_updates: int = 0
     _last_turn: float = 0.0
+    _big_before: bool = False
     #: with ``learning`` off, cycle k runs ``scripted[k]`` where given (the design's probes)
     scripted: dict[int, Array] = field(default_factory=dict, repr=False)
     _first_readings: list[tuple[float, float]] = field(default_factory=list, repr=False)
@@ -123,6 +125,7 @@ class CurvatureGait:
         self.boost_offset = 0.0
         self._boost_updates = 0
         self._last_turn = 0.0
+        self._big_before = False
         self._first_readings = []
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
@@ -220,6 +223,7 @@ class CurvatureGait:
         d = self.design
         jacobian = d.jacobian.copy()
         jacobian[:, 1] *= self.gain_ratio
+        jacobian[2, 1] *= d.turn_duty_scale
         start = self.cycle_starts[i]
         frames = [(ft - start, r) for ft, r in self._frames if start - 1e-9 <= ft]
         rate = cooling_rate(frames, (float(d.windows[3][0]), float(d.windows[3][1])), d.static_map)
@@ -318,7 +322,12 @@ class CurvatureGait:
         boost_step = self._boost_step(i, error)
         error[0] = math.nan
         big = np.isfinite(error) & (np.abs(error) > d.restart)
-        self._updates = 1 if np.any(big) or i == 0 else self._updates + 1
+        # in the start-up, a cycle after a large step is deadbeat too: its error is mostly the
+        # linear step's miss on a strip far from nominal, not camera noise, and a running mean
+        # would keep only half of its correction
+        after_big = i < d.deadbeat_cycles and self._big_before
+        self._updates = 1 if np.any(big) or i == 0 or after_big else self._updates + 1
+        self._big_before = bool(np.any(big))
         g = max(d.gain, 1.0 / self._updates)
         # the next cycle starts where this one turned: its share of this turn error is on top
         # of what the plan gives, and the share of the previous turn's is not the plan's doing

@@ -34,6 +34,7 @@ Array = NDArray[np.float64]
 #: (phase or time [s], radius [mm] or None for a lost frame)
 Frames = Sequence[tuple[float, float | None]]
 
+
 def plan_duty(phase: float, slot: float, plan: Array) -> float:
     """Duty [-] of the slot starting at ``phase`` [s] of a cycle run on ``plan``.
 
@@ -176,9 +177,7 @@ def plan_step(
     return delta
 
 
-def cycle_errors(
-    frames: Frames, plan: Array, design: CurvatureGaitDesign
-) -> Array:
+def cycle_errors(frames: Frames, plan: Array, design: CurvatureGaitDesign) -> Array:
     """One cycle's (boost, hold, turn) errors [-] against the nominal orbit (NaN: unmeasured).
 
     Parameters
@@ -318,7 +317,8 @@ class CurvatureGaitDesign:
     restart : ndarray (3,)
         An error beyond this [-] restarts the schedule at gain 1.
     max_step : ndarray (3,)
-        Largest plan change per update [s, -, s].
+        Largest plan change per update [s, -, s] (the heating end's 5 s: a first cycle that
+        cooled far too cold, e.g. 36.8 mm, needs more than 3 s of it).
     lower, upper : ndarray (3,)
         Bounds of the plan.
     learn_from : int
@@ -328,6 +328,11 @@ class CurvatureGaitDesign:
     guard_C : float
         Heater reading [°C] above which the heater is switched off (the never-exceed limit less
         a margin; inf for none).
+    deadbeat_cycles : int
+        Updates of cycles before this one that follow an update beyond ``restart`` take the
+        whole step too (default 0: off; measured, not better on every set).
+    turn_duty_scale : float
+        Extra factor on the hold duty's entry of the turn row of the Jacobian [-] (default 1).
     """
 
     period: float
@@ -343,7 +348,7 @@ class CurvatureGaitDesign:
     carry: Array = field(default_factory=lambda: np.zeros(3))
     gain: float = 0.3
     restart: Array = field(default_factory=lambda: np.array([0.6, 0.6, 0.4]))
-    max_step: Array = field(default_factory=lambda: np.array([1.5, 0.4, 3.0]))
+    max_step: Array = field(default_factory=lambda: np.array([1.5, 0.4, 5.0]))
     lower: Array = field(default_factory=lambda: np.zeros(3))
     upper: Array = field(default_factory=lambda: np.ones(3))
     learn_from: int = 0
@@ -351,6 +356,8 @@ class CurvatureGaitDesign:
     guard_C: float = math.inf
     boost_deadband: float = 0.3
     early_cycles: int = 3
+    deadbeat_cycles: int = 0
+    turn_duty_scale: float = 1.0
     carry_K: float = 6.0
     early_turn_K: float = -0.05
     slow_tau: float = math.nan

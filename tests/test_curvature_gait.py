@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -159,3 +160,33 @@ def test_camera_gait_holds_where_the_outer_loop_did_not(
     summary = runs["gait"].summary
     assert band_check(summary, BAND), (summary["min_radius_mm"], summary["max_radius_mm"])
     assert summary["temperature_ok"] and summary["peak_T_C"] < 120.0
+
+
+def test_turn_duty_scale_multiplies_the_turns_duty_entry(gait) -> None:
+    """The turn row's duty entry carries the thermometer's gain times ``turn_duty_scale``."""
+    scaled = CurvatureGait(dataclasses.replace(gait.design, turn_duty_scale=1.2))
+    scaled.cycle_starts, scaled._frames, scaled.gain_ratio = [0.0], [], 1.3
+    expected = gait.design.jacobian.copy()
+    expected[:, 1] *= 1.3
+    expected[2, 1] *= 1.2
+    np.testing.assert_allclose(scaled._jacobian(0), expected, rtol=1e-15)
+
+
+@pytest.mark.parametrize(("deadbeat_cycles", "share"), [(0, 0.5), (3, 1.0)])
+def test_start_up_update_after_a_large_error_is_deadbeat(
+    gait, deadbeat_cycles, share, monkeypatch
+) -> None:
+    """After a restart, the next update moves the whole way only with ``deadbeat_cycles``."""
+    d = dataclasses.replace(gait.design, deadbeat_cycles=deadbeat_cycles)
+    g = CurvatureGait(d)
+    g.cycle_starts = [0.0, d.period, 2 * d.period, 3 * d.period]
+    g._plans = [d.plan.copy() for _ in range(4)]
+    asked = d.plan + np.array([0.0, 0.05, 1.0])
+    errors = iter([np.array([np.nan, 2.0, 0.0]), np.array([np.nan, 0.1, 0.0])])
+    monkeypatch.setattr(g, "errors", lambda i: next(errors))
+    monkeypatch.setattr(g, "_asked", lambda i, target: asked.copy())
+    g._update(1)  # large hold error: a restart, the whole way
+    np.testing.assert_allclose(g.plan[1:], asked[1:], rtol=1e-12)
+    g.plan = d.plan.copy()
+    g._update(2)  # small error: deadbeat only in the start-up after a restart
+    np.testing.assert_allclose(g.plan[1:], (d.plan + share * (asked - d.plan))[1:], rtol=1e-12)
