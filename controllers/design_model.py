@@ -56,6 +56,8 @@ class ModalModel:
         self.cmap = plant.curvature
         # e^(−μ·duration) by duration: a gait repeats a few slot and PWM lengths thousands of times
         self._decays: dict[float, NDArray[np.float64]] = {}
+        # the equilibrium state by power (off, full power and the hold duties recur)
+        self._equilibria: dict[float, NDArray[np.float64]] = {}
 
     @property
     def n_profile(self) -> int:
@@ -113,7 +115,13 @@ class ModalModel:
             The modal state after ``duration``.
         """
         decay = self.decay(duration)
-        equilibrium = self.gain_per_watt * power / self.rates
+        equilibrium = self._equilibria.get(power)
+        if equilibrium is None:
+            if len(self._equilibria) >= _DECAY_CACHE:
+                self._equilibria.clear()
+            equilibrium = self.gain_per_watt * power / self.rates
+            equilibrium.setflags(write=False)
+            self._equilibria[power] = equilibrium
         return equilibrium + (x - equilibrium) * decay
 
     def run(
