@@ -69,7 +69,7 @@ def cold_hold_point(
     ----------
     model : ModalModel
         The design model.
-    heater : Heater
+    heater : controllers.actuators.Heater
         The PWM heater.
     slot : float
         Control slot [s].
@@ -126,7 +126,7 @@ def hold_duty(
     ----------
     model : ModalModel
         The design model.
-    heater : Heater
+    heater : controllers.actuators.Heater
         The PWM heater (the duty is its on fraction of the slot).
     x : ndarray
         Model state at the slot start.
@@ -310,7 +310,7 @@ class ColdHoldRegression:
 
         Parameters
         ----------
-        heater : Heater
+        heater : controllers.actuators.Heater
             The PWM heater.
         t : float
             Slot start [s].

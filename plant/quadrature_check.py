@@ -140,7 +140,7 @@ def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.f
     ----------
     cmap : CurvatureMap
         The map.
-    rows : ndarray, shape (nodes, samples)
+    rows : ndarray, shape (n_nodes, n_samples)
         Temperatures at its nodes [°C].
 
     Returns

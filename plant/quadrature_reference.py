@@ -251,7 +251,7 @@ def split_reference(
     ----------
     cmap : CurvatureMap
         A Gauss map (the same count q in every active layer; q ≥ 4).
-    rows : ndarray, shape (nodes, samples)
+    rows : ndarray, shape (n_nodes, n_samples)
         Temperatures at its nodes [°C], finite.
 
     Returns
