@@ -38,7 +38,7 @@ planned start of the hold, from when the hold began.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -637,6 +637,8 @@ def design_cycle_regulator(
     """
     if not 0.0 < learning_gain <= 1.0:
         raise ValueError(f"learning_gain must lie in (0, 1], got {learning_gain!r}")
+    if not (math.isfinite(cold_hold) and cold_hold >= 0.0):
+        raise ValueError(f"cold_hold must be a finite length >= 0 [s], got {cold_hold!r}")
     resolved = GaitSpec.resolve(plant.scene, spec, band_mm=band_mm, **goal)
     band = resolved.require_band()
     period, power_max, slot = resolved.period, resolved.power_max, resolved.slot
@@ -649,17 +651,7 @@ def design_cycle_regulator(
     if abs(np.linalg.det(sens)) < 1e-12 * np.linalg.norm(sens) ** 2:
         raise ValueError(f"cycle map sensitivity is singular at the nominal orbit: {sens}")
     kf = ModalKalmanFilter(model, slot, power_max, estimator or EstimatorSettings())
-    cold, rate = None, 0.0
-    if cold_hold > 0:
-        try:
-            point, rate = _cold_aim(model, gait, heater, slot, target[1])
-        except Infeasible:
-            cold_hold = 0.0
-        else:
-            # the knobs are re-solved for the trough cold_hold before the end (start-up knobs too)
-            y_ref = np.array([y_ref[0], point.T_cold])
-            cold = ColdHoldRegression(model)
-    return CycleRegulator(
+    plain = CycleRegulator(
         gait=gait,
         y_ref=y_ref,
         inverse_sensitivity=np.asarray(np.linalg.inv(sens), dtype=float),
@@ -669,7 +661,38 @@ def design_cycle_regulator(
         on_time_bounds=(2 * slot, period - 2 * slot),
         sample_time=slot,
         learning_gain=learning_gain,
-        cold_hold=cold_hold,
-        cold=cold,
+    )
+    return _with_cold_hold(plain, target[1], cold_hold) if cold_hold > 0 else plain
+
+
+def _with_cold_hold(plain: CycleRegulator, r_target: float, hold: float) -> CycleRegulator:
+    """``plain`` with a cold hold of ``hold`` [s] aimed at ``r_target`` [mm], if it fits.
+
+    The trough target becomes the cold aim, planned ``hold`` before the period end, and the
+    pulse must end a slot before it; without a cold aim (no hold power peaks at the target) or
+    when the first cycle's knobs cannot reach the targets (the hold does not fit the period)
+    the regulator stays ``plain``.
+    """
+    model, slot, period = plain.estimator.model, plain.sample_time, plain.gait.period
+    try:
+        point, rate = _cold_aim(model, plain.gait, plain.heater, slot, r_target)
+    except Infeasible:
+        return plain
+    held = replace(
+        plain,
+        y_ref=np.array([plain.y_ref[0], point.T_cold]),
+        on_time_bounds=(2 * slot, period - max(hold + slot, 2 * slot)),
+        cold_hold=hold,
+        cold=ColdHoldRegression(model),
         cold_rate=rate,
     )
+    return held if _startup_reaches(held) else plain
+
+
+def _startup_reaches(regulator: CycleRegulator, tolerance: float = 0.05) -> bool:
+    """Whether the first cycle's knobs hit (peak, trough) on the model within ``tolerance`` [K]."""
+    if regulator.gait.period <= regulator.cold_hold + 2 * regulator.sample_time:
+        return False
+    x0 = np.zeros(regulator.estimator.model.n_states)
+    reached = regulator.predict(x0, regulator.startup_knobs(), offset=0.0)
+    return bool(np.all(np.abs(reached - regulator.target) <= tolerance))

@@ -669,8 +669,9 @@ def design_pi_gait(
     Infeasible
         If the hold needs more than the usable power, or cooling cannot fit the period.
     ValueError
-        If the goal has no band.
+        If the goal has no band, or a cold-hold setting is out of range.
     """
+    _check_cold_settings(cold_hold, cold_forget, cold_prior)
     if isinstance(spec, PISpec):
         loop, spec = spec, None
     resolved = GaitSpec.resolve(plant.scene, spec, band_mm=band_mm, **goal)
@@ -695,3 +696,13 @@ def design_pi_gait(
         cold_hold=cold_hold,
         cold=ColdHoldRegression(model, cold_forget, cold_prior) if cold_hold > 0 else None,
     )
+
+
+def _check_cold_settings(hold: float, forget: float, prior: float) -> None:
+    """ValueError naming the cold-hold setting out of range (a NaN is out of every range)."""
+    if not (math.isfinite(hold) and hold >= 0.0):
+        raise ValueError(f"cold_hold must be a finite length >= 0 [s], got {hold!r}")
+    if not 0.0 <= forget < 1.0:
+        raise ValueError(f"cold_forget must lie in [0, 1), got {forget!r}")
+    if not prior > 0.0:
+        raise ValueError(f"cold_prior must be > 0 [K] (inf: no prior), got {prior!r}")

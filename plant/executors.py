@@ -396,9 +396,10 @@ class DaskExecutor:
         self.chunk_size = chunk_size
         self._cluster: Any = None
         if workers is not None:
-            import dask.config
+            import importlib
 
-            with dask.config.set(LOCAL_CLUSTER_CONFIG):  # the nannies pass it to the workers
+            dask_config: Any = importlib.import_module("dask.config")  # untyped, like _distributed
+            with dask_config.set(LOCAL_CLUSTER_CONFIG):  # the nannies pass it to the workers
                 self._cluster = distributed.LocalCluster(
                     n_workers=workers,
                     threads_per_worker=1,

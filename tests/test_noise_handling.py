@@ -159,6 +159,36 @@ def test_a_period_too_short_for_the_cold_hold_gives_the_gait_without_it(design) 
     assert gait.targets == plain.targets
 
 
+def test_cycle_regulator_drops_a_cold_hold_its_start_up_cannot_reach(design) -> None:
+    """At a 12 s period the first cycle's knobs cannot reach the hold's trough: no hold then.
+
+    The reference is the model's own prediction of the first cycle from ambient, against the
+    regulator's (peak, trough) targets: with the hold, at 12 s, the knob solve ended on the
+    bound corner (0.4 W, 1 s), 47 K and 29 K short, and nothing said so.
+    """
+    from controllers.cycle import design_cycle_regulator
+
+    for period, hold in ((25.0, 2.0), (14.0, 2.0), (12.0, 0.0)):
+        regulator = design_cycle_regulator(design, period=period)
+        assert regulator.cold_hold == hold
+        x0 = np.zeros(regulator.estimator.model.n_states)
+        first = regulator.predict(x0, regulator.startup_knobs(), offset=0.0)
+        assert np.all(np.abs(first - regulator.target) < 0.05), (period, first - regulator.target)
+    with pytest.raises(ValueError, match="cold_hold"):
+        design_cycle_regulator(design, cold_hold=float("nan"))
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("cold_hold", float("nan")), ("cold_hold", -1.0), ("cold_forget", 1.0), ("cold_prior", 0.0)],
+)
+def test_pi_gait_refuses_cold_hold_settings_out_of_range(design, key, value) -> None:
+    from controllers.pi import design_pi_gait
+
+    with pytest.raises(ValueError, match=key):
+        design_pi_gait(design, **{key: value})
+
+
 def plain_goal(design, period: float):
     from controllers import GaitSpec
 
