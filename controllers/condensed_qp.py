@@ -123,8 +123,8 @@ class CondensedResult:
     success : bool
         Converged (step below tolerance), every QP solved, every number finite.
     status : str
-        ``"converged"``, ``"max_iter"``, ``"qp_failed: …"``, ``"line_search"`` or
-        ``"not_finite"``.
+        ``"converged"``, ``"max_iter"``, ``"qp_failed: …"``, ``"infeasible_stationary"`` (the
+        step vanished on an infeasible point) or ``"not_finite"``.
     iterations : int
         SQP iterations (QPs solved) [-].
     objective : float

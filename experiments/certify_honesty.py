@@ -23,6 +23,7 @@ import numpy as np
 
 import plant
 from controllers import CONTROLLER_NAMES, certify, design_controller
+from controllers.registry import DEFAULT_CONTROLLERS
 
 from .cases import run_case
 
@@ -80,7 +81,8 @@ def honesty(name: str, samples: int = 64, points: int = 50) -> dict[str, Any]:
     """
     scene = plant.load_scene(SCENE)
     uset = scene.uncertainty
-    assert uset is not None, "gait-default carries the default set"
+    if uset is None:
+        raise ValueError(f"scene {SCENE!r} has no [uncertainty] table")
     cert = certify(scene, name, samples=samples, seed=0)
     lo, hi = cert.band_mm
     controller = design_controller(scene, name)
@@ -90,13 +92,19 @@ def honesty(name: str, samples: int = 64, points: int = 50) -> dict[str, Any]:
         sensor_settings = {**sensor, "seed": 10_000 + i}
         summary = run_case(scene, controller, overrides, sensor_settings, cycles=12).summary
         low, high = summary["min_radius_mm"], summary["max_radius_mm"]
-        lows.append(low)
-        highs.append(high)
-        outside += low < lo * (1 - TOLERANCE) or high > hi * (1 + TOLERANCE)
+        lows.append(low if low is not None else math.nan)
+        highs.append(high if high is not None else math.nan)
+        # a run without extremes (None/NaN) counts as outside: it cannot be inside the band
+        inside = (
+            low is not None
+            and high is not None
+            and (low >= lo * (1 - TOLERANCE) and high <= hi * (1 + TOLERANCE))
+        )
+        outside += not inside
     return {
         "controller": name,
         "band_mm": [lo, hi],
-        "fresh_band_mm": [min(lows), max(highs)],
+        "fresh_band_mm": [float(np.nanmin(lows)), float(np.nanmax(highs))],
         "outside": outside,
         "points": points,
     }
@@ -109,7 +117,7 @@ def _mm(value: float) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line entry (see the module docstring)."""
     parser = argparse.ArgumentParser(prog="python -m experiments.certify_honesty")
-    parser.add_argument("names", nargs="*", default=[*CONTROLLER_NAMES[:3], "curvature"])
+    parser.add_argument("names", nargs="*", default=[*DEFAULT_CONTROLLERS, "curvature"])
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--points", type=int, default=50)
     parser.add_argument("--json", action="store_true")

@@ -273,7 +273,7 @@ class ProcessExecutor:
             from concurrent.futures import ProcessPoolExecutor
 
             # spawn: no inherited threads or locks (fork is unsafe with BLAS/dask threads);
-            # every worker process runs the warm-ups first (also one that replaces a dead one)
+            # every worker process runs the warm-ups first (they are fixed when the pool starts)
             self._pool = ProcessPoolExecutor(
                 max_workers=self.workers,
                 mp_context=multiprocessing.get_context("spawn"),
