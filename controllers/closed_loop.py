@@ -239,9 +239,9 @@ def true_plant(
 class _ExactStepper:
     """The true plant's state, advanced exactly over constant-power segments.
 
-    The same arithmetic as :meth:`ModalModel.temperatures` and :meth:`ModalModel.advance`
-    (bit for bit), without their per-call broadcasting, and with the decay and equilibrium of
-    each (duration, power) computed once: a run repeats a few slot lengths and power levels
+    The same arithmetic as :meth:`ModalModel.temperatures` (bit for bit) without its per-call
+    broadcasting; the state advances by :meth:`ModalModel.advance`, which keeps the decay and
+    equilibrium of each (duration, power): a run repeats a few slot lengths and power levels
     thousands of times.
     """
 
@@ -264,8 +264,6 @@ class _ExactStepper:
         self._base = model.base_temperature[None, :]  # the heater-off state per output row
         rows = model.layout
         self._rows = (rows.heater, rows.profile, rows.nodes)
-        self._decay: dict[float, NDArray[np.float64]] = {}
-        self._equilibrium: dict[float, NDArray[np.float64]] = {}
 
     def outputs(self) -> tuple[float, float, NDArray[np.float64]]:
         # left limit of the power: temperature is continuous across a switch
@@ -274,14 +272,8 @@ class _ExactStepper:
         return float(temps[heater]), float(temps[profile].max()), temps[nodes]
 
     def advance(self, duration: float, power: float) -> None:
-        decay = self._decay.get(duration)
-        if decay is None:
-            decay = self._decay[duration] = self.model.decay(duration)
-        equilibrium = self._equilibrium.get(power)
-        if equilibrium is None:
-            model = self.model
-            equilibrium = self._equilibrium[power] = model.gain_per_watt * power / model.rates
-        self.x = equilibrium + (self.x - equilibrium) * decay
+        # exact; ModalModel keeps each duration's decay and each power's equilibrium
+        self.x = self.model.advance(self.x, duration, power)
         self.last_power = power
 
 
