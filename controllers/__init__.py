@@ -24,7 +24,13 @@ from .closed_loop import (
 from .curvature_gait import CurvatureGait, design_curvature_gait
 from .curvature_loop import CurvatureLoop, design_curvature_loop
 from .curvature_sensor import CurvatureSensor, sensor_models
-from .cycle import CycleRegulator, cycle_outputs, cycle_sensitivity, design_cycle_regulator
+from .cycle import (
+    CycleRegulator,
+    UnreachableStartup,
+    cycle_outputs,
+    cycle_sensitivity,
+    design_cycle_regulator,
+)
 from .design_model import ModalModel
 from .duty_cycle import DutyCycleResult, optimal_periodic_gait
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter, fit_trough
@@ -83,6 +89,7 @@ __all__ = [
     "RobustDesign",
     "SolverSettings",
     "StaticPoint",
+    "UnreachableStartup",
     "WorstCase",
     "band_check",
     "certify",

@@ -38,6 +38,7 @@ planned start of the hold, from when the hold began.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -48,6 +49,14 @@ from plant import Plant
 
 from .actuators import Heater
 from .cold_hold import ColdHoldPoint, ColdHoldRegression, cold_hold_point
+from .cycle_map import (
+    HeldTrough,
+    cycle_outputs,
+    cycle_prediction,
+    cycle_sensitivity,
+    segments_until,
+    solve_in_box,
+)
 from .design_model import ModalModel
 from .estimator import CoolingLog, EstimatorSettings, ModalKalmanFilter
 from .feedforward import (
@@ -60,7 +69,9 @@ from .feedforward import (
 from .goal import GaitSpec
 
 __all__ = [
+    "STARTUP_TOLERANCE",
     "CycleRegulator",
+    "UnreachableStartup",
     "cycle_outputs",
     "cycle_sensitivity",
     "design_cycle_regulator",
@@ -68,85 +79,18 @@ __all__ = [
 ]
 
 
-def _segments_until(segments: list[tuple[float, float]], t_end: float) -> list[tuple[float, float]]:
-    out: list[tuple[float, float]] = []
-    elapsed = 0.0
-    for length, power in segments:
-        if elapsed >= t_end:
-            break
-        take = min(length, t_end - elapsed)
-        out.append((take, power))
-        elapsed += take
-    return out
+#: How far [K] the first cycle's model (peak, trough) may miss the targets and count as reached.
+STARTUP_TOLERANCE = 0.05
 
 
-def cycle_outputs(
-    model: ModalModel, power: float, on_time: float, period: float, heater: Heater
-) -> NDArray[np.float64]:
-    """(heater T at the end of heating, heater T at the period end) on the periodic orbit [°C].
+class UnreachableStartup(UserWarning):
+    """The first cycle from ambient cannot reach the cycle regulator's targets at this period.
 
-    Parameters
-    ----------
-    model : ModalModel
-        The design model.
-    power : float
-        Heater power while on [W].
-    on_time : float
-        Heating time per period [s].
-    period : float
-        Gait period [s].
-    heater : controllers.Heater
-        Heater capability and PWM period [s] (how the pulse is laid out in slots).
-
-    Returns
-    -------
-    ndarray
-        ``[peak, trough]`` heater-plane temperatures [°C].
+    :func:`design_cycle_regulator` warns with the period, the closest knobs, the bound they sit
+    on and how far they miss; the regulator starts with those knobs and re-plans from the
+    second cycle (on ``gait-default`` below 12 s: heating from ambient to the peak takes so
+    long that the cycle cannot cool to the trough).
     """
-    segments = pulse_segments(power, on_time, period, heater)
-    x0 = model.periodic_start(segments)
-    heat = _segments_until(segments, on_time)
-    x_peak = model.run(x0, heat)
-    p_left = heat[-1][1] if heat else 0.0
-    t_peak = float(model.heater_temperature(x_peak, p_left)[0])
-    t_trough = float(model.heater_temperature(x0, segments[-1][1])[0])
-    return np.array([t_peak, t_trough])
-
-
-def cycle_sensitivity(
-    model: ModalModel, power: float, on_time: float, period: float, heater: Heater
-) -> NDArray[np.float64]:
-    """∂(peak, trough)/∂(P, t_on) [K/W, K/s] by central differences on the periodic orbit.
-
-    Parameters
-    ----------
-    model : ModalModel
-        The design model.
-    power : float
-        Heater power while on [W].
-    on_time : float
-        Heating time per period [s].
-    period : float
-        Gait period [s].
-    heater : controllers.Heater
-        Heater capability and PWM period [s].
-
-    Returns
-    -------
-    ndarray, shape (2, 2)
-        Rows peak, trough; columns ∂/∂P [K/W] and ∂/∂t_on [K/s] of :func:`cycle_outputs`.
-    """
-    steps = (1e-3 * power, 1e-3 * heater.pwm_period if heater.pwm_period else 1e-3)
-    cols = []
-    for j, h in enumerate(steps):
-        plus = [power, on_time]
-        minus = [power, on_time]
-        plus[j] += h
-        minus[j] -= h
-        up = cycle_outputs(model, plus[0], plus[1], period, heater)
-        down = cycle_outputs(model, minus[0], minus[1], period, heater)
-        cols.append((up - down) / (2 * h))
-    return np.column_stack(cols)
 
 
 @dataclass
@@ -183,6 +127,10 @@ class CycleRegulator:
         :attr:`target`.
     trough_error : (float, float) or None
         The last cycle's (time [s], measured trough − ``y_ref[1]`` [K], without the shift).
+    startup_miss : ndarray, shape (2,)
+        The model's (peak, trough) of the first cycle's knobs from ambient less ``y_ref`` [K]
+        (:meth:`solve_startup`): about zero unless the targets are out of the first cycle's
+        reach (:class:`UnreachableStartup`).
     cold_hold : float
         Length of the cold hold [s] (0: none); ``y_ref[1]`` is then the cold aim, planned that
         long before the period end.
@@ -219,6 +167,7 @@ class CycleRegulator:
     predicted: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     shift: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     trough_error: tuple[float, float] | None = None
+    startup_miss: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
     _startup: NDArray[np.float64] | None = field(default=None, repr=False)
     _errors: list[tuple[float, NDArray[np.float64]]] = field(default_factory=list, repr=False)
     _start_T: list[float] = field(default_factory=list, repr=False)
@@ -234,6 +183,15 @@ class CycleRegulator:
     def target(self) -> NDArray[np.float64]:
         """The (peak, trough) targets in use [°C]: ``y_ref`` plus the outer loop's ``shift``."""
         return self.y_ref + self.shift
+
+    @property
+    def startup_reached(self) -> bool:
+        """Whether the first cycle's knobs reach the targets on the model.
+
+        Within :data:`STARTUP_TOLERANCE` [K] (:meth:`solve_startup` solves them if not yet).
+        """
+        self.solve_startup()
+        return bool(np.all(np.abs(self.startup_miss) <= STARTUP_TOLERANCE))
 
     @property
     def heating_time(self) -> float:
@@ -265,9 +223,7 @@ class CycleRegulator:
         self.trough_error = None
         self.estimator.reset()
         self.cycle_starts = []
-        if self._startup is None:
-            self._startup = self.startup_knobs()
-        self.theta = self._startup.copy()
+        self.theta = self.solve_startup().copy()
         self.peak = float("nan")
         self.history = []
         self.cooling.reset()
@@ -310,29 +266,22 @@ class CycleRegulator:
         ndarray, shape (2,)
             (peak, trough) heater temperature [°C].
         """
-        model = self.estimator.model
-        power, on_time = float(theta[0]), float(theta[1])
-        segments = pulse_segments(power, on_time, self.gait.period, self.heater)
-        heat = _segments_until(segments, on_time)
-        x_peak = model.run(x0, heat)
-        p_left = heat[-1][1] if heat else 0.0
-        # with a cold hold the trough is where the hold should begin, cold_hold before the end
-        cooled = _segments_until(segments, self.gait.period - self.cold_hold)
-        x_end = model.run(x0, cooled)
         offset = self.estimator.offset if offset is None else offset
-        return np.array(
-            [
-                float(model.heater_temperature(x_peak, p_left)[0]) + offset,
-                float(model.heater_temperature(x_end, cooled[-1][1])[0]) + offset,
-            ]
+        model = self.estimator.model
+        # with a cold hold the trough is where the hold should begin, cold_hold before the end
+        return (
+            cycle_prediction(model, x0, theta, self.gait.period, self.heater, self.cold_hold)
+            + offset
         )
 
     def startup_knobs(self) -> NDArray[np.float64]:
         """Knobs of the first cycle: from ambient, the model's (peak, trough) hit the targets.
 
         Heating from ambient needs more energy than a periodic cycle; this cycle is solved by
-        Newton steps on the exact model so that the gait enters its periodic orbit after one
-        cycle, and later errors are model errors only.
+        Gauss-Newton steps on the exact model so that the gait enters its periodic orbit after
+        one cycle, and later errors are model errors only.  Where no knobs within the bounds
+        reach the targets (a short period) the solve ends at the closest ones, in the least
+        squares sense; :attr:`startup_miss` is then not zero.
 
         Returns
         -------
@@ -342,6 +291,20 @@ class CycleRegulator:
         x0 = np.zeros(self.estimator.model.n_states)
         theta = np.array([self.gait.power, self.gait.on_time])
         return self._solve_knobs(x0, theta, np.zeros(2), offset=0.0, iterations=8)
+
+    def solve_startup(self) -> NDArray[np.float64]:
+        """The first cycle's knobs (:meth:`startup_knobs`), solved once; sets :attr:`startup_miss`.
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            (power [W], on-time [s]) of the first cycle.
+        """
+        if self._startup is None:
+            self._startup = self.startup_knobs()
+            x0 = np.zeros(self.estimator.model.n_states)
+            self.startup_miss = self.predict(x0, self._startup, offset=0.0) - self.target
+        return self._startup
 
     def _plan(self, x0: NDArray[np.float64], model_error: NDArray[np.float64]) -> None:
         """Knobs whose model prediction from ``x0``, plus ``model_error``, hits the targets."""
@@ -366,25 +329,16 @@ class CycleRegulator:
         The prediction is :meth:`predict` from ``x0`` with ``offset`` [K], plus ``model_error``
         [K]; the Jacobian is a forward difference of it.
         """
-        lo, hi = self._knob_bounds()
         steps = np.array([1e-3 * self.heater.power_max, 1e-2])
-        for _ in range(iterations):
-            base = self.predict(x0, theta, offset)
-            residual = base + model_error - self.target
-            jac = np.column_stack(
-                [
-                    (self.predict(x0, theta + np.eye(2)[j] * steps[j], offset) - base) / steps[j]
-                    for j in (0, 1)
-                ]
-            )
-            try:
-                delta = np.linalg.solve(jac, residual)
-            except np.linalg.LinAlgError:  # pragma: no cover - the map is regular in practice
-                break
-            theta = np.clip(theta - delta, lo, hi)
-            if np.all(np.abs(delta) < 1e-7 * np.maximum(np.abs(theta), 1.0)):
-                break
-        return theta
+        return solve_in_box(
+            lambda knobs: self.predict(x0, knobs, offset),
+            theta,
+            self.target,
+            self._knob_bounds(),
+            steps,
+            iterations,
+            model_error,
+        )
 
     def _startup_error(self, error: NDArray[np.float64]) -> NDArray[np.float64]:
         """Expected prediction error of the coming start-up cycle [K].
@@ -510,7 +464,10 @@ class CycleRegulator:
             if self.cycle_starts:
                 self._learn(self._measured_trough(t), self.estimator.x[:-1], t)
             else:
-                self.predicted = self.y_ref.copy()  # the start-up knobs were solved for it
+                # the start-up knobs were solved for the targets; where they cannot reach them
+                # the model's miss is known and is no model error
+                reached = self.startup_reached
+                self.predicted = self.y_ref + (0.0 if reached else self.startup_miss)
             self.cycle_starts.append(t)
             self._start_T.append(self.estimator.T_heater)
             self.peak = float("nan")
@@ -527,7 +484,7 @@ class CycleRegulator:
         if phase <= on_time < phase + slot:
             # the heating ends in this slot: predict the heater temperature at that instant
             x = self.estimator.x[:-1]
-            part = _segments_until(segments, on_time - phase)
+            part = segments_until(segments, on_time - phase)
             x_end = self.estimator.model.run(x, part)
             p_left = part[-1][1] if part else self.estimator.last_power
             self.peak = float(
@@ -568,7 +525,7 @@ def _cold_aim(
 ) -> tuple[ColdHoldPoint, float]:
     """(cold-hold aim, cooling rate there [K/s]) after the nominal pulse's peak."""
     segments = pulse_segments(gait.power, gait.on_time, gait.period, heater)
-    x_peak = model.run(model.periodic_start(segments), _segments_until(segments, gait.on_time))
+    x_peak = model.run(model.periodic_start(segments), segments_until(segments, gait.on_time))
     point = cold_hold_point(model, heater, slot, r_target, x_peak)
     x_cold = model.advance(x_peak, point.cool_time, 0.0)
     later = float(model.heater_temperature(model.advance(x_cold, 1e-3, 0.0), 0.0)[0])
@@ -641,20 +598,36 @@ def design_cycle_regulator(
         raise ValueError(f"cold_hold must be a finite length >= 0 [s], got {cold_hold!r}")
     resolved = GaitSpec.resolve(plant.scene, spec, band_mm=band_mm, **goal)
     band = resolved.require_band()
-    period, power_max, slot = resolved.period, resolved.power_max, resolved.slot
     model = ModalModel(plant)
-    heater = resolved.heater()
     target = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
     gait = design_pulsed_gait(model, target, spec=resolved)
-    y_ref = cycle_outputs(model, gait.power, gait.on_time, period, heater)
-    sens = cycle_sensitivity(model, gait.power, gait.on_time, period, heater)
+    kf = ModalKalmanFilter(
+        model, resolved.slot, resolved.power_max, estimator or EstimatorSettings()
+    )
+    plain = _plain_regulator(gait, kf, resolved, learning_gain)
+    regulator = _with_cold_hold(plain, target[1], cold_hold) if cold_hold > 0 else plain
+    _report_startup(regulator)
+    return regulator
+
+
+def _inverse(sens: NDArray[np.float64], orbit: str) -> NDArray[np.float64]:
+    """S⁻¹ [(W, s) per K] of the cycle map's sensitivity ``sens`` on the named orbit."""
     if abs(np.linalg.det(sens)) < 1e-12 * np.linalg.norm(sens) ** 2:
-        raise ValueError(f"cycle map sensitivity is singular at the nominal orbit: {sens}")
-    kf = ModalKalmanFilter(model, slot, power_max, estimator or EstimatorSettings())
-    plain = CycleRegulator(
+        raise ValueError(f"cycle map sensitivity is singular at the {orbit}: {sens}")
+    return np.asarray(np.linalg.inv(sens), dtype=float)
+
+
+def _plain_regulator(
+    gait: PulsedGait, kf: ModalKalmanFilter, goal: GaitSpec, learning_gain: float
+) -> CycleRegulator:
+    """The regulator without a cold hold: targets and S on the pulse's periodic orbit."""
+    model, heater = kf.model, goal.heater()
+    period, power_max, slot = goal.period, goal.power_max, goal.slot
+    sens = cycle_sensitivity(model, gait.power, gait.on_time, period, heater)
+    return CycleRegulator(
         gait=gait,
-        y_ref=y_ref,
-        inverse_sensitivity=np.asarray(np.linalg.inv(sens), dtype=float),
+        y_ref=cycle_outputs(model, gait.power, gait.on_time, period, heater),
+        inverse_sensitivity=_inverse(sens, "nominal orbit"),
         estimator=kf,
         heater=heater,
         power_bounds=(0.02 * power_max, power_max),
@@ -662,16 +635,15 @@ def design_cycle_regulator(
         sample_time=slot,
         learning_gain=learning_gain,
     )
-    return _with_cold_hold(plain, target[1], cold_hold) if cold_hold > 0 else plain
 
 
 def _with_cold_hold(plain: CycleRegulator, r_target: float, hold: float) -> CycleRegulator:
     """``plain`` with a cold hold of ``hold`` [s] aimed at ``r_target`` [mm], if it fits.
 
-    The trough target becomes the cold aim, planned ``hold`` before the period end, and the
-    pulse must end a slot before it; without a cold aim (no hold power peaks at the target) or
-    when the first cycle's knobs cannot reach the targets (the hold does not fit the period)
-    the regulator stays ``plain``.
+    The trough target becomes the cold aim, planned ``hold`` before the period end, the pulse
+    must end a slot before it, and S is the held orbit's (:func:`_held_inverse_sensitivity`);
+    without a cold aim (no hold power peaks at the target) or when the first cycle's knobs
+    cannot reach the targets (the hold does not fit the period) the regulator stays ``plain``.
     """
     model, slot, period = plain.estimator.model, plain.sample_time, plain.gait.period
     try:
@@ -686,13 +658,75 @@ def _with_cold_hold(plain: CycleRegulator, r_target: float, hold: float) -> Cycl
         cold=ColdHoldRegression(model),
         cold_rate=rate,
     )
-    return held if _startup_reaches(held) else plain
+    if not _startup_reaches(held):
+        return plain
+    held.inverse_sensitivity = _held_inverse_sensitivity(held)
+    return held
 
 
-def _startup_reaches(regulator: CycleRegulator, tolerance: float = 0.05) -> bool:
-    """Whether the first cycle's knobs hit (peak, trough) on the model within ``tolerance`` [K]."""
+def _held_inverse_sensitivity(held: CycleRegulator) -> NDArray[np.float64]:
+    """S⁻¹ [(W, s) per K] on the held orbit whose (peak, trough) are the targets.
+
+    The integral law's cycle map, with the hold: the trough at the hold's planned start and the
+    orbit that the hold's heating at each cycle's end leaves (:func:`cycle_outputs` with a
+    :class:`HeldTrough`), at the knobs that put that orbit on the targets (the pulse's knobs
+    with the on-time shortened by the hold as the first guess).
+    """
+    model, period, heater = held.estimator.model, held.gait.period, held.heater
+    hold = HeldTrough(held.cold_hold, float(held.y_ref[1]), held.sample_time)
+    lo, hi = held._knob_bounds()
+    guess = np.clip([held.gait.power, held.gait.on_time - held.cold_hold], lo, hi)
+    knobs = solve_in_box(
+        lambda theta: cycle_outputs(model, theta[0], theta[1], period, heater, hold),
+        guess,
+        held.y_ref,
+        (lo, hi),
+        np.array([1e-3 * heater.power_max, 1e-2]),
+        iterations=8,
+    )
+    sens = cycle_sensitivity(model, float(knobs[0]), float(knobs[1]), period, heater, hold)
+    return _inverse(sens, "held orbit")
+
+
+def _startup_reaches(regulator: CycleRegulator) -> bool:
+    """Whether the first cycle's knobs hit (peak, trough) on the model within the tolerance.
+
+    The tolerance is :data:`STARTUP_TOLERANCE` [K].
+    """
     if regulator.gait.period <= regulator.cold_hold + 2 * regulator.sample_time:
         return False
-    x0 = np.zeros(regulator.estimator.model.n_states)
-    reached = regulator.predict(x0, regulator.startup_knobs(), offset=0.0)
-    return bool(np.all(np.abs(reached - regulator.target) <= tolerance))
+    return regulator.startup_reached
+
+
+def _report_startup(regulator: CycleRegulator) -> None:
+    """Warn (:class:`UnreachableStartup`) if the first cycle's knobs cannot reach the targets."""
+    if _startup_reaches(regulator):
+        return
+    (power, on_time), (peak, trough) = regulator.solve_startup(), regulator.startup_miss
+    lo, hi = regulator._knob_bounds()
+    at_bound = [
+        name
+        for name, value, low, high in (
+            ("the power limit", power, lo[0], hi[0]),
+            ("the on-time limit", on_time, lo[1], hi[1]),
+        )
+        if np.isclose(value, low) or np.isclose(value, high)
+    ]
+    why = (
+        "heating a strip from ambient to the peak takes so long that too little of the period "
+        "is left to cool it to the trough"
+        if peak < 0.0 < trough
+        else "the knobs' bounds bind"
+    )
+    warnings.warn(
+        UnreachableStartup(
+            f"cycle regulator at a {regulator.gait.period:g} s period: the first cycle from "
+            f"ambient cannot reach its targets (peak {regulator.target[0]:.2f} °C, trough "
+            f"{regulator.target[1]:.2f} °C): {why}.  The closest knobs, {power:.4g} W for "
+            f"{on_time:.4g} s"
+            + (f" (at {' and '.join(at_bound)})" if at_bound else "")
+            + f", miss them by {peak:+.2f} K and {trough:+.2f} K on the model; the regulator "
+            "starts with them and re-plans from the second cycle on"
+        ),
+        stacklevel=3,
+    )
