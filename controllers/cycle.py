@@ -25,8 +25,9 @@ With ``replan_every_cycle`` off it applies, after start-up, the integral law
 
     θ_{k+1} = θ_k − g S⁻¹ (y_k − y_ref),
 
-with S = ∂y/∂θ the sensitivity of the exact periodic solution at the nominal orbit and g < 1, whose
-pole 1 − g averages sensor noise over cycles (:func:`learning_noise_gain`).  Either way a strip
+with S = ∂y/∂θ the sensitivity of the exact periodic solution at the nominal orbit (with a cold
+hold: of the held orbit, :mod:`controllers.cycle_map`) and g < 1, whose pole 1 − g averages
+sensor noise over cycles (:func:`learning_noise_gain`).  Either way a strip
 that differs from the design (h, ambient, heater capability) ends with its extremes on the
 targets.  Without a cold hold (``cold_hold=0``) no intra-cycle feedback is used: each cycle itself
 is open loop.  With it (the default, 2 s) the trough is planned ``cold_hold`` before the period
@@ -121,7 +122,8 @@ class CycleRegulator:
     bias_from_cycle : int
         The first cycle (counted from 1, the cycle from ambient) whose bias enters the mean.
     inverse_sensitivity : ndarray, shape (2, 2)
-        S⁻¹ at the nominal orbit [(W, s) per K].
+        S⁻¹ at the nominal orbit [(W, s) per K] (with a cold hold: the held orbit's, at the
+        knobs that put it on the targets).
     shift : ndarray, shape (2,)
         What an outer loop (:meth:`retarget`) added to ``y_ref`` [K]; the targets in use are
         :attr:`target`.
@@ -547,7 +549,10 @@ def design_cycle_regulator(
 
     The pulsed gait aimed ``margin`` inside the band (:func:`design_pulsed_gait`) gives the
     first knobs and the target (peak, trough); the sensitivity of the exact periodic orbit at
-    it gives the integral law's S⁻¹.
+    it (with the cold hold: of the held orbit) gives the integral law's S⁻¹.  The first cycle's
+    knobs are solved here; if no knobs within their bounds reach the targets from ambient (on
+    ``gait-default`` below 12 s) the design warns with :class:`UnreachableStartup` and the
+    regulator starts with the closest knobs.
 
     Parameters
     ----------
@@ -591,6 +596,11 @@ def design_cycle_regulator(
         From the feedforward design if the band cannot be spanned.
     ValueError
         If the cycle map's sensitivity is singular at the nominal orbit, or the goal has no band.
+
+    Warns
+    -----
+    UnreachableStartup
+        If the first cycle from ambient cannot reach the targets at this period.
     """
     if not 0.0 < learning_gain <= 1.0:
         raise ValueError(f"learning_gain must lie in (0, 1], got {learning_gain!r}")
