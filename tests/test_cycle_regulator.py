@@ -116,6 +116,7 @@ def test_the_start_up_periods_measured(design) -> None:
         regulator, warned = _design(design, period, 0.0)
         assert warned and regulator.startup_miss[0] < -1.0 < 1.0 < regulator.startup_miss[1]
         assert regulator.solve_startup()[0] == pytest.approx(regulator.power_bounds[1])
+        assert "(at the power limit)" in str(warned[0].message)
     for period in (12.0, 13.0):
         regulator, warned = _design(design, period, 2.0)
         assert regulator.cold_hold == 0.0 and not warned
@@ -229,7 +230,7 @@ def test_integral_law_with_the_hold_contracts_at_its_designed_pole(design) -> No
 
     The strip's room is 30 °C (the design's 25 °C); the errors are the regulator's measured
     (peak, trough) less the targets, cycle after cycle, on the 24-mode true plant.  Measured:
-    each cycle keeps 0.70-0.71 of the last one's error (0.80 with the no-hold S).
+    each cycle keeps 0.70-0.71 of the last one's error (0.79 with the no-hold S).
     """
     from controllers import GaitSpec, simulate_closed_loop
     from experiments.cases import true_overrides
