@@ -130,7 +130,7 @@ class CycleRegulator:
     trough_error : (float, float) or None
         The last cycle's (time [s], measured trough − ``y_ref[1]`` [K], without the shift).
     startup_miss : ndarray, shape (2,)
-        The model's (peak, trough) of the first cycle's knobs from ambient less ``y_ref`` [K]
+        The model's (peak, trough) of the first cycle's knobs from ambient less the targets [K]
         (:meth:`solve_startup`): about zero unless the targets are out of the first cycle's
         reach (:class:`UnreachableStartup`).
     cold_hold : float
@@ -329,7 +329,9 @@ class CycleRegulator:
         """Newton steps on the knobs, within their bounds, until the prediction hits the targets.
 
         The prediction is :meth:`predict` from ``x0`` with ``offset`` [K], plus ``model_error``
-        [K]; the Jacobian is a forward difference of it.
+        [K]; the Jacobian is a forward difference of it (backward at an upper bound), and a
+        step that would leave the knobs' box is the least squares within it
+        (:func:`~controllers.cycle_map.solve_in_box`).
         """
         steps = np.array([1e-3 * self.heater.power_max, 1e-2])
         return solve_in_box(
