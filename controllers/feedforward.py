@@ -412,6 +412,17 @@ def _solve_pulsed_gait(
         x0 = np.array([2.0 * tau, 0.5 * tau])
         bounds = ([1e-6, 1e-6], [np.inf, np.inf])
     sol = least_squares(residual, x0, bounds=bounds, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    off = None
+    if period is not None and (not sol.success or np.max(np.abs(sol.fun)) > 1e-6):
+        # At long periods an 80 % on-time leaves the strip cooling flat (radius inf) and the
+        # mid power drives the shrink curve into saturation: both residuals lose their slope.
+        # Start again where a long pulse nearly settles: the static power of the hot edge, off
+        # for the time the strip needs to relax from the hot edge to the cold edge.
+        static = _static_power(model, r_lo)
+        off = _cooling_time(model, static, r_hi, period)
+    if off is not None and period is not None:
+        x0 = np.array([static, min(max(1.0 - off / period, 0.05), 0.99)])
+        sol = least_squares(residual, x0, bounds=bounds, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     if not sol.success or np.max(np.abs(sol.fun)) > 1e-6:
         reach = _reachable_band(model, p_lim, band_mm, period, heater)
         raise Infeasible(
@@ -441,3 +452,17 @@ def steady_radius_text(steady_r: float) -> str:
 
 def _static_power(model: ModalModel, radius: float) -> float:
     return static_inverse(model, 1e3 / radius).power_W
+
+
+def _cooling_time(
+    model: ModalModel, power: float, radius_cold: float, horizon: float
+) -> float | None:
+    """Relaxation time [s] of an unheated strip from its steady state at ``power`` [W].
+
+    The first of 400 samples over ``horizon`` [s] where the radius reaches ``radius_cold`` [mm];
+    ``None`` if it does not within the horizon.
+    """
+    t, xs, _ = model.trajectory(model.steady_state(power), [(horizon, 0.0)], 400, power)
+    radii = radius_mm(model.outputs(xs, 0.0).curvature)
+    reached = np.flatnonzero(radii[1:] >= radius_cold)
+    return float(t[1 + reached[0]]) if reached.size else None

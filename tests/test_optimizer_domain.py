@@ -16,7 +16,14 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import plant
-from controllers import GaitSpec, Infeasible, ModalModel, design_pulsed_gait, simulate_closed_loop
+from controllers import (
+    GaitSpec,
+    Infeasible,
+    ModalModel,
+    OpenLoopGait,
+    design_pulsed_gait,
+    simulate_closed_loop,
+)
 from controllers.duty_cycle import DutyCycleResult, optimal_periodic_gait
 from experiments.optimize import DutyPlayback
 
@@ -124,3 +131,22 @@ def test_a_flat_strip_is_an_infeasibility_not_a_crash() -> None:
     with pytest.raises(Infeasible, match="stays flat") as info:
         design_pulsed_gait(model, power_max=0.05)
     assert info.value.reachable_band_mm == (math.inf, math.inf)
+
+
+@pytest.mark.parametrize("period", [40.0, 80.0, 200.0])
+def test_pulsed_gait_at_long_periods_spans_the_band_on_the_truth_plant(period: float) -> None:
+    """The pulsed schedule at 40-200 s periods, re-run on the 24-mode truth.
+
+    The solver's usual start leaves the strip cooling flat at long periods (it raised "cooling
+    is too slow" from 40 s on).
+    """
+    model = ModalModel(plant.Plant.build(BASE, n_modes=12, quadrature_points=8))
+    gait = design_pulsed_gait(model, period=period)
+    assert gait.period == period
+    spec = GaitSpec.from_scene(BASE, period=period)
+    res = simulate_closed_loop(
+        BASE, OpenLoopGait(gait, spec.power_max), cycles=4, startup_cycles=2, spec=spec
+    )
+    band = spec.require_band()
+    assert res.summary["min_radius_mm"] == pytest.approx(band[0], rel=2e-3)
+    assert res.summary["max_radius_mm"] == pytest.approx(band[1], rel=2e-3)
