@@ -124,10 +124,18 @@ def _quadrature_samples(
     first = np.searchsorted(t, starts if from_start else starts[1:], side="right")
     offsets = 2 ** np.arange(int(np.log2(t.size)) + 1) - 1
     near = (first[:, None] + offsets[None, :]).ravel()
-    near = np.unique(near[near < t.size])
+    near = _sorted_unique(near[near < t.size])
     if near.size > _QUADRATURE_SAMPLES:
         near = near[np.linspace(0, near.size - 1, _QUADRATURE_SAMPLES).round().astype(np.int64)]
-    return np.asarray(np.union1d(uniform, near), dtype=np.int64)
+    return _sorted_unique(np.concatenate([uniform, near]))
+
+
+def _sorted_unique(values: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``np.unique(values)`` of an integer array, by one sort (several times faster here)."""
+    ordered = np.sort(values)
+    keep = np.ones(ordered.size, dtype=bool)
+    np.not_equal(ordered[1:], ordered[:-1], out=keep[1:])
+    return np.asarray(ordered[keep], dtype=np.int64)
 
 
 def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -407,19 +415,27 @@ def _peak_windows(
     """Sorted-sample indices between the neighbours of the largest coarse deviations."""
     ranked = _largest_first(devs, 8 * _QUADRATURE_PEAKS)
     chosen: list[int] = []
-    for i in ranked:
-        if devs[i] <= 0.0 or len(chosen) == _QUADRATURE_PEAKS:
+    for i, dev in zip(ranked.tolist(), devs[ranked].tolist(), strict=True):
+        if dev <= 0.0 or len(chosen) == _QUADRATURE_PEAKS:
             break
-        if all(abs(int(i) - j) > 1 for j in chosen):
-            chosen.append(int(i))
-    parts = []
-    for i in chosen:
-        lo = int(picked[i - 1]) if i > 0 else 0
-        hi = int(picked[i + 1]) if i + 1 < picked.size else n_samples - 1
-        parts.append(np.arange(lo, hi + 1))
-    if not parts:
+        if all(abs(i - j) > 1 for j in chosen):
+            chosen.append(i)
+    if not chosen:
         return np.zeros(0, dtype=np.int64)
-    return np.unique(np.concatenate(parts)).astype(np.int64)
+    spans = sorted(
+        (
+            int(picked[i - 1]) if i > 0 else 0,
+            int(picked[i + 1]) if i + 1 < picked.size else n_samples - 1,
+        )
+        for i in chosen
+    )
+    merged = [list(spans[0])]
+    for lo, hi in spans[1:]:  # overlapping neighbourhoods: their union once, in order
+        if lo <= merged[-1][1] + 1:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    return np.concatenate([np.arange(lo, hi + 1, dtype=np.int64) for lo, hi in merged])
 
 
 def _largest_first(values: NDArray[np.float64], count: int) -> NDArray[np.int64]:

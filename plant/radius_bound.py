@@ -280,7 +280,10 @@ class _NodeBound:
         return float(self.local_values(t_b).max(initial=0.0))
 
     def local_values(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The per-sample bound on Δκ / |κ| at each of ``t_b`` (0 where it cannot be scored)."""
+        """The per-sample bound on Δκ / |κ| at each of ``t_b`` (0 where it cannot be scored).
+
+        +inf where the curvature or its bound is not a number: such a sample bounds nothing.
+        """
         cmap, lever, terms = self.plant.curvature, self.lever, self.terms
         temps = self._temperatures(t_b)
         kappa = np.abs(sum_by_sample(cmap, temps.T) if t_b.size <= 400 else cmap(temps))
@@ -294,20 +297,24 @@ class _NodeBound:
             e_pool = np.zeros(temps.shape)
             spread = self.memory(t_b, self.modes) @ self.amp + np.abs(e_init) + rest
         s_lo, s_hi = _slope_ranges(self.tables, temps - spread, temps + spread)
-        # every node at its steepest admissible slope
-        plain = np.sum(np.maximum(np.abs(s_lo), np.abs(s_hi)) * self.c_abs * spread, axis=1)
-        # each node's mid slope times the exact pool error, the tail, and the slope deviations
-        mid = 0.5 * (s_lo + s_hi)
-        split = (
-            np.abs(np.sum(lever * mid * e_pool, axis=1))
-            + np.sum(np.abs(lever * mid) * tail, axis=1)
-            + np.sum(self.c_abs * 0.5 * (s_hi - s_lo) * spread, axis=1)
-        )
-        d_kappa = np.minimum(plain, split) if self.correction else plain
-        scored = kappa + d_kappa >= CURVATURE_FLOOR
+        # a temperature that is not a number has the empty slope range (inf, −inf): NaN below
         with np.errstate(divide="ignore", invalid="ignore"):
+            # every node at its steepest admissible slope
+            plain = np.sum(np.maximum(np.abs(s_lo), np.abs(s_hi)) * self.c_abs * spread, axis=1)
+            # each node's mid slope times the exact pool error, the tail, the slope deviations
+            mid = 0.5 * (s_lo + s_hi)
+            split = (
+                np.abs(np.sum(lever * mid * e_pool, axis=1))
+                + np.sum(np.abs(lever * mid) * tail, axis=1)
+                + np.sum(self.c_abs * 0.5 * (s_hi - s_lo) * spread, axis=1)
+            )
+            d_kappa = np.minimum(plain, split) if self.correction else plain
+            scored = kappa + d_kappa >= CURVATURE_FLOOR
             rel = np.where(kappa > 0.0, d_kappa / np.where(kappa > 0.0, kappa, 1.0), np.inf)
-        return np.asarray(np.where(scored, rel, 0.0), dtype=float)
+        rel = np.where(scored, rel, 0.0)
+        # a sample whose curvature or bound could not be evaluated may be scored: unbounded there
+        unknown = np.isnan(kappa) | np.isnan(d_kappa)
+        return np.asarray(np.where(unknown, np.inf, rel), dtype=float)
 
     def _temperatures(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
         """The plant's node temperatures [°C] at ``t_b``: initial state, residual, base state."""
@@ -397,38 +404,110 @@ def radius_error_bound(
     return _largest_bound(bound, sorted_times(t), s, none, float(enough))
 
 
-_AHEAD = 4  # an evaluation covers this round's samples and those of the next two
+# the first evaluation covers this many samples in all (at most _FIRST_AHEAD per segment): one
+# call of the per-sample bound costs about as much as 400 more samples in it
+_FIRST_SAMPLES = 256
+_FIRST_AHEAD = 8
+_AHEAD = 4  # a later evaluation covers this round's samples and those of the next two
 
 
 def _ranges(starts: NDArray[np.int64], stops: NDArray[np.int64]) -> NDArray[np.int64]:
-    """The indices of every range [start, stop), in order."""
-    return np.concatenate([np.arange(a, b) for a, b in zip(starts, stops, strict=True)])
+    """The indices of every range [start, stop), in order (``stops ≥ starts``)."""
+    sizes = stops - starts
+    ends = np.cumsum(sizes)
+    # index j of the concatenation lies in range r = (ends > j).argmax(): starts[r] + j − ends[r−1]
+    return np.asarray(
+        np.arange(int(ends[-1]) if ends.size else 0) + np.repeat(starts - ends + sizes, sizes),
+        dtype=np.int64,
+    )
 
 
-class _KnownBounds:
-    """The per-sample bound at the sorted samples evaluated so far (NaN where not yet)."""
+def _unbounded_if_nan(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``values`` with NaN replaced by +inf: a bound that could not be evaluated bounds nothing."""
+    return np.asarray(np.where(np.isnan(values), np.inf, values), dtype=float)
 
-    def __init__(self, bound: _NodeBound, ts: NDArray[np.float64]) -> None:
-        self.bound, self.ts = bound, ts
-        self.values = np.full(ts.size, np.nan)
 
-    def has(self, picks: NDArray[np.int64]) -> bool:
-        """Whether every sample of ``picks`` is known."""
-        return not bool(np.isnan(self.values[picks]).any())
+class _SegmentSamples:
+    """The per-sample and the cheap bound at the first samples of each segment, on demand.
 
-    def evaluate(self, picks: NDArray[np.int64], most: int) -> None:
-        """Evaluate the unknown samples among ``picks`` (the first ``most`` of them at least)."""
-        todo = picks[np.isnan(self.values[picks])]
-        if todo.size > max(most, 1):
+    Segment k's samples are the sorted samples ``lo[k] … lo[k] + length[k] − 1``.  The per-sample
+    bound is known at the first ``known[k]`` of them (``values``, one entry per sample and a last
+    one that ends every range); :meth:`cheap_at` gives the cheap bound (relative) at offset p,
+    the next sample of a segment after its first p.
+    """
+
+    def __init__(
+        self,
+        bound: _NodeBound,
+        ts: NDArray[np.float64],
+        lo: NDArray[np.int64],
+        length: NDArray[np.int64],
+    ) -> None:
+        self.bound, self.ts, self.lo, self.length = bound, ts, lo, length
+        self.values = np.zeros(ts.size + 1)
+        self.known = np.zeros(lo.size, dtype=np.int64)
+        self.cheap: dict[int, NDArray[np.float64]] = {}  # offset -> per segment (NaN: not yet)
+
+    def evaluate(self, segs: NDArray[np.int64], upto: int, most: int | None = None) -> None:
+        """Know the per-sample bound at offsets [known, ``upto``) of segments ``segs``.
+
+        With ``most``, at most that many samples (at least one) are evaluated, the first ones in
+        sample order; each segment then knows the leading part of its range they cover.  The
+        cheap bound at the offsets 1, 2, 4, … the new samples reach is computed alongside.
+        """
+        start = self.lo[segs] + self.known[segs]
+        stop = np.maximum(self.lo[segs] + np.minimum(upto, self.length[segs]), start)
+        todo = _ranges(start, stop)
+        if most is not None and todo.size > max(most, 1):
             todo = todo[: max(most, 1)]
-        self.values[todo] = self.bound.local_values(self.ts[todo])
+            last = int(todo[-1])
+            stop = np.where(start > last, start, np.minimum(stop, last + 1))
+        if todo.size:
+            self.values[todo] = _unbounded_if_nan(self.bound.local_values(self.ts[todo]))
+        self.known[segs] = stop - self.lo[segs]
+        wanted = []
+        power = 1
+        top = int(self.known[segs].max(initial=0))
+        while power <= top:
+            need = segs[(power <= self.known[segs]) & (power < self.length[segs])]
+            if power in self.cheap:
+                need = need[np.isnan(self.cheap[power][need])]
+            if need.size:
+                wanted.append((power, need))
+            power *= 2
+        self._fill_cheap(wanted)
 
-    def largest(self, picks: NDArray[np.int64]) -> float:
-        """The largest known bound among ``picks`` (all of them known)."""
-        missing = picks[np.isnan(self.values[picks])]
-        if missing.size:  # beyond what was evaluated ahead
-            self.values[missing] = self.bound.local_values(self.ts[missing])
-        return float(self.values[picks].max(initial=0.0))
+    def _fill_cheap(self, wanted: list[tuple[int, NDArray[np.int64]]]) -> None:
+        """The cheap bound at offset p of segments ``need``, for each (p, need), in one call."""
+        if not wanted:
+            return
+        at = np.concatenate([self.lo[need] + power for power, need in wanted])
+        cheap = _unbounded_if_nan(self.bound.cheap_rel(self.bound.cheap_kappa(self.ts[at])))
+        done = 0
+        for power, need in wanted:
+            if power not in self.cheap:
+                self.cheap[power] = np.full(self.lo.size, np.nan)
+            self.cheap[power][need] = cheap[done : done + need.size]
+            done += need.size
+
+    def cheap_at(self, power: int, segs: NDArray[np.int64]) -> NDArray[np.float64]:
+        """The cheap bound [-] at offset ``power`` of segments ``segs`` (each longer than it)."""
+        values = self.cheap.get(power)
+        if values is None or np.isnan(values[segs]).any():
+            need = segs if values is None else segs[np.isnan(values[segs])]
+            self._fill_cheap([(power, need)])
+            values = self.cheap[power]
+        return values[segs]
+
+    def largest(self, segs: NDArray[np.int64], count: int) -> NDArray[np.float64]:
+        """The largest per-sample bound among the first ``count`` samples of each of ``segs``."""
+        lo = self.lo[segs]
+        ends = lo + np.minimum(count, self.length[segs])
+        # maximum.reduceat over [lo, end) pairs (the even results); the last entry of values
+        # closes a range that ends with the samples
+        edges = np.empty(2 * segs.size, dtype=np.int64)
+        edges[0::2], edges[1::2] = lo, ends
+        return np.asarray(np.maximum.reduceat(self.values, edges)[0::2], dtype=float)
 
 
 def _largest_bound(
@@ -443,46 +522,51 @@ def _largest_bound(
     Along a constant-input segment (s_k, s_{k+1}] the cheap bound only decreases (a sum of
     decaying exponentials), so a segment's unevaluated samples are bounded by its next one:
     evaluate 1, 2, 4, … samples from the start of each segment whose bound still exceeds the
-    largest value found.
+    largest value found (every segment still growing has evaluated the same number).  A bound
+    that cannot be evaluated (NaN) counts as unbounded (+inf).
     """
-    lo = np.searchsorted(ts, s, side="right")
-    hi = np.append(lo[1:], ts.size)
-    live = lo < hi
-    if not np.any(live):
+    lo_all = np.searchsorted(ts, s, side="right")
+    hi_all = np.append(lo_all[1:], ts.size)
+    live = np.flatnonzero(lo_all < hi_all)
+    if live.size == 0:
         return none
-    first = bound.cheap_kappa(ts[lo[live]])  # the cheap bound's largest value per segment
+    lo, length = lo_all[live], hi_all[live] - lo_all[live]
+    first = _unbounded_if_nan(bound.cheap_kappa(ts[lo]))  # the cheap bound's largest per segment
     peak = float(first.max())
     if peak <= 0.0:
         return none
     cheap_first = float(bound.cheap_rel(first).max())
     if cheap_first <= enough:  # the cheap bound alone is small enough
         return {"radius_rel": cheap_first, "curvature_1_per_m": peak, "samples_evaluated": 0.0}
-    count = np.zeros(s.size, dtype=np.int64)
-    best, done, rest = 0.0, 0, 0.0
-    known = _KnownBounds(bound, ts)
+    samples = _SegmentSamples(bound, ts, lo, length)
+    top = np.zeros(lo.size)  # the largest per-sample bound among each segment's picks
+    nxt = np.full(lo.size, -np.inf)  # the cheap bound at each open segment's next sample
+    grow = np.arange(lo.size)
+    best, done, rest, count = 0.0, 0, 0.0, 1
+    # the first evaluation covers several rounds of every segment (a sample costs little
+    # beside a call's fixed cost); a later one this round's samples and those of the next two
+    ahead = max(_AHEAD, min(_FIRST_AHEAD, _FIRST_SAMPLES // lo.size))
     while True:
-        grow = np.flatnonzero(live)
-        new = np.maximum(1, 2 * count[grow])
-        stop = np.minimum(lo[grow] + new, hi[grow])
-        picks = _ranges(lo[grow] + count[grow], stop)
-        if not known.has(picks):
-            # the next rounds' samples too, as if every growing segment stayed live: one
-            # evaluation then serves several rounds (their samples are a subset of these)
-            ahead = np.minimum(lo[grow] + _AHEAD * new, hi[grow])
-            known.evaluate(_ranges(lo[grow] + count[grow], ahead), _RADIUS_MAX_SAMPLES - done)
-        count[grow] = stop - lo[grow]
-        done += picks.size
-        best = max(best, known.largest(picks))
-        nxt = lo + count
-        live = nxt < hi
-        if not np.any(live):
+        picked = np.minimum(count, length[grow])  # each growing segment's picks after this round
+        if (samples.known[grow] < picked).any():
+            samples.evaluate(grow, ahead * count, _RADIUS_MAX_SAMPLES - done)
+            ahead = _AHEAD
+            if (samples.known[grow] < picked).any():  # beyond the cap: the picks themselves
+                samples.evaluate(grow, count)
+        done += int(picked.sum()) - (count // 2) * grow.size  # a growing one had count // 2
+        top[grow] = samples.largest(grow, count)
+        best = float(top.max())
+        nxt[grow] = -np.inf
+        alive = grow[length[grow] > count]  # not exhausted
+        nxt[alive] = samples.cheap_at(count, alive)
+        rest = float(nxt.max())
+        if rest == -np.inf:  # every segment exhausted
             rest = 0.0
             break
-        cheap = bound.cheap_rel(bound.cheap_kappa(ts[nxt[live]]))
-        live[live] = cheap > best
-        rest = float(cheap.max())
-        if not np.any(live) or done >= _RADIUS_MAX_SAMPLES:
+        grow = np.flatnonzero(nxt > best)
+        if grow.size == 0 or done >= _RADIUS_MAX_SAMPLES:
             break
+        count *= 2
     return {
         "radius_rel": max(best, rest),
         "curvature_1_per_m": peak,
