@@ -324,7 +324,7 @@ class SwitchMemory:
         seg = np.searchsorted(s, tt, side="right") - 1
         np.maximum(seg, 0, out=seg)  # ≤ s.size − 1 already
         elapsed = np.maximum(tt - s[seg], 0.0)
-        out = table[seg] * _decay(elapsed[:, None] * rates[None, :])
+        out = np.take(table, seg, axis=0) * _decay(elapsed[:, None] * rates[None, :])
         at_switch = elapsed <= 0.0  # a switch at exactly t does not count yet
         if at_switch.any():
             out[at_switch] = before[seg[at_switch]]

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map, eigenstrain
 from .drive import HeaterSegments
 from .initial_state import initial_rise
+from .modal_error import _decay
 from .modes import ModalBasis, base_profile, modal_rates, steady_profile
 from .quadrature_reference import split_reference
 from .response import segment_start_states
@@ -181,7 +182,7 @@ class _Samples:
         design[:n, :m] = owner.states_at(times)
         left = np.searchsorted(owner.starts, times, side="left") - 1
         design[n, :m] = np.where(left >= 0, owner.levels[np.maximum(left, 0)], owner.u_zero)
-        design[n + 1, :m] = np.exp(-owner.residual_rate * np.maximum(times, 0.0))
+        design[n + 1, :m] = _decay(owner.residual_rate * np.maximum(times, 0.0))
         if steady:
             design[n + 2, m] = 1.0
         design[n + 3] = 1.0
@@ -356,8 +357,14 @@ class QuadratureCheck:
         mu, s, x_eq = self.basis.rates, self.starts, self._x_eq
         # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, the arithmetic of plant.response
         seg = np.searchsorted(s, times, side="right") - 1
-        decay = np.exp(-mu[:, None] * (times - s[seg])[None, :])
-        return np.asarray(x_eq[:, seg] + (self._x_start.T - x_eq)[:, seg] * decay, dtype=float)
+        # exponents clipped at 600 (e^{−600} stands for 0): np.exp is several times slower where
+        # it underflows
+        decay = _decay(mu[:, None] * (times - s[seg])[None, :])
+        gap = self._x_start.T - x_eq
+        # np.take: about twice as fast as indexing along the second axis, the same values
+        return np.asarray(
+            np.take(x_eq, seg, axis=1) + np.take(gap, seg, axis=1) * decay, dtype=float
+        )
 
     def deviation(self, points: int, budget: float = np.inf) -> float:
         """Largest estimated relative curvature error of ``points`` Gauss points [-].

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CURVATURE_FLOOR, CurvatureMap
-from .modal_error import InitialError, SwitchMemory, node_error_terms, sorted_times
+from .modal_error import InitialError, SwitchMemory, _decay, node_error_terms, sorted_times
 from .model import Plant
 from .modes import ModalBasis
 from .quadrature_check import sum_by_sample
@@ -264,7 +264,7 @@ class _NodeBound:
         initial = self.fixed.initial
         if initial is not None:  # e^{−μ_{N+1}t} and √g(t) decay: still decreasing
             _, _, root_g = initial.decay(t)
-            slow = np.exp(-np.maximum(t, 0.0) * initial.next_rate)
+            slow = _decay(np.maximum(t, 0.0) * initial.next_rate)
             out = out + slow * self.fixed.init_weight[0] + root_g * self.fixed.init_weight[1]
         return np.asarray(out, dtype=float)
 
@@ -321,15 +321,16 @@ class _NodeBound:
         plant, fixed, s = self.plant, self.fixed, self.starts
         # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, y = C x + D u(t⁻) (plant.response)
         seg = np.searchsorted(s, t_b, side="right") - 1
-        decay = np.exp(-plant.basis.rates[:, None] * (t_b - s[seg])[None, :])
-        states = self.x_eq[:, seg] + (self.x_start.T - self.x_eq)[:, seg] * decay
+        decay = _decay(plant.basis.rates[:, None] * (t_b - s[seg])[None, :])  # clipped at 600
+        gap = self.x_start.T - self.x_eq
+        states = np.take(self.x_eq, seg, axis=1) + np.take(gap, seg, axis=1) * decay
         temps = (self.rows @ states).T
         if self.feed is not None:
             left = np.searchsorted(s, t_b, side="left") - 1
             u_left = np.where(left >= 0, self.levels[np.maximum(left, 0)], 0.0)
             temps = temps + u_left[:, None] * self.feed[None, :]
         if fixed.residual is not None:
-            decay = np.exp(-plant.residual_rate * np.maximum(t_b, 0.0))
+            decay = _decay(plant.residual_rate * np.maximum(t_b, 0.0))
             temps = temps + decay[:, None] * fixed.residual[None, :]
         if self.feed is not None and plant.input_before != 0.0 and plant.scene.initial is not None:
             temps = temps + np.where(t_b <= 0.0, plant.input_before, 0.0)[:, None] * self.feed
