@@ -60,7 +60,7 @@ from .modal_error import (
 from .model import Plant, initial_modes
 from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
-from .radius_bound import radius_error_bound
+from .radius_bound import radius_error_bound, sorted_radius_bound
 from .scene import Scene
 
 __all__ = [
@@ -179,8 +179,9 @@ class _Chooser:
         check_one_d(scene, "plant.choose_fidelity")
         self.scene, self.correction = scene, correction
         self.tol = scene.simulation.tolerance
-        self.stack = ThermalStack.from_scene(scene)
-        self.problem: ThermalProblem = thermal_problem(scene, self.stack)
+        # the problem's stack: built once per thermal problem (the key is the scene's data)
+        self.problem: ThermalProblem = thermal_problem(scene)
+        self.stack = self.problem.stack
         if basis is not None and not _same_stack(basis.stack, self.stack):
             raise ValueError("basis: it was computed for another stack than the scene's")
         self.basis = basis
@@ -270,6 +271,7 @@ class _Chooser:
             self.segments,
             node_data=lambda points: self.problem.quadrature_nodes(points, big),
             heater_shapes=self.problem.heater_data(big)[0],
+            shared=self.problem.check_nodes(big, n, self.correction),
         )
 
     def first_quadrature(self, quadrature_points: int | None) -> None:
@@ -300,7 +302,8 @@ class _Chooser:
             )
         enough = _CHEAP_ENOUGH * self.tol.radius
         memory = self.memory[big.n_modes]
-        bound = radius_error_bound(built, big, starts, levels, self.sorted_t, memory, terms, enough)
+        t = self.sorted_t
+        bound = sorted_radius_bound(built, big, starts, levels, t, memory, terms, enough)
         return built, bound
 
     def meet_radius(self, modes_forced: bool) -> None:

@@ -13,7 +13,8 @@ here).  For one thermal problem :func:`thermal_problem` keeps, computed on first
   (:class:`plant.radius_bound.NodeTerms`),
 - the node data of the quadrature check (:func:`plant.quadrature_check.quadrature_nodes`: the
   curvature map, the pool's mode shapes, the steady rise, the base state and the initial rise at
-  the Gauss nodes of each count, and the pool's initial modal state),
+  the Gauss nodes of each count, and the pool's initial modal state) and, per checked model
+  (modes, static correction), its design columns (:class:`plant.quadrature_check.CheckNodes`),
 - the initial state's error terms (:class:`plant.modal_error.InitialError`), the modes and
   exact steady rise at the heater plane (:func:`plant.modal_error.heater_data`) and the
   ``T_max`` search bound of each cached plant (:func:`plant.model.tmax_search_bound`).
@@ -40,7 +41,7 @@ from numpy.typing import NDArray
 from .modal_error import InitialError, heater_data
 from .model import Plant, tmax_search_bound
 from .modes import ModalBasis, ThermalStack, modal_basis
-from .quadrature_check import PoolNodes, quadrature_nodes
+from .quadrature_check import CheckNodes, PoolNodes, quadrature_nodes
 from .radius_bound import NodeTerms
 from .scene import Scene
 
@@ -212,6 +213,7 @@ class ThermalProblem:
         self._initial: _Lru[tuple[int, bool, bytes], InitialError] = _Lru(_NODES_PER_PROBLEM)
         self._heater: _Lru[bytes, tuple[NDArray[np.float64], float]] = _Lru(_NODES_PER_PROBLEM)
         self._tmax: _Lru[tuple[int, bool, int, bytes], float] = _Lru(_NODES_PER_PROBLEM)
+        self._checks: _Lru[tuple[int, bool, bytes], CheckNodes] = _Lru(_NODES_PER_PROBLEM)
 
     def pool(self, size: int) -> ModalBasis:
         """The first ``size`` modes of the stack (:func:`plant.modes.modal_basis`).
@@ -289,6 +291,26 @@ class ThermalProblem:
         """
         key = (int(points), _pool_key(pool))
         return self._nodes.get(key, lambda: quadrature_nodes(self.scene, pool, points))
+
+    def check_nodes(self, pool: ModalBasis, n_modes: int, correction: bool) -> CheckNodes:
+        """The node data shared by the quadrature checks of one model, kept between them.
+
+        Parameters
+        ----------
+        pool : ModalBasis
+            A pool of this problem's stack (keyed by its values).
+        n_modes : int
+            N, the modes of the checked model.
+        correction : bool
+            Its static correction.
+
+        Returns
+        -------
+        CheckNodes
+            Filled by the checks on first use of each Gauss count.
+        """
+        key = (int(n_modes), bool(correction), _pool_key(pool))
+        return self._checks.get(key, CheckNodes)
 
     def heater_data(self, pool: ModalBasis) -> tuple[NDArray[np.float64], float]:
         """:func:`plant.modal_error.heater_data` of ``pool``, reused.

@@ -131,8 +131,7 @@ def modal_error_bound(
     t = np.asarray(times, dtype=float)
     if t.ndim != 1 or t.size == 0:
         raise ValueError("times must be a non-empty 1-D array of output times [s]")
-    if t.size > 1 and np.any(np.diff(t) < 0):
-        t = np.sort(t)
+    t = sorted_times(t)
     horizon = output_horizon(t)
     if segments is None:
         starts, levels = schedule_segments(scene.heater.schedule, horizon)

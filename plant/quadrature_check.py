@@ -35,6 +35,7 @@ __all__ = [
     "QUADRATURE_CANDIDATES",
     "QUADRATURE_REFERENCE",
     "SPLIT_POINTS",
+    "CheckNodes",
     "QuadratureCheck",
     "quadrature_nodes",
     "sum_by_sample",
@@ -164,6 +165,26 @@ def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.f
     return kappa
 
 
+class CheckNodes:
+    """The node data of a quadrature check for one pool, N and correction, per Gauss count.
+
+    Schedule-independent, so a thermal problem keeps one per (pool, N, correction) and every
+    check of that model shares it (:meth:`plant.fidelity_cache.ThermalProblem.check_nodes`).
+
+    Attributes
+    ----------
+    nodes : dict
+        Gauss count -> (the pool's node data, the N-mode shapes at its nodes, static correction
+        per unit u or None, initial residual or None) (:meth:`QuadratureCheck.nodes`).
+    columns : dict
+        Gauss count -> the design columns (:meth:`QuadratureCheck.columns`).
+    """
+
+    def __init__(self) -> None:
+        self.nodes: dict[int, _Nodes] = {}
+        self.columns: dict[int, NDArray[np.float64]] = {}
+
+
 class _Samples:
     """Curvatures of the Gauss counts on one set of samples of the N-mode profile, on demand.
 
@@ -252,6 +273,10 @@ class QuadratureCheck:
         absent).
     heater_shapes : ndarray, optional
         The pool's mode shapes at the heater plane (computed here when absent).
+    shared : CheckNodes, optional
+        Where the node data of this pool, N and correction are kept between checks (a thermal
+        problem's, :meth:`plant.fidelity_cache.ThermalProblem.check_nodes`); the check's own
+        when absent.
     """
 
     def __init__(
@@ -264,6 +289,7 @@ class QuadratureCheck:
         segments: HeaterSegments,
         node_data: Callable[[int], PoolNodes] | None = None,
         heater_shapes: NDArray[np.float64] | None = None,
+        shared: CheckNodes | None = None,
     ) -> None:
         basis = pool.truncate(n_modes)
         self.scene = scene
@@ -289,10 +315,12 @@ class QuadratureCheck:
                 if n_modes < pool.n_modes
                 else float(modal_rates(pool.stack, n_modes + 1)[-1])
             )
-        self._nodes: dict[int, _Nodes] = {}
+        # the node data and design columns per Gauss count depend on the thermal problem, the
+        # pool, N and the correction only
+        kept = CheckNodes() if shared is None else shared
+        self._nodes, self._columns = kept.nodes, kept.columns
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
-        self._columns: dict[int, NDArray[np.float64]] = {}
         self._x_start: NDArray[np.float64] | None = None
         self._x_eq = np.zeros((0, 0))
         self._picked = np.zeros(0, dtype=np.int64)

@@ -48,7 +48,7 @@ from .modes import ModalBasis
 from .quadrature_check import sum_by_sample
 from .response import segment_start_states
 
-__all__ = ["NodeTerms", "radius_error_bound"]
+__all__ = ["NodeTerms", "radius_error_bound", "sorted_radius_bound"]
 
 _RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
 
@@ -397,12 +397,47 @@ def radius_error_bound(
         raise ValueError(f"pool has {pool.n_modes} modes, fewer than the plant's {plant.n_modes}")
     s = np.asarray(starts, dtype=float)
     u = np.asarray(levels, dtype=float)
+    return sorted_radius_bound(plant, pool, s, u, sorted_times(t), memory, terms, enough)
+
+
+def sorted_radius_bound(
+    plant: Plant,
+    pool: ModalBasis,
+    starts: NDArray[np.float64],
+    levels: NDArray[np.float64],
+    sorted_t: NDArray[np.float64],
+    memory: SwitchMemory | None = None,
+    terms: NodeTerms | None = None,
+    enough: float = 0.0,
+) -> dict[str, float]:
+    """:func:`radius_error_bound` on checked inputs: float arrays, non-empty increasing times.
+
+    For the fidelity choice, which has them (the check of the times costs a pass over them).
+
+    Parameters
+    ----------
+    plant : Plant
+        The N-mode plant.
+    pool : ModalBasis
+        At least N modes of the same stack.
+    starts, levels : ndarray
+        Input segments [s], [-].
+    sorted_t : ndarray
+        Output times [s], non-empty and non-decreasing.
+    memory, terms, enough
+        As in :func:`radius_error_bound`.
+
+    Returns
+    -------
+    dict
+        As :func:`radius_error_bound`.
+    """
     none = {"radius_rel": 0.0, "curvature_1_per_m": 0.0, "samples_evaluated": 0.0}
     if plant.curvature.z.size == 0:
         return none
     fixed = NodeTerms(plant, pool) if terms is None else terms
-    bound = _NodeBound(plant, fixed, s, u, memory)
-    return _largest_bound(bound, sorted_times(t), s, none, float(enough))
+    bound = _NodeBound(plant, fixed, starts, levels, memory)
+    return _largest_bound(bound, sorted_t, starts, none, float(enough))
 
 
 # the first evaluation covers this many samples in all (at most _FIRST_AHEAD per segment): one
