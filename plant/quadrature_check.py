@@ -57,6 +57,10 @@ _SPLIT_ALLOWANCE = 1e-6
 _SPLIT_SAMPLES = 512
 _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement
 _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
+# a count is first tried on the samples where the previous one deviated most: rejected there when
+# beyond the budget by more than the rounding of the two summations could explain
+_HINT_SAMPLES = 32
+_HINT_MARGIN = 1e-9
 # up to this many samples the curvature is summed sample by sample (measured on
 # paper-calibrated-pulsed, 64 points: 77 samples 0.037 against 0.046 ms, 752: 0.217 against 0.21)
 _DIRECT_SAMPLES = 400
@@ -250,6 +254,19 @@ class _Samples:
         dev = (np.abs(self.kappa(points) - self.reference) + self.allowance) / self.scale
         return np.asarray(np.where(self.scored, dev, 0.0), dtype=float)
 
+    def largest_at(self, points: int, picks: NDArray[np.int64]) -> float:
+        """The largest of :meth:`deviation` at the samples ``picks`` (indices), computed there only.
+
+        The same arithmetic as :meth:`deviation`, with the curvature summed sample by sample.
+        """
+        if points in self.cache:
+            return float(self.deviation(points)[picks].max(initial=0.0))
+        pool_nodes = self.owner.nodes(points)[0]
+        rows = self.owner.columns(points) @ np.take(self.design, picks, axis=1)
+        kappa = sum_by_sample(pool_nodes.cmap, rows)
+        dev = (np.abs(kappa - self.reference[picks]) + self.allowance[picks]) / self.scale[picks]
+        return float(np.where(self.scored[picks], dev, 0.0).max(initial=0.0))
+
 
 class QuadratureCheck:
     """Measured quadrature error of each Gauss count on the N-mode model (module docstring).
@@ -321,6 +338,8 @@ class QuadratureCheck:
         self._nodes, self._columns = kept.nodes, kept.columns
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
+        self._hint = np.zeros(0, dtype=np.int64)  # the last full count's largest deviations
+        self._partial: set[int] = set()  # counts rejected on the hint samples alone
         self._x_start: NDArray[np.float64] | None = None
         self._x_eq = np.zeros((0, 0))
         self._picked = np.zeros(0, dtype=np.int64)
@@ -408,7 +427,15 @@ class QuadratureCheck:
         if self._coarse is None:
             self._picked = _quadrature_samples(ts, self.starts, self.initial)
             self._coarse = _Samples(self, ts[self._picked], steady=True)
+        if self._hint.size and np.isfinite(budget):
+            # where the last count deviated most: beyond the budget there already, the count is
+            # rejected without the other samples (the margin covers the summation's rounding)
+            worst = self._coarse.largest_at(points, self._hint)
+            if worst > budget * (1.0 + _HINT_MARGIN):
+                self._partial.add(points)
+                return worst
         devs = self._coarse.deviation(points)
+        self._hint = _largest_first(devs, _HINT_SAMPLES)
         dev = float(devs.max(initial=0.0))
         if dev > budget:
             return dev
@@ -440,6 +467,14 @@ class QuadratureCheck:
             if dev <= budget:
                 return points, dev
             tried.append((dev, points))
+        # none fits: the best tried by its deviation on every first sample (a count rejected on
+        # the hint samples alone has only a part of them)
+        coarse = self._coarse
+        if coarse is not None and self._partial:
+            tried = [
+                (float(coarse.deviation(p).max(initial=0.0)) if p in self._partial else d, p)
+                for d, p in tried
+            ]
         dev, points = min(tried, key=lambda item: (item[0], item[1]))
         return points, dev
 

@@ -17,7 +17,12 @@ from plant.fidelity_cache import clear_fidelity_cache, thermal_problem
 from plant.modal_error import SwitchMemory, heater_data
 from plant.model import tmax_search_bound
 from plant.modes import steady_profile
-from plant.quadrature_check import _largest_first, sum_by_sample
+from plant.quadrature_check import (
+    QUADRATURE_CANDIDATES,
+    QuadratureCheck,
+    _largest_first,
+    sum_by_sample,
+)
 from plant.radius_bound import _slope_ranges, _strain_tables, radius_error_bound
 
 SCENE = "paper-calibrated-pulsed"
@@ -136,3 +141,27 @@ def test_the_cheap_radius_bound_covers_the_per_sample_bound() -> None:
         # below the cheap value the per-sample bound is evaluated as before
         again = radius_error_bound(p, pool, starts, levels, t, enough=0.5 * cheap["radius_rel"])
         assert again == tight
+
+
+def _check(scene: plant.Scene, t: np.ndarray, n_modes: int) -> QuadratureCheck:
+    """A fresh quadrature check of the ``n_modes`` model on output times ``t``."""
+    pool = thermal_problem(scene).pool(32)
+    segments = plant.drive.simulation_segments(scene, t)
+    return QuadratureCheck(scene, pool, True, t, n_modes, segments)
+
+
+@pytest.mark.parametrize(("dt", "n_modes"), [(1e-3, 7), (0.1, 2)])
+def test_the_quadrature_choice_equals_every_count_checked_in_full(dt: float, n_modes: int) -> None:
+    """Counts rejected on the previous count's worst samples: the same choice as full checks."""
+    scene = plant.load_scene(SCENE)
+    t = np.linspace(0.0, 30.0, round(30.0 / dt) + 1)
+    for budget in (5e-4, 1e-3, 2e-3, 1e-9):  # the last one: no count fits
+        check = _check(scene, t, n_modes)
+        got = check.smallest(budget)
+        if budget == 5e-4:  # the fast path was taken (counts 3 and 4 at both spacings)
+            assert check._partial
+        # each count on its own check: its first samples in full, refined when within budget
+        full = {p: _check(scene, t, n_modes).deviation(p, budget) for p in QUADRATURE_CANDIDATES}
+        fits = [p for p in QUADRATURE_CANDIDATES if full[p] <= budget]
+        want = (fits[0], full[fits[0]]) if fits else min(full.items(), key=lambda i: (i[1], i[0]))
+        assert got == want, budget
