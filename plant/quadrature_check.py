@@ -196,7 +196,14 @@ class _Samples:
     :mod:`plant.response`) are shared; each count then costs one small product.
     """
 
-    def __init__(self, owner: QuadratureCheck, times: NDArray[np.float64], steady: bool) -> None:
+    def __init__(
+        self,
+        owner: QuadratureCheck,
+        times: NDArray[np.float64],
+        steady: bool,
+        known: _GaussReferences | None = None,
+        picks: NDArray[np.int64] | None = None,
+    ) -> None:
         self.owner = owner
         basis = owner.basis
         n, m = basis.n_modes, times.size
@@ -213,7 +220,11 @@ class _Samples:
         design[n + 3] = 1.0
         self.design = design  # C order: a product with it is several times faster than with .T
         self.cache: dict[int, NDArray[np.float64]] = {}
-        self.reference, self.allowance = self._reference()
+        if known is not None and picks is not None and m < _SPLIT_SAMPLES:
+            # the 64-point reference of samples an earlier set had is taken from it
+            self.reference, self.allowance = known.at(self, picks)
+        else:
+            self.reference, self.allowance = self._reference()
         self.scored = np.abs(self.reference) >= CURVATURE_FLOOR
         self.scale = np.where(self.scored, np.abs(self.reference), 1.0)
 
@@ -241,13 +252,24 @@ class _Samples:
     def kappa(self, points: int) -> NDArray[np.float64]:
         """Curvature [1/m] with ``points`` Gauss points at the samples (then the steady state)."""
         if points not in self.cache:
-            pool_nodes = self.owner.nodes(points)[0]
-            rows = self.owner.columns(points) @ self.design  # (nodes, samples): series contiguous
-            if rows.shape[1] <= _DIRECT_SAMPLES:
-                self.cache[points] = sum_by_sample(pool_nodes.cmap, rows)
-            else:
-                self.cache[points] = pool_nodes.cmap(rows.T)
+            self.cache[points] = self._kappa_of(points, self.design)
         return self.cache[points]
+
+    def _kappa_of(self, points: int, design: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Curvature [1/m] with ``points`` Gauss points at the columns of ``design``."""
+        pool_nodes = self.owner.nodes(points)[0]
+        rows = self.owner.columns(points) @ design  # (nodes, samples): series contiguous
+        if rows.shape[1] <= _DIRECT_SAMPLES:
+            return sum_by_sample(pool_nodes.cmap, rows)
+        return pool_nodes.cmap(rows.T)
+
+    def gauss_reference(
+        self, columns: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(κ₆₄, |κ₃₂ − κ₆₄|) [1/m] at the samples ``columns`` (indices): the fallback reference."""
+        design = np.take(self.design, columns, axis=1)
+        ref = self._kappa_of(QUADRATURE_REFERENCE, design)
+        return ref, np.abs(self._kappa_of(_QUADRATURE_ALLOWANCE, design) - ref)
 
     def deviation(self, points: int) -> NDArray[np.float64]:
         """Estimated relative curvature error of ``points`` at each scored sample (else 0)."""
@@ -266,6 +288,42 @@ class _Samples:
         kappa = sum_by_sample(pool_nodes.cmap, rows)
         dev = (np.abs(kappa - self.reference[picks]) + self.allowance[picks]) / self.scale[picks]
         return float(np.where(self.scored[picks], dev, 0.0).max(initial=0.0))
+
+
+class _GaussReferences:
+    """The 64-point reference and its allowance at the sorted samples evaluated so far.
+
+    The refined neighbourhoods of successive Gauss counts overlap (the largest deviations sit at
+    the same knot crossings): each sample's reference is computed once per check.
+    """
+
+    def __init__(self) -> None:
+        self.index = np.zeros(0, dtype=np.int64)  # sorted-sample indices, increasing
+        self.reference = np.zeros(0)
+        self.allowance = np.zeros(0)
+
+    def at(
+        self, samples: _Samples, picks: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(Reference, allowance) [1/m] at ``picks`` (increasing), the columns of ``samples``."""
+        pos = np.searchsorted(self.index, picks)
+        hit = np.zeros(picks.size, dtype=bool)
+        inside = pos < self.index.size
+        hit[inside] = self.index[pos[inside]] == picks[inside]
+        reference = np.empty(picks.size)
+        allowance = np.empty(picks.size)
+        reference[hit] = self.reference[pos[hit]]
+        allowance[hit] = self.allowance[pos[hit]]
+        miss = np.flatnonzero(~hit)
+        if miss.size:
+            new_ref, new_allow = samples.gauss_reference(miss)
+            reference[miss], allowance[miss] = new_ref, new_allow
+            merged = np.concatenate([self.index, picks[miss]])
+            order = np.argsort(merged, kind="stable")
+            self.index = merged[order]
+            self.reference = np.concatenate([self.reference, new_ref])[order]
+            self.allowance = np.concatenate([self.allowance, new_allow])[order]
+        return reference, allowance
 
 
 class QuadratureCheck:
@@ -339,6 +397,7 @@ class QuadratureCheck:
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
         self._hint = np.zeros(0, dtype=np.int64)  # the last full count's largest deviations
+        self._fine = _GaussReferences()  # the refined samples' references
         self._partial: set[int] = set()  # counts rejected on the hint samples alone
         self._x_start: NDArray[np.float64] | None = None
         self._x_eq = np.zeros((0, 0))
@@ -442,7 +501,7 @@ class QuadratureCheck:
         if self._picked.size < ts.size and dev > 0.0:
             windows = _peak_windows(devs[: self._picked.size], self._picked, ts.size)
             if windows.size:
-                fine = _Samples(self, ts[windows], steady=False)
+                fine = _Samples(self, ts[windows], steady=False, known=self._fine, picks=windows)
                 dev = max(dev, float(fine.deviation(points).max(initial=0.0)))
         self._devs[points] = dev
         return dev
