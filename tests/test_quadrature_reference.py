@@ -145,8 +145,10 @@ def recorded() -> list[tuple[QuadratureCheck, Any]]:
     got: list[tuple[QuadratureCheck, Any]] = []
     original = quadrature_check._Samples.__init__
 
-    def record(self: Any, owner: QuadratureCheck, times: np.ndarray, steady: bool) -> None:
-        original(self, owner, times, steady)
+    def record(
+        self: Any, owner: QuadratureCheck, times: np.ndarray, steady: bool, **known: Any
+    ) -> None:
+        original(self, owner, times, steady, **known)
         got.append((owner, self))
 
     quadrature_check._Samples.__init__ = record  # type: ignore[method-assign]
