@@ -164,4 +164,6 @@ def test_the_quadrature_choice_equals_every_count_checked_in_full(dt: float, n_m
         full = {p: _check(scene, t, n_modes).deviation(p, budget) for p in QUADRATURE_CANDIDATES}
         fits = [p for p in QUADRATURE_CANDIDATES if full[p] <= budget]
         want = (fits[0], full[fits[0]]) if fits else min(full.items(), key=lambda i: (i[1], i[0]))
-        assert got == want, budget
+        # the refined samples' references are shared between counts: equal up to rounding
+        assert got[0] == want[0], budget
+        assert got[1] == pytest.approx(want[1], rel=1e-12, abs=0.0), budget
