@@ -51,6 +51,9 @@ from .response import segment_start_states
 __all__ = ["NodeTerms", "radius_error_bound", "sorted_radius_bound"]
 
 _RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
+# up to this many values np.searchsorted beats a comparison per knot (5 knots: 2.6 against 7.5 us
+# on 384 values, 28 against 15 us on 3200)
+_SEARCH_VALUES = 1024
 
 
 class _LayerTable(NamedTuple):
@@ -99,8 +102,11 @@ def _knots_below(
 ) -> NDArray[np.intp]:
     """How many knots lie below (``strict``) or at most at each value: ``np.searchsorted``.
 
-    One comparison per knot: several times faster than a binary search for a few knots.
+    On many values one comparison per knot: several times faster than a binary search for a few
+    knots (a NaN value counts no knot, where the search counts them all; callers mask NaN).
     """
+    if values.size <= _SEARCH_VALUES:  # a few values: the search's one call costs less
+        return np.searchsorted(knots, values, side="left" if strict else "right")
     count = np.zeros(values.shape, dtype=np.intp)
     for knot in knots:
         count += (values > knot) if strict else (values >= knot)
@@ -288,14 +294,20 @@ class _NodeBound:
         temps = self._temperatures(t_b)
         kappa = np.abs(sum_by_sample(cmap, temps.T) if t_b.size <= 400 else cmap(temps))
         tail = self.memory(t_b, self.modes[-1:]) * terms[-1][None, :]  # beyond the pool
-        e_init, rest = self._initial_error(t_b)
-        tail = tail + rest
+        # the initial state's part (3), without [initial] nothing (its zeros are not added)
+        e_init, rest = self._initial_error(t_b) if self.fixed.initial is not None else (None, None)
+        if rest is not None:
+            tail = tail + rest
         if self.correction:
-            e_pool = self.signed.at(t_b) @ terms[:-1] + e_init  # exact for the pool's modes
+            e_pool = self.signed.at(t_b) @ terms[:-1]  # exact for the pool's modes
+            if e_init is not None:
+                e_pool = e_pool + e_init
             spread = np.abs(e_pool) + tail  # Eᵢ(t) [K]
         else:
             e_pool = np.zeros(temps.shape)
-            spread = self.memory(t_b, self.modes) @ self.amp + np.abs(e_init) + rest
+            spread = self.memory(t_b, self.modes) @ self.amp
+            if e_init is not None and rest is not None:
+                spread = spread + np.abs(e_init) + rest
         s_lo, s_hi = _slope_ranges(self.tables, temps - spread, temps + spread)
         # a temperature that is not a number has the empty slope range (inf, −inf): NaN below
         with np.errstate(divide="ignore", invalid="ignore"):
