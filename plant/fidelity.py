@@ -54,6 +54,7 @@ from .modal_error import (
     initial_heater_bound,
     modal_error_bound,
     node_error_terms,
+    sorted_modal_error_bound,
     sorted_times,
     switch_memory,
 )
@@ -212,14 +213,16 @@ class _Chooser:
 
     def temperature_bounds(self) -> NDArray[np.float64]:
         """:func:`modal_error_bound` [K] on the current pool."""
-        bounds = modal_error_bound(
+        # the chooser's segments end at the last output time already
+        bounds = sorted_modal_error_bound(
             self.big,
             self.scene,
             self.sorted_t,
             self.correction,
-            segments=self.segments,
-            input_before=self.input_before,
-            heater=self.problem.heater_data(self.big),
+            self.segments.starts,
+            self.segments.levels,
+            self.input_before,
+            self.problem.heater_data(self.big),
         )
         if self.scene.initial is None:
             return bounds

@@ -46,6 +46,7 @@ __all__ = [
     "initial_heater_bound",
     "modal_error_bound",
     "node_error_terms",
+    "sorted_modal_error_bound",
     "sorted_times",
     "switch_memory",
 ]
@@ -138,6 +139,46 @@ def modal_error_bound(
     else:
         own = segments.until(horizon)
         starts, levels = own.starts, own.levels
+    return sorted_modal_error_bound(
+        basis, scene, t, static_correction, starts, levels, input_before, heater
+    )
+
+
+def sorted_modal_error_bound(
+    basis: ModalBasis,
+    scene: Scene,
+    sorted_t: NDArray[np.float64],
+    static_correction: bool,
+    starts: NDArray[np.float64],
+    levels: NDArray[np.float64],
+    input_before: float = 0.0,
+    heater: tuple[NDArray[np.float64], float] | None = None,
+) -> NDArray[np.float64]:
+    """:func:`modal_error_bound` on checked inputs (for the fidelity choice, which has them).
+
+    Parameters
+    ----------
+    basis : ModalBasis
+        The candidate pool.
+    scene : Scene
+        Supplies the heater.
+    sorted_t : ndarray
+        Output times [s], non-empty and non-decreasing.
+    static_correction : bool
+        Bound for the model with or without the static correction.
+    starts, levels : ndarray
+        The heater segments up to the last output time ([s], [-]).
+    input_before : float
+        u(0⁻).
+    heater : tuple, optional
+        As in :func:`modal_error_bound`.
+
+    Returns
+    -------
+    ndarray, shape (basis.n_modes,)
+        As :func:`modal_error_bound`.
+    """
+    t = sorted_t
     q = scene.heater.flux
     if heater is None:
         heater = heater_data(basis, scene)
