@@ -61,9 +61,10 @@ _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 # beyond the budget by more than the rounding of the two summations could explain
 _HINT_SAMPLES = 32
 _HINT_MARGIN = 1e-9
-# up to this many samples the curvature is summed sample by sample (measured on
-# paper-calibrated-pulsed, 64 points: 77 samples 0.037 against 0.046 ms, 752: 0.217 against 0.21)
-_DIRECT_SAMPLES = 400
+# up to this many node values the curvature is summed sample by sample (measured on
+# paper-calibrated-pulsed's own samples: 1 to 16 points on 752 and 1100 samples 9-19 against
+# 18-97 us, the block-affine map faster from about 64 points on 750 samples)
+_DIRECT_VALUES = 32768
 
 
 class PoolNodes(NamedTuple):
@@ -259,7 +260,7 @@ class _Samples:
         """Curvature [1/m] with ``points`` Gauss points at the columns of ``design``."""
         pool_nodes = self.owner.nodes(points)[0]
         rows = self.owner.columns(points) @ design  # (nodes, samples): series contiguous
-        if rows.shape[1] <= _DIRECT_SAMPLES:
+        if rows.size <= _DIRECT_VALUES:
             return sum_by_sample(pool_nodes.cmap, rows)
         return pool_nodes.cmap(rows.T)
 
