@@ -59,7 +59,7 @@ _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before ref
 _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 # a count is first tried on the samples where the previous one deviated most: rejected there when
 # beyond the budget by more than the rounding of the two summations could explain
-_HINT_SAMPLES = 32
+_HINT_SAMPLES = 8 * _QUADRATURE_PEAKS  # the peaks' ranking serves as the hint
 _HINT_MARGIN = 1e-9
 # up to this many node values the curvature is summed sample by sample (measured on
 # paper-calibrated-pulsed's own samples: 1 to 16 points on 752 and 1100 samples 9-19 against
@@ -215,7 +215,10 @@ class _Samples:
         design[:n, :m] = owner.states_at(times)
         left = np.searchsorted(owner.starts, times, side="left") - 1
         design[n, :m] = np.where(left >= 0, owner.levels[np.maximum(left, 0)], owner.u_zero)
-        design[n + 1, :m] = _decay(owner.residual_rate * np.maximum(times, 0.0))
+        if owner.residual_rate != 0.0:  # else e^0 = 1
+            design[n + 1, :m] = _decay(owner.residual_rate * np.maximum(times, 0.0))
+        else:
+            design[n + 1, :m] = 1.0
         if steady:
             design[n + 2, m] = 1.0
         design[n + 3] = 1.0
@@ -307,6 +310,10 @@ class _GaussReferences:
         self, samples: _Samples, picks: NDArray[np.int64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(Reference, allowance) [1/m] at ``picks`` (increasing), the columns of ``samples``."""
+        if self.index.size == 0:  # the first set: all of it is new
+            self.index = picks.copy()
+            self.reference, self.allowance = samples.gauss_reference(np.arange(picks.size))
+            return self.reference.copy(), self.allowance.copy()
         pos = np.searchsorted(self.index, picks)
         hit = np.zeros(picks.size, dtype=bool)
         inside = pos < self.index.size
@@ -495,12 +502,15 @@ class QuadratureCheck:
                 self._partial.add(points)
                 return worst
         devs = self._coarse.deviation(points)
-        self._hint = _largest_first(devs, _HINT_SAMPLES)
+        # the output samples' largest deviations (the steady state's column left out): the next
+        # count's hint and this one's peaks
+        ranked = _largest_first(devs[: self._picked.size], _HINT_SAMPLES)
+        self._hint = ranked
         dev = float(devs.max(initial=0.0))
         if dev > budget:
             return dev
         if self._picked.size < ts.size and dev > 0.0:
-            windows = _peak_windows(devs[: self._picked.size], self._picked, ts.size)
+            windows = _peak_windows(devs[: self._picked.size], self._picked, ts.size, ranked)
             if windows.size:
                 fine = _Samples(self, ts[windows], steady=False, known=self._fine, picks=windows)
                 dev = max(dev, float(fine.deviation(points).max(initial=0.0)))
@@ -540,10 +550,17 @@ class QuadratureCheck:
 
 
 def _peak_windows(
-    devs: NDArray[np.float64], picked: NDArray[np.int64], n_samples: int
+    devs: NDArray[np.float64],
+    picked: NDArray[np.int64],
+    n_samples: int,
+    ranked: NDArray[np.int64] | None = None,
 ) -> NDArray[np.int64]:
-    """Sorted-sample indices between the neighbours of the largest coarse deviations."""
-    ranked = _largest_first(devs, 8 * _QUADRATURE_PEAKS)
+    """Sorted-sample indices between the neighbours of the largest coarse deviations.
+
+    ``ranked``: ``_largest_first(devs, 8 * _QUADRATURE_PEAKS)`` when the caller has it.
+    """
+    if ranked is None:
+        ranked = _largest_first(devs, 8 * _QUADRATURE_PEAKS)
     chosen: list[int] = []
     for i, dev in zip(ranked.tolist(), devs[ranked].tolist(), strict=True):
         if dev <= 0.0 or len(chosen) == _QUADRATURE_PEAKS:
