@@ -479,8 +479,8 @@ class _SegmentSamples:
     """The per-sample and the cheap bound at the first samples of each segment, on demand.
 
     Segment k's samples are the sorted samples ``lo[k] … lo[k] + length[k] − 1``.  The per-sample
-    bound is known at the first ``known[k]`` of them (``values``, one entry per sample and a last
-    one that ends every range); :meth:`cheap_at` gives the cheap bound (relative) at offset p,
+    bound is known at the first ``known[k]`` of them (``values``, one entry per sample, read only
+    there); :meth:`cheap_at` gives the cheap bound (relative) at offset p,
     the next sample of a segment after its first p.
     """
 
@@ -492,7 +492,7 @@ class _SegmentSamples:
         length: NDArray[np.int64],
     ) -> None:
         self.bound, self.ts, self.lo, self.length = bound, ts, lo, length
-        self.values = np.zeros(ts.size + 1)
+        self.values = np.empty(ts.size)  # read only where known
         self.known = np.zeros(lo.size, dtype=np.int64)
         self.cheap: dict[int, NDArray[np.float64]] = {}  # offset -> per segment (NaN: not yet)
 
@@ -547,15 +547,16 @@ class _SegmentSamples:
             values = self.cheap[power]
         return values[segs]
 
-    def largest(self, segs: NDArray[np.int64], count: int) -> NDArray[np.float64]:
-        """The largest per-sample bound among the first ``count`` samples of each of ``segs``."""
+    def largest(self, segs: NDArray[np.int64], first: int, count: int) -> NDArray[np.float64]:
+        """The largest per-sample bound among samples ``first`` … ``count`` − 1 of each of ``segs``.
+
+        Every segment of ``segs`` has more than ``first`` samples; only those picks are read.
+        """
         lo = self.lo[segs]
-        ends = lo + np.minimum(count, self.length[segs])
-        # maximum.reduceat over [lo, end) pairs (the even results); the last entry of values
-        # closes a range that ends with the samples
-        edges = np.empty(2 * segs.size, dtype=np.int64)
-        edges[0::2], edges[1::2] = lo, ends
-        return np.asarray(np.maximum.reduceat(self.values, edges)[0::2], dtype=float)
+        stop = np.minimum(count, self.length[segs])
+        picks = _ranges(lo + first, lo + stop)
+        starts = np.cumsum(stop - first) - (stop - first)
+        return np.asarray(np.maximum.reduceat(self.values[picks], starts), dtype=float)
 
 
 def _largest_bound(
@@ -602,7 +603,7 @@ def _largest_bound(
             if (samples.known[grow] < picked).any():  # beyond the cap: the picks themselves
                 samples.evaluate(grow, count)
         done += int(picked.sum()) - (count // 2) * grow.size  # a growing one had count // 2
-        top[grow] = samples.largest(grow, count)
+        top[grow] = np.maximum(top[grow], samples.largest(grow, count // 2, count))
         best = float(top.max())
         nxt[grow] = -np.inf
         alive = grow[length[grow] > count]  # not exhausted
