@@ -407,6 +407,7 @@ class QuadratureCheck:
         self._hint = np.zeros(0, dtype=np.int64)  # the last full count's largest deviations
         self._fine = _GaussReferences()  # the refined samples' references
         self._partial: set[int] = set()  # counts rejected on the hint samples alone
+        self._partial_fine: set[int] = set()  # rejected on the largest peak's neighbourhood
         self._x_start: NDArray[np.float64] | None = None
         self._x_eq = np.zeros((0, 0))
         self._picked = np.zeros(0, dtype=np.int64)
@@ -510,12 +511,38 @@ class QuadratureCheck:
         if dev > budget:
             return dev
         if self._picked.size < ts.size and dev > 0.0:
-            windows = _peak_windows(devs[: self._picked.size], self._picked, ts.size, ranked)
+            windows, top = _peak_windows(devs[: self._picked.size], self._picked, ts.size, ranked)
             if windows.size:
-                fine = _Samples(self, ts[windows], steady=False, known=self._fine, picks=windows)
-                dev = max(dev, float(fine.deviation(points).max(initial=0.0)))
+                fine, partial = self._refined(points, windows, top, budget)
+                dev = max(dev, fine)
+                if partial:  # rejected on the largest peak's neighbourhood alone
+                    self._partial_fine.add(points)
+                    return dev
         self._devs[points] = dev
         return dev
+
+    def _refined(
+        self, points: int, windows: NDArray[np.int64], top: tuple[int, int], budget: float
+    ) -> tuple[float, bool]:
+        """(Largest deviation of ``points`` on the refined samples ``windows``, partial or not).
+
+        Under 512 samples (the 64-point reference either way) the neighbourhood ``top`` of the
+        largest coarse deviation goes first: beyond ``budget`` there, the others are not needed.
+        """
+        ts = self.sorted_t
+        if np.isfinite(budget) and windows.size < _SPLIT_SAMPLES:
+            near = (windows >= top[0]) & (windows <= top[1])
+            if not near.all():
+                inner = windows[near]
+                first = _Samples(self, ts[inner], steady=False, known=self._fine, picks=inner)
+                worst = float(first.deviation(points).max(initial=0.0))
+                if worst > budget * (1.0 + _HINT_MARGIN):
+                    return worst, True
+                rest = windows[~near]
+                other = _Samples(self, ts[rest], steady=False, known=self._fine, picks=rest)
+                return max(worst, float(other.deviation(points).max(initial=0.0))), False
+        fine = _Samples(self, ts[windows], steady=False, known=self._fine, picks=windows)
+        return float(fine.deviation(points).max(initial=0.0)), False
 
     def smallest(self, budget: float, most: int | None = None) -> tuple[int, float]:
         """(Smallest candidate count within ``budget``, its deviation); else the best tried.
@@ -540,13 +567,23 @@ class QuadratureCheck:
         # none fits: the best tried by its deviation on every first sample (a count rejected on
         # the hint samples alone has only a part of them)
         coarse = self._coarse
-        if coarse is not None and self._partial:
-            tried = [
-                (float(coarse.deviation(p).max(initial=0.0)) if p in self._partial else d, p)
-                for d, p in tried
-            ]
+        if coarse is not None and (self._partial or self._partial_fine):
+            tried = [(self._full_deviation(p, d), p) for d, p in tried]
         dev, points = min(tried, key=lambda item: (item[0], item[1]))
         return points, dev
+
+    def _full_deviation(self, points: int, dev: float) -> float:
+        """What :meth:`deviation` rejected ``points`` with had it looked at all samples.
+
+        ``dev`` itself unless the count was rejected on part of them: on the hint samples (its
+        first samples' maximum then) or on the largest peak's neighbourhood (all the refined
+        samples then).
+        """
+        if points in self._partial and self._coarse is not None:
+            return float(self._coarse.deviation(points).max(initial=0.0))
+        if points in self._partial_fine:
+            return self.deviation(points)  # no budget: refined everywhere, then kept
+        return dev
 
 
 def _peak_windows(
@@ -554,10 +591,11 @@ def _peak_windows(
     picked: NDArray[np.int64],
     n_samples: int,
     ranked: NDArray[np.int64] | None = None,
-) -> NDArray[np.int64]:
+) -> tuple[NDArray[np.int64], tuple[int, int]]:
     """Sorted-sample indices between the neighbours of the largest coarse deviations.
 
-    ``ranked``: ``_largest_first(devs, 8 * _QUADRATURE_PEAKS)`` when the caller has it.
+    ``ranked``: ``_largest_first(devs, 8 * _QUADRATURE_PEAKS)`` when the caller has it.  Also
+    returns the first and last index of the largest deviation's own neighbourhood.
     """
     if ranked is None:
         ranked = _largest_first(devs, 8 * _QUADRATURE_PEAKS)
@@ -568,21 +606,23 @@ def _peak_windows(
         if all(abs(i - j) > 1 for j in chosen):
             chosen.append(i)
     if not chosen:
-        return np.zeros(0, dtype=np.int64)
-    spans = sorted(
+        return np.zeros(0, dtype=np.int64), (0, -1)
+    around = [
         (
             int(picked[i - 1]) if i > 0 else 0,
             int(picked[i + 1]) if i + 1 < picked.size else n_samples - 1,
         )
         for i in chosen
-    )
+    ]
+    spans = sorted(around)
     merged = [list(spans[0])]
     for lo, hi in spans[1:]:  # overlapping neighbourhoods: their union once, in order
         if lo <= merged[-1][1] + 1:
             merged[-1][1] = max(merged[-1][1], hi)
         else:
             merged.append([lo, hi])
-    return np.concatenate([np.arange(lo, hi + 1, dtype=np.int64) for lo, hi in merged])
+    windows = np.concatenate([np.arange(lo, hi + 1, dtype=np.int64) for lo, hi in merged])
+    return windows, around[0]
 
 
 def _largest_first(values: NDArray[np.float64], count: int) -> NDArray[np.int64]:

@@ -167,3 +167,15 @@ def test_the_quadrature_choice_equals_every_count_checked_in_full(dt: float, n_m
         # the refined samples' references are shared between counts: equal up to rounding
         assert got[0] == want[0], budget
         assert got[1] == pytest.approx(want[1], rel=1e-12, abs=0.0), budget
+
+
+def test_a_count_rejected_on_its_largest_peak_has_its_full_deviation_when_none_fits() -> None:
+    """Rejected on the largest peak's neighbourhood alone, then asked for in full: all samples."""
+    scene = plant.load_scene(SCENE)
+    t = np.linspace(0.0, 75.0, 75001)  # the bench's 1 ms case
+    check = _check(scene, t, 7)
+    assert check.smallest(5e-4)[0] == 8
+    assert check._partial_fine == {6}
+    for points in sorted(check._partial_fine):
+        fresh = _check(scene, t, 7)
+        assert check.deviation(points) == pytest.approx(fresh.deviation(points), rel=1e-12)
