@@ -180,9 +180,8 @@ class _Chooser:
         check_one_d(scene, "plant.choose_fidelity")
         self.scene, self.correction = scene, correction
         self.tol = scene.simulation.tolerance
-        # the problem's stack: built once per thermal problem (the key is the scene's data)
-        self.problem: ThermalProblem = thermal_problem(scene)
-        self.stack = self.problem.stack
+        self.stack = ThermalStack.from_scene(scene)
+        self.problem: ThermalProblem = thermal_problem(scene, self.stack)
         if basis is not None and not _same_stack(basis.stack, self.stack):
             raise ValueError("basis: it was computed for another stack than the scene's")
         self.basis = basis
