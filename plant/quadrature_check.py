@@ -405,6 +405,7 @@ class QuadratureCheck:
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
         self._hint = np.zeros(0, dtype=np.int64)  # the last full count's largest deviations
+        self._hint_max = 0.0  # and its largest deviation on the first samples
         self._fine = _GaussReferences()  # the refined samples' references
         self._partial: set[int] = set()  # counts rejected on the hint samples alone
         self._partial_fine: set[int] = set()  # rejected on the largest peak's neighbourhood
@@ -495,7 +496,8 @@ class QuadratureCheck:
         if self._coarse is None:
             self._picked = _quadrature_samples(ts, self.starts, self.initial)
             self._coarse = _Samples(self, ts[self._picked], steady=True)
-        if self._hint.size and np.isfinite(budget):
+        # (after a count within the budget on its first samples, the next one rarely exceeds it)
+        if self._hint.size and np.isfinite(budget) and self._hint_max > budget:
             # where the last count deviated most: beyond the budget there already, the count is
             # rejected without the other samples (the margin covers the summation's rounding)
             worst = self._coarse.largest_at(points, self._hint)
@@ -506,8 +508,8 @@ class QuadratureCheck:
         # the output samples' largest deviations (the steady state's column left out): the next
         # count's hint and this one's peaks
         ranked = _largest_first(devs[: self._picked.size], _HINT_SAMPLES)
-        self._hint = ranked
         dev = float(devs.max(initial=0.0))
+        self._hint, self._hint_max = ranked, dev
         if dev > budget:
             return dev
         if self._picked.size < ts.size and dev > 0.0:
