@@ -186,7 +186,7 @@ class _Chooser:
             raise ValueError("basis: it was computed for another stack than the scene's")
         self.basis = basis
         self.sorted_t = sorted_times(t)
-        horizon = output_horizon(t)
+        horizon = output_horizon(self.sorted_t[-1:])  # max(t): the last of the sorted times
         self.segments = (
             HeaterSegments.of(scene.heater.schedule, horizon)
             if segments is None

@@ -22,11 +22,13 @@ Gauss points, which are not seen (their piece is second order small).
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .curvature import CurvatureMap, _curve_pieces
+from .curvature import CurvatureMap, SectionProperties, _curve_pieces
+from .scene import Layer
 
 __all__ = ["split_reference"]
 
@@ -163,6 +165,25 @@ def _bracketed(
     return np.asarray(x, dtype=float)
 
 
+@lru_cache(maxsize=256)
+def _hinge_data(q: int, arm: tuple[float, float]) -> tuple[NDArray[np.float64], ...]:
+    """What :func:`_hinges` needs of the Gauss count q and the arm (c₀, c₁), computed once.
+
+    The monomial transform, the cells' edges −1, x₁ … x_q, 1, the map to the antiderivative of
+    (T_q − level)(c₀ + c₁x) and the rows evaluating it at −1 and 1.
+    """
+    x, _, _, _, to_monomial, int0, int1 = _interpolation_data(q)
+    out: tuple[NDArray[np.float64], ...] = (
+        to_monomial,
+        np.concatenate([[-1.0], x, [1.0]]),
+        arm[0] * int0 + arm[1] * int1,
+        np.vstack([(-1.0) ** np.arange(q + 2), np.ones(q + 2)]),
+    )
+    for item in out:
+        item.setflags(write=False)
+    return out
+
+
 def _hinges(
     values: NDArray[np.float64],
     edges: NDArray[np.float64],
@@ -176,8 +197,7 @@ def _hinges(
     ``level`` [°C] and ``sign`` (±1) one per column; ``arm`` = (c₀, c₁).
     """
     q, n = values.shape
-    x, _, _, _, to_monomial, int0, int1 = _interpolation_data(q)
-    grid = np.concatenate([[-1.0], x, [1.0]])
+    to_monomial, grid, antiderivative, end_rows = _hinge_data(q, arm)
     g = np.vstack([edges[:1], values, edges[1:]]) - level  # (q + 2, columns)
     shifted = values - level
     coeffs = to_monomial @ shifted  # (q, columns): T_q − level, monomial
@@ -187,58 +207,93 @@ def _hinges(
     # Σ over the pieces on the positive side of F(end) − F(start), F the antiderivative of
     # (T_q − level)(c₀ + c₁x): the pieces alternate in sign, so each root ends a positive piece
     # (+F) or starts one (−F), as the cell left of it says; the layer's ends likewise
-    anti = (arm[0] * int0 + arm[1] * int1) @ shifted  # (q + 2, columns)
+    anti = antiderivative @ shifted  # (q + 2, columns)
     positive = ~np.signbit(sign[None, :] * g)  # (q + 2, columns)
     at_roots = _poly(anti[:, col], roots) * np.where(positive[cell, col], 1.0, -1.0)
-    ends = np.vstack([(-1.0) ** np.arange(q + 2), np.ones(q + 2)]) @ anti  # F(−1), F(1)
+    ends = end_rows @ anti  # F(−1), F(1)
     share = np.where(positive[-1], ends[1], 0.0) - np.where(positive[0], ends[0], 0.0)
     share += np.bincount(col, weights=at_roots, minlength=n)
     return np.asarray(sign * share, dtype=float)
+
+
+class _LayerConstants(NamedTuple):
+    """What :func:`_layer_reference` needs of one layer and Gauss count but the temperatures."""
+
+    weights: NDArray[np.float64]  #: Gauss weight × E(z_b − z)/D_c · dz/dx at each point
+    total: float  #: their sum
+    abs_total: float  #: the sum of their magnitudes
+    arm: tuple[float, float]  #: (c₀, c₁) of E(z_b − z)/D_c · dz/dx = c₀ + c₁ x
+    s_max: float  #: the steepest eigenstrain slope [1/K]
+    #: (knots, strains, slopes) of the shrink table, or None without one
+    pieces: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None
+    live_knots: NDArray[np.float64]  #: the knots where the slope jumps [°C]
+    live_jumps: NDArray[np.float64]  #: the jumps there [1/K]
+
+
+@lru_cache(maxsize=256)
+def _layer_constants(
+    layers: tuple[Layer, ...], layer_index: int, section: SectionProperties, q: int
+) -> _LayerConstants | None:
+    """The temperature-independent part of one layer's reference; None for an unusual table."""
+    layer = layers[layer_index]
+    x, lam = _interpolation_data(q)[:2]
+    z0 = float(np.sum([lay.thickness for lay in layers[:layer_index]]))
+    half = 0.5 * layer.thickness
+    scale = layer.modulus * half / section.bending
+    arm = (scale * (section.neutral_axis - z0 - half), -scale * half)  # E(z_b − z)/D_c · dz/dx
+    weights = lam * (arm[0] + arm[1] * x)
+    weights.setflags(write=False)
+    s_max = abs(layer.thermal_expansion)
+    pieces = None
+    live_knots = live_jumps = np.zeros(0)
+    if layer.shrink_strain is not None:
+        pieces = _curve_pieces(layer.shrink_strain)
+        if pieces is None:
+            return None
+        knots, _, slopes = pieces
+        s_max += float(np.max(np.abs(slopes)))
+        jumps = np.diff(slopes)  # Δs_k at knot k
+        live = np.flatnonzero(jumps != 0.0)
+        live_knots, live_jumps = knots[live], jumps[live]
+    total, abs_total = float(np.sum(weights)), float(np.sum(np.abs(weights)))
+    return _LayerConstants(weights, total, abs_total, arm, s_max, pieces, live_knots, live_jumps)
 
 
 def _layer_reference(
     cmap: CurvatureMap, layer_index: int, rows: NDArray[np.float64], q: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """(κ share [1/m], allowance [1/m]) of one active layer; None for an unusual table."""
-    layer = cmap.layers[layer_index]
-    x, lam, tail, edge_rows, _, _, _ = _interpolation_data(q)
-    sec = cmap.section
-    z0 = float(np.sum([lay.thickness for lay in cmap.layers[:layer_index]]))
-    half = 0.5 * layer.thickness
-    scale = layer.modulus * half / sec.bending
-    arm = (scale * (sec.neutral_axis - z0 - half), -scale * half)  # E(z_b − z)/D_c · dz/dx
-    weights = lam * (arm[0] + arm[1] * x)
-    total = float(np.sum(weights))
-    alpha = layer.thermal_expansion
-    weighted = weights @ rows  # Σ w T: the affine part's integral per unit slope
+    const = _layer_constants(cmap.layers, layer_index, cmap.section, q)
+    if const is None:
+        return None
+    tail, edge_rows = _interpolation_data(q)[2:4]
+    alpha = cmap.layers[layer_index].thermal_expansion
+    total = const.total
+    weighted = const.weights @ rows  # Σ w T: the affine part's integral per unit slope
     kappa = alpha * (weighted - total * cmap.ambient)
-    s_max = abs(alpha)
-    if layer.shrink_strain is not None:
-        pieces = _curve_pieces(layer.shrink_strain)
-        if pieces is None:
-            return None
-        knots, table, slopes = pieces
+    if const.pieces is not None:
+        knots, table, slopes = const.pieces
         edges = edge_rows @ rows  # (2, samples): T_q at x = −1 and 1
         t_r = edges[0]
         seg = np.searchsorted(knots, t_r, side="right") - 1
         at = np.maximum(seg, 0)
         rate = slopes[seg + 1]
         kappa -= rate * weighted + total * (table[at] - rate * knots[at])
-        s_max += float(np.max(np.abs(slopes)))
         lo = np.minimum(rows.min(axis=0), edges.min(axis=0))
         hi = np.maximum(rows.max(axis=0), edges.max(axis=0))
-        jumps = np.diff(slopes)  # Δs_k at knot k
-        live = np.flatnonzero(jumps != 0.0)
-        inside = (lo[None, :] < knots[live, None]) & (knots[live, None] < hi[None, :])
+        live_knots = const.live_knots[:, None]
+        inside = (lo[None, :] < live_knots) & (live_knots < hi[None, :])
         k_idx, sample = np.nonzero(inside)
         if sample.size:
-            level = knots[live][k_idx]
+            level = const.live_knots[k_idx]
             sign = np.where(level > t_r[sample], 1.0, -1.0)
-            share = _hinges(rows[:, sample], edges[:, sample], level, sign, arm)
+            share = _hinges(rows[:, sample], edges[:, sample], level, sign, const.arm)
             # the shrink strain enters ε⁰ with a minus
-            kappa -= np.bincount(sample, weights=jumps[live][k_idx] * share, minlength=kappa.size)
+            kappa -= np.bincount(
+                sample, weights=const.live_jumps[k_idx] * share, minlength=kappa.size
+            )
     spread = np.abs(tail @ rows).sum(axis=0)  # |c_{q−2}| + |c_{q−1}|: the size of T − T_q [K]
-    allowance = s_max * float(np.sum(np.abs(weights))) * spread
+    allowance = const.s_max * const.abs_total * spread
     return kappa, allowance
 
 
