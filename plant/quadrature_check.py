@@ -61,6 +61,7 @@ _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 # beyond the budget by more than the rounding of the two summations could explain
 _HINT_SAMPLES = 8 * _QUADRATURE_PEAKS  # the peaks' ranking serves as the hint
 _HINT_MARGIN = 1e-9
+_TWO_STAGE = 0.5  # above this share of the budget on its first samples, the largest peak first
 # up to this many node values the curvature is summed sample by sample (measured on
 # paper-calibrated-pulsed's own samples: 1 to 16 points on 752 and 1100 samples 9-19 against
 # 18-97 us, the block-affine map faster from about 64 points on 750 samples)
@@ -515,7 +516,10 @@ class QuadratureCheck:
         if self._picked.size < ts.size and dev > 0.0:
             windows, top = _peak_windows(devs[: self._picked.size], self._picked, ts.size, ranked)
             if windows.size:
-                fine, partial = self._refined(points, windows, top, budget)
+                # the largest peak first where a failure is likely (refining raised the
+                # deviation 1.2-2x on the bundled scenes at 1 ms output)
+                first = top if dev > _TWO_STAGE * budget else None
+                fine, partial = self._refined(points, windows, first, budget)
                 dev = max(dev, fine)
                 if partial:  # rejected on the largest peak's neighbourhood alone
                     self._partial_fine.add(points)
@@ -524,15 +528,20 @@ class QuadratureCheck:
         return dev
 
     def _refined(
-        self, points: int, windows: NDArray[np.int64], top: tuple[int, int], budget: float
+        self,
+        points: int,
+        windows: NDArray[np.int64],
+        top: tuple[int, int] | None,
+        budget: float,
     ) -> tuple[float, bool]:
         """(Largest deviation of ``points`` on the refined samples ``windows``, partial or not).
 
         Under 512 samples (the 64-point reference either way) the neighbourhood ``top`` of the
-        largest coarse deviation goes first: beyond ``budget`` there, the others are not needed.
+        largest coarse deviation, if given, goes first: beyond ``budget`` there, the others are
+        not needed.
         """
         ts = self.sorted_t
-        if np.isfinite(budget) and windows.size < _SPLIT_SAMPLES:
+        if top is not None and np.isfinite(budget) and windows.size < _SPLIT_SAMPLES:
             near = (windows >= top[0]) & (windows <= top[1])
             if not near.all():
                 inner = windows[near]
