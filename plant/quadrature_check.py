@@ -511,6 +511,8 @@ class QuadratureCheck:
         ranked = _largest_first(devs[: self._picked.size], _HINT_SAMPLES)
         dev = float(devs.max(initial=0.0))
         self._hint, self._hint_max = ranked, dev
+        if dev > budget:  # the next count is tried on the hint: add the samples next to peaks
+            self._hint = _with_peak_neighbours(devs[: self._picked.size], ranked)
         if dev > budget:
             return dev
         if self._picked.size < ts.size and dev > 0.0:
@@ -634,6 +636,23 @@ def _peak_windows(
             merged.append([lo, hi])
     windows = np.concatenate([np.arange(lo, hi + 1, dtype=np.int64) for lo, hi in merged])
     return windows, around[0]
+
+
+def _with_peak_neighbours(
+    devs: NDArray[np.float64], ranked: NDArray[np.int64]
+) -> NDArray[np.int64]:
+    """``ranked`` and the samples at and next to the largest local maxima of ``devs``.
+
+    The next Gauss count's largest deviations sit at the knot crossings, which are local
+    maxima of this count's but not always among its largest values (1 point deviates most
+    where the profile is most curved).
+    """
+    if devs.size < 3:
+        return ranked
+    inner = devs[1:-1]
+    peaks = np.flatnonzero((inner >= devs[:-2]) & (inner >= devs[2:])) + 1
+    top = peaks[_largest_first(devs[peaks], _QUADRATURE_PEAKS * 2)]
+    return np.concatenate([ranked, top - 1, top, top + 1])
 
 
 def _largest_first(values: NDArray[np.float64], count: int) -> NDArray[np.int64]:
