@@ -61,6 +61,7 @@ _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
 # beyond the budget by more than the rounding of the two summations could explain
 _HINT_SAMPLES = 8 * _QUADRATURE_PEAKS  # the peaks' ranking serves as the hint
 _HINT_MARGIN = 1e-9
+_HINT_MIN_SAMPLES = 256  # first sets of fewer samples are checked in full
 _TWO_STAGE = 0.5  # above this share of the budget on its first samples, the largest peak first
 # up to this many node values the curvature is summed sample by sample (measured on
 # paper-calibrated-pulsed's own samples: 1 to 16 points on 752 and 1100 samples 9-19 against
@@ -508,11 +509,13 @@ class QuadratureCheck:
         devs = self._coarse.deviation(points)
         # the output samples' largest deviations (the steady state's column left out): the next
         # count's hint and this one's peaks
-        ranked = _largest_first(devs[: self._picked.size], _HINT_SAMPLES)
         dev = float(devs.max(initial=0.0))
-        self._hint, self._hint_max = ranked, dev
-        if dev > budget:  # the next count is tried on the hint: add the samples next to peaks
-            self._hint = _with_peak_neighbours(devs[: self._picked.size], ranked)
+        ranked = None
+        if self._picked.size >= _HINT_MIN_SAMPLES:  # on fewer, the full set costs no more
+            ranked = _largest_first(devs[: self._picked.size], _HINT_SAMPLES)
+            self._hint, self._hint_max = ranked, dev
+            if dev > budget:  # the next count is tried on the hint: add the samples by peaks
+                self._hint = _with_peak_neighbours(devs[: self._picked.size], ranked)
         if dev > budget:
             return dev
         if self._picked.size < ts.size and dev > 0.0:
