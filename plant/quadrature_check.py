@@ -12,6 +12,14 @@ about three times that error, is added to every deviation.  :func:`plant.choose_
 the smallest n within half the radius tolerance.
 This part is measured, not bounded: a kink crossing the layer between evaluated samples could be
 missed (the refinement makes that unlikely).
+
+Faster paths that do not change the choice: a count is first tried on the samples where the
+previous count deviated most (and next to its largest local maxima), and a count likely to fail
+is refined first around its largest peak; either rejects it only when beyond the budget there,
+so when the full check would too (when no count fits, the rejected counts' full deviations are
+computed for the best-tried comparison).  Each refined sample's 64-point reference is computed
+once per check, and the node data of each (pool, N, correction) are kept by the thermal problem
+(:class:`CheckNodes`).
 """
 
 from __future__ import annotations

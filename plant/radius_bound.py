@@ -27,7 +27,10 @@ D(t) / (1 − D(t)), with D(t) = Σᵢ |c′ᵢ| max|slope| Σₙ aₙ(zᵢ) S�
 along a constant-input segment.  So 1, 2, 4, … samples are evaluated from the start of every
 segment until the cheap bound of each segment's next sample is below the largest value found:
 the result is the maximum of the per-sample bound over *all* output samples, although usually
-only the first few samples after each switch are evaluated (``radius_samples_evaluated``).  The
+only the first few samples after each switch are evaluated (``radius_samples_evaluated``; the
+first 8 of every segment, at most 256 in all, in one evaluation that serves the first rounds).
+A per-sample or cheap bound that is not a number counts as unbounded (+inf): the fidelity choice
+then takes more modes, or says the tolerance is not reached.  The
 estimate this replaces, max E_T · max slope / (1 1/m), gave 0.015 on the printed pulsed scene at
 1 ms output where its 4-mode model erred by 3.2e-5: it charged the largest heater error, right
 after a switch, to the steepest part of the shrink curve at the smallest scored curvature, which
