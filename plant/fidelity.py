@@ -54,13 +54,14 @@ from .modal_error import (
     initial_heater_bound,
     modal_error_bound,
     node_error_terms,
+    sorted_modal_error_bound,
     sorted_times,
     switch_memory,
 )
 from .model import Plant, initial_modes
 from .modes import ModalBasis, ThermalStack
 from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
-from .radius_bound import radius_error_bound
+from .radius_bound import radius_error_bound, sorted_radius_bound
 from .scene import Scene
 
 __all__ = [
@@ -185,7 +186,7 @@ class _Chooser:
             raise ValueError("basis: it was computed for another stack than the scene's")
         self.basis = basis
         self.sorted_t = sorted_times(t)
-        horizon = output_horizon(t)
+        horizon = output_horizon(self.sorted_t[-1:])  # max(t): the last of the sorted times
         self.segments = (
             HeaterSegments.of(scene.heater.schedule, horizon)
             if segments is None
@@ -211,14 +212,16 @@ class _Chooser:
 
     def temperature_bounds(self) -> NDArray[np.float64]:
         """:func:`modal_error_bound` [K] on the current pool."""
-        bounds = modal_error_bound(
+        # the chooser's segments end at the last output time already
+        bounds = sorted_modal_error_bound(
             self.big,
             self.scene,
             self.sorted_t,
             self.correction,
-            segments=self.segments,
-            input_before=self.input_before,
-            heater=self.problem.heater_data(self.big),
+            self.segments.starts,
+            self.segments.levels,
+            self.input_before,
+            self.problem.heater_data(self.big),
         )
         if self.scene.initial is None:
             return bounds
@@ -270,6 +273,7 @@ class _Chooser:
             self.segments,
             node_data=lambda points: self.problem.quadrature_nodes(points, big),
             heater_shapes=self.problem.heater_data(big)[0],
+            shared=self.problem.check_nodes(big, n, self.correction),
         )
 
     def first_quadrature(self, quadrature_points: int | None) -> None:
@@ -300,7 +304,8 @@ class _Chooser:
             )
         enough = _CHEAP_ENOUGH * self.tol.radius
         memory = self.memory[big.n_modes]
-        bound = radius_error_bound(built, big, starts, levels, self.sorted_t, memory, terms, enough)
+        t = self.sorted_t
+        bound = sorted_radius_bound(built, big, starts, levels, t, memory, terms, enough)
         return built, bound
 
     def meet_radius(self, modes_forced: bool) -> None:

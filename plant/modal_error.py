@@ -46,6 +46,7 @@ __all__ = [
     "initial_heater_bound",
     "modal_error_bound",
     "node_error_terms",
+    "sorted_modal_error_bound",
     "sorted_times",
     "switch_memory",
 ]
@@ -131,14 +132,53 @@ def modal_error_bound(
     t = np.asarray(times, dtype=float)
     if t.ndim != 1 or t.size == 0:
         raise ValueError("times must be a non-empty 1-D array of output times [s]")
-    if t.size > 1 and np.any(np.diff(t) < 0):
-        t = np.sort(t)
+    t = sorted_times(t)
     horizon = output_horizon(t)
     if segments is None:
         starts, levels = schedule_segments(scene.heater.schedule, horizon)
     else:
         own = segments.until(horizon)
         starts, levels = own.starts, own.levels
+    return sorted_modal_error_bound(
+        basis, scene, t, static_correction, starts, levels, input_before, heater
+    )
+
+
+def sorted_modal_error_bound(
+    basis: ModalBasis,
+    scene: Scene,
+    sorted_t: NDArray[np.float64],
+    static_correction: bool,
+    starts: NDArray[np.float64],
+    levels: NDArray[np.float64],
+    input_before: float = 0.0,
+    heater: tuple[NDArray[np.float64], float] | None = None,
+) -> NDArray[np.float64]:
+    """:func:`modal_error_bound` on checked inputs (for the fidelity choice, which has them).
+
+    Parameters
+    ----------
+    basis : ModalBasis
+        The candidate pool.
+    scene : Scene
+        Supplies the heater.
+    sorted_t : ndarray
+        Output times [s], non-empty and non-decreasing.
+    static_correction : bool
+        Bound for the model with or without the static correction.
+    starts, levels : ndarray
+        The heater segments up to the last output time ([s], [-]).
+    input_before : float
+        u(0⁻).
+    heater : tuple, optional
+        As in :func:`modal_error_bound`.
+
+    Returns
+    -------
+    ndarray, shape (basis.n_modes,)
+        As :func:`modal_error_bound`.
+    """
+    t = sorted_t
     q = scene.heater.flux
     if heater is None:
         heater = heater_data(basis, scene)
@@ -324,7 +364,7 @@ class SwitchMemory:
         seg = np.searchsorted(s, tt, side="right") - 1
         np.maximum(seg, 0, out=seg)  # ≤ s.size − 1 already
         elapsed = np.maximum(tt - s[seg], 0.0)
-        out = table[seg] * _decay(elapsed[:, None] * rates[None, :])
+        out = np.take(table, seg, axis=0) * _decay(elapsed[:, None] * rates[None, :])
         at_switch = elapsed <= 0.0  # a switch at exactly t does not count yet
         if at_switch.any():
             out[at_switch] = before[seg[at_switch]]

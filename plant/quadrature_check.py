@@ -12,6 +12,14 @@ about three times that error, is added to every deviation.  :func:`plant.choose_
 the smallest n within half the radius tolerance.
 This part is measured, not bounded: a kink crossing the layer between evaluated samples could be
 missed (the refinement makes that unlikely).
+
+Faster paths that do not change the choice: a count is first tried on the samples where the
+previous count deviated most (and next to its largest local maxima), and a count likely to fail
+is refined first around its largest peak; either rejects it only when beyond the budget there,
+so when the full check would too (when no count fits, the rejected counts' full deviations are
+computed for the best-tried comparison).  Each refined sample's 64-point reference is computed
+once per check, and the node data of each (pool, N, correction) are kept by the thermal problem
+(:class:`CheckNodes`).
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from numpy.typing import NDArray
 from .curvature import CURVATURE_FLOOR, CurvatureMap, curvature_map, eigenstrain
 from .drive import HeaterSegments
 from .initial_state import initial_rise
+from .modal_error import _decay
 from .modes import ModalBasis, base_profile, modal_rates, steady_profile
 from .quadrature_reference import split_reference
 from .response import segment_start_states
@@ -34,6 +43,7 @@ __all__ = [
     "QUADRATURE_CANDIDATES",
     "QUADRATURE_REFERENCE",
     "SPLIT_POINTS",
+    "CheckNodes",
     "QuadratureCheck",
     "quadrature_nodes",
     "sum_by_sample",
@@ -55,9 +65,16 @@ _SPLIT_ALLOWANCE = 1e-6
 _SPLIT_SAMPLES = 512
 _QUADRATURE_SAMPLES = 1024  # evaluated output samples (uniform part) before refinement
 _QUADRATURE_PEAKS = 4  # refined neighbourhoods of the largest deviations
-# up to this many samples the curvature is summed sample by sample (measured on
-# paper-calibrated-pulsed, 64 points: 77 samples 0.037 against 0.046 ms, 752: 0.217 against 0.21)
-_DIRECT_SAMPLES = 400
+# a count is first tried on the samples where the previous one deviated most: rejected there when
+# beyond the budget by more than the rounding of the two summations could explain
+_HINT_SAMPLES = 8 * _QUADRATURE_PEAKS  # the peaks' ranking serves as the hint
+_HINT_MARGIN = 1e-9
+_HINT_MIN_SAMPLES = 256  # first sets of fewer samples are checked in full
+_TWO_STAGE = 0.5  # above this share of the budget on its first samples, the largest peak first
+# up to this many node values the curvature is summed sample by sample (measured on
+# paper-calibrated-pulsed's own samples: 1 to 16 points on 752 and 1100 samples 9-19 against
+# 18-97 us, the block-affine map faster from about 64 points on 750 samples)
+_DIRECT_VALUES = 32768
 
 
 class PoolNodes(NamedTuple):
@@ -124,10 +141,18 @@ def _quadrature_samples(
     first = np.searchsorted(t, starts if from_start else starts[1:], side="right")
     offsets = 2 ** np.arange(int(np.log2(t.size)) + 1) - 1
     near = (first[:, None] + offsets[None, :]).ravel()
-    near = np.unique(near[near < t.size])
+    near = _sorted_unique(near[near < t.size])
     if near.size > _QUADRATURE_SAMPLES:
         near = near[np.linspace(0, near.size - 1, _QUADRATURE_SAMPLES).round().astype(np.int64)]
-    return np.asarray(np.union1d(uniform, near), dtype=np.int64)
+    return _sorted_unique(np.concatenate([uniform, near]))
+
+
+def _sorted_unique(values: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``np.unique(values)`` of an integer array, by one sort (several times faster here)."""
+    ordered = np.sort(values)
+    keep = np.ones(ordered.size, dtype=bool)
+    np.not_equal(ordered[1:], ordered[:-1], out=keep[1:])
+    return np.asarray(ordered[keep], dtype=np.int64)
 
 
 def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -155,6 +180,26 @@ def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.f
     return kappa
 
 
+class CheckNodes:
+    """The node data of a quadrature check for one pool, N and correction, per Gauss count.
+
+    Schedule-independent, so a thermal problem keeps one per (pool, N, correction) and every
+    check of that model shares it (:meth:`plant.fidelity_cache.ThermalProblem.check_nodes`).
+
+    Attributes
+    ----------
+    nodes : dict
+        Gauss count -> (the pool's node data, the N-mode shapes at its nodes, static correction
+        per unit u or None, initial residual or None) (:meth:`QuadratureCheck.nodes`).
+    columns : dict
+        Gauss count -> the design columns (:meth:`QuadratureCheck.columns`).
+    """
+
+    def __init__(self) -> None:
+        self.nodes: dict[int, _Nodes] = {}
+        self.columns: dict[int, NDArray[np.float64]] = {}
+
+
 class _Samples:
     """Curvatures of the Gauss counts on one set of samples of the N-mode profile, on demand.
 
@@ -162,7 +207,14 @@ class _Samples:
     :mod:`plant.response`) are shared; each count then costs one small product.
     """
 
-    def __init__(self, owner: QuadratureCheck, times: NDArray[np.float64], steady: bool) -> None:
+    def __init__(
+        self,
+        owner: QuadratureCheck,
+        times: NDArray[np.float64],
+        steady: bool,
+        known: _GaussReferences | None = None,
+        picks: NDArray[np.int64] | None = None,
+    ) -> None:
         self.owner = owner
         basis = owner.basis
         n, m = basis.n_modes, times.size
@@ -173,13 +225,20 @@ class _Samples:
         design[:n, :m] = owner.states_at(times)
         left = np.searchsorted(owner.starts, times, side="left") - 1
         design[n, :m] = np.where(left >= 0, owner.levels[np.maximum(left, 0)], owner.u_zero)
-        design[n + 1, :m] = np.exp(-owner.residual_rate * np.maximum(times, 0.0))
+        if owner.residual_rate != 0.0:  # else e^0 = 1
+            design[n + 1, :m] = _decay(owner.residual_rate * np.maximum(times, 0.0))
+        else:
+            design[n + 1, :m] = 1.0
         if steady:
             design[n + 2, m] = 1.0
         design[n + 3] = 1.0
         self.design = design  # C order: a product with it is several times faster than with .T
         self.cache: dict[int, NDArray[np.float64]] = {}
-        self.reference, self.allowance = self._reference()
+        if known is not None and picks is not None and m < _SPLIT_SAMPLES:
+            # the 64-point reference of samples an earlier set had is taken from it
+            self.reference, self.allowance = known.at(self, picks)
+        else:
+            self.reference, self.allowance = self._reference()
         self.scored = np.abs(self.reference) >= CURVATURE_FLOOR
         self.scale = np.where(self.scored, np.abs(self.reference), 1.0)
 
@@ -207,18 +266,82 @@ class _Samples:
     def kappa(self, points: int) -> NDArray[np.float64]:
         """Curvature [1/m] with ``points`` Gauss points at the samples (then the steady state)."""
         if points not in self.cache:
-            pool_nodes = self.owner.nodes(points)[0]
-            rows = self.owner.columns(points) @ self.design  # (nodes, samples): series contiguous
-            if rows.shape[1] <= _DIRECT_SAMPLES:
-                self.cache[points] = sum_by_sample(pool_nodes.cmap, rows)
-            else:
-                self.cache[points] = pool_nodes.cmap(rows.T)
+            self.cache[points] = self._kappa_of(points, self.design)
         return self.cache[points]
+
+    def _kappa_of(self, points: int, design: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Curvature [1/m] with ``points`` Gauss points at the columns of ``design``."""
+        pool_nodes = self.owner.nodes(points)[0]
+        rows = self.owner.columns(points) @ design  # (nodes, samples): series contiguous
+        if rows.size <= _DIRECT_VALUES:
+            return sum_by_sample(pool_nodes.cmap, rows)
+        return pool_nodes.cmap(rows.T)
+
+    def gauss_reference(
+        self, columns: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(κ₆₄, |κ₃₂ − κ₆₄|) [1/m] at the samples ``columns`` (indices): the fallback reference."""
+        design = np.take(self.design, columns, axis=1)
+        ref = self._kappa_of(QUADRATURE_REFERENCE, design)
+        return ref, np.abs(self._kappa_of(_QUADRATURE_ALLOWANCE, design) - ref)
 
     def deviation(self, points: int) -> NDArray[np.float64]:
         """Estimated relative curvature error of ``points`` at each scored sample (else 0)."""
         dev = (np.abs(self.kappa(points) - self.reference) + self.allowance) / self.scale
         return np.asarray(np.where(self.scored, dev, 0.0), dtype=float)
+
+    def largest_at(self, points: int, picks: NDArray[np.int64]) -> float:
+        """The largest of :meth:`deviation` at the samples ``picks`` (indices), computed there only.
+
+        The same arithmetic as :meth:`deviation`, with the curvature summed sample by sample.
+        """
+        if points in self.cache:
+            return float(self.deviation(points)[picks].max(initial=0.0))
+        pool_nodes = self.owner.nodes(points)[0]
+        rows = self.owner.columns(points) @ np.take(self.design, picks, axis=1)
+        kappa = sum_by_sample(pool_nodes.cmap, rows)
+        dev = (np.abs(kappa - self.reference[picks]) + self.allowance[picks]) / self.scale[picks]
+        return float(np.where(self.scored[picks], dev, 0.0).max(initial=0.0))
+
+
+class _GaussReferences:
+    """The 64-point reference and its allowance at the sorted samples evaluated so far.
+
+    The refined neighbourhoods of successive Gauss counts overlap (the largest deviations sit at
+    the same knot crossings): each sample's reference is computed once per check.
+    """
+
+    def __init__(self) -> None:
+        self.index = np.zeros(0, dtype=np.int64)  # sorted-sample indices, increasing
+        self.reference = np.zeros(0)
+        self.allowance = np.zeros(0)
+
+    def at(
+        self, samples: _Samples, picks: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(Reference, allowance) [1/m] at ``picks`` (increasing), the columns of ``samples``."""
+        if self.index.size == 0:  # the first set: all of it is new
+            self.index = picks.copy()
+            self.reference, self.allowance = samples.gauss_reference(np.arange(picks.size))
+            return self.reference.copy(), self.allowance.copy()
+        pos = np.searchsorted(self.index, picks)
+        hit = np.zeros(picks.size, dtype=bool)
+        inside = pos < self.index.size
+        hit[inside] = self.index[pos[inside]] == picks[inside]
+        reference = np.empty(picks.size)
+        allowance = np.empty(picks.size)
+        reference[hit] = self.reference[pos[hit]]
+        allowance[hit] = self.allowance[pos[hit]]
+        miss = np.flatnonzero(~hit)
+        if miss.size:
+            new_ref, new_allow = samples.gauss_reference(miss)
+            reference[miss], allowance[miss] = new_ref, new_allow
+            merged = np.concatenate([self.index, picks[miss]])
+            order = np.argsort(merged, kind="stable")
+            self.index = merged[order]
+            self.reference = np.concatenate([self.reference, new_ref])[order]
+            self.allowance = np.concatenate([self.allowance, new_allow])[order]
+        return reference, allowance
 
 
 class QuadratureCheck:
@@ -243,6 +366,10 @@ class QuadratureCheck:
         absent).
     heater_shapes : ndarray, optional
         The pool's mode shapes at the heater plane (computed here when absent).
+    shared : CheckNodes, optional
+        Where the node data of this pool, N and correction are kept between checks (a thermal
+        problem's, :meth:`plant.fidelity_cache.ThermalProblem.check_nodes`); the check's own
+        when absent.
     """
 
     def __init__(
@@ -255,6 +382,7 @@ class QuadratureCheck:
         segments: HeaterSegments,
         node_data: Callable[[int], PoolNodes] | None = None,
         heater_shapes: NDArray[np.float64] | None = None,
+        shared: CheckNodes | None = None,
     ) -> None:
         basis = pool.truncate(n_modes)
         self.scene = scene
@@ -280,10 +408,17 @@ class QuadratureCheck:
                 if n_modes < pool.n_modes
                 else float(modal_rates(pool.stack, n_modes + 1)[-1])
             )
-        self._nodes: dict[int, _Nodes] = {}
+        # the node data and design columns per Gauss count depend on the thermal problem, the
+        # pool, N and the correction only
+        kept = CheckNodes() if shared is None else shared
+        self._nodes, self._columns = kept.nodes, kept.columns
         self._devs: dict[int, float] = {}
         self._coarse: _Samples | None = None
-        self._columns: dict[int, NDArray[np.float64]] = {}
+        self._hint = np.zeros(0, dtype=np.int64)  # the last full count's largest deviations
+        self._hint_max = 0.0  # and its largest deviation on the first samples
+        self._fine = _GaussReferences()  # the refined samples' references
+        self._partial: set[int] = set()  # counts rejected on the hint samples alone
+        self._partial_fine: set[int] = set()  # rejected on the largest peak's neighbourhood
         self._x_start: NDArray[np.float64] | None = None
         self._x_eq = np.zeros((0, 0))
         self._picked = np.zeros(0, dtype=np.int64)
@@ -348,8 +483,14 @@ class QuadratureCheck:
         mu, s, x_eq = self.basis.rates, self.starts, self._x_eq
         # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, the arithmetic of plant.response
         seg = np.searchsorted(s, times, side="right") - 1
-        decay = np.exp(-mu[:, None] * (times - s[seg])[None, :])
-        return np.asarray(x_eq[:, seg] + (self._x_start.T - x_eq)[:, seg] * decay, dtype=float)
+        # exponents clipped at 600 (e^{−600} stands for 0): np.exp is several times slower where
+        # it underflows
+        decay = _decay(mu[:, None] * (times - s[seg])[None, :])
+        gap = self._x_start.T - x_eq
+        # np.take: about twice as fast as indexing along the second axis, the same values
+        return np.asarray(
+            np.take(x_eq, seg, axis=1) + np.take(gap, seg, axis=1) * decay, dtype=float
+        )
 
     def deviation(self, points: int, budget: float = np.inf) -> float:
         """Largest estimated relative curvature error of ``points`` Gauss points [-].
@@ -365,17 +506,67 @@ class QuadratureCheck:
         if self._coarse is None:
             self._picked = _quadrature_samples(ts, self.starts, self.initial)
             self._coarse = _Samples(self, ts[self._picked], steady=True)
+        # (after a count within the budget on its first samples, the next one rarely exceeds it)
+        if self._hint.size and np.isfinite(budget) and self._hint_max > budget:
+            # where the last count deviated most: beyond the budget there already, the count is
+            # rejected without the other samples (the margin covers the summation's rounding)
+            worst = self._coarse.largest_at(points, self._hint)
+            if worst > budget * (1.0 + _HINT_MARGIN):
+                self._partial.add(points)
+                return worst
         devs = self._coarse.deviation(points)
+        # the output samples' largest deviations (the steady state's column left out): the next
+        # count's hint and this one's peaks
         dev = float(devs.max(initial=0.0))
+        ranked = None
+        if self._picked.size >= _HINT_MIN_SAMPLES:  # on fewer, the full set costs no more
+            ranked = _largest_first(devs[: self._picked.size], _HINT_SAMPLES)
+            self._hint, self._hint_max = ranked, dev
+            if dev > budget:  # the next count is tried on the hint: add the samples by peaks
+                self._hint = _with_peak_neighbours(devs[: self._picked.size], ranked)
         if dev > budget:
             return dev
         if self._picked.size < ts.size and dev > 0.0:
-            windows = _peak_windows(devs[: self._picked.size], self._picked, ts.size)
+            windows, top = _peak_windows(devs[: self._picked.size], self._picked, ts.size, ranked)
             if windows.size:
-                fine = _Samples(self, ts[windows], steady=False)
-                dev = max(dev, float(fine.deviation(points).max(initial=0.0)))
+                # the largest peak first where a failure is likely (refining raised the
+                # deviation 1.2-2x on the bundled scenes at 1 ms output)
+                first = top if dev > _TWO_STAGE * budget else None
+                fine, partial = self._refined(points, windows, first, budget)
+                dev = max(dev, fine)
+                if partial:  # rejected on the largest peak's neighbourhood alone
+                    self._partial_fine.add(points)
+                    return dev
         self._devs[points] = dev
         return dev
+
+    def _refined(
+        self,
+        points: int,
+        windows: NDArray[np.int64],
+        top: tuple[int, int] | None,
+        budget: float,
+    ) -> tuple[float, bool]:
+        """(Largest deviation of ``points`` on the refined samples ``windows``, partial or not).
+
+        Under 512 samples (the 64-point reference either way) the neighbourhood ``top`` of the
+        largest coarse deviation, if given, goes first: beyond ``budget`` there, the others are
+        not needed.
+        """
+        ts = self.sorted_t
+        if top is not None and np.isfinite(budget) and windows.size < _SPLIT_SAMPLES:
+            near = (windows >= top[0]) & (windows <= top[1])
+            if not near.all():
+                inner = windows[near]
+                first = _Samples(self, ts[inner], steady=False, known=self._fine, picks=inner)
+                worst = float(first.deviation(points).max(initial=0.0))
+                if worst > budget * (1.0 + _HINT_MARGIN):
+                    return worst, True
+                rest = windows[~near]
+                other = _Samples(self, ts[rest], steady=False, known=self._fine, picks=rest)
+                return max(worst, float(other.deviation(points).max(initial=0.0))), False
+        fine = _Samples(self, ts[windows], steady=False, known=self._fine, picks=windows)
+        return float(fine.deviation(points).max(initial=0.0)), False
 
     def smallest(self, budget: float, most: int | None = None) -> tuple[int, float]:
         """(Smallest candidate count within ``budget``, its deviation); else the best tried.
@@ -397,29 +588,82 @@ class QuadratureCheck:
             if dev <= budget:
                 return points, dev
             tried.append((dev, points))
+        # none fits: the best tried by its deviation on every first sample (a count rejected on
+        # the hint samples alone has only a part of them)
+        coarse = self._coarse
+        if coarse is not None and (self._partial or self._partial_fine):
+            tried = [(self._full_deviation(p, d), p) for d, p in tried]
         dev, points = min(tried, key=lambda item: (item[0], item[1]))
         return points, dev
 
+    def _full_deviation(self, points: int, dev: float) -> float:
+        """What :meth:`deviation` rejected ``points`` with had it looked at all samples.
+
+        ``dev`` itself unless the count was rejected on part of them: on the hint samples (its
+        first samples' maximum then) or on the largest peak's neighbourhood (all the refined
+        samples then).
+        """
+        if points in self._partial and self._coarse is not None:
+            return float(self._coarse.deviation(points).max(initial=0.0))
+        if points in self._partial_fine:
+            return self.deviation(points)  # no budget: refined everywhere, then kept
+        return dev
+
 
 def _peak_windows(
-    devs: NDArray[np.float64], picked: NDArray[np.int64], n_samples: int
-) -> NDArray[np.int64]:
-    """Sorted-sample indices between the neighbours of the largest coarse deviations."""
-    ranked = _largest_first(devs, 8 * _QUADRATURE_PEAKS)
+    devs: NDArray[np.float64],
+    picked: NDArray[np.int64],
+    n_samples: int,
+    ranked: NDArray[np.int64] | None = None,
+) -> tuple[NDArray[np.int64], tuple[int, int]]:
+    """Sorted-sample indices between the neighbours of the largest coarse deviations.
+
+    ``ranked``: ``_largest_first(devs, 8 * _QUADRATURE_PEAKS)`` when the caller has it.  Also
+    returns the first and last index of the largest deviation's own neighbourhood.
+    """
+    if ranked is None:
+        ranked = _largest_first(devs, 8 * _QUADRATURE_PEAKS)
     chosen: list[int] = []
-    for i in ranked:
-        if devs[i] <= 0.0 or len(chosen) == _QUADRATURE_PEAKS:
+    for i, dev in zip(ranked.tolist(), devs[ranked].tolist(), strict=True):
+        if dev <= 0.0 or len(chosen) == _QUADRATURE_PEAKS:
             break
-        if all(abs(int(i) - j) > 1 for j in chosen):
-            chosen.append(int(i))
-    parts = []
-    for i in chosen:
-        lo = int(picked[i - 1]) if i > 0 else 0
-        hi = int(picked[i + 1]) if i + 1 < picked.size else n_samples - 1
-        parts.append(np.arange(lo, hi + 1))
-    if not parts:
-        return np.zeros(0, dtype=np.int64)
-    return np.unique(np.concatenate(parts)).astype(np.int64)
+        if all(abs(i - j) > 1 for j in chosen):
+            chosen.append(i)
+    if not chosen:
+        return np.zeros(0, dtype=np.int64), (0, -1)
+    around = [
+        (
+            int(picked[i - 1]) if i > 0 else 0,
+            int(picked[i + 1]) if i + 1 < picked.size else n_samples - 1,
+        )
+        for i in chosen
+    ]
+    spans = sorted(around)
+    merged = [list(spans[0])]
+    for lo, hi in spans[1:]:  # overlapping neighbourhoods: their union once, in order
+        if lo <= merged[-1][1] + 1:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    windows = np.concatenate([np.arange(lo, hi + 1, dtype=np.int64) for lo, hi in merged])
+    return windows, around[0]
+
+
+def _with_peak_neighbours(
+    devs: NDArray[np.float64], ranked: NDArray[np.int64]
+) -> NDArray[np.int64]:
+    """``ranked`` and the samples at and next to the largest local maxima of ``devs``.
+
+    The next Gauss count's largest deviations sit at the knot crossings, which are local
+    maxima of this count's but not always among its largest values (1 point deviates most
+    where the profile is most curved).
+    """
+    if devs.size < 3:
+        return ranked
+    inner = devs[1:-1]
+    peaks = np.flatnonzero((inner >= devs[:-2]) & (inner >= devs[2:])) + 1
+    top = peaks[_largest_first(devs[peaks], _QUADRATURE_PEAKS * 2)]
+    return np.concatenate([ranked, top - 1, top, top + 1])
 
 
 def _largest_first(values: NDArray[np.float64], count: int) -> NDArray[np.int64]:

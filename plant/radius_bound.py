@@ -27,7 +27,10 @@ D(t) / (1 − D(t)), with D(t) = Σᵢ |c′ᵢ| max|slope| Σₙ aₙ(zᵢ) S�
 along a constant-input segment.  So 1, 2, 4, … samples are evaluated from the start of every
 segment until the cheap bound of each segment's next sample is below the largest value found:
 the result is the maximum of the per-sample bound over *all* output samples, although usually
-only the first few samples after each switch are evaluated (``radius_samples_evaluated``).  The
+only the first few samples after each switch are evaluated (``radius_samples_evaluated``; the
+first 8 of every segment, at most 256 in all, in one evaluation that serves the first rounds).
+A per-sample or cheap bound that is not a number counts as unbounded (+inf): the fidelity choice
+then takes more modes, or says the tolerance is not reached.  The
 estimate this replaces, max E_T · max slope / (1 1/m), gave 0.015 on the printed pulsed scene at
 1 ms output where its 4-mode model erred by 3.2e-5: it charged the largest heater error, right
 after a switch, to the steepest part of the shrink curve at the smallest scored curvature, which
@@ -42,15 +45,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CURVATURE_FLOOR, CurvatureMap
-from .modal_error import InitialError, SwitchMemory, node_error_terms, sorted_times
+from .modal_error import InitialError, SwitchMemory, _decay, node_error_terms, sorted_times
 from .model import Plant
 from .modes import ModalBasis
 from .quadrature_check import sum_by_sample
 from .response import segment_start_states
 
-__all__ = ["NodeTerms", "radius_error_bound"]
+__all__ = ["NodeTerms", "radius_error_bound", "sorted_radius_bound"]
 
 _RADIUS_MAX_SAMPLES = 1 << 16  # at most this many samples are evaluated exactly
+# up to this many values np.searchsorted beats a comparison per knot (5 knots: 2.6 against 7.5 us
+# on 384 values, 28 against 15 us on 3200)
+_SEARCH_VALUES = 1024
 
 
 class _LayerTable(NamedTuple):
@@ -99,8 +105,11 @@ def _knots_below(
 ) -> NDArray[np.intp]:
     """How many knots lie below (``strict``) or at most at each value: ``np.searchsorted``.
 
-    One comparison per knot: several times faster than a binary search for a few knots.
+    On many values one comparison per knot: several times faster than a binary search for a few
+    knots (a NaN value counts no knot, where the search counts them all; callers mask NaN).
     """
+    if values.size <= _SEARCH_VALUES:  # a few values: the search's one call costs less
+        return np.searchsorted(knots, values, side="left" if strict else "right")
     count = np.zeros(values.shape, dtype=np.intp)
     for knot in knots:
         count += (values > knot) if strict else (values >= knot)
@@ -264,7 +273,7 @@ class _NodeBound:
         initial = self.fixed.initial
         if initial is not None:  # e^{−μ_{N+1}t} and √g(t) decay: still decreasing
             _, _, root_g = initial.decay(t)
-            slow = np.exp(-np.maximum(t, 0.0) * initial.next_rate)
+            slow = _decay(np.maximum(t, 0.0) * initial.next_rate)
             out = out + slow * self.fixed.init_weight[0] + root_g * self.fixed.init_weight[1]
         return np.asarray(out, dtype=float)
 
@@ -280,49 +289,63 @@ class _NodeBound:
         return float(self.local_values(t_b).max(initial=0.0))
 
     def local_values(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The per-sample bound on Δκ / |κ| at each of ``t_b`` (0 where it cannot be scored)."""
+        """The per-sample bound on Δκ / |κ| at each of ``t_b`` (0 where it cannot be scored).
+
+        +inf where the curvature or its bound is not a number: such a sample bounds nothing.
+        """
         cmap, lever, terms = self.plant.curvature, self.lever, self.terms
         temps = self._temperatures(t_b)
         kappa = np.abs(sum_by_sample(cmap, temps.T) if t_b.size <= 400 else cmap(temps))
         tail = self.memory(t_b, self.modes[-1:]) * terms[-1][None, :]  # beyond the pool
-        e_init, rest = self._initial_error(t_b)
-        tail = tail + rest
+        # the initial state's part (3), without [initial] nothing (its zeros are not added)
+        e_init, rest = self._initial_error(t_b) if self.fixed.initial is not None else (None, None)
+        if rest is not None:
+            tail = tail + rest
         if self.correction:
-            e_pool = self.signed.at(t_b) @ terms[:-1] + e_init  # exact for the pool's modes
+            e_pool = self.signed.at(t_b) @ terms[:-1]  # exact for the pool's modes
+            if e_init is not None:
+                e_pool = e_pool + e_init
             spread = np.abs(e_pool) + tail  # Eᵢ(t) [K]
         else:
             e_pool = np.zeros(temps.shape)
-            spread = self.memory(t_b, self.modes) @ self.amp + np.abs(e_init) + rest
+            spread = self.memory(t_b, self.modes) @ self.amp
+            if e_init is not None and rest is not None:
+                spread = spread + np.abs(e_init) + rest
         s_lo, s_hi = _slope_ranges(self.tables, temps - spread, temps + spread)
-        # every node at its steepest admissible slope
-        plain = np.sum(np.maximum(np.abs(s_lo), np.abs(s_hi)) * self.c_abs * spread, axis=1)
-        # each node's mid slope times the exact pool error, the tail, and the slope deviations
-        mid = 0.5 * (s_lo + s_hi)
-        split = (
-            np.abs(np.sum(lever * mid * e_pool, axis=1))
-            + np.sum(np.abs(lever * mid) * tail, axis=1)
-            + np.sum(self.c_abs * 0.5 * (s_hi - s_lo) * spread, axis=1)
-        )
-        d_kappa = np.minimum(plain, split) if self.correction else plain
-        scored = kappa + d_kappa >= CURVATURE_FLOOR
+        # a temperature that is not a number has the empty slope range (inf, −inf): NaN below
         with np.errstate(divide="ignore", invalid="ignore"):
+            # every node at its steepest admissible slope
+            plain = np.sum(np.maximum(np.abs(s_lo), np.abs(s_hi)) * self.c_abs * spread, axis=1)
+            # each node's mid slope times the exact pool error, the tail, the slope deviations
+            mid = 0.5 * (s_lo + s_hi)
+            split = (
+                np.abs(np.sum(lever * mid * e_pool, axis=1))
+                + np.sum(np.abs(lever * mid) * tail, axis=1)
+                + np.sum(self.c_abs * 0.5 * (s_hi - s_lo) * spread, axis=1)
+            )
+            d_kappa = np.minimum(plain, split) if self.correction else plain
+            scored = kappa + d_kappa >= CURVATURE_FLOOR
             rel = np.where(kappa > 0.0, d_kappa / np.where(kappa > 0.0, kappa, 1.0), np.inf)
-        return np.asarray(np.where(scored, rel, 0.0), dtype=float)
+        rel = np.where(scored, rel, 0.0)
+        # a sample whose curvature or bound could not be evaluated may be scored: unbounded there
+        unknown = np.isnan(kappa) | np.isnan(d_kappa)
+        return np.asarray(np.where(unknown, np.inf, rel), dtype=float)
 
     def _temperatures(self, t_b: NDArray[np.float64]) -> NDArray[np.float64]:
         """The plant's node temperatures [°C] at ``t_b``: initial state, residual, base state."""
         plant, fixed, s = self.plant, self.fixed, self.starts
         # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, y = C x + D u(t⁻) (plant.response)
         seg = np.searchsorted(s, t_b, side="right") - 1
-        decay = np.exp(-plant.basis.rates[:, None] * (t_b - s[seg])[None, :])
-        states = self.x_eq[:, seg] + (self.x_start.T - self.x_eq)[:, seg] * decay
+        decay = _decay(plant.basis.rates[:, None] * (t_b - s[seg])[None, :])  # clipped at 600
+        gap = self.x_start.T - self.x_eq
+        states = np.take(self.x_eq, seg, axis=1) + np.take(gap, seg, axis=1) * decay
         temps = (self.rows @ states).T
         if self.feed is not None:
             left = np.searchsorted(s, t_b, side="left") - 1
             u_left = np.where(left >= 0, self.levels[np.maximum(left, 0)], 0.0)
             temps = temps + u_left[:, None] * self.feed[None, :]
         if fixed.residual is not None:
-            decay = np.exp(-plant.residual_rate * np.maximum(t_b, 0.0))
+            decay = _decay(plant.residual_rate * np.maximum(t_b, 0.0))
             temps = temps + decay[:, None] * fixed.residual[None, :]
         if self.feed is not None and plant.input_before != 0.0 and plant.scene.initial is not None:
             temps = temps + np.where(t_b <= 0.0, plant.input_before, 0.0)[:, None] * self.feed
@@ -389,46 +412,154 @@ def radius_error_bound(
         raise ValueError(f"pool has {pool.n_modes} modes, fewer than the plant's {plant.n_modes}")
     s = np.asarray(starts, dtype=float)
     u = np.asarray(levels, dtype=float)
+    return sorted_radius_bound(plant, pool, s, u, sorted_times(t), memory, terms, enough)
+
+
+def sorted_radius_bound(
+    plant: Plant,
+    pool: ModalBasis,
+    starts: NDArray[np.float64],
+    levels: NDArray[np.float64],
+    sorted_t: NDArray[np.float64],
+    memory: SwitchMemory | None = None,
+    terms: NodeTerms | None = None,
+    enough: float = 0.0,
+) -> dict[str, float]:
+    """:func:`radius_error_bound` on checked inputs: float arrays, non-empty increasing times.
+
+    For the fidelity choice, which has them (the check of the times costs a pass over them).
+
+    Parameters
+    ----------
+    plant : Plant
+        The N-mode plant.
+    pool : ModalBasis
+        At least N modes of the same stack.
+    starts, levels : ndarray
+        Input segments [s], [-].
+    sorted_t : ndarray
+        Output times [s], non-empty and non-decreasing.
+    memory, terms, enough
+        As in :func:`radius_error_bound`.
+
+    Returns
+    -------
+    dict
+        As :func:`radius_error_bound`.
+    """
     none = {"radius_rel": 0.0, "curvature_1_per_m": 0.0, "samples_evaluated": 0.0}
     if plant.curvature.z.size == 0:
         return none
     fixed = NodeTerms(plant, pool) if terms is None else terms
-    bound = _NodeBound(plant, fixed, s, u, memory)
-    return _largest_bound(bound, sorted_times(t), s, none, float(enough))
+    bound = _NodeBound(plant, fixed, starts, levels, memory)
+    return _largest_bound(bound, sorted_t, starts, none, float(enough))
 
 
-_AHEAD = 4  # an evaluation covers this round's samples and those of the next two
+# the first evaluation covers this many samples in all (at most _FIRST_AHEAD per segment): one
+# call of the per-sample bound costs about as much as 400 more samples in it
+_FIRST_SAMPLES = 256
+_FIRST_AHEAD = 8
+_AHEAD = 4  # a later evaluation covers this round's samples and those of the next two
 
 
 def _ranges(starts: NDArray[np.int64], stops: NDArray[np.int64]) -> NDArray[np.int64]:
-    """The indices of every range [start, stop), in order."""
-    return np.concatenate([np.arange(a, b) for a, b in zip(starts, stops, strict=True)])
+    """The indices of every range [start, stop), in order (``stops ≥ starts``)."""
+    sizes = stops - starts
+    ends = np.cumsum(sizes)
+    # index j of the concatenation lies in range r = (ends > j).argmax(): starts[r] + j − ends[r−1]
+    return np.asarray(
+        np.arange(int(ends[-1]) if ends.size else 0) + np.repeat(starts - ends + sizes, sizes),
+        dtype=np.int64,
+    )
 
 
-class _KnownBounds:
-    """The per-sample bound at the sorted samples evaluated so far (NaN where not yet)."""
+def _unbounded_if_nan(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``values`` with NaN replaced by +inf: a bound that could not be evaluated bounds nothing."""
+    return np.asarray(np.where(np.isnan(values), np.inf, values), dtype=float)
 
-    def __init__(self, bound: _NodeBound, ts: NDArray[np.float64]) -> None:
-        self.bound, self.ts = bound, ts
-        self.values = np.full(ts.size, np.nan)
 
-    def has(self, picks: NDArray[np.int64]) -> bool:
-        """Whether every sample of ``picks`` is known."""
-        return not bool(np.isnan(self.values[picks]).any())
+class _SegmentSamples:
+    """The per-sample and the cheap bound at the first samples of each segment, on demand.
 
-    def evaluate(self, picks: NDArray[np.int64], most: int) -> None:
-        """Evaluate the unknown samples among ``picks`` (the first ``most`` of them at least)."""
-        todo = picks[np.isnan(self.values[picks])]
-        if todo.size > max(most, 1):
+    Segment k's samples are the sorted samples ``lo[k] … lo[k] + length[k] − 1``.  The per-sample
+    bound is known at the first ``known[k]`` of them (``values``, one entry per sample, read only
+    there); :meth:`cheap_at` gives the cheap bound (relative) at offset p,
+    the next sample of a segment after its first p.
+    """
+
+    def __init__(
+        self,
+        bound: _NodeBound,
+        ts: NDArray[np.float64],
+        lo: NDArray[np.int64],
+        length: NDArray[np.int64],
+    ) -> None:
+        self.bound, self.ts, self.lo, self.length = bound, ts, lo, length
+        self.values = np.empty(ts.size)  # read only where known
+        self.known = np.zeros(lo.size, dtype=np.int64)
+        self.cheap: dict[int, NDArray[np.float64]] = {}  # offset -> per segment (NaN: not yet)
+
+    def evaluate(self, segs: NDArray[np.int64], upto: int, most: int | None = None) -> None:
+        """Know the per-sample bound at offsets [known, ``upto``) of segments ``segs``.
+
+        With ``most``, at most that many samples (at least one) are evaluated, the first ones in
+        sample order; each segment then knows the leading part of its range they cover.  The
+        cheap bound at the offsets 1, 2, 4, … the new samples reach is computed alongside.
+        """
+        start = self.lo[segs] + self.known[segs]
+        stop = np.maximum(self.lo[segs] + np.minimum(upto, self.length[segs]), start)
+        todo = _ranges(start, stop)
+        if most is not None and todo.size > max(most, 1):
             todo = todo[: max(most, 1)]
-        self.values[todo] = self.bound.local_values(self.ts[todo])
+            last = int(todo[-1])
+            stop = np.where(start > last, start, np.minimum(stop, last + 1))
+        if todo.size:
+            self.values[todo] = _unbounded_if_nan(self.bound.local_values(self.ts[todo]))
+        self.known[segs] = stop - self.lo[segs]
+        wanted = []
+        power = 1
+        top = int(self.known[segs].max(initial=0))
+        while power <= top:
+            need = segs[(power <= self.known[segs]) & (power < self.length[segs])]
+            if power in self.cheap:
+                need = need[np.isnan(self.cheap[power][need])]
+            if need.size:
+                wanted.append((power, need))
+            power *= 2
+        self._fill_cheap(wanted)
 
-    def largest(self, picks: NDArray[np.int64]) -> float:
-        """The largest known bound among ``picks`` (all of them known)."""
-        missing = picks[np.isnan(self.values[picks])]
-        if missing.size:  # beyond what was evaluated ahead
-            self.values[missing] = self.bound.local_values(self.ts[missing])
-        return float(self.values[picks].max(initial=0.0))
+    def _fill_cheap(self, wanted: list[tuple[int, NDArray[np.int64]]]) -> None:
+        """The cheap bound at offset p of segments ``need``, for each (p, need), in one call."""
+        if not wanted:
+            return
+        at = np.concatenate([self.lo[need] + power for power, need in wanted])
+        cheap = _unbounded_if_nan(self.bound.cheap_rel(self.bound.cheap_kappa(self.ts[at])))
+        done = 0
+        for power, need in wanted:
+            if power not in self.cheap:
+                self.cheap[power] = np.full(self.lo.size, np.nan)
+            self.cheap[power][need] = cheap[done : done + need.size]
+            done += need.size
+
+    def cheap_at(self, power: int, segs: NDArray[np.int64]) -> NDArray[np.float64]:
+        """The cheap bound [-] at offset ``power`` of segments ``segs`` (each longer than it)."""
+        values = self.cheap.get(power)
+        if values is None or np.isnan(values[segs]).any():
+            need = segs if values is None else segs[np.isnan(values[segs])]
+            self._fill_cheap([(power, need)])
+            values = self.cheap[power]
+        return values[segs]
+
+    def largest(self, segs: NDArray[np.int64], first: int, count: int) -> NDArray[np.float64]:
+        """The largest per-sample bound among samples ``first`` … ``count`` − 1 of each of ``segs``.
+
+        Every segment of ``segs`` has more than ``first`` samples; only those picks are read.
+        """
+        lo = self.lo[segs]
+        stop = np.minimum(count, self.length[segs])
+        picks = _ranges(lo + first, lo + stop)
+        starts = np.cumsum(stop - first) - (stop - first)
+        return np.asarray(np.maximum.reduceat(self.values[picks], starts), dtype=float)
 
 
 def _largest_bound(
@@ -443,46 +574,51 @@ def _largest_bound(
     Along a constant-input segment (s_k, s_{k+1}] the cheap bound only decreases (a sum of
     decaying exponentials), so a segment's unevaluated samples are bounded by its next one:
     evaluate 1, 2, 4, … samples from the start of each segment whose bound still exceeds the
-    largest value found.
+    largest value found (every segment still growing has evaluated the same number).  A bound
+    that cannot be evaluated (NaN) counts as unbounded (+inf).
     """
-    lo = np.searchsorted(ts, s, side="right")
-    hi = np.append(lo[1:], ts.size)
-    live = lo < hi
-    if not np.any(live):
+    lo_all = np.searchsorted(ts, s, side="right")
+    hi_all = np.append(lo_all[1:], ts.size)
+    live = np.flatnonzero(lo_all < hi_all)
+    if live.size == 0:
         return none
-    first = bound.cheap_kappa(ts[lo[live]])  # the cheap bound's largest value per segment
+    lo, length = lo_all[live], hi_all[live] - lo_all[live]
+    first = _unbounded_if_nan(bound.cheap_kappa(ts[lo]))  # the cheap bound's largest per segment
     peak = float(first.max())
     if peak <= 0.0:
         return none
     cheap_first = float(bound.cheap_rel(first).max())
     if cheap_first <= enough:  # the cheap bound alone is small enough
         return {"radius_rel": cheap_first, "curvature_1_per_m": peak, "samples_evaluated": 0.0}
-    count = np.zeros(s.size, dtype=np.int64)
-    best, done, rest = 0.0, 0, 0.0
-    known = _KnownBounds(bound, ts)
+    samples = _SegmentSamples(bound, ts, lo, length)
+    top = np.zeros(lo.size)  # the largest per-sample bound among each segment's picks
+    nxt = np.full(lo.size, -np.inf)  # the cheap bound at each open segment's next sample
+    grow = np.arange(lo.size)
+    best, done, rest, count = 0.0, 0, 0.0, 1
+    # the first evaluation covers several rounds of every segment (a sample costs little
+    # beside a call's fixed cost); a later one this round's samples and those of the next two
+    ahead = max(_AHEAD, min(_FIRST_AHEAD, _FIRST_SAMPLES // lo.size))
     while True:
-        grow = np.flatnonzero(live)
-        new = np.maximum(1, 2 * count[grow])
-        stop = np.minimum(lo[grow] + new, hi[grow])
-        picks = _ranges(lo[grow] + count[grow], stop)
-        if not known.has(picks):
-            # the next rounds' samples too, as if every growing segment stayed live: one
-            # evaluation then serves several rounds (their samples are a subset of these)
-            ahead = np.minimum(lo[grow] + _AHEAD * new, hi[grow])
-            known.evaluate(_ranges(lo[grow] + count[grow], ahead), _RADIUS_MAX_SAMPLES - done)
-        count[grow] = stop - lo[grow]
-        done += picks.size
-        best = max(best, known.largest(picks))
-        nxt = lo + count
-        live = nxt < hi
-        if not np.any(live):
+        picked = np.minimum(count, length[grow])  # each growing segment's picks after this round
+        if (samples.known[grow] < picked).any():
+            samples.evaluate(grow, ahead * count, _RADIUS_MAX_SAMPLES - done)
+            ahead = _AHEAD
+            if (samples.known[grow] < picked).any():  # beyond the cap: the picks themselves
+                samples.evaluate(grow, count)
+        done += int(picked.sum()) - (count // 2) * grow.size  # a growing one had count // 2
+        top[grow] = np.maximum(top[grow], samples.largest(grow, count // 2, count))
+        best = float(top.max())
+        nxt[grow] = -np.inf
+        alive = grow[length[grow] > count]  # not exhausted
+        nxt[alive] = samples.cheap_at(count, alive)
+        rest = float(nxt.max())
+        if rest == -np.inf:  # every segment exhausted
             rest = 0.0
             break
-        cheap = bound.cheap_rel(bound.cheap_kappa(ts[nxt[live]]))
-        live[live] = cheap > best
-        rest = float(cheap.max())
-        if not np.any(live) or done >= _RADIUS_MAX_SAMPLES:
+        grow = np.flatnonzero(nxt > best)
+        if grow.size == 0 or done >= _RADIUS_MAX_SAMPLES:
             break
+        count *= 2
     return {
         "radius_rel": max(best, rest),
         "curvature_1_per_m": peak,
