@@ -129,12 +129,35 @@ class CurvatureGait:
         self._first_readings = []
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
-        """Keep a frame: taken at ``t`` [s], radius [mm] (inf: flat; None: lost)."""
+        """Keep one camera frame for the update of the cycle it belongs to.
+
+        Parameters
+        ----------
+        t : float
+            Time the frame was taken [s] (the harness hands it over once it is delivered).
+        radius_mm : float or None
+            The frame's radius [mm]: inf for a flat strip; None or NaN for a lost frame.
+        """
         r = None if radius_mm is None or math.isnan(radius_mm) else float(radius_mm)
         self._frames.append((float(t), r))
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty [-] for the slot starting at ``t`` [s]; ``measurement`` [°C] only guards."""
+        """The duty of the slot starting at ``t``: the current cycle's plan, after any update.
+
+        Parameters
+        ----------
+        t : float
+            Slot start [s]; a new cycle starts every ``period_s`` from the first call.
+        measurement : float or None
+            The heater reading [°C] (None: lost).  It steers only the first cycle (and the
+            hold duty of the first two updates) and guards: above ``design.guard_C`` the
+            heater is off for the slot.
+
+        Returns
+        -------
+        float
+            Duty [-] in [0, 1]: :func:`~controllers.curvature_plan.plan_duty` of the plan.
+        """
         d = self.design
         if not self.cycle_starts or t >= self.cycle_starts[-1] + d.period - 1e-9:
             self.cycle_starts.append(float(t))
@@ -178,8 +201,8 @@ class CurvatureGait:
             return
         recent = [v for tr, v in self._first_readings if t - 2.0 - 1e-9 <= tr < t]
         nominal = np.interp(np.arange(t - 2.0, t - 1e-9, d.slot), d.first_curve_t, d.first_curve)
-        room = self._first_readings[0][1]
-        if len(recent) < 2:
+        room = self._room()
+        if room is None or len(recent) < 2:
             return
         rise = float(np.mean(recent)) - room
         nominal_rise = float(np.mean(nominal)) - float(d.first_curve[0])
@@ -233,6 +256,24 @@ class CurvatureGait:
             jacobian[2, [0, 2]] *= float(np.clip(rate / d.cooling_rate, 0.5, 2.5))
         return jacobian
 
+    def _room(self) -> float | None:
+        """The heater-off strip's reading [°C] (the room plus the bias) from the first cycle.
+
+        The reading at the first slot, taken before any heat reached the heater; if that one
+        was lost, the first reading that came, less the nominal first cycle's rise by then
+        (the rise's scale on this strip is not known yet, so the earliest reading is the
+        least wrong).  None without any reading in the first cycle.
+        """
+        if not self._first_readings or not self.cycle_starts:
+            return None
+        t, value = self._first_readings[0]
+        phase = t - self.cycle_starts[0]
+        if phase < 1e-9 or self.design.first_curve.size == 0:
+            return value
+        d = self.design
+        rise = float(np.interp(phase, d.first_curve_t, d.first_curve)) - float(d.first_curve[0])
+        return value - rise
+
     def _first_gain(self) -> float | None:
         """The first cycle's heating rise over the nominal strip's, from the thermometer.
 
@@ -248,7 +289,10 @@ class CurvatureGait:
         hold = [v for t, v in self._first_readings if heat_end - 2.0 - 1e-9 <= t < heat_end]
         if not hold:
             return None
-        rise = float(np.mean(hold)) - self._first_readings[0][1]
+        room = self._room()
+        if room is None:
+            return None
+        rise = float(np.mean(hold)) - room
         return float(np.clip(rise / d.first_rise, 0.5, 2.0))
 
     def _second_gain(self) -> float | None:
@@ -264,9 +308,10 @@ class CurvatureGait:
         start, plan = self.cycle_starts[1], self._plans[1]
         end = start + float(plan[2])
         hold = [v for t, v in self._first_readings if end - 2.0 - 1e-9 <= t < end]
-        if not hold or plan[1] <= 0 or not d.hold_reading > d.ambient:
+        room = self._room()
+        if not hold or room is None or plan[1] <= 0 or not d.hold_reading > d.ambient:
             return None
-        per_duty = (float(np.mean(hold)) - self._first_readings[0][1]) / float(plan[1])
+        per_duty = (float(np.mean(hold)) - room) / float(plan[1])
         nominal = (d.hold_reading - d.ambient) / float(d.plan[1])
         return float(np.clip(per_duty / nominal, 0.5, 2.0))
 
@@ -274,15 +319,16 @@ class CurvatureGait:
         """The plan cycle ``i``'s errors ask for (before the gain schedule)."""
         d = self.design
         base = self._plans[i]
-        if i == 0 and (ratio := self._first_gain()) is not None:
+        room = self._room()
+        if i == 0 and (ratio := self._first_gain()) is not None and room is not None:
             # the first cycle started cold: its hold duty from the thermometer's gain, its
             # heating end from the turn with the duty's effect on it
             self.gain_ratio = ratio
             jacobian = self._jacobian(i)
             asked = base.copy()
             # the hold's rise above this room (the first reading) over the nominal one
-            room = (d.hold_reading - self._first_readings[0][1]) / (d.hold_reading - d.ambient)
-            asked[1] = float(np.clip(d.plan[1] * room / ratio, d.lower[1], d.upper[1]))
+            share = (d.hold_reading - room) / (d.hold_reading - d.ambient)
+            asked[1] = float(np.clip(d.plan[1] * share / ratio, d.lower[1], d.upper[1]))
             if math.isfinite(error[2]):
                 turn = error[2] + jacobian[2, 1] * (asked[1] - base[1])
                 step = float(np.clip(-turn / jacobian[2, 2], -d.max_step[2], d.max_step[2]))

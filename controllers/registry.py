@@ -60,13 +60,13 @@ def _cycle(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
 
 
 def _curvature(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
-    from .curvature_loop import design_curvature_loop
+    from .curvature_gait import design_curvature_gait
 
     if scene.sensor is None or scene.sensor.curvature is None:
         raise ValueError(
             "controller 'curvature' needs a curvature sensor: the scene has no [sensor.curvature]"
         )
-    return design_curvature_loop(design, "pi", spec=spec)
+    return design_curvature_gait(design, spec=spec)
 
 
 def _mpc(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:

@@ -11,6 +11,7 @@ import pytest
 import plant
 from controllers import (
     CurvatureGait,
+    HeaterSensor,
     ModalModel,
     band_check,
     design_controller,
@@ -101,17 +102,53 @@ def test_window_error_compares_equivalent_temperatures() -> None:
     assert window_error(frames, (2.0, 3.2), nominal_phase, nominal_temp, 0.5, static_map, 3) is None
 
 
-def test_extrapolated_turn_carries_the_cooling_on(gait) -> None:
+def test_extrapolated_turn_follows_the_strips_own_cooling(scene, gait) -> None:
+    """A cycle that ends its heating 6 s early cools flat; its turn error against the model run.
+
+    The reference is the run itself: the ideal thermometer's heater temperature at that cycle's
+    end less at the end of the nominal cycle before it (measured: -17.29 K; the extrapolation
+    along the nominal cooling gives -17.53 K).
+    """
     d = gait.design
-    turn = float(np.interp(d.period, d.phase, d.temperature))
-    tau = (turn - d.ambient) / -d.cooling_rate
-    kappa, temps = d.static_map
-    # a strip that still reads 50 °C-equivalent 3 s before the period's end, flat after
-    radius = 1e3 / float(np.interp(50.0, temps, kappa))
-    frames = [(d.period - 3.0, radius), (d.period - 1.0, math.inf)]
-    expected = d.ambient + (50.0 - d.ambient) * math.exp(-3.0 / tau) - turn
-    got = extrapolated_turn(frames, d.plan, d, last=1)
-    assert got == pytest.approx(expected, abs=1e-3)
+    plan = d.plan.copy()
+    plan[2] = 14.0
+    fixed = CurvatureGait(d, learning=False, scripted={2: plan})
+    run = simulate_closed_loop(
+        scene, fixed, duration=3 * d.period + 2 * d.slot, curvature_sensor=CurvatureSensor(50.0)
+    )
+    start = fixed.cycle_starts[2]
+    t, radius = run.frames[:, 0], run.frames[:, 1]
+    sel = (t >= start - 1e-9) & (t <= start + d.period + 0.9)
+    frames = [(float(a - start), float(b)) for a, b in zip(t[sel], radius[sel], strict=True)]
+    assert math.isinf(max(r for _, r in frames))  # it did cool past the shrink onset
+    reading = run.measured
+    at = [int(np.argmin(np.abs(run.t_measured - s))) for s in (start, start + d.period)]
+    true_error = float(reading[at[1]] - reading[at[0]])
+    assert true_error < -15.0
+    got = extrapolated_turn(frames, plan, d)
+    assert got == pytest.approx(true_error, abs=0.6)
+
+
+def test_room_reading_survives_a_lost_first_reading(scene, gait) -> None:
+    """Without the t = 0 reading the room is the first reading less the nominal rise by then.
+
+    Reference: the strip's ambient plus the thermometer's bias; the first reading that came
+    (0.5 s of full power later) is 6.3 K above it.
+    """
+    for overrides in ({"ambient": 30.0}, {"ambient": 15.0, "h_top": 15.0, "h_bottom": 15.0}):
+        fixed = CurvatureGait(gait.design, learning=False)
+        run = simulate_closed_loop(
+            scene, fixed, overrides, sensor=HeaterSensor(bias=0.7), duration=gait.design.period
+        )
+        probe = CurvatureGait(gait.design)
+        probe.cycle_starts = [0.0]
+        readings = list(zip(run.t_measured.tolist(), run.measured.tolist(), strict=True))
+        room = overrides["ambient"] + 0.7
+        probe._first_readings = readings
+        assert probe._room() == pytest.approx(room, abs=1e-9)
+        probe._first_readings = readings[1:]  # the t = 0 reading lost
+        assert readings[1][1] - room > 5.0
+        assert probe._room() == pytest.approx(room, abs=0.1)
 
 
 def test_registry_designs_the_camera_gait(scene) -> None:
@@ -167,13 +204,23 @@ def test_camera_gait_holds_where_the_outer_loop_did_not(
 
 
 def test_turn_duty_scale_multiplies_the_turns_duty_entry(gait) -> None:
-    """The turn row's duty entry carries the thermometer's gain times ``turn_duty_scale``."""
-    scaled = CurvatureGait(dataclasses.replace(gait.design, turn_duty_scale=1.2))
-    scaled.cycle_starts, scaled._frames, scaled.gain_ratio = [0.0], [], 1.3
-    expected = gait.design.jacobian.copy()
-    expected[:, 1] *= 1.3
-    expected[2, 1] *= 1.2
-    np.testing.assert_allclose(scaled._jacobian(0), expected, rtol=1e-15)
+    """Against the same gait without the options: only the duty column and its turn entry move.
+
+    The heating gain scales the whole duty column, ``turn_duty_scale`` the turn's entry on top;
+    no other entry changes.
+    """
+
+    def jacobian(turn_duty_scale: float, gain_ratio: float) -> np.ndarray:
+        g = CurvatureGait(dataclasses.replace(gait.design, turn_duty_scale=turn_duty_scale))
+        g.cycle_starts, g._frames, g.gain_ratio = [0.0], [], gain_ratio
+        return g._jacobian(0)
+
+    plain, scaled = jacobian(1.0, 1.0), jacobian(1.2, 1.3)
+    np.testing.assert_array_equal(plain, gait.design.jacobian)  # no frames: no cooling scale
+    ratio = scaled / plain
+    np.testing.assert_allclose(ratio[:, [0, 2]], 1.0, rtol=1e-15)
+    np.testing.assert_allclose(ratio[:2, 1], 1.3, rtol=1e-15)
+    assert ratio[2, 1] == pytest.approx(1.3 * 1.2, rel=1e-15)
 
 
 @pytest.mark.parametrize(("deadbeat_cycles", "share"), [(0, 0.5), (3, 1.0)])
