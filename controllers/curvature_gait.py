@@ -51,6 +51,14 @@ from .curvature_plan import (
     plan_duty,
     plan_step,
 )
+from .curvature_model import (
+    SlowMode,
+    cycle_levels,
+    fit_slow_mode,
+    mode_response,
+    model_plan,
+    slow_mode_run,
+)
 from .curvature_sensor import CurvatureSensor
 from .design_model import ModalModel
 from .goal import GaitSpec
@@ -100,6 +108,10 @@ class CurvatureGait:
     #: with ``learning`` off, cycle k runs ``scripted[k]`` where given (the design's probes)
     scripted: dict[int, Array] = field(default_factory=dict, repr=False)
     _first_readings: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    _duties: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    #: the strip's slow mode (τ [s], G [K]) as fitted (None before the first fit)
+    mode: SlowMode | None = None
+    _fitted: int = -1
 
     def __post_init__(self) -> None:
         self.sample_time = self.design.slot
@@ -127,6 +139,9 @@ class CurvatureGait:
         self._last_turn = 0.0
         self._big_before = False
         self._first_readings = []
+        self._duties = []
+        self.mode = None
+        self._fitted = -1
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
         """Keep one camera frame for the update of the cycle it belongs to.
@@ -168,7 +183,7 @@ class CurvatureGait:
             if not self.learning and k in self.scripted:
                 plan = self.scripted[k].copy()
             self._plans.append(plan)
-        if len(self.cycle_starts) <= 2 and measurement is not None:
+        if len(self.cycle_starts) <= max(2, d.fit_cycles) and measurement is not None:
             self._first_readings.append((float(t), float(measurement)))
         if self.learning:
             self._learn(t)
@@ -179,6 +194,7 @@ class CurvatureGait:
         duty = plan_duty(t - self.cycle_starts[-1], d.slot, plan)
         if measurement is not None and measurement > d.guard_C:
             duty = 0.0
+        self._duties.append((float(t), duty))
         return duty
 
     def _steer_first(self, t: float) -> None:
@@ -245,6 +261,11 @@ class CurvatureGait:
         """
         d = self.design
         jacobian = d.jacobian.copy()
+        ratio = self._mode_ratio(i)
+        if ratio is not None:
+            jacobian[1:] *= ratio[0]
+            jacobian[2, 1] *= d.turn_duty_scale
+            return jacobian
         jacobian[:, 1] *= self.gain_ratio
         jacobian[2, 1] *= d.turn_duty_scale
         start = self.cycle_starts[i]
@@ -273,6 +294,27 @@ class CurvatureGait:
         d = self.design
         rise = float(np.interp(phase, d.first_curve_t, d.first_curve)) - float(d.first_curve[0])
         return value - rise
+
+    def _mode_ratio(self, i: int) -> tuple[Array, Array] | None:
+        """The strip's slow-mode response over the nominal's, at the plan cycle ``i`` ran.
+
+        (Jacobian ratio (2, 3) of the hold and turn rows, carry ratio (2,)), from
+        :func:`~controllers.curvature_model.mode_response` on the fitted mode against the
+        design's on the nominal mode; None unless ``scale_by_mode`` and a mode is fitted.
+        """
+        d = self.design
+        if not d.scale_by_mode or i >= len(self._plans):
+            return None
+        mode = self._slow_mode(i) if i < d.fit_cycles else self.mode
+        if mode is None:
+            return None
+        jac, carry = mode_response(mode, self._plans[i], d.period, d.slot, d.boost_end)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.clip(jac / d.model_jacobian, 0.2, 5.0)
+            carry_ratio = np.clip(carry / d.model_carry, 0.2, 5.0)
+        if not (np.all(np.isfinite(ratio[:, 1:])) and np.all(np.isfinite(carry_ratio))):
+            return None
+        return np.nan_to_num(ratio, nan=1.0), carry_ratio
 
     def _first_gain(self) -> float | None:
         """The first cycle's heating rise over the nominal strip's, from the thermometer.
@@ -339,6 +381,51 @@ class CurvatureGait:
         delta = plan_step(self._jacobian(i), error, base, d.lower, d.upper, d.max_step)
         return base + delta
 
+    def _slow_mode(self, i: int) -> SlowMode | None:
+        """The strip's slow mode, fitted to the readings up to cycle ``i``'s end (kept after).
+
+        Fitted at the updates of the first ``design.fit_cycles`` cycles (the readings of those
+        cycles are kept), then kept.
+        """
+        d = self.design
+        if i < d.fit_cycles and i != self._fitted:
+            self._fitted = i
+            room = self._room()
+            if room is not None:
+                end = self.cycle_starts[i + 1] + 1e-9
+                pts = [(t, v - room) for t, v in self._first_readings if t <= end]
+                duties = np.array([u for t, u in self._duties if t < end - 1e-6])
+                fitted = fit_slow_mode(
+                    [t for t, _ in pts], [v for _, v in pts], duties, d.slot, d.slow_mode
+                )
+                if fitted is not None:
+                    self.mode = fitted
+        return self.mode
+
+    def _model_asked(self, i: int, error: Array) -> Array | None:
+        """The plan that lands cycle ``i``'s (hold, turn) ``error`` [K] on zero on the model.
+
+        The next cycle's errors are this cycle's plus what the strip's slow mode
+        (:meth:`_slow_mode`) changes between the two cycles: the plan and the start level
+        (run on the duties applied since the start); None without a fitted mode or when the
+        model finds no such plan (:func:`~controllers.curvature_model.model_plan`).
+        """
+        d = self.design
+        mode = self._slow_mode(i)
+        if mode is None or i + 1 >= len(self.cycle_starts):
+            return None
+        duties = np.array([u for _, u in self._duties])
+        rise = slow_mode_run(mode, duties, d.slot)
+        index = [round((self.cycle_starts[k] - self.cycle_starts[0]) / d.slot) for k in (i, i + 1)]
+        if index[1] >= len(rise):
+            return None
+        offset = self.boost_offset
+        return model_plan(
+            mode, error, (self._plans[i], float(rise[index[0]])), float(rise[index[1]]),
+            lambda duty: d.boost_end(duty) + offset, (d.lower, d.upper), d.period, d.slot,
+            d.model_scale,
+        )  # fmt: skip
+
     def _boost_step(self, i: int, error: Array) -> float:
         """Move the boost offset from cycle ``i``'s boost error [K]; the change [s].
 
@@ -372,7 +459,8 @@ class CurvatureGait:
         # linear step's miss on a strip far from nominal, not camera noise, and a running mean
         # would keep only half of its correction
         after_big = i < d.deadbeat_cycles and self._big_before
-        self._updates = 1 if np.any(big) or i == 0 or after_big else self._updates + 1
+        restart = np.any(big) or i == 0 or after_big or i < d.settle_cycles
+        self._updates = 1 if restart else self._updates + 1
         self._big_before = bool(np.any(big))
         g = max(d.gain, 1.0 / self._updates)
         # the next cycle starts where this one turned: its share of this turn error is on top
@@ -381,7 +469,9 @@ class CurvatureGait:
         # carries at most ``carry_K`` of it)
         turn = float(np.clip(error[2], -d.carry_K, d.carry_K)) if math.isfinite(error[2]) else 0.0
         target = error.copy()
-        target[1:] += d.carry[1:] * (turn - self._last_turn)
+        ratio = self._mode_ratio(i)
+        carry = d.carry[1:] * (ratio[1] if ratio is not None else 1.0)
+        target[1:] += carry * (turn - self._last_turn)
         target[1:] += d.jacobian[1:, 0] * boost_step  # what the boost's change will do
         if i < d.early_cycles:
             # the first corrections aim the turn ``early_turn_K`` warmer (negative: colder),
@@ -390,6 +480,13 @@ class CurvatureGait:
             target[2] -= d.early_turn_K
         self._last_turn = turn
         asked = self._asked(i, target)
+        if d.model_step and i < d.model_cycles:
+            aimed = error[1:].copy()
+            if i < d.early_cycles:
+                aimed[1] -= d.early_turn_K
+            modelled = self._model_asked(i, aimed)
+            if modelled is not None:
+                asked = modelled
         # a running mean of the plans each cycle asks for (deadbeat while the error is large)
         new = np.clip(self.plan + g * (asked - self.plan), d.lower, d.upper)
         new[0] = float(np.clip(d.boost_end(float(new[1])) + self.boost_offset, d.lower[0], new[2]))
@@ -576,7 +673,54 @@ def design_curvature_gait(
     design = dataclasses.replace(design, ambient=float(plant.scene.environment.ambient))
     jacobian, carry = _jacobian(plant, design, resolved, cycles)
     design = dataclasses.replace(design, jacobian=jacobian, carry=carry)
+    design = _model_calibration(plant, design, resolved)
     return CurvatureGait(design)
+
+
+def _model_calibration(
+    plant: Plant, design: CurvatureGaitDesign, spec: GaitSpec
+) -> CurvatureGaitDesign:
+    """The design with the nominal strip's slow mode and the camera's kelvin per mode kelvin.
+
+    The mode is fitted (:func:`~controllers.curvature_model.fit_slow_mode`) to the first
+    cycle's readings of the nominal plan on the nominal strip, as the gait fits a strip's;
+    ``model_scale`` is the design's Jacobian over the mode's at the nominal orbit: hold error per
+    hold duty, turn error per heating end.
+    """
+    model = ModalModel(plant)
+    power = spec.power_max
+    rise = float(model.outputs(model.steady_state(power), power).T_heater[0]) - model.ambient
+    guess = (1.0 / float(model.rates[0]), rise)
+    fixed = CurvatureGait(design, learning=False)
+    run = simulate_closed_loop(
+        plant.scene, fixed, duration=design.period + design.slot, spec=spec
+    )
+    t, reading = run.t_measured, run.measured
+    keep = t <= design.period + 1e-9
+    duties = np.array([u for _, u in fixed._duties])
+    mode = fit_slow_mode(t[keep], reading[keep] - reading[0], duties, design.slot, guess)
+    if mode is None:
+        return design
+    start = 0.0
+    for _ in range(20):  # the periodic start of the nominal plan on the mode
+        start = float(cycle_levels(mode, design.plan, start, design.period, design.slot)[1])
+    columns = []
+    for j, step in ((1, 0.02), (2, 0.2)):
+        pair = []
+        for sign in (1.0, -1.0):
+            plan = design.plan.copy()
+            plan[j] += sign * step
+            if j == 1:
+                plan[0] = design.boost_end(float(plan[1]))
+            pair.append(cycle_levels(mode, plan, start, design.period, design.slot))
+        columns.append((pair[0] - pair[1]) / (2 * step))
+    scale = np.array(
+        [design.jacobian[1, 1] / columns[0][0], design.jacobian[2, 2] / columns[1][1]]
+    )
+    jac, carry = mode_response(mode, design.plan, design.period, design.slot, design.boost_end)
+    return dataclasses.replace(
+        design, slow_mode=mode, model_scale=scale, model_jacobian=jac, model_carry=carry
+    )
 
 
 def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:

@@ -355,11 +355,11 @@ class CurvatureGaitDesign:
     wait: float = 0.45
     guard_C: float = math.inf
     boost_deadband: float = 0.3
-    early_cycles: int = 3
+    early_cycles: int = 2
     deadbeat_cycles: int = 0
     turn_duty_scale: float = 1.0
     carry_K: float = 6.0
-    early_turn_K: float = -0.05
+    early_turn_K: float = 0.45
     slow_tau: float = math.nan
     first_rise: float = math.nan
     hold_reading: float = math.nan
@@ -369,6 +369,15 @@ class CurvatureGaitDesign:
     ambient: float = math.nan
     start_ratio: float = math.nan
     boost_fraction: float = math.nan
+    model_step: bool = True
+    fit_cycles: int = 3
+    model_cycles: int = 1000
+    settle_cycles: int = 3
+    slow_mode: tuple[float, float] = (math.nan, math.nan)
+    model_scale: Array = field(default_factory=lambda: np.ones(2))
+    model_jacobian: Array = field(default_factory=lambda: np.full((2, 3), np.nan))
+    model_carry: Array = field(default_factory=lambda: np.full(2, np.nan))
+    scale_by_mode: bool = False
 
     def boost_end(self, hold_duty: float) -> float:
         """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.
