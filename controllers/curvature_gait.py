@@ -41,6 +41,15 @@ import numpy as np
 from plant import Plant
 
 from .closed_loop import simulate_closed_loop
+from .curvature_design import _boost_rule, _static_map
+from .curvature_model import (
+    SlowMode,
+    boost_response,
+    fit_slow_mode,
+    mode_response,
+    model_plan,
+    slow_mode_run,
+)
 from .curvature_plan import (
     Array,
     CurvatureGaitDesign,
@@ -50,14 +59,6 @@ from .curvature_plan import (
     equivalent_temperature,
     plan_duty,
     plan_step,
-)
-from .curvature_model import (
-    SlowMode,
-    cycle_levels,
-    fit_slow_mode,
-    mode_response,
-    model_plan,
-    slow_mode_run,
 )
 from .curvature_sensor import CurvatureSensor
 from .design_model import ModalModel
@@ -261,11 +262,6 @@ class CurvatureGait:
         """
         d = self.design
         jacobian = d.jacobian.copy()
-        ratio = self._mode_ratio(i)
-        if ratio is not None:
-            jacobian[1:] *= ratio[0]
-            jacobian[2, 1] *= d.turn_duty_scale
-            return jacobian
         jacobian[:, 1] *= self.gain_ratio
         jacobian[2, 1] *= d.turn_duty_scale
         start = self.cycle_starts[i]
@@ -294,27 +290,6 @@ class CurvatureGait:
         d = self.design
         rise = float(np.interp(phase, d.first_curve_t, d.first_curve)) - float(d.first_curve[0])
         return value - rise
-
-    def _mode_ratio(self, i: int) -> tuple[Array, Array] | None:
-        """The strip's slow-mode response over the nominal's, at the plan cycle ``i`` ran.
-
-        (Jacobian ratio (2, 3) of the hold and turn rows, carry ratio (2,)), from
-        :func:`~controllers.curvature_model.mode_response` on the fitted mode against the
-        design's on the nominal mode; None unless ``scale_by_mode`` and a mode is fitted.
-        """
-        d = self.design
-        if not d.scale_by_mode or i >= len(self._plans):
-            return None
-        mode = self._slow_mode(i) if i < d.fit_cycles else self.mode
-        if mode is None:
-            return None
-        jac, carry = mode_response(mode, self._plans[i], d.period, d.slot, d.boost_end)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.clip(jac / d.model_jacobian, 0.2, 5.0)
-            carry_ratio = np.clip(carry / d.model_carry, 0.2, 5.0)
-        if not (np.all(np.isfinite(ratio[:, 1:])) and np.all(np.isfinite(carry_ratio))):
-            return None
-        return np.nan_to_num(ratio, nan=1.0), carry_ratio
 
     def _first_gain(self) -> float | None:
         """The first cycle's heating rise over the nominal strip's, from the thermometer.
@@ -441,7 +416,12 @@ class CurvatureGait:
             return 0.0
         self._boost_updates += 1
         g = max(d.gain, 1.0 / self._boost_updates)
-        step = g * float(np.clip(-e / d.jacobian[0, 0], -d.max_step[0], d.max_step[0]))
+        slope = d.jacobian[0, 0]
+        if d.model_step and self.mode is not None and math.isfinite(d.model_boost):
+            # the boost's effect on its window scales with the strip's slow mode
+            response = boost_response(self.mode, self._plans[i], d.period, d.slot)
+            slope *= float(np.clip(response / d.model_boost, 0.3, 3.0))
+        step = g * float(np.clip(-e / slope, -d.max_step[0], d.max_step[0]))
         # only ever shorter than the rule's: a boost that falls short costs the hold a little
         # time, one that overshoots puts the small-radius edge at its end
         new = min(0.0, self.boost_offset + step)
@@ -469,9 +449,7 @@ class CurvatureGait:
         # carries at most ``carry_K`` of it)
         turn = float(np.clip(error[2], -d.carry_K, d.carry_K)) if math.isfinite(error[2]) else 0.0
         target = error.copy()
-        ratio = self._mode_ratio(i)
-        carry = d.carry[1:] * (ratio[1] if ratio is not None else 1.0)
-        target[1:] += carry * (turn - self._last_turn)
+        target[1:] += d.carry[1:] * (turn - self._last_turn)
         target[1:] += d.jacobian[1:, 0] * boost_step  # what the boost's change will do
         if i < d.early_cycles:
             # the first corrections aim the turn ``early_turn_K`` warmer (negative: colder),
@@ -692,78 +670,19 @@ def _model_calibration(
     rise = float(model.outputs(model.steady_state(power), power).T_heater[0]) - model.ambient
     guess = (1.0 / float(model.rates[0]), rise)
     fixed = CurvatureGait(design, learning=False)
-    run = simulate_closed_loop(
-        plant.scene, fixed, duration=design.period + design.slot, spec=spec
-    )
+    run = simulate_closed_loop(plant.scene, fixed, duration=design.period + design.slot, spec=spec)
     t, reading = run.t_measured, run.measured
     keep = t <= design.period + 1e-9
     duties = np.array([u for _, u in fixed._duties])
     mode = fit_slow_mode(t[keep], reading[keep] - reading[0], duties, design.slot, guess)
     if mode is None:
         return design
-    start = 0.0
-    for _ in range(20):  # the periodic start of the nominal plan on the mode
-        start = float(cycle_levels(mode, design.plan, start, design.period, design.slot)[1])
-    columns = []
-    for j, step in ((1, 0.02), (2, 0.2)):
-        pair = []
-        for sign in (1.0, -1.0):
-            plan = design.plan.copy()
-            plan[j] += sign * step
-            if j == 1:
-                plan[0] = design.boost_end(float(plan[1]))
-            pair.append(cycle_levels(mode, plan, start, design.period, design.slot))
-        columns.append((pair[0] - pair[1]) / (2 * step))
-    scale = np.array(
-        [design.jacobian[1, 1] / columns[0][0], design.jacobian[2, 2] / columns[1][1]]
-    )
-    jac, carry = mode_response(mode, design.plan, design.period, design.slot, design.boost_end)
+    jac, _ = mode_response(mode, design.plan, design.period, design.slot, design.boost_end)
+    scale = np.array([design.jacobian[1, 1] / jac[0, 1], design.jacobian[2, 2] / jac[1, 2]])
     return dataclasses.replace(
-        design, slow_mode=mode, model_scale=scale, model_jacobian=jac, model_carry=carry
-    )
-
-
-def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:
-    """The nominal steady states' (curvature [1/m], heater temperature [°C]), curvature rising.
-
-    Powers from 0 to twice the one that holds the design's temperature limit (or 150 °C); the
-    part below the shrink onset (no curvature change) is dropped, so the map is invertible.
-    """
-    model = ModalModel(plant)
-    unit = float(model.outputs(model.steady_state(1.0), 1.0).T_heater[0]) - model.ambient
-    powers = np.linspace(0.0, 2.0 * (150.0 - model.ambient) / unit, points)
-    states = np.array([model.steady_state(p) for p in powers])
-    out = model.outputs(states, powers)
-    kappa, temps = np.asarray(out.curvature), np.asarray(out.T_heater)
-    # from the last state still at the flat strip's curvature on, strictly rising
-    # (and up to the most curved one: beyond the shrink curve's end the map would fold back)
-    start = int(np.flatnonzero(kappa <= kappa[0] + 1e-9)[-1])
-    stop = int(np.argmax(kappa)) + 1
-    kappa, temps = kappa[start:stop], temps[start:stop]
-    rising = np.concatenate([[True], np.diff(kappa) > 0])
-    return kappa[rising], temps[rising]
-
-
-def _boost_rule(
-    plant: Plant, design: CurvatureGaitDesign, tau_factor: float = 3.0
-) -> CurvatureGaitDesign:
-    """Fit :meth:`CurvatureGaitDesign.boost_end` to the nominal plan's boost.
-
-    The start ratio is the nominal orbit's equivalent temperature rise above ambient at the
-    onset over that at the heating end; the fraction makes the rule return the nominal boost
-    end at the nominal hold duty.
-    """
-    model = ModalModel(plant)
-    # a longer time constant than the slow mode's shortens the boosts of the strips that need
-    # a high hold duty (more convection, a colder room): they overshot with the mode's own
-    tau = tau_factor / float(model.rates[0])
-    ambient = model.ambient
-    onset = float(np.interp(0.0, design.phase, design.temperature))
-    hot = float(np.interp(design.plan[2], design.phase, design.temperature))
-    r0 = (onset - ambient) / (hot - ambient)
-    room = 1.0 / float(design.plan[1]) - r0
-    fraction = room * (1.0 - math.exp(-float(design.plan[0]) / tau)) / (1.0 - r0)
-    return dataclasses.replace(design, slow_tau=tau, start_ratio=r0, boost_fraction=fraction)
+        design, slow_mode=mode, model_scale=scale,
+        model_boost=boost_response(mode, design.plan, design.period, design.slot),
+    )  # fmt: skip
 
 
 def _jacobian(

@@ -22,8 +22,10 @@ from .curvature_plan import Array, plan_duty
 
 __all__ = [
     "SlowMode",
+    "boost_response",
     "cycle_levels",
     "fit_slow_mode",
+    "levels_at",
     "mode_response",
     "model_plan",
     "slow_mode_run",
@@ -56,15 +58,13 @@ def slow_mode_run(mode: SlowMode, duties: Array, slot: float, x0: float = 0.0) -
     a = math.exp(-slot / tau)
     u = np.concatenate([np.asarray(duties, dtype=float), [0.0]])
     # x(k+1) - a x(k) = (1-a) G u(k): a first-order IIR filter started at x0
-    out, _ = lfilter([0.0, (1.0 - a) * gain], [1.0, -a], u, zi=[a * x0])
-    out = np.asarray(out, dtype=float)
-    out[0] = x0
-    return out
+    out, _ = lfilter([0.0, (1.0 - a) * gain], [1.0, -a], u, zi=[x0])
+    return np.asarray(out, dtype=float)
 
 
 def fit_slow_mode(
-    times: Sequence[float],
-    readings: Sequence[float],
+    times: Sequence[float] | Array,
+    readings: Sequence[float] | Array,
     duties: Array,
     slot: float,
     guess: SlowMode,
@@ -133,20 +133,67 @@ def cycle_levels(
         Rise at ``heat_end − hold_lag`` and at the period's end [K]; each slot's duty is spread
         over the slot, so both are continuous in the plan.
     """
-    tau, gain = mode
     at = float(plan[2]) - hold_lag
-    x, hold = x0, math.nan
-    n = round(period / slot)
+    return levels_at(mode, plan, x0, period, slot, (at, period))
+
+
+def levels_at(
+    mode: SlowMode, plan: Array, x0: float, period: float, slot: float, times: Sequence[float]
+) -> Array:
+    """The slow mode's rise [K] at ``times`` [s] of one cycle run on ``plan`` from ``x0``.
+
+    Parameters
+    ----------
+    mode : (float, float)
+        τ [s] and G [K].
+    plan : ndarray (3,)
+        The cycle's plan (:func:`plan_duty`).
+    x0 : float
+        Rise at the cycle start [K].
+    period, slot : float
+        [s].
+    times : sequence of float
+        Phases [s]; before the start: ``x0``, from the period's end on: the rise there.
+
+    Returns
+    -------
+    ndarray
+        The rise at each phase [K] (each slot's duty spread over the slot).
+    """
+    tau, gain = mode
+    out = np.full(len(times), np.nan)
+    x = x0
     a = math.exp(-slot / tau)
-    for k in range(n):
+    for k in range(round(period / slot)):
         target = gain * plan_duty(k * slot, slot, plan)
         t0 = k * slot
-        if t0 - 1e-12 <= at < t0 + slot:
-            hold = target + (x - target) * math.exp(-(at - t0) / tau)
+        for j, at in enumerate(times):
+            if t0 - 1e-12 <= at < t0 + slot:
+                out[j] = target + (x - target) * math.exp(-(at - t0) / tau)
         x = target + (x - target) * a
-    if not math.isfinite(hold):
-        hold = x0 if at < 0 else x
-    return np.array([hold, x])
+    late = np.asarray(times) >= period - 1e-12
+    out[late] = x
+    out[np.asarray(times) < 0] = x0
+    return out
+
+
+def boost_response(mode: SlowMode, plan: Array, period: float, slot: float) -> float:
+    """d(rise 1.5 s after the boost end − rise 1 s before the heating end)/d(boost end) [K/s].
+
+    On the plan's periodic orbit (the boost window's level against the hold window's, as the
+    gait's boost error).
+    """
+    start_levels = (cycle_levels(mode, plan, x, period, slot)[1] for x in (0.0, 1.0))
+    turn0, turn1 = start_levels
+    start = float(turn0 / (1.0 - (turn1 - turn0)))
+    pair = []
+    for sign in (1.0, -1.0):
+        moved = np.array(plan, dtype=float)
+        moved[0] += sign * 0.2
+        at = (float(moved[0]) + 1.5, float(moved[2]) - 1.0)
+        level = levels_at(mode, moved, start, period, slot, at)
+        pair.append(float(level[0] - level[1]))
+    return (pair[0] - pair[1]) / 0.4
 
 
 def model_plan(
@@ -222,9 +269,7 @@ def model_plan(
             move = -np.linalg.solve(jac, res)
         except np.linalg.LinAlgError:
             return None
-        q = np.array(
-            [np.clip(q[0] + move[0], lower[1], upper[1]), np.clip(q[1] + move[1], lower[2], upper[2])]
-        )
+        q = np.clip(q + move, [lower[1], lower[2]], [upper[1], upper[2]])
     res = residual(q)
     return plan_of(q) if np.all(np.abs(res) < 0.02) else None
 

@@ -375,9 +375,7 @@ class CurvatureGaitDesign:
     settle_cycles: int = 3
     slow_mode: tuple[float, float] = (math.nan, math.nan)
     model_scale: Array = field(default_factory=lambda: np.ones(2))
-    model_jacobian: Array = field(default_factory=lambda: np.full((2, 3), np.nan))
-    model_carry: Array = field(default_factory=lambda: np.full(2, np.nan))
-    scale_by_mode: bool = False
+    model_boost: float = math.nan
 
     def boost_end(self, hold_duty: float) -> float:
         """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.

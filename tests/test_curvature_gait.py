@@ -228,7 +228,10 @@ def test_start_up_update_after_a_large_error_is_deadbeat(
     gait, deadbeat_cycles, share, monkeypatch
 ) -> None:
     """After a restart, the next update moves the whole way only with ``deadbeat_cycles``."""
-    d = dataclasses.replace(gait.design, deadbeat_cycles=deadbeat_cycles)
+    # without the start-up's own deadbeat updates (settle_cycles) and the model's step
+    d = dataclasses.replace(
+        gait.design, deadbeat_cycles=deadbeat_cycles, settle_cycles=0, model_step=False
+    )
     g = CurvatureGait(d)
     g.cycle_starts = [0.0, d.period, 2 * d.period, 3 * d.period]
     g._plans = [d.plan.copy() for _ in range(4)]

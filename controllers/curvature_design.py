@@ -1,0 +1,64 @@
+"""Design-time pieces of the camera-run gait that need only the nominal model.
+
+:func:`_static_map` is the nominal steady states' curvature-to-temperature map (the
+equivalent temperature's table); :func:`_boost_rule` fits
+:meth:`~controllers.curvature_plan.CurvatureGaitDesign.boost_end` to the nominal boost.
+Both are used by :func:`controllers.curvature_gait.design_curvature_gait` only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from plant import Plant
+
+from .curvature_plan import Array, CurvatureGaitDesign
+from .design_model import ModalModel
+
+__all__: list[str] = []
+
+
+def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:
+    """The nominal steady states' (curvature [1/m], heater temperature [°C]), curvature rising.
+
+    Powers from 0 to twice the one that holds the design's temperature limit (or 150 °C); the
+    part below the shrink onset (no curvature change) is dropped, so the map is invertible.
+    """
+    model = ModalModel(plant)
+    unit = float(model.outputs(model.steady_state(1.0), 1.0).T_heater[0]) - model.ambient
+    powers = np.linspace(0.0, 2.0 * (150.0 - model.ambient) / unit, points)
+    states = np.array([model.steady_state(p) for p in powers])
+    out = model.outputs(states, powers)
+    kappa, temps = np.asarray(out.curvature), np.asarray(out.T_heater)
+    # from the last state still at the flat strip's curvature on, strictly rising
+    # (and up to the most curved one: beyond the shrink curve's end the map would fold back)
+    start = int(np.flatnonzero(kappa <= kappa[0] + 1e-9)[-1])
+    stop = int(np.argmax(kappa)) + 1
+    kappa, temps = kappa[start:stop], temps[start:stop]
+    rising = np.concatenate([[True], np.diff(kappa) > 0])
+    return kappa[rising], temps[rising]
+
+
+def _boost_rule(
+    plant: Plant, design: CurvatureGaitDesign, tau_factor: float = 3.0
+) -> CurvatureGaitDesign:
+    """Fit :meth:`CurvatureGaitDesign.boost_end` to the nominal plan's boost.
+
+    The start ratio is the nominal orbit's equivalent temperature rise above ambient at the
+    onset over that at the heating end; the fraction makes the rule return the nominal boost
+    end at the nominal hold duty.
+    """
+    model = ModalModel(plant)
+    # a longer time constant than the slow mode's shortens the boosts of the strips that need
+    # a high hold duty (more convection, a colder room): they overshot with the mode's own
+    tau = tau_factor / float(model.rates[0])
+    ambient = model.ambient
+    onset = float(np.interp(0.0, design.phase, design.temperature))
+    hot = float(np.interp(design.plan[2], design.phase, design.temperature))
+    r0 = (onset - ambient) / (hot - ambient)
+    room = 1.0 / float(design.plan[1]) - r0
+    fraction = room * (1.0 - math.exp(-float(design.plan[0]) / tau)) / (1.0 - r0)
+    return dataclasses.replace(design, slow_tau=tau, start_ratio=r0, boost_fraction=fraction)
