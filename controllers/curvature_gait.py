@@ -439,10 +439,13 @@ class CurvatureGait:
         # linear step's miss on a strip far from nominal, not camera noise, and a running mean
         # would keep only half of its correction
         after_big = i < d.deadbeat_cycles and self._big_before
-        restart = np.any(big) or i == 0 or after_big or i < d.settle_cycles
-        self._updates = 1 if restart else self._updates + 1
+        self._updates = 1 if np.any(big) or i == 0 or after_big else self._updates + 1
         self._big_before = bool(np.any(big))
         g = max(d.gain, 1.0 / self._updates)
+        if i < d.settle_cycles:
+            # the start-up's corrections take the whole step (the turn was aimed warm on
+            # purpose, and the plan is still far from the orbit)
+            self._updates, g = 1, 1.0
         # the next cycle starts where this one turned: its share of this turn error is on top
         # of what the plan gives, and the share of the previous turn's is not the plan's doing
         # (the carry is linear near the orbit: a far turn, e.g. a first cycle that cooled flat,
