@@ -10,19 +10,25 @@ shape the cycle with the thermometer: each cycle runs a fixed-period *plan*
 * *hold* error: the last 2 s of the heating (the small-radius edge) against the nominal orbit;
 * *turn* error: the three frames around the next onset (the large-radius edge, where the radius
   changes by about 20 % per kelvin);
-* both as equivalent temperatures [K]; the plan moves by −J⁻¹ · error (:func:`plan_step`), J the
-  response of one cycle's errors to its plan measured on the nominal model, its duty column
-  scaled by the heating gain the thermometer saw (the rise of its readings above the first one,
-  so its bias cancels) and its heating-end column by the cooling rate the camera saw; what a
-  turn error carries into the next cycle (the strip starts it warmer) is taken off;
+* both as equivalent temperatures [K]; the plan moves to the one whose cycle lands them on zero
+  on the strip's *slow mode* (:mod:`controllers.curvature_model`: one first-order lag fitted to
+  the thermometer's readings of the first three cycles, so the strip's own heating gain,
+  cooling time and the level each cycle starts from are in the step); without a fit, by
+  −J⁻¹ · error (:func:`plan_step`), J the response of one cycle's errors to its plan measured
+  on the nominal model, its duty column scaled by the heating gain the thermometer saw and its
+  heating-end column by the cooling rate the camera saw, less what a turn error carries into
+  the next cycle;
 * the boost ends where the slow mode has covered a fixed share of its way to the hold's value
   (:meth:`CurvatureGaitDesign.boost_end`), shortened (never lengthened) by an offset learned
   from the boost's level against the hold's, so a strip that heats faster does not overshoot;
 * gain schedule max(``gain``, 1/n) over the updates n since the last error beyond
-  ``restart`` (deadbeat while the error is large, then a running mean of the camera noise).
+  ``restart`` (deadbeat while the error is large, then a running mean of the camera noise);
+  the first three updates are deadbeat, the first two aim the turn ``early_turn_K`` warmer (a
+  warm first evaluated onset is covered by the next one, a cold one is not), and the third
+  takes the warm aim back whole but the rest of its turn error at ``settle_turn_gain``.
 
 The first cycle starts from the heater-off strip with a longer boost; its hold duty for the
-second cycle comes from the thermometer's rise (against the room it read at t = 0), its heating
+second cycle comes from the slow mode (or the thermometer's rise against the room), its heating
 end from the turn (carried on by the nominal cooling where the strip cooled past the shrink
 onset).  The thermometer's noise and bias never reach the cycle itself; the camera regulates
 what it sees: ambient, convection, heater capability, shrink-curve shift.  Everything is
@@ -463,6 +469,10 @@ class CurvatureGait:
         asked = self._asked(i, target)
         if d.model_step and i < d.model_cycles:
             aimed = error[1:].copy()
+            if i == d.early_cycles and math.isfinite(aimed[1]):
+                # the first update after the warm aims: their share of the error is sure, the
+                # rest is partly camera noise
+                aimed[1] = d.early_turn_K + d.settle_turn_gain * (aimed[1] - d.early_turn_K)
             if i < d.early_cycles:
                 aimed[1] -= d.early_turn_K
             modelled = self._model_asked(i, aimed)

@@ -333,6 +333,29 @@ class CurvatureGaitDesign:
         whole step too (default 0: off; measured, not better on every set).
     turn_duty_scale : float
         Extra factor on the hold duty's entry of the turn row of the Jacobian [-] (default 1).
+    early_cycles, early_turn_K : int, float
+        Updates of cycles before ``early_cycles`` aim the turn ``early_turn_K`` warmer [K]
+        (default 2 and 0.45 K: the first evaluated cycle's large-radius extreme is the larger
+        of its two onsets, so a warm first onset is covered by the next one).
+    settle_cycles, settle_turn_gain : int, float
+        Updates of cycles before ``settle_cycles`` take the whole step (default 3); the update
+        of cycle ``early_cycles`` takes the warm aim back whole and the rest of its turn error
+        at ``settle_turn_gain`` (default 0.75: that rest is partly one cycle's camera noise).
+    model_step : bool
+        Solve the updates on the strip's fitted slow mode
+        (:func:`~controllers.curvature_model.model_plan`; default True).
+    fit_cycles, model_cycles : int
+        The slow mode is fitted at the updates of the first ``fit_cycles`` cycles (default 3);
+        updates of cycles from ``model_cycles`` on take the Jacobian step instead (default:
+        none).
+    slow_mode : (float, float)
+        The nominal strip's fitted slow mode: time constant [s] and rise per unit duty [K].
+    model_scale : ndarray (2,)
+        The camera's hold and turn error per kelvin of the slow mode [-] (the Jacobian's hold
+        duty and heating-end entries over the mode's).
+    model_boost : float
+        The nominal mode's :func:`~controllers.curvature_model.boost_response` [K/s]; the
+        boost offset's step is scaled by the strip's over it.
     """
 
     period: float
@@ -373,6 +396,7 @@ class CurvatureGaitDesign:
     fit_cycles: int = 3
     model_cycles: int = 1000
     settle_cycles: int = 3
+    settle_turn_gain: float = 0.75
     slow_mode: tuple[float, float] = (math.nan, math.nan)
     model_scale: Array = field(default_factory=lambda: np.ones(2))
     model_boost: float = math.nan

@@ -244,3 +244,55 @@ def test_start_up_update_after_a_large_error_is_deadbeat(
     g.plan = d.plan.copy()
     g._update(2)  # small error: deadbeat only in the start-up after a restart
     np.testing.assert_allclose(g.plan[1:], (d.plan + share * (asked - d.plan))[1:], rtol=1e-12)
+
+
+# Two corners of the default set that the Jacobian steps (the design before the slow mode's)
+# failed in the first evaluated cycle, measured on the commit that added this test (15 periods,
+# 3 start-up, the certificate's noise seeds): h 9/9 at 15 °C, 0.36 W, diffusivity x0.8, shift
+# -2 K, bias -1 K: 4.278-28.73 mm before, 4.283-27.01 mm now; h 15/15 at 15 °C, 0.36 W,
+# diffusivity x1.2, shift -2 K, bias -1 K: 4.242-28.15 mm before, 4.273-27.58 mm now.
+CORNERS = [
+    ({"h_top": 9.0, "h_bottom": 9.0, "ambient": 15.0, "power_max": 0.36,
+      "layers.1.diffusivity": 1.232e-6, "layers.1.shrink_shift": -2.0}, 2968811710),
+    ({"h_top": 15.0, "h_bottom": 15.0, "ambient": 15.0, "power_max": 0.36,
+      "layers.1.diffusivity": 1.848e-6, "layers.1.shrink_shift": -2.0}, 3664691304),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("overrides", "seed"), CORNERS)
+def test_slow_mode_steps_hold_corners_the_jacobian_steps_did_not(
+    scene, gait, overrides, seed
+) -> None:
+    jacobian_steps = CurvatureGait(
+        dataclasses.replace(
+            gait.design, model_step=False, early_cycles=3, early_turn_K=-0.05, settle_cycles=0,
+            model_boost=math.nan,
+        )
+    )  # fmt: skip
+    runs = {}
+    for name, controller in (("jacobian", jacobian_steps), ("model", gait)):
+        thermometer, camera = sensor_models(scene, {"bias": -1.0}, seed=seed)
+        runs[name] = simulate_closed_loop(
+            scene, controller, overrides, sensor=thermometer, curvature_sensor=camera, cycles=15
+        )
+    assert not band_check(runs["jacobian"].summary, BAND)
+    summary = runs["model"].summary
+    assert band_check(summary, BAND), (summary["min_radius_mm"], summary["max_radius_mm"])
+    assert summary["peak_T_C"] < 120.0
+    assert gait.mode is not None and gait.mode[0] != gait.design.slow_mode[0]  # fitted
+
+
+def test_first_update_after_the_warm_aims_takes_them_back_whole(gait, monkeypatch) -> None:
+    """Update of cycle ``early_cycles``: the warm aim's 0.45 K whole, the rest at 0.75."""
+    d = gait.design
+    assert (d.early_cycles, d.early_turn_K, d.settle_turn_gain) == (2, 0.45, 0.75)
+    g = CurvatureGait(d)
+    g.cycle_starts = [k * d.period for k in range(4)]
+    g._plans = [d.plan.copy() for _ in range(4)]
+    seen = []
+    monkeypatch.setattr(g, "errors", lambda i: np.array([np.nan, 0.1, 0.65]))
+    monkeypatch.setattr(g, "_model_asked", lambda i, error: seen.append(error.copy()))
+    g._update(2)
+    np.testing.assert_allclose(seen[0], [0.1, 0.6], rtol=1e-12)  # 0.45 + 0.75 * 0.2
+    g._update(1)  # before it: aimed 0.45 K warmer, the whole error
+    np.testing.assert_allclose(seen[1], [0.1, 0.2], rtol=1e-12)
