@@ -201,7 +201,7 @@ def model_plan(
     error: Array,
     ran: tuple[Array, float],
     start: float,
-    boost_end: object,
+    boost_end: Callable[[float], float],
     bounds: tuple[Array, Array],
     period: float,
     slot: float,
@@ -247,7 +247,7 @@ def model_plan(
     def plan_of(q: Array) -> Array:
         duty = float(np.clip(q[0], lower[1], upper[1]))
         heat_end = float(np.clip(q[1], lower[2], upper[2]))
-        boost = float(np.clip(rule(duty), lower[0], heat_end))  # type: ignore[operator]
+        boost = float(np.clip(rule(duty), lower[0], heat_end))
         return np.array([boost, duty, heat_end])
 
     def residual(q: Array) -> Array:
