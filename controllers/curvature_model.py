@@ -18,7 +18,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-from .curvature_plan import Array, plan_duty
+from .curvature_plan import Array, plan_duties
 
 __all__ = [
     "SlowMode",
@@ -161,20 +161,16 @@ def levels_at(
         The rise at each phase [K] (each slot's duty spread over the slot).
     """
     tau, gain = mode
-    out = np.full(len(times), np.nan)
-    x = x0
-    a = math.exp(-slot / tau)
-    for k in range(round(period / slot)):
-        target = gain * plan_duty(k * slot, slot, plan)
-        t0 = k * slot
-        for j, at in enumerate(times):
-            if t0 - 1e-12 <= at < t0 + slot:
-                out[j] = target + (x - target) * math.exp(-(at - t0) / tau)
-        x = target + (x - target) * a
-    late = np.asarray(times) >= period - 1e-12
-    out[late] = x
-    out[np.asarray(times) < 0] = x0
-    return out
+    n = round(period / slot)
+    duties = plan_duties(np.linspace(0.0, (n - 1) * slot, n), slot, plan)
+    starts = slow_mode_run(mode, duties, slot, x0)  # at every slot start and the period's end
+    at = np.asarray(times, dtype=float)
+    k = np.clip(np.floor((at + 1e-12) / slot).astype(int), 0, n - 1)
+    target = gain * duties[k]
+    out = target + (starts[k] - target) * np.exp(-(at - k * slot) / tau)
+    out[at >= period - 1e-12] = starts[n]
+    out[at < 0] = x0
+    return np.asarray(out, dtype=float)
 
 
 def boost_response(mode: SlowMode, plan: Array, period: float, slot: float) -> float:

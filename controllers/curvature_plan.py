@@ -25,6 +25,7 @@ __all__ = [
     "cycle_errors",
     "equivalent_temperature",
     "extrapolated_turn",
+    "plan_duties",
     "plan_duty",
     "plan_step",
     "window_error",
@@ -53,12 +54,33 @@ def plan_duty(phase: float, slot: float, plan: Array) -> float:
         The slot's energy over full power × slot: full power on [0, boost_end), the hold duty
         on [boost_end, heat_end), nothing after [-].
     """
+    return float(plan_duties(np.array([phase]), slot, plan)[0])
+
+
+def plan_duties(phases: Array, slot: float, plan: Array) -> Array:
+    """:func:`plan_duty` of the slots starting at ``phases`` [s], at once.
+
+    Parameters
+    ----------
+    phases : ndarray
+        Slot starts from the cycle start [s].
+    slot : float
+        Slot length [s].
+    plan : ndarray (3,)
+        ``boost_end`` [s], ``hold_duty`` [-], ``heat_end`` [s].
+
+    Returns
+    -------
+    ndarray
+        Each slot's energy over full power × slot [-].
+    """
     hold_duty, heat_end = float(plan[1]), float(plan[2])
     boost_end = min(float(plan[0]), heat_end)
-    lo, hi = phase, phase + slot
-    boost = max(0.0, min(hi, boost_end) - lo)
-    hold = max(0.0, min(hi, heat_end) - max(lo, boost_end))
-    return float(min(1.0, max(0.0, (boost + hold_duty * hold) / slot)))
+    lo = np.asarray(phases, dtype=float)
+    hi = lo + slot
+    boost = np.maximum(0.0, np.minimum(hi, boost_end) - lo)
+    hold = np.maximum(0.0, np.minimum(hi, heat_end) - np.maximum(lo, boost_end))
+    return np.asarray(np.minimum(1.0, np.maximum(0.0, (boost + hold_duty * hold) / slot)))
 
 
 def equivalent_temperature(radius_mm: float, kappa: Array, temperature: Array) -> float:
