@@ -173,6 +173,8 @@ def test_without_frames_the_plan_stays_after_the_start(scene, gait) -> None:
 # (peaks 85-86 degC; the old loop's cold edge has not converged in the first evaluated cycles).
 # Since the PI gait's cold hold, the old loop around it gives 4.202-27.40 mm (holds),
 # 4.164-28.11 mm and 4.189-27.99 mm (both fail) on these strips; the last column is unchanged.
+# With the slow-mode steps (controllers/curvature_model.py) the gait gives 4.284-27.18,
+# 4.326-27.25 and 4.296-27.38 mm (peaks 84-86 degC).
 STRIPS = [
     ({"layers.1.shrink_shift": 2.0}, {"bias": -1.0, "noise": 0.5}, False),
     (
