@@ -94,6 +94,9 @@ class CurvatureGait:
     history : list of dict
         Per evaluated cycle: ``t`` [s], ``cycle``, the errors ``boost``, ``hold``, ``turn`` [-]
         (NaN: not measured) and the plan after the update.
+    mode : (float, float) or None
+        The strip's slow mode as fitted to its readings (time constant [s], rise per unit duty
+        [K]; :func:`~controllers.curvature_model.fit_slow_mode`), None before the first fit.
     """
 
     design: CurvatureGaitDesign
@@ -116,7 +119,6 @@ class CurvatureGait:
     scripted: dict[int, Array] = field(default_factory=dict, repr=False)
     _first_readings: list[tuple[float, float]] = field(default_factory=list, repr=False)
     _duties: list[tuple[float, float]] = field(default_factory=list, repr=False)
-    #: the strip's slow mode (τ [s], G [K]) as fitted (None before the first fit)
     mode: SlowMode | None = None
     _fitted: int = -1
 
@@ -171,9 +173,9 @@ class CurvatureGait:
         t : float
             Slot start [s]; a new cycle starts every ``period_s`` from the first call.
         measurement : float or None
-            The heater reading [°C] (None: lost).  It steers only the first cycle (and the
-            hold duty of the first two updates) and guards: above ``design.guard_C`` the
-            heater is off for the slot.
+            The heater reading [°C] (None: lost).  It steers only the first cycle, is fitted
+            with the duties by the strip's slow mode over the first ``design.fit_cycles``
+            cycles, and guards: above ``design.guard_C`` the heater is off for the slot.
 
         Returns
         -------
