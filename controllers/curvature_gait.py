@@ -10,19 +10,25 @@ shape the cycle with the thermometer: each cycle runs a fixed-period *plan*
 * *hold* error: the last 2 s of the heating (the small-radius edge) against the nominal orbit;
 * *turn* error: the three frames around the next onset (the large-radius edge, where the radius
   changes by about 20 % per kelvin);
-* both as equivalent temperatures [K]; the plan moves by −J⁻¹ · error (:func:`plan_step`), J the
-  response of one cycle's errors to its plan measured on the nominal model, its duty column
-  scaled by the heating gain the thermometer saw (the rise of its readings above the first one,
-  so its bias cancels) and its heating-end column by the cooling rate the camera saw; what a
-  turn error carries into the next cycle (the strip starts it warmer) is taken off;
+* both as equivalent temperatures [K]; the plan moves to the one whose cycle lands them on zero
+  on the strip's *slow mode* (:mod:`controllers.curvature_model`: one first-order lag fitted to
+  the thermometer's readings of the first three cycles, so the strip's own heating gain,
+  cooling time and the level each cycle starts from are in the step); without a fit, by
+  −J⁻¹ · error (:func:`plan_step`), J the response of one cycle's errors to its plan measured
+  on the nominal model, its duty column scaled by the heating gain the thermometer saw and its
+  heating-end column by the cooling rate the camera saw, less what a turn error carries into
+  the next cycle;
 * the boost ends where the slow mode has covered a fixed share of its way to the hold's value
   (:meth:`CurvatureGaitDesign.boost_end`), shortened (never lengthened) by an offset learned
   from the boost's level against the hold's, so a strip that heats faster does not overshoot;
 * gain schedule max(``gain``, 1/n) over the updates n since the last error beyond
-  ``restart`` (deadbeat while the error is large, then a running mean of the camera noise).
+  ``restart`` (deadbeat while the error is large, then a running mean of the camera noise);
+  the first three updates are deadbeat, the first two aim the turn ``early_turn_K`` warmer (a
+  warm first evaluated onset is covered by the next one, a cold one is not), and the third
+  takes the warm aim back whole but the rest of its turn error at ``settle_turn_gain``.
 
 The first cycle starts from the heater-off strip with a longer boost; its hold duty for the
-second cycle comes from the thermometer's rise (against the room it read at t = 0), its heating
+second cycle comes from the slow mode (or the thermometer's rise against the room), its heating
 end from the turn (carried on by the nominal cooling where the strip cooled past the shrink
 onset).  The thermometer's noise and bias never reach the cycle itself; the camera regulates
 what it sees: ambient, convection, heater capability, shrink-curve shift.  Everything is
@@ -41,6 +47,15 @@ import numpy as np
 from plant import Plant
 
 from .closed_loop import simulate_closed_loop
+from .curvature_design import _boost_rule, _static_map
+from .curvature_model import (
+    SlowMode,
+    boost_response,
+    fit_slow_mode,
+    mode_response,
+    model_plan,
+    slow_mode_run,
+)
 from .curvature_plan import (
     Array,
     CurvatureGaitDesign,
@@ -79,6 +94,9 @@ class CurvatureGait:
     history : list of dict
         Per evaluated cycle: ``t`` [s], ``cycle``, the errors ``boost``, ``hold``, ``turn`` [-]
         (NaN: not measured) and the plan after the update.
+    mode : (float, float) or None
+        The strip's slow mode as fitted to its readings (time constant [s], rise per unit duty
+        [K]; :func:`~controllers.curvature_model.fit_slow_mode`), None before the first fit.
     """
 
     design: CurvatureGaitDesign
@@ -100,6 +118,9 @@ class CurvatureGait:
     #: with ``learning`` off, cycle k runs ``scripted[k]`` where given (the design's probes)
     scripted: dict[int, Array] = field(default_factory=dict, repr=False)
     _first_readings: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    _duties: list[tuple[float, float]] = field(default_factory=list, repr=False)
+    mode: SlowMode | None = None
+    _fitted: int = -1
 
     def __post_init__(self) -> None:
         self.sample_time = self.design.slot
@@ -127,14 +148,40 @@ class CurvatureGait:
         self._last_turn = 0.0
         self._big_before = False
         self._first_readings = []
+        self._duties = []
+        self.mode = None
+        self._fitted = -1
 
     def observe_curvature(self, t: float, radius_mm: float | None) -> None:
-        """Keep a frame: taken at ``t`` [s], radius [mm] (inf: flat; None: lost)."""
+        """Keep one camera frame for the update of the cycle it belongs to.
+
+        Parameters
+        ----------
+        t : float
+            Time the frame was taken [s] (the harness hands it over once it is delivered).
+        radius_mm : float or None
+            The frame's radius [mm]: inf for a flat strip; None or NaN for a lost frame.
+        """
         r = None if radius_mm is None or math.isnan(radius_mm) else float(radius_mm)
         self._frames.append((float(t), r))
 
     def step(self, t: float, measurement: float | None) -> float:
-        """Duty [-] for the slot starting at ``t`` [s]; ``measurement`` [°C] only guards."""
+        """The duty of the slot starting at ``t``: the current cycle's plan, after any update.
+
+        Parameters
+        ----------
+        t : float
+            Slot start [s]; a new cycle starts every ``period_s`` from the first call.
+        measurement : float or None
+            The heater reading [°C] (None: lost).  It steers only the first cycle, is fitted
+            with the duties by the strip's slow mode over the first ``design.fit_cycles``
+            cycles, and guards: above ``design.guard_C`` the heater is off for the slot.
+
+        Returns
+        -------
+        float
+            Duty [-] in [0, 1]: :func:`~controllers.curvature_plan.plan_duty` of the plan.
+        """
         d = self.design
         if not self.cycle_starts or t >= self.cycle_starts[-1] + d.period - 1e-9:
             self.cycle_starts.append(float(t))
@@ -145,7 +192,7 @@ class CurvatureGait:
             if not self.learning and k in self.scripted:
                 plan = self.scripted[k].copy()
             self._plans.append(plan)
-        if len(self.cycle_starts) <= 2 and measurement is not None:
+        if len(self.cycle_starts) <= max(2, d.fit_cycles) and measurement is not None:
             self._first_readings.append((float(t), float(measurement)))
         if self.learning:
             self._learn(t)
@@ -156,6 +203,7 @@ class CurvatureGait:
         duty = plan_duty(t - self.cycle_starts[-1], d.slot, plan)
         if measurement is not None and measurement > d.guard_C:
             duty = 0.0
+        self._duties.append((float(t), duty))
         return duty
 
     def _steer_first(self, t: float) -> None:
@@ -178,8 +226,8 @@ class CurvatureGait:
             return
         recent = [v for tr, v in self._first_readings if t - 2.0 - 1e-9 <= tr < t]
         nominal = np.interp(np.arange(t - 2.0, t - 1e-9, d.slot), d.first_curve_t, d.first_curve)
-        room = self._first_readings[0][1]
-        if len(recent) < 2:
+        room = self._room()
+        if room is None or len(recent) < 2:
             return
         rise = float(np.mean(recent)) - room
         nominal_rise = float(np.mean(nominal)) - float(d.first_curve[0])
@@ -233,6 +281,24 @@ class CurvatureGait:
             jacobian[2, [0, 2]] *= float(np.clip(rate / d.cooling_rate, 0.5, 2.5))
         return jacobian
 
+    def _room(self) -> float | None:
+        """The heater-off strip's reading [°C] (the room plus the bias) from the first cycle.
+
+        The reading at the first slot, taken before any heat reached the heater; if that one
+        was lost, the first reading that came, less the nominal first cycle's rise by then
+        (the rise's scale on this strip is not known yet, so the earliest reading is the
+        least wrong).  None without any reading in the first cycle.
+        """
+        if not self._first_readings or not self.cycle_starts:
+            return None
+        t, value = self._first_readings[0]
+        phase = t - self.cycle_starts[0]
+        if phase < 1e-9 or self.design.first_curve.size == 0:
+            return value
+        d = self.design
+        rise = float(np.interp(phase, d.first_curve_t, d.first_curve)) - float(d.first_curve[0])
+        return value - rise
+
     def _first_gain(self) -> float | None:
         """The first cycle's heating rise over the nominal strip's, from the thermometer.
 
@@ -248,7 +314,10 @@ class CurvatureGait:
         hold = [v for t, v in self._first_readings if heat_end - 2.0 - 1e-9 <= t < heat_end]
         if not hold:
             return None
-        rise = float(np.mean(hold)) - self._first_readings[0][1]
+        room = self._room()
+        if room is None:
+            return None
+        rise = float(np.mean(hold)) - room
         return float(np.clip(rise / d.first_rise, 0.5, 2.0))
 
     def _second_gain(self) -> float | None:
@@ -264,9 +333,10 @@ class CurvatureGait:
         start, plan = self.cycle_starts[1], self._plans[1]
         end = start + float(plan[2])
         hold = [v for t, v in self._first_readings if end - 2.0 - 1e-9 <= t < end]
-        if not hold or plan[1] <= 0 or not d.hold_reading > d.ambient:
+        room = self._room()
+        if not hold or room is None or plan[1] <= 0 or not d.hold_reading > d.ambient:
             return None
-        per_duty = (float(np.mean(hold)) - self._first_readings[0][1]) / float(plan[1])
+        per_duty = (float(np.mean(hold)) - room) / float(plan[1])
         nominal = (d.hold_reading - d.ambient) / float(d.plan[1])
         return float(np.clip(per_duty / nominal, 0.5, 2.0))
 
@@ -274,15 +344,16 @@ class CurvatureGait:
         """The plan cycle ``i``'s errors ask for (before the gain schedule)."""
         d = self.design
         base = self._plans[i]
-        if i == 0 and (ratio := self._first_gain()) is not None:
+        room = self._room()
+        if i == 0 and (ratio := self._first_gain()) is not None and room is not None:
             # the first cycle started cold: its hold duty from the thermometer's gain, its
             # heating end from the turn with the duty's effect on it
             self.gain_ratio = ratio
             jacobian = self._jacobian(i)
             asked = base.copy()
             # the hold's rise above this room (the first reading) over the nominal one
-            room = (d.hold_reading - self._first_readings[0][1]) / (d.hold_reading - d.ambient)
-            asked[1] = float(np.clip(d.plan[1] * room / ratio, d.lower[1], d.upper[1]))
+            share = (d.hold_reading - room) / (d.hold_reading - d.ambient)
+            asked[1] = float(np.clip(d.plan[1] * share / ratio, d.lower[1], d.upper[1]))
             if math.isfinite(error[2]):
                 turn = error[2] + jacobian[2, 1] * (asked[1] - base[1])
                 step = float(np.clip(-turn / jacobian[2, 2], -d.max_step[2], d.max_step[2]))
@@ -292,6 +363,51 @@ class CurvatureGait:
             self.gain_ratio = ratio
         delta = plan_step(self._jacobian(i), error, base, d.lower, d.upper, d.max_step)
         return base + delta
+
+    def _slow_mode(self, i: int) -> SlowMode | None:
+        """The strip's slow mode, fitted to the readings up to cycle ``i``'s end (kept after).
+
+        Fitted at the updates of the first ``design.fit_cycles`` cycles (the readings of those
+        cycles are kept), then kept.
+        """
+        d = self.design
+        if i < d.fit_cycles and i != self._fitted:
+            self._fitted = i
+            room = self._room()
+            if room is not None:
+                end = self.cycle_starts[i + 1] + 1e-9
+                pts = [(t, v - room) for t, v in self._first_readings if t <= end]
+                duties = np.array([u for t, u in self._duties if t < end - 1e-6])
+                fitted = fit_slow_mode(
+                    [t for t, _ in pts], [v for _, v in pts], duties, d.slot, d.slow_mode
+                )
+                if fitted is not None:
+                    self.mode = fitted
+        return self.mode
+
+    def _model_asked(self, i: int, error: Array) -> Array | None:
+        """The plan that lands cycle ``i``'s (hold, turn) ``error`` [K] on zero on the model.
+
+        The next cycle's errors are this cycle's plus what the strip's slow mode
+        (:meth:`_slow_mode`) changes between the two cycles: the plan and the start level
+        (run on the duties applied since the start); None without a fitted mode or when the
+        model finds no such plan (:func:`~controllers.curvature_model.model_plan`).
+        """
+        d = self.design
+        mode = self._slow_mode(i)
+        if mode is None or i + 1 >= len(self.cycle_starts):
+            return None
+        duties = np.array([u for _, u in self._duties])
+        rise = slow_mode_run(mode, duties, d.slot)
+        index = [round((self.cycle_starts[k] - self.cycle_starts[0]) / d.slot) for k in (i, i + 1)]
+        if index[1] >= len(rise):
+            return None
+        offset = self.boost_offset
+        return model_plan(
+            mode, error, (self._plans[i], float(rise[index[0]])), float(rise[index[1]]),
+            lambda duty: d.boost_end(duty) + offset, (d.lower, d.upper), d.period, d.slot,
+            d.model_scale,
+        )  # fmt: skip
 
     def _boost_step(self, i: int, error: Array) -> float:
         """Move the boost offset from cycle ``i``'s boost error [K]; the change [s].
@@ -308,7 +424,12 @@ class CurvatureGait:
             return 0.0
         self._boost_updates += 1
         g = max(d.gain, 1.0 / self._boost_updates)
-        step = g * float(np.clip(-e / d.jacobian[0, 0], -d.max_step[0], d.max_step[0]))
+        slope = d.jacobian[0, 0]
+        if d.model_step and self.mode is not None and math.isfinite(d.model_boost):
+            # the boost's effect on its window scales with the strip's slow mode
+            response = boost_response(self.mode, self._plans[i], d.period, d.slot)
+            slope *= float(np.clip(response / d.model_boost, 0.3, 3.0))
+        step = g * float(np.clip(-e / slope, -d.max_step[0], d.max_step[0]))
         # only ever shorter than the rule's: a boost that falls short costs the hold a little
         # time, one that overshoots puts the small-radius edge at its end
         new = min(0.0, self.boost_offset + step)
@@ -329,6 +450,10 @@ class CurvatureGait:
         self._updates = 1 if np.any(big) or i == 0 or after_big else self._updates + 1
         self._big_before = bool(np.any(big))
         g = max(d.gain, 1.0 / self._updates)
+        if i < d.settle_cycles:
+            # the start-up's corrections take the whole step (the turn was aimed warm on
+            # purpose, and the plan is still far from the orbit)
+            self._updates, g = 1, 1.0
         # the next cycle starts where this one turned: its share of this turn error is on top
         # of what the plan gives, and the share of the previous turn's is not the plan's doing
         # (the carry is linear near the orbit: a far turn, e.g. a first cycle that cooled flat,
@@ -344,6 +469,17 @@ class CurvatureGait:
             target[2] -= d.early_turn_K
         self._last_turn = turn
         asked = self._asked(i, target)
+        if d.model_step and i < d.model_cycles:
+            aimed = error[1:].copy()
+            if i == d.early_cycles and math.isfinite(aimed[1]):
+                # the first update after the warm aims: their share of the error is sure, the
+                # rest is partly camera noise
+                aimed[1] = d.early_turn_K + d.settle_turn_gain * (aimed[1] - d.early_turn_K)
+            if i < d.early_cycles:
+                aimed[1] -= d.early_turn_K
+            modelled = self._model_asked(i, aimed)
+            if modelled is not None:
+                asked = modelled
         # a running mean of the plans each cycle asks for (deadbeat while the error is large)
         new = np.clip(self.plan + g * (asked - self.plan), d.lower, d.upper)
         new[0] = float(np.clip(d.boost_end(float(new[1])) + self.boost_offset, d.lower[0], new[2]))
@@ -530,50 +666,38 @@ def design_curvature_gait(
     design = dataclasses.replace(design, ambient=float(plant.scene.environment.ambient))
     jacobian, carry = _jacobian(plant, design, resolved, cycles)
     design = dataclasses.replace(design, jacobian=jacobian, carry=carry)
+    design = _model_calibration(plant, design, resolved)
     return CurvatureGait(design)
 
 
-def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:
-    """The nominal steady states' (curvature [1/m], heater temperature [°C]), curvature rising.
-
-    Powers from 0 to twice the one that holds the design's temperature limit (or 150 °C); the
-    part below the shrink onset (no curvature change) is dropped, so the map is invertible.
-    """
-    model = ModalModel(plant)
-    unit = float(model.outputs(model.steady_state(1.0), 1.0).T_heater[0]) - model.ambient
-    powers = np.linspace(0.0, 2.0 * (150.0 - model.ambient) / unit, points)
-    states = np.array([model.steady_state(p) for p in powers])
-    out = model.outputs(states, powers)
-    kappa, temps = np.asarray(out.curvature), np.asarray(out.T_heater)
-    # from the last state still at the flat strip's curvature on, strictly rising
-    # (and up to the most curved one: beyond the shrink curve's end the map would fold back)
-    start = int(np.flatnonzero(kappa <= kappa[0] + 1e-9)[-1])
-    stop = int(np.argmax(kappa)) + 1
-    kappa, temps = kappa[start:stop], temps[start:stop]
-    rising = np.concatenate([[True], np.diff(kappa) > 0])
-    return kappa[rising], temps[rising]
-
-
-def _boost_rule(
-    plant: Plant, design: CurvatureGaitDesign, tau_factor: float = 3.0
+def _model_calibration(
+    plant: Plant, design: CurvatureGaitDesign, spec: GaitSpec
 ) -> CurvatureGaitDesign:
-    """Fit :meth:`CurvatureGaitDesign.boost_end` to the nominal plan's boost.
+    """The design with the nominal strip's slow mode and the camera's kelvin per mode kelvin.
 
-    The start ratio is the nominal orbit's equivalent temperature rise above ambient at the
-    onset over that at the heating end; the fraction makes the rule return the nominal boost
-    end at the nominal hold duty.
+    The mode is fitted (:func:`~controllers.curvature_model.fit_slow_mode`) to the first
+    cycle's readings of the nominal plan on the nominal strip, as the gait fits a strip's;
+    ``model_scale`` is the design's Jacobian over the mode's at the nominal orbit: hold error per
+    hold duty, turn error per heating end.
     """
     model = ModalModel(plant)
-    # a longer time constant than the slow mode's shortens the boosts of the strips that need
-    # a high hold duty (more convection, a colder room): they overshot with the mode's own
-    tau = tau_factor / float(model.rates[0])
-    ambient = model.ambient
-    onset = float(np.interp(0.0, design.phase, design.temperature))
-    hot = float(np.interp(design.plan[2], design.phase, design.temperature))
-    r0 = (onset - ambient) / (hot - ambient)
-    room = 1.0 / float(design.plan[1]) - r0
-    fraction = room * (1.0 - math.exp(-float(design.plan[0]) / tau)) / (1.0 - r0)
-    return dataclasses.replace(design, slow_tau=tau, start_ratio=r0, boost_fraction=fraction)
+    power = spec.power_max
+    rise = float(model.outputs(model.steady_state(power), power).T_heater[0]) - model.ambient
+    guess = (1.0 / float(model.rates[0]), rise)
+    fixed = CurvatureGait(design, learning=False)
+    run = simulate_closed_loop(plant.scene, fixed, duration=design.period + design.slot, spec=spec)
+    t, reading = run.t_measured, run.measured
+    keep = t <= design.period + 1e-9
+    duties = np.array([u for _, u in fixed._duties])
+    mode = fit_slow_mode(t[keep], reading[keep] - reading[0], duties, design.slot, guess)
+    if mode is None:
+        return design
+    jac, _ = mode_response(mode, design.plan, design.period, design.slot, design.boost_end)
+    scale = np.array([design.jacobian[1, 1] / jac[0, 1], design.jacobian[2, 2] / jac[1, 2]])
+    return dataclasses.replace(
+        design, slow_mode=mode, model_scale=scale,
+        model_boost=boost_response(mode, design.plan, design.period, design.slot),
+    )  # fmt: skip
 
 
 def _jacobian(

@@ -25,6 +25,7 @@ __all__ = [
     "cycle_errors",
     "equivalent_temperature",
     "extrapolated_turn",
+    "plan_duties",
     "plan_duty",
     "plan_step",
     "window_error",
@@ -53,12 +54,33 @@ def plan_duty(phase: float, slot: float, plan: Array) -> float:
         The slot's energy over full power × slot: full power on [0, boost_end), the hold duty
         on [boost_end, heat_end), nothing after [-].
     """
+    return float(plan_duties(np.array([phase]), slot, plan)[0])
+
+
+def plan_duties(phases: Array, slot: float, plan: Array) -> Array:
+    """:func:`plan_duty` of the slots starting at ``phases`` [s], at once.
+
+    Parameters
+    ----------
+    phases : ndarray
+        Slot starts from the cycle start [s].
+    slot : float
+        Slot length [s].
+    plan : ndarray (3,)
+        ``boost_end`` [s], ``hold_duty`` [-], ``heat_end`` [s].
+
+    Returns
+    -------
+    ndarray
+        Each slot's energy over full power × slot [-].
+    """
     hold_duty, heat_end = float(plan[1]), float(plan[2])
     boost_end = min(float(plan[0]), heat_end)
-    lo, hi = phase, phase + slot
-    boost = max(0.0, min(hi, boost_end) - lo)
-    hold = max(0.0, min(hi, heat_end) - max(lo, boost_end))
-    return float(min(1.0, max(0.0, (boost + hold_duty * hold) / slot)))
+    lo = np.asarray(phases, dtype=float)
+    hi = lo + slot
+    boost = np.maximum(0.0, np.minimum(hi, boost_end) - lo)
+    hold = np.maximum(0.0, np.minimum(hi, heat_end) - np.maximum(lo, boost_end))
+    return np.asarray(np.minimum(1.0, np.maximum(0.0, (boost + hold_duty * hold) / slot)))
 
 
 def equivalent_temperature(radius_mm: float, kappa: Array, temperature: Array) -> float:
@@ -333,6 +355,29 @@ class CurvatureGaitDesign:
         whole step too (default 0: off; measured, not better on every set).
     turn_duty_scale : float
         Extra factor on the hold duty's entry of the turn row of the Jacobian [-] (default 1).
+    early_cycles, early_turn_K : int, float
+        Updates of cycles before ``early_cycles`` aim the turn ``early_turn_K`` warmer [K]
+        (default 2 and 0.45 K: the first evaluated cycle's large-radius extreme is the larger
+        of its two onsets, so a warm first onset is covered by the next one).
+    settle_cycles, settle_turn_gain : int, float
+        Updates of cycles before ``settle_cycles`` take the whole step (default 3); the update
+        of cycle ``early_cycles`` takes the warm aim back whole and the rest of its turn error
+        at ``settle_turn_gain`` (default 0.75: that rest is partly one cycle's camera noise).
+    model_step : bool
+        Solve the updates on the strip's fitted slow mode
+        (:func:`~controllers.curvature_model.model_plan`; default True).
+    fit_cycles, model_cycles : int
+        The slow mode is fitted at the updates of the first ``fit_cycles`` cycles (default 3);
+        updates of cycles from ``model_cycles`` on take the Jacobian step instead (default:
+        none).
+    slow_mode : (float, float)
+        The nominal strip's fitted slow mode: time constant [s] and rise per unit duty [K].
+    model_scale : ndarray (2,)
+        The camera's hold and turn error per kelvin of the slow mode [-] (the Jacobian's hold
+        duty and heating-end entries over the mode's).
+    model_boost : float
+        The nominal mode's :func:`~controllers.curvature_model.boost_response` [K/s]; the
+        boost offset's step is scaled by the strip's over it.
     """
 
     period: float
@@ -355,11 +400,11 @@ class CurvatureGaitDesign:
     wait: float = 0.45
     guard_C: float = math.inf
     boost_deadband: float = 0.3
-    early_cycles: int = 3
+    early_cycles: int = 2
     deadbeat_cycles: int = 0
     turn_duty_scale: float = 1.0
     carry_K: float = 6.0
-    early_turn_K: float = -0.05
+    early_turn_K: float = 0.45
     slow_tau: float = math.nan
     first_rise: float = math.nan
     hold_reading: float = math.nan
@@ -369,6 +414,14 @@ class CurvatureGaitDesign:
     ambient: float = math.nan
     start_ratio: float = math.nan
     boost_fraction: float = math.nan
+    model_step: bool = True
+    fit_cycles: int = 3
+    model_cycles: int = 1000
+    settle_cycles: int = 3
+    settle_turn_gain: float = 0.75
+    slow_mode: tuple[float, float] = (math.nan, math.nan)
+    model_scale: Array = field(default_factory=lambda: np.ones(2))
+    model_boost: float = math.nan
 
     def boost_end(self, hold_duty: float) -> float:
         """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.
