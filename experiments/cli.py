@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import sys
 import threading
@@ -60,6 +61,49 @@ import numpy as np
 from plant import finite_or_none, jsonable
 
 from .timing import progress
+
+
+@contextmanager
+def native_output_to_stderr() -> Iterator[None]:
+    """Send what native libraries print to file descriptor 1 to standard error meanwhile.
+
+    Compiled solvers (qpOASES inside CasADi) can print errors straight to descriptor 1, which
+    would corrupt the one JSON object ``--json`` promises on standard output. Python's
+    ``sys.stdout`` keeps writing to the real standard output; descriptor 1 points at standard
+    error until the block ends. Does nothing when ``sys.stdout`` is not the process's own
+    (captured by a test runner or redirected in Python).
+    """
+    if sys.stdout is not sys.__stdout__ or sys.__stdout__ is None:
+        yield
+        return
+    try:
+        out_fd = sys.stdout.fileno()
+    except (OSError, ValueError):  # no descriptor behind it (e.g. an embedding host)
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(out_fd)
+    real = open(saved, "w", encoding=sys.stdout.encoding, errors="strict", closefd=True)
+    os.dup2(sys.stderr.fileno(), out_fd)
+    old = sys.stdout
+    sys.stdout = real
+    try:
+        yield
+    finally:
+        _flush_c_stdio()  # printf output still buffered in C goes to standard error too
+        real.flush()
+        sys.stdout = old
+        os.dup2(saved, out_fd)
+        real.close()
+
+
+def _flush_c_stdio() -> None:
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library handle on this platform
+        pass
 
 
 def plain_help(text: str) -> str:
@@ -691,6 +735,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             return int(validity_main(argv[1:], prog="lcegait validity"))
         args = parser.parse_args(argv)
+        if getattr(args, "json", False):
+            with native_output_to_stderr():
+                return int(args.func(args))
         return int(args.func(args))
     except (ValueError, FileNotFoundError, IsADirectoryError, ModuleNotFoundError) as exc:
         # a missing extra (ModuleNotFoundError) names the pip install that provides it

@@ -162,3 +162,33 @@ def test_design_sensor_reaches_the_camera(capsys) -> None:
     quiet = run_case(scene, loop, {}, {"curvature.noise": 0.0}, cycles=2)
     noisy = run_case(scene, loop, {}, {"curvature.noise": 0.2}, cycles=2)
     assert not np.allclose(quiet.frames[:, 2], noisy.frames[:, 2], equal_nan=True)
+
+
+NATIVE_NOISE = """
+import ctypes, os, sys
+import experiments.cli as cli
+
+def noisy(args):
+    # what a compiled solver does: write to descriptor 1 directly, and through C's printf
+    os.write(1, b"solver says hello\\n")
+    ctypes.CDLL(None).printf(b"printf from C\\n")
+    print('{"ok": true}')
+    return 0
+
+cli._cmd_simulate = noisy  # build_parser binds the subcommand's function when main() runs
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="C library handle by name: POSIX")
+def test_json_output_is_not_corrupted_by_native_prints() -> None:
+    """Native prints during a ``--json`` command go to standard error, the JSON alone to stdout."""
+    proc = subprocess.run(
+        [sys.executable, "-c", NATIVE_NOISE, "simulate", "gait-default", "--json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout) == {"ok": True}
+    assert "solver says hello" in proc.stderr and "printf from C" in proc.stderr
