@@ -54,7 +54,7 @@ import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -73,26 +73,26 @@ def native_output_to_stderr() -> Iterator[None]:
     error until the block ends. Does nothing when ``sys.stdout`` is not the process's own
     (captured by a test runner or redirected in Python).
     """
-    if sys.stdout is not sys.__stdout__ or sys.__stdout__ is None:
+    stream: TextIO = sys.stdout
+    if stream is not sys.__stdout__:
         yield
         return
     try:
-        out_fd = sys.stdout.fileno()
+        out_fd = stream.fileno()
     except (OSError, ValueError):  # no descriptor behind it (e.g. an embedding host)
         yield
         return
-    sys.stdout.flush()
+    stream.flush()
     saved = os.dup(out_fd)
-    real = open(saved, "w", encoding=sys.stdout.encoding, errors="strict", closefd=True)
+    real = open(saved, "w", encoding=stream.encoding, errors="strict", closefd=True)
     os.dup2(sys.stderr.fileno(), out_fd)
-    old = sys.stdout
     sys.stdout = real
     try:
         yield
     finally:
         _flush_c_stdio()  # printf output still buffered in C goes to standard error too
         real.flush()
-        sys.stdout = old
+        sys.stdout = stream
         os.dup2(saved, out_fd)
         real.close()
 
