@@ -242,7 +242,9 @@ class _ExactStepper:
     The same arithmetic as :meth:`ModalModel.temperatures` (bit for bit) without its per-call
     broadcasting; the state advances by :meth:`ModalModel.advance`, which keeps the decay and
     equilibrium of each (duration, power): a run repeats a few slot lengths and power levels
-    thousands of times.
+    thousands of times.  In the slot loop only the heater plane is evaluated (the sensor reads
+    it); the trace's outputs come from the recorded states after the run
+    (:meth:`output_rows`).
     """
 
     def __init__(self, model: ModalModel) -> None:
@@ -271,21 +273,34 @@ class _ExactStepper:
         heater, profile, nodes = self._rows
         return float(temps[heater]), float(temps[profile].max()), temps[nodes]
 
+    def heater_temperature(self) -> float:
+        """The heater plane's temperature [°C] now (``outputs()[0]``, bit for bit)."""
+        return self.model.heater_at(self.x, self.last_power)
+
     def advance(self, duration: float, power: float) -> None:
         # exact; ModalModel keeps each duration's decay and each power's equilibrium
         self.x = self.model.advance(self.x, duration, power)
         self.last_power = power
 
+    def output_rows(
+        self, states: list[NDArray[np.float64]], powers_before: list[float]
+    ) -> NDArray[np.float64]:
+        """Temperatures [°C] at every output row for recorded states, as :meth:`outputs` does."""
+        return self.model.temperatures_each(states, powers_before)
+
 
 @dataclass
 class _Trace:
-    """What a run records (true outputs at slot starts and switches; readings, duties per slot)."""
+    """What a run records: the true state at slot starts and switches; readings, duties per slot.
+
+    The outputs (true heater-plane and maximum temperatures, curvature nodes) are computed from
+    the states after the run (:meth:`outputs`).
+    """
 
     n_slots: int
     times: list[float] = field(default_factory=list)
-    T_heater: list[float] = field(default_factory=list)
-    T_max: list[float] = field(default_factory=list)
-    nodes: list[NDArray[np.float64]] = field(default_factory=list)
+    states: list[NDArray[np.float64]] = field(default_factory=list)
+    powers_before: list[float] = field(default_factory=list)  # the feedthrough's left limit
     power: list[float] = field(default_factory=list)
     t_measured: NDArray[np.float64] = field(init=False)
     measured: NDArray[np.float64] = field(init=False)
@@ -296,15 +311,21 @@ class _Trace:
         self.measured = np.empty(self.n_slots)
         self.duty = np.empty(self.n_slots)
 
-    def sample(
-        self, t: float, outputs: tuple[float, float, NDArray[np.float64]], power: float
-    ) -> None:
-        """Record the true (T_heater, T_max, nodes) at ``t`` [s] and the power [W] after it."""
+    def sample(self, t: float, stepper: _ExactStepper, power: float) -> None:
+        """Record the true state at ``t`` [s] and the power [W] after it."""
         self.times.append(t)
-        self.T_heater.append(outputs[0])
-        self.T_max.append(outputs[1])
-        self.nodes.append(outputs[2])
+        self.states.append(stepper.x)  # advancing makes a new array: the recorded one stays
+        self.powers_before.append(stepper.last_power)
         self.power.append(power)
+
+    def outputs(
+        self, stepper: _ExactStepper
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(T_heater [°C], T_max [°C], curvature nodes [°C]) at every recorded sample."""
+        temps = stepper.output_rows(self.states, self.powers_before)
+        groups = stepper.model.layout.split(temps)
+        heater, nodes = np.ascontiguousarray(groups.heater), np.ascontiguousarray(groups.nodes)
+        return heater, groups.profile.max(axis=1), nodes
 
 
 class _Frames:
@@ -362,8 +383,7 @@ def _run_slots(
     trace = _Trace(n_slots)
     for k in range(n_slots):
         t = k * slot
-        outputs = stepper.outputs()
-        reading = sensor.read(outputs[0])
+        reading = sensor.read(stepper.heater_temperature())
         trace.t_measured[k] = t
         trace.measured[k] = np.nan if reading is None else reading
         if frames is not None:
@@ -372,15 +392,13 @@ def _run_slots(
         trace.duty[k] = duty
         elapsed = 0.0
         for length, power in heater.segments(duty, slot):
-            if elapsed > 0.0:
-                outputs = stepper.outputs()
-            trace.sample(t + elapsed, outputs, power)
+            trace.sample(t + elapsed, stepper, power)
             if frames is None:
                 stepper.advance(length, power)
             else:
                 frames.advance(stepper, t + elapsed, length, power)
             elapsed += length
-    trace.sample(n_slots * slot, stepper.outputs(), stepper.last_power)
+    trace.sample(n_slots * slot, stepper, stepper.last_power)
     return trace
 
 
@@ -469,8 +487,9 @@ def simulate_closed_loop(
     frames = _frames(scene, controller, plant, curvature_sensor, sensor.seed)
     controller.reset()
     slot = float(controller.sample_time)
+    stepper = _ExactStepper(ModalModel(plant))
     trace = _run_slots(
-        _ExactStepper(ModalModel(plant)),
+        stepper,
         controller,
         spec.heater(power_max),
         sensor,
@@ -478,11 +497,12 @@ def simulate_closed_loop(
         frames,
     )
     t_arr = np.asarray(trace.times)
+    T_heater, T_max, nodes = trace.outputs(stepper)
     result = ClosedLoopResult(
         t=t_arr,
-        T_heater=np.asarray(trace.T_heater),
-        T_max=np.asarray(trace.T_max),
-        curvature=np.asarray(plant.curvature(np.asarray(trace.nodes)), dtype=float),
+        T_heater=T_heater,
+        T_max=T_max,
+        curvature=np.asarray(plant.curvature(nodes), dtype=float),
         power=np.asarray(trace.power),
         t_measured=trace.t_measured,
         measured=trace.measured,

@@ -117,6 +117,39 @@ def cold_hold_point(
     return ColdHoldPoint(t_cold, float(power), float(brentq(above, 0.0, hi_t, xtol=1e-9)))
 
 
+@dataclass(frozen=True)
+class _HoldTerms:
+    """What :func:`hold_duty` needs of a model, heater and slot, computed once for many slots."""
+
+    neg_rates: NDArray[np.float64]  # −μ [1/s]
+    decay: NDArray[np.float64]  # e^{−μ s}
+    row: NDArray[np.float64]  # heater-plane output row [K per state]
+    forced: NDArray[np.float64]  # row·b·P/μ [K]
+    forced_constant: float  # forced·(1 − e^{−μ s}) [K]: a continuous heater at full power
+    base: float  # heater plane at rest [°C]
+    power_max: float  # [W]
+    pwm: bool
+    resolution: int
+
+
+def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
+    rates = model.rates
+    row, _ = model.heater_output
+    decay = np.exp(-rates * slot)
+    forced = row * model.gain_per_watt * heater.power_max / rates
+    return _HoldTerms(
+        neg_rates=-rates,
+        decay=decay,
+        row=row,
+        forced=forced,
+        forced_constant=float(forced @ (1.0 - decay)),
+        base=_heater_base(model),
+        power_max=heater.power_max,
+        pwm=heater.pwm_period != 0.0,
+        resolution=heater.resolution,
+    )
+
+
 def hold_duty(
     model: ModalModel, heater: Heater, x: NDArray[np.float64], slot: float, target: float
 ) -> float:
@@ -141,20 +174,23 @@ def hold_duty(
         The duty in [0, 1] (0 if even the heater off ends above the target, 1 if full power
         ends below it).
     """
+    return _hold_duty(_hold_terms(model, heater, slot), heater, x, slot, target)
+
+
+def _hold_duty(
+    terms: _HoldTerms, heater: Heater, x: NDArray[np.float64], slot: float, target: float
+) -> float:
+    """:func:`hold_duty` with the model's terms for this heater and slot computed before."""
     # exact modal steps, on for d·slot then off (Heater.segments' layout), one mode at a time:
     # x_end = e^{-μ s} x + (e^{-μ (1 - d) s} - e^{-μ s}) b P / μ
-    rates = model.rates
-    row, _ = model.heater_output
-    decay = np.exp(-rates * slot)
-    free = float(row @ (decay * x)) + _heater_base(model)
-    forced = row * model.gain_per_watt * heater.power_max / rates
-    constant = heater.pwm_period == 0.0
+    decay, forced, neg_rates = terms.decay, terms.forced, terms.neg_rates
+    free = float(terms.row @ (decay * x)) + terms.base
 
     def end(d: float) -> float:
-        d = heater.quantise(d) if heater.resolution else d
-        if constant:  # the whole slot at d·P
-            return free + float(forced @ (1.0 - decay)) * d - target
-        return free + float(forced @ (np.exp(-rates * (1.0 - d) * slot) - decay)) - target
+        d = heater.quantise(d) if terms.resolution else d
+        if not terms.pwm:  # the whole slot at d·P
+            return free + terms.forced_constant * d - target
+        return free + float(forced @ (np.exp(neg_rates * (1.0 - d) * slot) - decay)) - target
 
     if end(0.0) >= 0.0:
         return 0.0
@@ -246,12 +282,31 @@ class ColdHoldRegression:
     start: float | None = None
     fits: int = 0
     coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
-    _rows: list[tuple[NDArray[np.float64], float]] = field(default_factory=list, repr=False)
+    # each reading's (regressors, output error [K]) of the cycle
+    _rows: list[tuple[tuple[float, float, float], float]] = field(default_factory=list, repr=False)
     _gram: NDArray[np.float64] = field(default_factory=lambda: np.zeros((3, 3)), repr=False)
     _moment: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3), repr=False)
+    # hold_duty's terms for the last (heater, slot) asked, and the model's constants
+    _hold: tuple[Heater, float, _HoldTerms] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
+    _heater: tuple[NDArray[np.float64], float, float] = field(init=False, repr=False, compare=False)
+    _slow: tuple[float, float] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._constants()
+
+    def _constants(self) -> None:
+        """The model's heater row, feedthrough and rest, and its slow mode's rate and gain."""
+        m = self.model
+        row, feedthrough = m.heater_output
+        self._heater = (row, feedthrough, _heater_base(m))
+        self._slow = (float(m.rates[0]), float(m.gain_per_watt[0]))
+        self._hold = None
 
     def reset(self) -> None:
         """A new run from ambient: the model at rest, nothing learnt."""
+        self._constants()
         self.state = np.zeros(self.model.n_states)
         self.last_power = self.sensitivity = 0.0
         self.start, self.fits, self._rows = None, 0, []
@@ -262,8 +317,7 @@ class ColdHoldRegression:
 
     def heater_temperature(self) -> float:
         """The model's heater-plane temperature at the current slot start [°C]."""
-        row, feedthrough = self.model.heater_output
-        base = _heater_base(self.model)
+        row, feedthrough, base = self._heater
         return float(row @ self.state) + feedthrough * self.last_power + base
 
     def level(self) -> float:
@@ -281,18 +335,18 @@ class ColdHoldRegression:
         """
         if reading is not None and math.isfinite(reading):
             error = float(reading) - self.heater_temperature()
-            self._rows.append((self._regressors(self.state, self.sensitivity), error))
+            self._rows.append(((1.0, float(self.state[0]), self.sensitivity), error))
 
     def _advanced(
         self, segments: list[tuple[float, float]]
     ) -> tuple[NDArray[np.float64], float, float]:
         """(state, sensitivity, last power [W]) after the slot's segments."""
-        m = self.model
-        rate, gain = float(m.rates[0]), float(m.gain_per_watt[0])
+        advance = self.model.advance
+        rate, gain = self._slow
         x, s = self.state, self.sensitivity
         for duration, power in segments:
             _, s = slow_sensitivity(float(x[0]), s, rate, gain, duration, power)
-            x = m.advance(x, duration, power)
+            x = advance(x, duration, power)
         return x, s, float(segments[-1][1]) if segments else self.last_power
 
     def predict(self, segments: list[tuple[float, float]]) -> None:
@@ -333,14 +387,17 @@ class ColdHoldRegression:
 
         if self.start is None:
             now = self.level()
-            row, _ = m.heater_output
-            off = float(row @ m.advance(self.state, slot, 0.0)) + _heater_base(m)
+            row, _, base = self._heater
+            off = float(row @ m.advance(self.state, slot, 0.0)) + base
             lowest = off - target(0.0) + aim  # the strip's temperature at the slot end, off
             if lowest > aim:
                 return 0.0
             self.start = t + slot * min(1.0, max(0.0, (now - aim) / max(now - lowest, 1e-9)))
-        first = hold_duty(m, heater, self.state, slot, target(0.0))
-        return hold_duty(m, heater, self.state, slot, target(first))
+        if self._hold is None or self._hold[0] is not heater or self._hold[1] != slot:
+            self._hold = (heater, slot, _hold_terms(m, heater, slot))
+        terms = self._hold[2]
+        first = _hold_duty(terms, heater, self.state, slot, target(0.0))
+        return _hold_duty(terms, heater, self.state, slot, target(first))
 
     def end_cycle(self, learn: bool) -> float | None:
         """Fold the cycle's readings into the fit; return when the cycle's hold began [s].

@@ -22,6 +22,58 @@ __all__ = ["ModalModel", "Outputs"]
 _DECAY_CACHE = 512
 
 
+def _blas_row_blocks(n_rows: int) -> int:
+    """Rows a BLAS matrix-vector product sums in blocks of four (the rest one at a time).
+
+    OpenBLAS's gemv sums a row's products in one order inside its blocks of four rows and in
+    another for the remainder, and a matrix-matrix product in a third; the one-row and
+    many-state evaluations below use the same blocks, so they give bit for bit what the product
+    of the output matrix with one state gives (:meth:`ModalModel.temperatures`).
+    """
+    return n_rows - n_rows % 4
+
+
+def _row_block(c: NDArray[np.float64], row: int) -> tuple[NDArray[np.float64], int]:
+    """The rows of ``c`` summed in one BLAS block with ``row``, and ``row``'s index among them."""
+    blocks = _blas_row_blocks(c.shape[0])
+    first = row - row % 4 if row < blocks else blocks
+    return np.ascontiguousarray(c[first : min(first + 4, c.shape[0])]), row - first
+
+
+def _output_products(
+    c: NDArray[np.float64], states: Sequence[NDArray[np.float64]]
+) -> NDArray[np.float64]:
+    """``c @ x`` for every state ``x``, shape (len(states), rows), bit for bit as one by one.
+
+    Each block row is one matrix-vector product over all states (padded to a multiple of four),
+    each remainder row a product per state (:func:`_blas_row_blocks`).
+
+    Parameters
+    ----------
+    c : ndarray, shape (rows, n)
+        Output matrix [K per state].
+    states : sequence of ndarray
+        Modal states, each shape (n,).
+
+    Returns
+    -------
+    ndarray, shape (len(states), rows)
+        The products [K].
+    """
+    n_rows, blocks = c.shape[0], _blas_row_blocks(c.shape[0])
+    n = len(states)
+    padded = np.zeros((n + (-n) % 4, c.shape[1]))
+    if n:
+        padded[:n] = states
+    out = np.empty((n, n_rows))
+    for row in range(blocks):
+        out[:, row] = (padded @ c[row])[:n]
+    if blocks < n_rows and n:
+        rest = np.ascontiguousarray(c[blocks:])
+        out[:, blocks:] = [rest @ x for x in states]
+    return out
+
+
 @dataclass(frozen=True)
 class Outputs:
     """Heater-plane temperature [°C], maximum temperature [°C] and curvature [1/m]."""
@@ -58,6 +110,11 @@ class ModalModel:
         self._decays: dict[float, NDArray[np.float64]] = {}
         # the equilibrium state by power (off, full power and the hold duties recur)
         self._equilibria: dict[float, NDArray[np.float64]] = {}
+        # the heater row's BLAS block (heater_at), its feedthrough [K/W] and rest [°C]
+        heater = self.layout.heater
+        self._heater_block, self._heater_index = _row_block(self.c, heater)
+        self._heater_d = float(self.d[heater])
+        self._heater_base = float(self.base_temperature[heater])
 
     @property
     def n_profile(self) -> int:
@@ -114,7 +171,12 @@ class ModalModel:
         ndarray
             The modal state after ``duration``.
         """
-        decay = self.decay(duration)
+        decay = self._decays.get(duration)
+        if decay is None:
+            decay = self.decay(duration)
+        if power == 0.0:
+            # the equilibrium is zero: (x − 0)·decay + 0 is x·decay (but for the sign of a zero)
+            return x * decay
         equilibrium = self._equilibria.get(power)
         if equilibrium is None:
             if len(self._equilibria) >= _DECAY_CACHE:
@@ -167,6 +229,49 @@ class ModalModel:
         xs = np.atleast_2d(x)
         p = np.broadcast_to(np.asarray(power, dtype=float), xs.shape[:1])
         return xs @ self.c.T + p[:, None] * self.d[None, :] + self.base_temperature
+
+    def heater_at(self, x: NDArray[np.float64], power: float = 0.0) -> float:
+        """Heater-plane temperature [°C] of one state: ``heater_temperature(x, power)[0]``.
+
+        Bit for bit that value, without evaluating the other output rows.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            Modal state.
+        power : float
+            Heater power just before [W] (the feedthrough's left limit).
+
+        Returns
+        -------
+        float
+            Heater-plane temperature [°C].
+        """
+        row = float((self._heater_block @ x)[self._heater_index])
+        return row + power * self._heater_d + self._heater_base
+
+    def temperatures_each(
+        self, states: Sequence[NDArray[np.float64]], powers: Sequence[float]
+    ) -> NDArray[np.float64]:
+        """:meth:`temperatures` of each state with its power, stacked, bit for bit.
+
+        A run records many states; evaluating them together after the run (the matrix products
+        in :func:`output_products`) gives what one call per state gives.
+
+        Parameters
+        ----------
+        states : sequence of ndarray
+            Modal states, each shape (n,).
+        powers : sequence of float
+            Heater power just before each [W].
+
+        Returns
+        -------
+        ndarray, shape (len(states), rows)
+            Temperatures [°C] at the output rows.
+        """
+        products = _output_products(self.c, states)
+        return products + np.asarray(powers, dtype=float)[:, None] * self.d + self.base_temperature
 
     def heater_temperature(
         self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0

@@ -9,6 +9,7 @@ The gain is the stationary one from ``control.dlqe`` (python-control) on the per
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -115,6 +116,10 @@ class ModalKalmanFilter:
         self.gain: NDArray[np.float64] = (p_pred @ c.T / (c @ p_pred @ c.T + r)).ravel()
         self.c = c.ravel()
         self.n = n
+        # the heater plane's constant part: feedthrough [K/W] and rest temperature [°C]
+        self._modes_row = self.c[:n]
+        self._feedthrough = model.heater_output[1]
+        self._base = float(model.base_temperature[model.layout.heater])
         self.reset()
 
     def reset(self) -> None:
@@ -142,7 +147,7 @@ class ModalKalmanFilter:
         float or None
             The innovation [K], ``None`` for a lost sample.
         """
-        if measurement is None or not np.isfinite(measurement):
+        if measurement is None or not math.isfinite(measurement):
             return None
         innovation = float(measurement - self.T_heater)
         self.x = self.x + self.gain * innovation
@@ -163,14 +168,9 @@ class ModalKalmanFilter:
     @property
     def T_heater(self) -> float:
         """Estimated heater-plane temperature [°C] (offset included)."""
-        m = self.model
-        feedthrough = m.heater_output[1]
-        return float(
-            self.c[: self.n] @ self.x[: self.n]
-            + feedthrough * self.last_power
-            + float(m.base_temperature[m.layout.heater])
-            + self.x[-1]
-        )
+        x = self.x
+        modes = self._modes_row @ x[: self.n]
+        return float(modes + self._feedthrough * self.last_power + self._base + x[-1])
 
     def curvature(self) -> float:
         """Estimated curvature [1/m], treating the offset as an ambient shift of every layer.
@@ -299,7 +299,7 @@ class CoolingLog:
             self._state = estimator.x[:-1].copy()
         else:
             self._state = model.advance(self._state, slot, 0.0)
-        curve = float(model.heater_temperature(self._state, 0.0)[0])
+        curve = model.heater_at(self._state, 0.0)
         self.readings.append((measurement, curve))
 
     def trough(self) -> float | None:

@@ -382,7 +382,7 @@ class PIGait:
         """Full power until the model says the boost threshold is crossed within the slot [-]."""
         m, slot, hold = self.model, self.sample_time, self.targets
         x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
-        rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
+        rise = m.heater_at(x_full, self.power_max) - self.estimator.T_heater
         t_boost = hold.T_boost + self.shift_hot
         if rise > 0 and reading + rise > t_boost:
             frac = min(1.0, max(0.0, (t_boost - reading) / rise))

@@ -4,9 +4,10 @@ Run ``python -m experiments.bench_certify [--json] [--controller pi] [--samples 
 [--cycles 15] [--workers 2] [--physics-checks 4] [--repeats 1]``.  First the cost of one
 closed-loop run (the median of a few, CPU and wall time; this also warms this process: its
 imports and the controller design), then a local Dask cluster of ``workers`` single-threaded
-worker processes is started and warmed the same way (every worker imports the package and
-designs the controller, :meth:`plant.DaskExecutor.warm`; reported as ``dask_warmup_s`` and not
-timed in the certificate, ``speedup_counting_warmup`` counts it), then
+worker processes (none with ``--workers 0``: the serial certificate only) is started and warmed
+the same way (every worker imports the package and designs the controller,
+:meth:`plant.DaskExecutor.warm`; reported as ``dask_warmup_s`` and not timed in the
+certificate, ``speedup_counting_warmup`` counts it), then
 :func:`controllers.certify` of the controller on gait-default's default uncertainty set serially
 in this process (one core) and through the cluster, alternated ``repeats`` times.  It reports
 the wall times (medians and every repeat), their ratio, the runs and the seconds spent in the
@@ -78,10 +79,12 @@ def run(
             physics_checks=physics_checks,
         )
 
-    try:
-        executor: plant.DaskExecutor | None = plant.DaskExecutor(workers=workers)
-    except ImportError:
-        executor = None
+    executor: plant.DaskExecutor | None = None
+    if workers > 0:  # 0: the serial certificate only
+        try:
+            executor = plant.DaskExecutor(workers=workers)
+        except ImportError:
+            executor = None
     serial: list[Certificate] = []
     cpus: list[float] = []
     distributed: list[Certificate] = []
@@ -177,7 +180,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--controller", default="pi", help="controller name (default pi)")
     parser.add_argument("--samples", type=int, default=256, help="Sobol points (default 256)")
     parser.add_argument("--cycles", type=int, default=15, help="gait periods per run")
-    parser.add_argument("--workers", type=int, default=2, help="Dask workers (default 2)")
+    parser.add_argument(
+        "--workers", type=int, default=2, help="Dask workers (default 2; 0: serial only)"
+    )
     parser.add_argument("--physics-checks", type=int, default=4, help="optimiser checks")
     parser.add_argument("--repeats", type=int, default=1, help="serial/Dask pairs (default 1)")
     args = parser.parse_args(argv)
