@@ -76,12 +76,15 @@ class Heater:
         list of (float, float)
             (duration [s], power [W]) pieces, zero-length ones left out.
         """
-        d = self.quantise(duty)
+        # a duty already on the grid (a controller's quantised one) is kept as it is
+        d = float(duty) if not self.resolution and 0.0 < duty <= 1.0 else self.quantise(duty)
         if self.pwm_period == 0.0:
             return [(slot, d * self.power_max)]
         on = d * slot
-        parts = [(on, self.power_max), (slot - on, 0.0)]
-        return [(length, p) for length, p in parts if length > 0.0]
+        off = slot - on
+        if on > 0.0:
+            return [(on, self.power_max), (off, 0.0)] if off > 0.0 else [(on, self.power_max)]
+        return [(off, 0.0)] if off > 0.0 else []
 
 
 @dataclass

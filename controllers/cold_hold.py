@@ -349,6 +349,19 @@ class ColdHoldRegression:
             x = advance(x, duration, power)
         return x, s, float(segments[-1][1]) if segments else self.last_power
 
+    def _slow_after(self, segments: list[tuple[float, float]]) -> tuple[float, float]:
+        """(slow mode, its sensitivity) after the slot's segments: ``_advanced``'s, bit for bit.
+
+        The fitted error needs only these two: a trial duty need not advance every mode.
+        """
+        advance_mode = self.model.advance_mode
+        rate, gain = self._slow
+        x, s = float(self.state[0]), self.sensitivity
+        for duration, power in segments:
+            _, s = slow_sensitivity(x, s, rate, gain, duration, power)
+            x = advance_mode(x, 0, duration, power)
+        return x, s
+
     def predict(self, segments: list[tuple[float, float]]) -> None:
         """Advance over the slot's applied (duration [s], power [W]) segments.
 
@@ -382,8 +395,8 @@ class ColdHoldRegression:
 
         def target(duty: float) -> float:
             # the aim on the model's scale: less the fitted error at the slot's end
-            x, s, _ = self._advanced(heater.segments(duty, slot))
-            return aim - float(self.coef @ self._regressors(x, s))
+            x0, s = self._slow_after(heater.segments(duty, slot))
+            return aim - float(self.coef @ np.array([1.0, x0, s]))
 
         if self.start is None:
             now = self.level()

@@ -43,7 +43,7 @@ def _row_block(c: NDArray[np.float64], row: int) -> tuple[NDArray[np.float64], i
 def _output_products(
     c: NDArray[np.float64], states: Sequence[NDArray[np.float64]]
 ) -> NDArray[np.float64]:
-    """``c @ x`` for every state ``x``, shape (len(states), rows), bit for bit as one by one.
+    """``c @ x`` for every state ``x``, shape (rows, len(states)), bit for bit as one by one.
 
     Each block row is one matrix-vector product over all states (padded to a multiple of four),
     each remainder row a product per state (:func:`_blas_row_blocks`).
@@ -57,21 +57,21 @@ def _output_products(
 
     Returns
     -------
-    ndarray, shape (len(states), rows)
-        The products [K].
+    ndarray, shape (rows, len(states))
+        The products [K] (one row per output row).
     """
     n_rows, blocks = c.shape[0], _blas_row_blocks(c.shape[0])
     n = len(states)
     padded = np.zeros((n + (-n) % 4, c.shape[1]))
     if n:
         padded[:n] = states
-    out = np.empty((n, n_rows))
+    rows = np.empty((n_rows, padded.shape[0]))  # one contiguous row per output row
     for row in range(blocks):
-        out[:, row] = (padded @ c[row])[:n]
+        np.matmul(padded, c[row], out=rows[row])
     if blocks < n_rows and n:
         rest = np.ascontiguousarray(c[blocks:])
-        out[:, blocks:] = [rest @ x for x in states]
-    return out
+        rows[blocks:, :n] = np.array([rest @ x for x in states]).T
+    return rows[:, :n]
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,7 @@ class ModalModel:
         self.cmap = plant.curvature
         # e^(−μ·duration) by duration: a gait repeats a few slot and PWM lengths thousands of times
         self._decays: dict[float, NDArray[np.float64]] = {}
+        self._neg_rates: NDArray[np.float64] = -self.rates
         # the equilibrium state by power (off, full power and the hold duties recur)
         self._equilibria: dict[float, NDArray[np.float64]] = {}
         # the heater row's BLAS block (heater_at), its feedthrough [K/W] and rest [°C]
@@ -143,7 +144,7 @@ class ModalModel:
         if decay is None:
             if len(self._decays) >= _DECAY_CACHE:
                 self._decays.clear()
-            decay = np.exp(-self.rates * duration)
+            decay = np.exp(self._neg_rates * duration)
             decay.setflags(write=False)
             self._decays[duration] = decay
         return decay
@@ -185,6 +186,38 @@ class ModalModel:
             equilibrium.setflags(write=False)
             self._equilibria[power] = equilibrium
         return equilibrium + (x - equilibrium) * decay
+
+    def advance_mode(self, value: float, mode: int, duration: float, power: float) -> float:
+        """One mode of :meth:`advance`: ``advance(x, duration, power)[mode]`` for x[mode] = value.
+
+        Bit for bit that element, without advancing the other modes.
+
+        Parameters
+        ----------
+        value : float
+            The mode's amplitude at the start.
+        mode : int
+            Its index [-].
+        duration : float
+            Time [s].
+        power : float
+            Heater power [W].
+
+        Returns
+        -------
+        float
+            The mode's amplitude after ``duration``.
+        """
+        decay = self._decays.get(duration)
+        rate = float(np.exp(self._neg_rates[mode] * duration)) if decay is None else decay[mode]
+        if power == 0.0:
+            return float(value * rate)
+        equilibrium = self._equilibria.get(power)
+        if equilibrium is None:
+            steady = float(self.gain_per_watt[mode]) * power / float(self.rates[mode])
+        else:
+            steady = float(equilibrium[mode])
+        return float(steady + (value - steady) * rate)
 
     def run(
         self, x: NDArray[np.float64], segments: Sequence[tuple[float, float]]
@@ -270,8 +303,12 @@ class ModalModel:
         ndarray, shape (len(states), rows)
             Temperatures [°C] at the output rows.
         """
+        # in the products' layout, one output row per array row: elementwise as temperatures()
         products = _output_products(self.c, states)
-        return products + np.asarray(powers, dtype=float)[:, None] * self.d + self.base_temperature
+        feedthrough = self.d[:, None] * np.asarray(powers, dtype=float)[None, :]
+        temps = products + feedthrough
+        temps += self.base_temperature[:, None]  # in place: a new broadcast sum is 3x slower
+        return temps.T
 
     def heater_temperature(
         self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0

@@ -331,7 +331,7 @@ class PIGait:
         if reference is not None:
             zero = np.zeros_like(self._excursion)
             self._excursion = m.run(self._excursion, segments) - m.run(zero, [(slot, reference)])
-        elif self._heating_done:
+        elif self._heating_done and self.cold is None:  # with a cold hold it is never read
             self._excursion = m.advance(self._excursion, slot, 0.0)
         self.estimator.predict(segments)
         return duty
