@@ -125,7 +125,9 @@ class _HoldTerms:
     decay: NDArray[np.float64]  # e^{−μ s}
     row: NDArray[np.float64]  # heater-plane output row [K per state]
     forced: NDArray[np.float64]  # row·b·P/μ [K]
-    forced_constant: float  # forced·(1 − e^{−μ s}) [K]: a continuous heater at full power
+    # a continuous heater at full power for the slot: forced·(1 − e^{−μ s}) and the feedthrough of
+    # its power, read at the slot end [K]
+    forced_constant: float
     base: float  # heater plane at rest [°C]
     power_max: float  # [W]
     pwm: bool
@@ -134,7 +136,7 @@ class _HoldTerms:
 
 def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
     rates = model.rates
-    row, _ = model.heater_output
+    row, feedthrough = model.heater_output
     decay = np.exp(-rates * slot)
     forced = row * model.gain_per_watt * heater.power_max / rates
     return _HoldTerms(
@@ -142,7 +144,7 @@ def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
         decay=decay,
         row=row,
         forced=forced,
-        forced_constant=float(forced @ (1.0 - decay)),
+        forced_constant=float(forced @ (1.0 - decay)) + feedthrough * heater.power_max,
         base=_heater_base(model),
         power_max=heater.power_max,
         pwm=heater.pwm_period != 0.0,
@@ -173,6 +175,11 @@ def hold_duty(
     float
         The duty in [0, 1] (0 if even the heater off ends above the target, 1 if full power
         ends below it).
+
+    Notes
+    -----
+    The slot end's temperature is the one read there: with a continuous heater it includes
+    the feedthrough of the slot's power (a PWM slot ends off).
     """
     return _hold_duty(_hold_terms(model, heater, slot), heater, x, slot, target)
 

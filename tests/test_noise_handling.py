@@ -214,3 +214,23 @@ def test_cycle_regulator_cold_hold_keeps_the_band(scene, design, case) -> None:
         assert summary["cycle_max_radius_mm"] == pytest.approx([27.4 * 0.985] * 10, abs=0.05)
     plain = design_cycle_regulator(design, cold_hold=0.0)
     assert plain.cold is None and plain.y_ref[1] != regulator.y_ref[1]
+
+
+def test_hold_duty_reaches_the_reading_with_a_continuous_heater(design) -> None:
+    # The slot end as the thermometer reads it: with a continuous heater the reading carries the
+    # feedthrough of the slot's own power (0.086 K/W on gait-default, about 0.01 K at this duty).
+    # Reference: the model stepped over the chosen duty's segment.
+    from controllers import ModalModel
+    from controllers.actuators import Heater
+    from controllers.cold_hold import hold_duty
+
+    model, slot = ModalModel(design), 0.5
+    heater = Heater(power_max=0.4, pwm_period=0.0)
+    for power, shift in ((0.1, -0.3), (0.15, 0.0), (0.2, 0.4)):
+        x = model.steady_state(power)
+        target = model.heater_at(x, power) + shift
+        duty = hold_duty(model, heater, x, slot, target)
+        assert 0.0 < duty < 1.0
+        ((length, applied),) = heater.segments(duty, slot)
+        reading = model.heater_at(model.advance(x, length, applied), applied)
+        assert reading == pytest.approx(target, abs=1e-4)
