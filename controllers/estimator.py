@@ -230,17 +230,36 @@ def fit_cooling(
     (float, float) or None
         (α [°C], β [-]), or ``None`` with fewer than three readings.
     """
-    pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
-    if len(pairs) < 3:
+    arrays = _cooling_arrays(readings)
+    if arrays is None:
         return None
-    y = np.array([p[0] for p in pairs])
-    m = np.array([p[1] for p in pairs]) - readings[-1][1]
+    y, m = arrays
     design = np.column_stack([np.ones_like(m), m])
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
     beta = float(coef[1])
     if slope is None:
         return float(coef[0]), beta
-    return float(np.mean(y - slope * m)), beta
+    return _fixed_slope_offset(y, m, slope), beta
+
+
+def _cooling_arrays(
+    readings: list[tuple[float | None, float]],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """(readings [°C], model temperatures less the last one [K]) of the readings kept, or None.
+
+    A reading is kept when present and finite; fewer than three kept: None.
+    """
+    pairs = [(y, m) for y, m in readings if y is not None and math.isfinite(y)]
+    if len(pairs) < 3:
+        return None
+    y = np.array([p[0] for p in pairs])
+    m = np.array([p[1] for p in pairs]) - readings[-1][1]
+    return y, m
+
+
+def _fixed_slope_offset(y: NDArray[np.float64], m: NDArray[np.float64], slope: float) -> float:
+    """α [°C] of the fit α + β·m with β fixed to ``slope`` (the mean residual)."""
+    return float(np.mean(y - slope * m))
 
 
 @dataclass
@@ -321,5 +340,5 @@ class CoolingLog:
         self.slope = free[1] if self.slope is None else self.slope + w * (free[1] - self.slope)
         if w >= 1.0:
             return free[0]
-        fixed = fit_cooling(window, self.slope)
-        return None if fixed is None else fixed[0]
+        arrays = _cooling_arrays(window)  # fit_cooling(window, slope)'s α, without its β
+        return None if arrays is None else _fixed_slope_offset(*arrays, self.slope)
