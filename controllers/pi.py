@@ -678,15 +678,14 @@ def design_pi_gait(
     band = resolved.require_band()
     model = ModalModel(plant)
     slot, power_max = resolved.slot, resolved.power_max
-    base = loop or PISpec(crossover=0.3)
+    base = loop or PISpec(crossover=0.3)  # the loop is designed for the slot
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
     radii = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
     targets = _targets_with_hold(model, resolved, radii, boost_fraction, cold_hold)
     cold_hold = cold_hold if targets.cold is not None else 0.0
-    settings = estimator or EstimatorSettings()
     return PIGait(
         pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),
-        estimator=ModalKalmanFilter(model, slot, power_max, settings),
+        estimator=ModalKalmanFilter(model, slot, power_max, estimator or EstimatorSettings()),
         model=model,
         targets=targets,
         period=resolved.period,
