@@ -306,7 +306,7 @@ class ModalModel:
         # in the products' layout, one output row per array row: elementwise as temperatures()
         products = _output_products(self.c, states)
         feedthrough = self.d[:, None] * np.asarray(powers, dtype=float)[None, :]
-        temps = products + feedthrough
+        temps: NDArray[np.float64] = products + feedthrough
         temps += self.base_temperature[:, None]  # in place: a new broadcast sum is 3x slower
         return temps.T
 
