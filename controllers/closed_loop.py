@@ -325,8 +325,7 @@ class _Trace:
         temps = stepper.output_rows(self.states, self.powers_before)
         groups = stepper.model.layout.split(temps)
         heater, nodes = np.ascontiguousarray(groups.heater), np.ascontiguousarray(groups.nodes)
-        # the rows are contiguous in memory (temperatures_each): the maximum across them
-        return heater, groups.profile.T.max(axis=0), nodes
+        return heater, groups.profile.max(axis=1), nodes
 
 
 class _Frames:

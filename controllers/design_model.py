@@ -22,56 +22,16 @@ __all__ = ["ModalModel", "Outputs"]
 _DECAY_CACHE = 512
 
 
-def _blas_row_blocks(n_rows: int) -> int:
-    """Rows a BLAS matrix-vector product sums in blocks of four (the rest one at a time).
+def _row_block(c: NDArray[np.float64], row: int) -> tuple[NDArray[np.float64], int]:
+    """The rows of ``c`` a BLAS matrix-vector product sums together with ``row``, and its index.
 
     OpenBLAS's gemv sums a row's products in one order inside its blocks of four rows and in
-    another for the remainder, and a matrix-matrix product in a third; the one-row and
-    many-state evaluations below use the same blocks, so they give bit for bit what the product
-    of the output matrix with one state gives (:meth:`ModalModel.temperatures`).
+    another for the remainder: one row taken alone (a dot product) would differ in the last bit
+    from the same row of the full product ``c @ x``; its block gives it bit for bit.
     """
-    return n_rows - n_rows % 4
-
-
-def _row_block(c: NDArray[np.float64], row: int) -> tuple[NDArray[np.float64], int]:
-    """The rows of ``c`` summed in one BLAS block with ``row``, and ``row``'s index among them."""
-    blocks = _blas_row_blocks(c.shape[0])
+    blocks = c.shape[0] - c.shape[0] % 4
     first = row - row % 4 if row < blocks else blocks
     return np.ascontiguousarray(c[first : min(first + 4, c.shape[0])]), row - first
-
-
-def _output_products(
-    c: NDArray[np.float64], states: Sequence[NDArray[np.float64]]
-) -> NDArray[np.float64]:
-    """``c @ x`` for every state ``x``, shape (rows, len(states)), bit for bit as one by one.
-
-    Each block row is one matrix-vector product over all states (padded to a multiple of four),
-    each remainder row a product per state (:func:`_blas_row_blocks`).
-
-    Parameters
-    ----------
-    c : ndarray, shape (rows, n)
-        Output matrix [K per state].
-    states : sequence of ndarray
-        Modal states, each shape (n,).
-
-    Returns
-    -------
-    ndarray, shape (rows, len(states))
-        The products [K] (one row per output row).
-    """
-    n_rows, blocks = c.shape[0], _blas_row_blocks(c.shape[0])
-    n = len(states)
-    padded = np.zeros((n + (-n) % 4, c.shape[1]))
-    if n:
-        padded[:n] = states
-    rows = np.empty((n_rows, padded.shape[0]))  # one contiguous row per output row
-    for row in range(blocks):
-        np.matmul(padded, c[row], out=rows[row])
-    if blocks < n_rows and n:
-        rest = np.ascontiguousarray(c[blocks:])
-        rows[blocks:, :n] = np.array([rest @ x for x in states]).T
-    return rows[:, :n]
 
 
 @dataclass(frozen=True)
@@ -288,8 +248,9 @@ class ModalModel:
     ) -> NDArray[np.float64]:
         """:meth:`temperatures` of each state with its power, stacked, bit for bit.
 
-        A run records many states; evaluating them together after the run (the matrix products
-        in :func:`output_products`) gives what one call per state gives.
+        A run records many states; evaluating them together after the run gives what one call
+        per state gives: the stacked product is one matrix-vector product per state (a
+        matrix-matrix product would sum in another order).
 
         Parameters
         ----------
@@ -303,12 +264,12 @@ class ModalModel:
         ndarray, shape (len(states), rows)
             Temperatures [°C] at the output rows.
         """
-        # in the products' layout, one output row per array row: elementwise as temperatures()
-        products = _output_products(self.c, states)
-        feedthrough = self.d[:, None] * np.asarray(powers, dtype=float)[None, :]
+        stacked = np.asarray(states, dtype=float).reshape(len(states), -1, 1)
+        products = np.matmul(self.c, stacked)[:, :, 0]
+        feedthrough = np.asarray(powers, dtype=float)[:, None] * self.d
         temps: NDArray[np.float64] = products + feedthrough
-        temps += self.base_temperature[:, None]  # in place: a new broadcast sum is 3x slower
-        return temps.T
+        temps += self.base_temperature  # in place: a new array's sum is slower
+        return temps
 
     def heater_temperature(
         self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0
