@@ -239,12 +239,12 @@ def true_plant(
 class _ExactStepper:
     """The true plant's state, advanced exactly over constant-power segments.
 
-    The same arithmetic as :meth:`ModalModel.temperatures` (bit for bit) without its per-call
-    broadcasting; the state advances by :meth:`ModalModel.advance`, which keeps the decay and
-    equilibrium of each (duration, power): a run repeats a few slot lengths and power levels
-    thousands of times.  In the slot loop only the heater plane is evaluated (the sensor reads
-    it); the trace's outputs come from the recorded states after the run
-    (:meth:`output_rows`).
+    The state advances by :meth:`ModalModel.advance`, which keeps the decay and equilibrium of
+    each (duration, power): a run repeats a few slot lengths and power levels thousands of
+    times.  In the slot loop only the heater plane is evaluated (the sensor reads it); the
+    other outputs come from the recorded states after the run (:meth:`output_rows`), bit for
+    bit :meth:`ModalModel.temperatures` of each, with the power's left limit (temperature is
+    continuous across a switch).
     """
 
     def __init__(self, model: ModalModel) -> None:
@@ -261,20 +261,9 @@ class _ExactStepper:
         # true plant's 24 modes a uniform 40 °C start reads 39.99997 °C at the heater
         self.x = start.copy() if start.size else np.zeros(model.n_states)
         self.last_power = float(plant.input_before * plant.scene.heater.power)
-        self._c_t = model.c.T
-        self._d = model.d[None, :]
-        self._base = model.base_temperature[None, :]  # the heater-off state per output row
-        rows = model.layout
-        self._rows = (rows.heater, rows.profile, rows.nodes)
-
-    def outputs(self) -> tuple[float, float, NDArray[np.float64]]:
-        # left limit of the power: temperature is continuous across a switch
-        temps = (self.x[None, :] @ self._c_t + self.last_power * self._d + self._base)[0]
-        heater, profile, nodes = self._rows
-        return float(temps[heater]), float(temps[profile].max()), temps[nodes]
 
     def heater_temperature(self) -> float:
-        """The heater plane's temperature [°C] now (``outputs()[0]``, bit for bit)."""
+        """The heater plane's temperature [°C] now."""
         return self.model.heater_at(self.x, self.last_power)
 
     def advance(self, duration: float, power: float) -> None:
@@ -285,7 +274,7 @@ class _ExactStepper:
     def output_rows(
         self, states: list[NDArray[np.float64]], powers_before: list[float]
     ) -> NDArray[np.float64]:
-        """Temperatures [°C] at every output row for recorded states, as :meth:`outputs` does."""
+        """Temperatures [°C] at every output row of recorded states, shape (states, rows)."""
         return self.model.temperatures_each(states, powers_before)
 
 
@@ -331,13 +320,15 @@ class _Trace:
 class _Frames:
     """A curvature sensor's frames during a run: taken from the true plant, delivered late."""
 
-    def __init__(self, sensor: CurvatureSensor, plant: Plant, controller: Any) -> None:
+    def __init__(self, sensor: CurvatureSensor, model: ModalModel, controller: Any) -> None:
         self.sensor = sensor
-        self.plant = plant
+        self.model = model  # the true plant's
+        self.plant = model.plant
         self.observe = controller.observe_curvature
         self.next_index = 0
-        # frames taken, not yet delivered: (delivery time [s], time taken [s], curvature nodes)
-        self.pending: list[tuple[float, float, NDArray[np.float64]]] = []
+        # frames taken, not yet delivered: (delivery time [s], time taken [s], true state, power
+        # just before [W]); their curvature nodes are evaluated together at delivery
+        self.pending: list[tuple[float, float, NDArray[np.float64], float]] = []
         #: every frame delivered: (time taken [s], true radius [mm], measured radius [mm] or NaN)
         self.log: list[tuple[float, float, float]] = []
 
@@ -349,7 +340,7 @@ class _Frames:
             if t_f > now:
                 stepper.advance(t_f - now, power)
                 now = t_f
-            self.pending.append((t_f + self.sensor.latency, t_f, stepper.outputs()[2]))
+            self.pending.append((t_f + self.sensor.latency, t_f, stepper.x, stepper.last_power))
             self.next_index += 1
         if t_end > now:
             stepper.advance(t_end - now, power)
@@ -362,9 +353,11 @@ class _Frames:
         if not n_ready:
             return
         ready, self.pending = self.pending[:n_ready], self.pending[n_ready:]
-        # one vectorised curvature evaluation for the frames of the slot
-        true = radius_mm(self.plant.curvature(np.array([nodes for _, _, nodes in ready])))
-        for (_, taken, _), radius in zip(ready, np.asarray(true, dtype=float), strict=True):
+        # one vectorised evaluation for the frames of the slot (bit for bit the per-frame one)
+        temps = self.model.temperatures_each([f[2] for f in ready], [f[3] for f in ready])
+        nodes = np.ascontiguousarray(self.model.layout.split(temps).nodes)
+        true = radius_mm(self.plant.curvature(nodes))
+        for (_, taken, _, _), radius in zip(ready, np.asarray(true, dtype=float), strict=True):
             measured = self.sensor.measure(float(radius))
             self.log.append((taken, float(radius), math.nan if measured is None else measured))
             self.observe(taken, measured)
@@ -484,10 +477,10 @@ def simulate_closed_loop(
     if sensor is None:
         thermo = scene.sensor.thermometer if scene.sensor is not None else None
         sensor = HeaterSensor(thermo.noise, thermo.bias) if thermo is not None else HeaterSensor()
-    frames = _frames(scene, controller, plant, curvature_sensor, sensor.seed)
+    stepper = _ExactStepper(ModalModel(plant))
+    frames = _frames(scene, controller, stepper.model, curvature_sensor, sensor.seed)
     controller.reset()
     slot = float(controller.sample_time)
-    stepper = _ExactStepper(ModalModel(plant))
     trace = _run_slots(
         stepper,
         controller,
@@ -523,7 +516,7 @@ def simulate_closed_loop(
 def _frames(
     scene: Scene,
     controller: Controller,
-    plant: Plant,
+    model: ModalModel,
     camera: CurvatureSensor | None,
     seed: int,
 ) -> _Frames | None:
@@ -536,7 +529,7 @@ def _frames(
             return None
         camera = CurvatureSensor.from_settings(settings, seed)
     camera.reset()
-    return _Frames(camera, plant, controller)
+    return _Frames(camera, model, controller)
 
 
 def cycle_metrics(
