@@ -188,20 +188,51 @@ def _hold_duty(
     terms: _HoldTerms, heater: Heater, x: NDArray[np.float64], slot: float, target: float
 ) -> float:
     """:func:`hold_duty` with the model's terms for this heater and slot computed before."""
+    return _solve_hold(terms, heater, _slot_ends(terms, x, slot), slot, target)
+
+
+def _slot_end(terms: _HoldTerms, free: float, duty: float, slot: float) -> float:
+    """The model's heater plane [°C] at the slot end under ``duty``, from its free part [°C]."""
     # exact modal steps, on for d·slot then off (Heater.segments' layout), one mode at a time:
     # x_end = e^{-μ s} x + (e^{-μ (1 - d) s} - e^{-μ s}) b P / μ
-    decay, forced, neg_rates = terms.decay, terms.forced, terms.neg_rates
-    free = float(terms.row @ (decay * x)) + terms.base
+    if not terms.pwm:  # the whole slot at d·P
+        return free + terms.forced_constant * duty
+    on = np.exp(terms.neg_rates * (1.0 - duty) * slot) - terms.decay
+    return free + float(terms.forced @ on)
+
+
+def _slot_ends(
+    terms: _HoldTerms, x: NDArray[np.float64], slot: float
+) -> tuple[float, float, float]:
+    """(free part, slot end off, slot end at full power) [°C] of a slot from state ``x``."""
+    free = float(terms.row @ (terms.decay * x)) + terms.base
+    return free, _slot_end(terms, free, 0.0, slot), _slot_end(terms, free, 1.0, slot)
+
+
+def _solve_hold(
+    terms: _HoldTerms,
+    heater: Heater,
+    ends: tuple[float, float, float],
+    slot: float,
+    target: float,
+) -> float:
+    """The duty [-] whose slot end is ``target`` [°C], from the slot's :func:`_slot_ends`.
+
+    The two bounds' ends are known (brentq asks for them again, and a slot solves twice).
+    """
+    free, off, full = ends
 
     def end(d: float) -> float:
         d = heater.quantise(d) if terms.resolution else d
-        if not terms.pwm:  # the whole slot at d·P
-            return free + terms.forced_constant * d - target
-        return free + float(forced @ (np.exp(neg_rates * (1.0 - d) * slot) - decay)) - target
+        if d == 0.0:
+            return off - target
+        if d == 1.0:
+            return full - target
+        return _slot_end(terms, free, d, slot) - target
 
-    if end(0.0) >= 0.0:
+    if off - target >= 0.0:
         return 0.0
-    if end(1.0) <= 0.0:
+    if full - target <= 0.0:
         return 1.0
     return float(brentq(end, 0.0, 1.0, xtol=1e-6))
 
@@ -416,8 +447,9 @@ class ColdHoldRegression:
         if self._hold is None or self._hold[0] is not heater or self._hold[1] != slot:
             self._hold = (heater, slot, _hold_terms(m, heater, slot))
         terms = self._hold[2]
-        first = _hold_duty(terms, heater, self.state, slot, target(0.0))
-        return _hold_duty(terms, heater, self.state, slot, target(first))
+        ends = _slot_ends(terms, self.state, slot)  # the same for both solves
+        first = _solve_hold(terms, heater, ends, slot, target(0.0))
+        return _solve_hold(terms, heater, ends, slot, target(first))
 
     def end_cycle(self, learn: bool) -> float | None:
         """Fold the cycle's readings into the fit; return when the cycle's hold began [s].
