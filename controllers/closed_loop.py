@@ -544,16 +544,26 @@ def cycle_metrics(
     t = result.t
     seg_len = np.diff(t)
     energy_per_seg = result.power[:-1] * seg_len
+    # the samples t in [start, end] and the segments starting in [start, end), within 1e-9 s:
+    # index ranges, the times being increasing
+    ordered = bool(np.all(seg_len >= 0.0))
     for start, end in itertools.pairwise(cycle_starts):
-        sel = (t >= start - 1e-9) & (t <= end + 1e-9)
-        if not np.any(sel):
-            continue
+        if ordered:
+            first = int(np.searchsorted(t, start - 1e-9, side="left"))
+            stop = int(np.searchsorted(t, end + 1e-9, side="right"))
+            sel: slice | NDArray[np.bool_] = slice(first, stop)
+            seg_stop = int(np.searchsorted(t[:-1], end - 1e-9, side="left"))
+            seg: slice | NDArray[np.bool_] = slice(first, seg_stop)
+        else:
+            sel = (t >= start - 1e-9) & (t <= end + 1e-9)
+            seg = (t[:-1] >= start - 1e-9) & (t[:-1] < end - 1e-9)
         r = radius[sel]
+        if not r.size:
+            continue
         lo, hi = float(np.min(r)), float(np.max(r))
         violation = 0.0
         if band_mm is not None:
             violation = float(max(0.0, band_mm[0] - lo, hi - band_mm[1]))
-        seg = (t[:-1] >= start - 1e-9) & (t[:-1] < end - 1e-9)
         stride = float(abs(chord_mm(hi, strip_length) - chord_mm(lo, strip_length)))
         out.append(
             CycleMetrics(
