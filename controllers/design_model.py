@@ -264,7 +264,7 @@ class ModalModel:
         ndarray, shape (len(states), rows)
             Temperatures [°C] at the output rows.
         """
-        stacked = np.asarray(states, dtype=float).reshape(len(states), -1, 1)
+        stacked = np.asarray(states, dtype=float).reshape(len(states), self.n_states, 1)
         products = np.matmul(self.c, stacked)[:, :, 0]
         feedthrough = np.asarray(powers, dtype=float)[:, None] * self.d
         temps: NDArray[np.float64] = products + feedthrough

@@ -272,3 +272,43 @@ def test_noise_pass_count_on_held_out_seeds(scene, controllers, name, passes) ->
     study = noise_pass_count(scene, controllers[name], range(56, 64), noise=0.3, cycles=10)
     assert study.seeds == tuple(range(56, 64))
     assert study.passes >= passes, f"failed seeds {study.failed}"
+
+
+# --- the closed loop's fast paths against the general evaluations they stand for -------------
+
+
+def test_model_fast_paths_match_the_general_evaluations(scene) -> None:
+    # heater_at, temperatures_each and advance_mode evaluate part of what temperatures and
+    # advance give (one row, many states at once, one mode): the same numbers
+    from controllers.closed_loop import true_plant
+
+    rng = np.random.default_rng(3)
+    true, _ = true_plant(scene)
+    for model in (ModalModel(true), ModalModel(design_plant(scene))):
+        states = [rng.standard_normal(model.n_states) * 20.0 for _ in range(7)]
+        powers = [0.0, 0.1, 0.4, 0.0, 0.25, 0.4, 0.05]
+        each = model.temperatures_each(states, powers)
+        for x, p, row in zip(states, powers, each, strict=True):
+            assert row == pytest.approx(model.temperatures(x, p)[0], rel=0, abs=1e-12)
+            assert model.heater_at(x, p) == pytest.approx(
+                float(model.heater_temperature(x, p)[0]), rel=0, abs=1e-12
+            )
+            for duration in (0.5, float(rng.uniform(0.0, 0.5))):  # kept and new decays
+                for power in (0.0, p, 0.4):
+                    full = model.advance(x, duration, power)
+                    for mode in (0, model.n_states - 1):
+                        value = model.advance_mode(float(x[mode]), mode, duration, power)
+                        assert value == pytest.approx(float(full[mode]), rel=1e-15, abs=0)
+        assert model.temperatures_each([], []).shape == (0, model.layout.size)
+
+
+def test_recorded_trace_reads_what_the_sensor_read(scene) -> None:
+    # The sensor reads the heater plane in the slot loop; the trace evaluates it after the run
+    # from the recorded states: a noise-free sensor's readings are the trace at the slot starts.
+    from controllers.pi import design_pi_gait
+
+    pi = design_pi_gait(design_plant(scene))
+    run = simulate_closed_loop(scene, pi, {"h_top": 11.0}, sensor=HeaterSensor(), cycles=4)
+    at_slot_starts = np.searchsorted(run.t, run.t_measured)
+    assert np.array_equal(run.t[at_slot_starts], run.t_measured)
+    assert run.measured == pytest.approx(run.T_heater[at_slot_starts], rel=0, abs=1e-12)
