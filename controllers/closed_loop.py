@@ -239,10 +239,12 @@ def true_plant(
 class _ExactStepper:
     """The true plant's state, advanced exactly over constant-power segments.
 
-    The same arithmetic as :meth:`ModalModel.temperatures` (bit for bit) without its per-call
-    broadcasting; the state advances by :meth:`ModalModel.advance`, which keeps the decay and
-    equilibrium of each (duration, power): a run repeats a few slot lengths and power levels
-    thousands of times.
+    The state advances by :meth:`ModalModel.advance`, which keeps the decay and equilibrium of
+    each (duration, power): a run repeats a few slot lengths and power levels thousands of
+    times.  In the slot loop only the heater plane is evaluated (the sensor reads it); the
+    other outputs come from the recorded states after the run (:meth:`output_rows`), bit for
+    bit :meth:`ModalModel.temperatures` of each, with the power's left limit (temperature is
+    continuous across a switch).
     """
 
     def __init__(self, model: ModalModel) -> None:
@@ -259,33 +261,35 @@ class _ExactStepper:
         # true plant's 24 modes a uniform 40 °C start reads 39.99997 °C at the heater
         self.x = start.copy() if start.size else np.zeros(model.n_states)
         self.last_power = float(plant.input_before * plant.scene.heater.power)
-        self._c_t = model.c.T
-        self._d = model.d[None, :]
-        self._base = model.base_temperature[None, :]  # the heater-off state per output row
-        rows = model.layout
-        self._rows = (rows.heater, rows.profile, rows.nodes)
 
-    def outputs(self) -> tuple[float, float, NDArray[np.float64]]:
-        # left limit of the power: temperature is continuous across a switch
-        temps = (self.x[None, :] @ self._c_t + self.last_power * self._d + self._base)[0]
-        heater, profile, nodes = self._rows
-        return float(temps[heater]), float(temps[profile].max()), temps[nodes]
+    def heater_temperature(self) -> float:
+        """The heater plane's temperature [°C] now."""
+        return self.model.heater_at(self.x, self.last_power)
 
     def advance(self, duration: float, power: float) -> None:
         # exact; ModalModel keeps each duration's decay and each power's equilibrium
         self.x = self.model.advance(self.x, duration, power)
         self.last_power = power
 
+    def output_rows(
+        self, states: list[NDArray[np.float64]], powers_before: list[float]
+    ) -> NDArray[np.float64]:
+        """Temperatures [°C] at every output row of recorded states, shape (states, rows)."""
+        return self.model.temperatures_each(states, powers_before)
+
 
 @dataclass
 class _Trace:
-    """What a run records (true outputs at slot starts and switches; readings, duties per slot)."""
+    """What a run records: the true state at slot starts and switches; readings, duties per slot.
+
+    The outputs (true heater-plane and maximum temperatures, curvature nodes) are computed from
+    the states after the run (:meth:`outputs`).
+    """
 
     n_slots: int
     times: list[float] = field(default_factory=list)
-    T_heater: list[float] = field(default_factory=list)
-    T_max: list[float] = field(default_factory=list)
-    nodes: list[NDArray[np.float64]] = field(default_factory=list)
+    states: list[NDArray[np.float64]] = field(default_factory=list)
+    powers_before: list[float] = field(default_factory=list)  # the feedthrough's left limit
     power: list[float] = field(default_factory=list)
     t_measured: NDArray[np.float64] = field(init=False)
     measured: NDArray[np.float64] = field(init=False)
@@ -296,27 +300,35 @@ class _Trace:
         self.measured = np.empty(self.n_slots)
         self.duty = np.empty(self.n_slots)
 
-    def sample(
-        self, t: float, outputs: tuple[float, float, NDArray[np.float64]], power: float
-    ) -> None:
-        """Record the true (T_heater, T_max, nodes) at ``t`` [s] and the power [W] after it."""
+    def sample(self, t: float, stepper: _ExactStepper, power: float) -> None:
+        """Record the true state at ``t`` [s] and the power [W] after it."""
         self.times.append(t)
-        self.T_heater.append(outputs[0])
-        self.T_max.append(outputs[1])
-        self.nodes.append(outputs[2])
+        self.states.append(stepper.x)  # advancing makes a new array: the recorded one stays
+        self.powers_before.append(stepper.last_power)
         self.power.append(power)
+
+    def outputs(
+        self, stepper: _ExactStepper
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(T_heater [°C], T_max [°C], curvature nodes [°C]) at every recorded sample."""
+        temps = stepper.output_rows(self.states, self.powers_before)
+        groups = stepper.model.layout.split(temps)
+        heater, nodes = np.ascontiguousarray(groups.heater), np.ascontiguousarray(groups.nodes)
+        return heater, groups.profile.max(axis=1), nodes
 
 
 class _Frames:
     """A curvature sensor's frames during a run: taken from the true plant, delivered late."""
 
-    def __init__(self, sensor: CurvatureSensor, plant: Plant, controller: Any) -> None:
+    def __init__(self, sensor: CurvatureSensor, model: ModalModel, controller: Any) -> None:
         self.sensor = sensor
-        self.plant = plant
+        self.model = model  # the true plant's
+        self.plant = model.plant
         self.observe = controller.observe_curvature
         self.next_index = 0
-        # frames taken, not yet delivered: (delivery time [s], time taken [s], curvature nodes)
-        self.pending: list[tuple[float, float, NDArray[np.float64]]] = []
+        # frames taken, not yet delivered: (delivery time [s], time taken [s], true state, power
+        # just before [W]); their curvature nodes are evaluated together at delivery
+        self.pending: list[tuple[float, float, NDArray[np.float64], float]] = []
         #: every frame delivered: (time taken [s], true radius [mm], measured radius [mm] or NaN)
         self.log: list[tuple[float, float, float]] = []
 
@@ -328,7 +340,7 @@ class _Frames:
             if t_f > now:
                 stepper.advance(t_f - now, power)
                 now = t_f
-            self.pending.append((t_f + self.sensor.latency, t_f, stepper.outputs()[2]))
+            self.pending.append((t_f + self.sensor.latency, t_f, stepper.x, stepper.last_power))
             self.next_index += 1
         if t_end > now:
             stepper.advance(t_end - now, power)
@@ -341,9 +353,11 @@ class _Frames:
         if not n_ready:
             return
         ready, self.pending = self.pending[:n_ready], self.pending[n_ready:]
-        # one vectorised curvature evaluation for the frames of the slot
-        true = radius_mm(self.plant.curvature(np.array([nodes for _, _, nodes in ready])))
-        for (_, taken, _), radius in zip(ready, np.asarray(true, dtype=float), strict=True):
+        # one vectorised evaluation for the frames of the slot (bit for bit the per-frame one)
+        temps = self.model.temperatures_each([f[2] for f in ready], [f[3] for f in ready])
+        nodes = np.ascontiguousarray(self.model.layout.split(temps).nodes)
+        true = radius_mm(self.plant.curvature(nodes))
+        for (_, taken, _, _), radius in zip(ready, np.asarray(true, dtype=float), strict=True):
             measured = self.sensor.measure(float(radius))
             self.log.append((taken, float(radius), math.nan if measured is None else measured))
             self.observe(taken, measured)
@@ -362,8 +376,7 @@ def _run_slots(
     trace = _Trace(n_slots)
     for k in range(n_slots):
         t = k * slot
-        outputs = stepper.outputs()
-        reading = sensor.read(outputs[0])
+        reading = sensor.read(stepper.heater_temperature())
         trace.t_measured[k] = t
         trace.measured[k] = np.nan if reading is None else reading
         if frames is not None:
@@ -372,15 +385,13 @@ def _run_slots(
         trace.duty[k] = duty
         elapsed = 0.0
         for length, power in heater.segments(duty, slot):
-            if elapsed > 0.0:
-                outputs = stepper.outputs()
-            trace.sample(t + elapsed, outputs, power)
+            trace.sample(t + elapsed, stepper, power)
             if frames is None:
                 stepper.advance(length, power)
             else:
                 frames.advance(stepper, t + elapsed, length, power)
             elapsed += length
-    trace.sample(n_slots * slot, stepper.outputs(), stepper.last_power)
+    trace.sample(n_slots * slot, stepper, stepper.last_power)
     return trace
 
 
@@ -466,11 +477,12 @@ def simulate_closed_loop(
     if sensor is None:
         thermo = scene.sensor.thermometer if scene.sensor is not None else None
         sensor = HeaterSensor(thermo.noise, thermo.bias) if thermo is not None else HeaterSensor()
-    frames = _frames(scene, controller, plant, curvature_sensor, sensor.seed)
+    stepper = _ExactStepper(ModalModel(plant))
+    frames = _frames(scene, controller, stepper.model, curvature_sensor, sensor.seed)
     controller.reset()
     slot = float(controller.sample_time)
     trace = _run_slots(
-        _ExactStepper(ModalModel(plant)),
+        stepper,
         controller,
         spec.heater(power_max),
         sensor,
@@ -478,11 +490,12 @@ def simulate_closed_loop(
         frames,
     )
     t_arr = np.asarray(trace.times)
+    T_heater, T_max, nodes = trace.outputs(stepper)
     result = ClosedLoopResult(
         t=t_arr,
-        T_heater=np.asarray(trace.T_heater),
-        T_max=np.asarray(trace.T_max),
-        curvature=np.asarray(plant.curvature(np.asarray(trace.nodes)), dtype=float),
+        T_heater=T_heater,
+        T_max=T_max,
+        curvature=np.asarray(plant.curvature(nodes), dtype=float),
         power=np.asarray(trace.power),
         t_measured=trace.t_measured,
         measured=trace.measured,
@@ -503,7 +516,7 @@ def simulate_closed_loop(
 def _frames(
     scene: Scene,
     controller: Controller,
-    plant: Plant,
+    model: ModalModel,
     camera: CurvatureSensor | None,
     seed: int,
 ) -> _Frames | None:
@@ -516,7 +529,7 @@ def _frames(
             return None
         camera = CurvatureSensor.from_settings(settings, seed)
     camera.reset()
-    return _Frames(camera, plant, controller)
+    return _Frames(camera, model, controller)
 
 
 def cycle_metrics(
@@ -531,16 +544,26 @@ def cycle_metrics(
     t = result.t
     seg_len = np.diff(t)
     energy_per_seg = result.power[:-1] * seg_len
+    # the samples t in [start, end] and the segments starting in [start, end), within 1e-9 s:
+    # index ranges, the times being increasing
+    ordered = bool(np.all(seg_len >= 0.0))
     for start, end in itertools.pairwise(cycle_starts):
-        sel = (t >= start - 1e-9) & (t <= end + 1e-9)
-        if not np.any(sel):
-            continue
+        if ordered:
+            first = int(np.searchsorted(t, start - 1e-9, side="left"))
+            stop = int(np.searchsorted(t, end + 1e-9, side="right"))
+            sel: slice | NDArray[np.bool_] = slice(first, stop)
+            seg_stop = int(np.searchsorted(t[:-1], end - 1e-9, side="left"))
+            seg: slice | NDArray[np.bool_] = slice(first, seg_stop)
+        else:
+            sel = (t >= start - 1e-9) & (t <= end + 1e-9)
+            seg = (t[:-1] >= start - 1e-9) & (t[:-1] < end - 1e-9)
         r = radius[sel]
+        if not r.size:
+            continue
         lo, hi = float(np.min(r)), float(np.max(r))
         violation = 0.0
         if band_mm is not None:
             violation = float(max(0.0, band_mm[0] - lo, hi - band_mm[1]))
-        seg = (t[:-1] >= start - 1e-9) & (t[:-1] < end - 1e-9)
         stride = float(abs(chord_mm(hi, strip_length) - chord_mm(lo, strip_length)))
         out.append(
             CycleMetrics(

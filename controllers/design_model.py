@@ -22,6 +22,18 @@ __all__ = ["ModalModel", "Outputs"]
 _DECAY_CACHE = 512
 
 
+def _row_block(c: NDArray[np.float64], row: int) -> tuple[NDArray[np.float64], int]:
+    """The rows of ``c`` a BLAS matrix-vector product sums together with ``row``, and its index.
+
+    OpenBLAS's gemv sums a row's products in one order inside its blocks of four rows and in
+    another for the remainder: one row taken alone (a dot product) would differ in the last bit
+    from the same row of the full product ``c @ x``; its block gives it bit for bit.
+    """
+    blocks = c.shape[0] - c.shape[0] % 4
+    first = row - row % 4 if row < blocks else blocks
+    return np.ascontiguousarray(c[first : min(first + 4, c.shape[0])]), row - first
+
+
 @dataclass(frozen=True)
 class Outputs:
     """Heater-plane temperature [°C], maximum temperature [°C] and curvature [1/m]."""
@@ -56,8 +68,14 @@ class ModalModel:
         self.cmap = plant.curvature
         # e^(−μ·duration) by duration: a gait repeats a few slot and PWM lengths thousands of times
         self._decays: dict[float, NDArray[np.float64]] = {}
+        self._neg_rates: NDArray[np.float64] = -self.rates
         # the equilibrium state by power (off, full power and the hold duties recur)
         self._equilibria: dict[float, NDArray[np.float64]] = {}
+        # the heater row's BLAS block (heater_at), its feedthrough [K/W] and rest [°C]
+        heater = self.layout.heater
+        self._heater_block, self._heater_index = _row_block(self.c, heater)
+        self._heater_d = float(self.d[heater])
+        self._heater_base = float(self.base_temperature[heater])
 
     @property
     def n_profile(self) -> int:
@@ -86,7 +104,7 @@ class ModalModel:
         if decay is None:
             if len(self._decays) >= _DECAY_CACHE:
                 self._decays.clear()
-            decay = np.exp(-self.rates * duration)
+            decay = np.exp(self._neg_rates * duration)
             decay.setflags(write=False)
             self._decays[duration] = decay
         return decay
@@ -114,7 +132,12 @@ class ModalModel:
         ndarray
             The modal state after ``duration``.
         """
-        decay = self.decay(duration)
+        decay = self._decays.get(duration)
+        if decay is None:
+            decay = self.decay(duration)
+        if power == 0.0:
+            # the equilibrium is zero: (x − 0)·decay + 0 is x·decay (but for the sign of a zero)
+            return x * decay
         equilibrium = self._equilibria.get(power)
         if equilibrium is None:
             if len(self._equilibria) >= _DECAY_CACHE:
@@ -123,6 +146,38 @@ class ModalModel:
             equilibrium.setflags(write=False)
             self._equilibria[power] = equilibrium
         return equilibrium + (x - equilibrium) * decay
+
+    def advance_mode(self, value: float, mode: int, duration: float, power: float) -> float:
+        """One mode of :meth:`advance`: ``advance(x, duration, power)[mode]`` for x[mode] = value.
+
+        Bit for bit that element, without advancing the other modes.
+
+        Parameters
+        ----------
+        value : float
+            The mode's amplitude at the start.
+        mode : int
+            Its index [-].
+        duration : float
+            Time [s].
+        power : float
+            Heater power [W].
+
+        Returns
+        -------
+        float
+            The mode's amplitude after ``duration``.
+        """
+        decay = self._decays.get(duration)
+        rate = float(np.exp(self._neg_rates[mode] * duration)) if decay is None else decay[mode]
+        if power == 0.0:
+            return float(value * rate)
+        equilibrium = self._equilibria.get(power)
+        if equilibrium is None:
+            steady = float(self.gain_per_watt[mode]) * power / float(self.rates[mode])
+        else:
+            steady = float(equilibrium[mode])
+        return float(steady + (value - steady) * rate)
 
     def run(
         self, x: NDArray[np.float64], segments: Sequence[tuple[float, float]]
@@ -167,6 +222,54 @@ class ModalModel:
         xs = np.atleast_2d(x)
         p = np.broadcast_to(np.asarray(power, dtype=float), xs.shape[:1])
         return xs @ self.c.T + p[:, None] * self.d[None, :] + self.base_temperature
+
+    def heater_at(self, x: NDArray[np.float64], power: float = 0.0) -> float:
+        """Heater-plane temperature [°C] of one state: ``heater_temperature(x, power)[0]``.
+
+        Bit for bit that value, without evaluating the other output rows.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            Modal state.
+        power : float
+            Heater power just before [W] (the feedthrough's left limit).
+
+        Returns
+        -------
+        float
+            Heater-plane temperature [°C].
+        """
+        row = float((self._heater_block @ x)[self._heater_index])
+        return row + power * self._heater_d + self._heater_base
+
+    def temperatures_each(
+        self, states: Sequence[NDArray[np.float64]], powers: Sequence[float]
+    ) -> NDArray[np.float64]:
+        """:meth:`temperatures` of each state with its power, stacked, bit for bit.
+
+        A run records many states; evaluating them together after the run gives what one call
+        per state gives: the stacked product is one matrix-vector product per state (a
+        matrix-matrix product would sum in another order).
+
+        Parameters
+        ----------
+        states : sequence of ndarray
+            Modal states, each shape (n,).
+        powers : sequence of float
+            Heater power just before each [W].
+
+        Returns
+        -------
+        ndarray, shape (len(states), rows)
+            Temperatures [°C] at the output rows.
+        """
+        stacked = np.asarray(states, dtype=float).reshape(len(states), self.n_states, 1)
+        products = np.matmul(self.c, stacked)[:, :, 0]
+        feedthrough = np.asarray(powers, dtype=float)[:, None] * self.d
+        temps: NDArray[np.float64] = products + feedthrough
+        temps += self.base_temperature  # in place: a new array's sum is slower
+        return temps
 
     def heater_temperature(
         self, x: NDArray[np.float64], power: float | NDArray[np.float64] = 0.0

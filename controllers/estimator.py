@@ -9,6 +9,7 @@ The gain is the stationary one from ``control.dlqe`` (python-control) on the per
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -115,6 +116,10 @@ class ModalKalmanFilter:
         self.gain: NDArray[np.float64] = (p_pred @ c.T / (c @ p_pred @ c.T + r)).ravel()
         self.c = c.ravel()
         self.n = n
+        # the heater plane's constant part: feedthrough [K/W] and rest temperature [°C]
+        self._modes_row = self.c[:n]
+        self._feedthrough = model.heater_output[1]
+        self._base = float(model.base_temperature[model.layout.heater])
         self.reset()
 
     def reset(self) -> None:
@@ -142,7 +147,7 @@ class ModalKalmanFilter:
         float or None
             The innovation [K], ``None`` for a lost sample.
         """
-        if measurement is None or not np.isfinite(measurement):
+        if measurement is None or not math.isfinite(measurement):
             return None
         innovation = float(measurement - self.T_heater)
         self.x = self.x + self.gain * innovation
@@ -163,14 +168,9 @@ class ModalKalmanFilter:
     @property
     def T_heater(self) -> float:
         """Estimated heater-plane temperature [°C] (offset included)."""
-        m = self.model
-        feedthrough = m.heater_output[1]
-        return float(
-            self.c[: self.n] @ self.x[: self.n]
-            + feedthrough * self.last_power
-            + float(m.base_temperature[m.layout.heater])
-            + self.x[-1]
-        )
+        x = self.x
+        modes = self._modes_row @ x[: self.n]
+        return float(modes + self._feedthrough * self.last_power + self._base + x[-1])
 
     def curvature(self) -> float:
         """Estimated curvature [1/m], treating the offset as an ambient shift of every layer.
@@ -230,17 +230,36 @@ def fit_cooling(
     (float, float) or None
         (α [°C], β [-]), or ``None`` with fewer than three readings.
     """
-    pairs = [(y, m) for y, m in readings if y is not None and np.isfinite(y)]
-    if len(pairs) < 3:
+    arrays = _cooling_arrays(readings)
+    if arrays is None:
         return None
-    y = np.array([p[0] for p in pairs])
-    m = np.array([p[1] for p in pairs]) - readings[-1][1]
+    y, m = arrays
     design = np.column_stack([np.ones_like(m), m])
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
     beta = float(coef[1])
     if slope is None:
         return float(coef[0]), beta
-    return float(np.mean(y - slope * m)), beta
+    return _fixed_slope_offset(y, m, slope), beta
+
+
+def _cooling_arrays(
+    readings: list[tuple[float | None, float]],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """(readings [°C], model temperatures less the last one [K]) of the readings kept, or None.
+
+    A reading is kept when present and finite; fewer than three kept: None.
+    """
+    pairs = [(y, m) for y, m in readings if y is not None and math.isfinite(y)]
+    if len(pairs) < 3:
+        return None
+    y = np.array([p[0] for p in pairs])
+    m = np.array([p[1] for p in pairs]) - readings[-1][1]
+    return y, m
+
+
+def _fixed_slope_offset(y: NDArray[np.float64], m: NDArray[np.float64], slope: float) -> float:
+    """α [°C] of the fit α + β·m with β fixed to ``slope`` (the mean residual)."""
+    return float(np.mean(y - slope * m))
 
 
 @dataclass
@@ -299,7 +318,7 @@ class CoolingLog:
             self._state = estimator.x[:-1].copy()
         else:
             self._state = model.advance(self._state, slot, 0.0)
-        curve = float(model.heater_temperature(self._state, 0.0)[0])
+        curve = model.heater_at(self._state, 0.0)
         self.readings.append((measurement, curve))
 
     def trough(self) -> float | None:
@@ -321,5 +340,5 @@ class CoolingLog:
         self.slope = free[1] if self.slope is None else self.slope + w * (free[1] - self.slope)
         if w >= 1.0:
             return free[0]
-        fixed = fit_cooling(window, self.slope)
-        return None if fixed is None else fixed[0]
+        arrays = _cooling_arrays(window)  # fit_cooling(window, slope)'s α, without its β
+        return None if arrays is None else _fixed_slope_offset(*arrays, self.slope)

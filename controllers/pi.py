@@ -331,7 +331,7 @@ class PIGait:
         if reference is not None:
             zero = np.zeros_like(self._excursion)
             self._excursion = m.run(self._excursion, segments) - m.run(zero, [(slot, reference)])
-        elif self._heating_done:
+        elif self._heating_done and self.cold is None:  # with a cold hold it is never read
             self._excursion = m.advance(self._excursion, slot, 0.0)
         self.estimator.predict(segments)
         return duty
@@ -382,7 +382,7 @@ class PIGait:
         """Full power until the model says the boost threshold is crossed within the slot [-]."""
         m, slot, hold = self.model, self.sample_time, self.targets
         x_full = m.advance(self.estimator.x[:-1], slot, self.power_max)
-        rise = float(m.heater_temperature(x_full, self.power_max)[0]) - self.estimator.T_heater
+        rise = m.heater_at(x_full, self.power_max) - self.estimator.T_heater
         t_boost = hold.T_boost + self.shift_hot
         if rise > 0 and reading + rise > t_boost:
             frac = min(1.0, max(0.0, (t_boost - reading) / rise))
@@ -678,15 +678,14 @@ def design_pi_gait(
     band = resolved.require_band()
     model = ModalModel(plant)
     slot, power_max = resolved.slot, resolved.power_max
-    base = loop or PISpec(crossover=0.3)
+    base = loop or PISpec(crossover=0.3)  # the loop is designed for the slot
     gains = design_pi(plant, PISpec(base.crossover, base.phase_margin, slot))
     radii = (band[0] * (1 + margin[0]), band[1] * (1 - margin[1]))
     targets = _targets_with_hold(model, resolved, radii, boost_fraction, cold_hold)
     cold_hold = cold_hold if targets.cold is not None else 0.0
-    settings = estimator or EstimatorSettings()
     return PIGait(
         pi=PIController(gains, 0.0, power_max, setpoint_weight=1.0),
-        estimator=ModalKalmanFilter(model, slot, power_max, settings),
+        estimator=ModalKalmanFilter(model, slot, power_max, estimator or EstimatorSettings()),
         model=model,
         targets=targets,
         period=resolved.period,
