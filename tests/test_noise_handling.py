@@ -163,8 +163,9 @@ def test_cycle_regulator_drops_a_cold_hold_its_start_up_cannot_reach(design) -> 
     """At a 12 s period the first cycle's knobs cannot reach the hold's trough: no hold then.
 
     The reference is the model's own prediction of the first cycle from ambient, against the
-    regulator's (peak, trough) targets: with the hold, at 12 s, the knob solve ended on the
-    bound corner (0.4 W, 1 s), 47 K and 29 K short, and nothing said so.
+    regulator's (peak, trough) targets. With the hold at 12 s the knob solve once ended on the
+    bound corner (0.4 W, 1 s), 47 K and 29 K short, silently; since the solve differences
+    downwards at a bound it misses by about 3.5 K / 2.6 K, still too far, so the hold is dropped.
     """
     from controllers.cycle import design_cycle_regulator
 
