@@ -62,39 +62,60 @@ from plant import finite_or_none, jsonable
 
 from .timing import progress
 
+# where emit_json writes: the real standard output while native_output_to_stderr is active
+_json_stream: list[TextIO] = []
+
 
 @contextmanager
 def native_output_to_stderr() -> Iterator[None]:
-    """Send what native libraries print to file descriptor 1 to standard error meanwhile.
+    """Send everything but the JSON object to standard error while the block runs.
 
-    Compiled solvers (qpOASES inside CasADi) can print errors straight to descriptor 1, which
-    would corrupt the one JSON object ``--json`` promises on standard output. Python's
-    ``sys.stdout`` keeps writing to the real standard output; descriptor 1 points at standard
-    error until the block ends. Does nothing when ``sys.stdout`` is not the process's own
-    (captured by a test runner or redirected in Python).
+    Compiled solvers print outside the package's control: CasADi's Python build through
+    ``sys.stdout`` (qpOASES banners and errors, IPOPT, timing tables), and C code straight to
+    file descriptor 1. Either would corrupt the one JSON object ``--json`` promises on standard
+    output. Inside the block ``sys.stdout`` is ``sys.stderr`` and descriptor 1 points at
+    standard error; :func:`emit_json` writes to the real standard output. Only the descriptor
+    switch is skipped when the streams have no descriptors (captured by a test runner, or an
+    embedding host).
     """
     stream: TextIO = sys.stdout
-    if stream is not sys.__stdout__:
-        yield
-        return
+    saved: int | None = None
     try:
-        out_fd = stream.fileno()
-    except (OSError, ValueError):  # no descriptor behind it (e.g. an embedding host)
-        yield
-        return
+        out_fd, err_fd = stream.fileno(), sys.stderr.fileno()
+    except (OSError, ValueError):  # no descriptors behind the streams
+        out_fd = err_fd = -1
     stream.flush()
-    saved = os.dup(out_fd)
-    real = open(saved, "w", encoding=stream.encoding, errors="strict", closefd=True)
-    os.dup2(sys.stderr.fileno(), out_fd)
-    sys.stdout = real
+    if out_fd >= 0 and stream is sys.__stdout__:
+        saved = os.dup(out_fd)
+        os.dup2(err_fd, out_fd)
+    real = stream if saved is None else open(saved, "w", encoding=stream.encoding, closefd=True)
+    _json_stream.append(real)
+    sys.stdout = sys.stderr
     try:
         yield
     finally:
-        _flush_c_stdio()  # printf output still buffered in C goes to standard error too
-        real.flush()
         sys.stdout = stream
-        os.dup2(saved, out_fd)
-        real.close()
+        _json_stream.pop()
+        if saved is not None:
+            _flush_c_stdio()  # printf output still buffered in C goes to standard error too
+            real.flush()
+            os.dup2(real.fileno(), out_fd)
+            real.close()
+
+
+def emit_json(obj: Any, indent: int | None = None) -> None:
+    """Write one JSON object and a newline to the real standard output.
+
+    Parameters
+    ----------
+    obj : object
+        JSON-serialisable (no NaN or infinity: ``allow_nan=False``).
+    indent : int, optional
+        Indentation of :func:`json.dumps` (default one line).
+    """
+    out = _json_stream[-1] if _json_stream else sys.stdout
+    out.write(json.dumps(obj, indent=indent, allow_nan=False) + "\n")
+    out.flush()
 
 
 def _flush_c_stdio() -> None:
@@ -348,8 +369,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.plot:
         _plot_simulation(args, result, report)
     if args.json:
-        json.dump(report, sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        emit_json(report)
     else:
         print(_summary(args.scene, report))
     return 0
@@ -431,8 +451,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         with _heartbeat("design", f"designing and running {count} controllers on {args.scene}"):
             report = design_report(args.scene, overrides, sensor, args.cycles, names=names)
         if args.json:
-            json.dump(jsonable(report), sys.stdout, allow_nan=False)
-            sys.stdout.write("\n")
+            emit_json(jsonable(report))
         else:
             print(json.dumps(jsonable(report), indent=2, allow_nan=False))
         return 0 if report["feasible"] else 3
@@ -446,8 +465,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     overrides = _key_values(args.plant, "--plant")
     report = optimize_report(args.scene, args.objective, overrides)
     if args.json:
-        json.dump(jsonable(report), sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        emit_json(jsonable(report))
     else:
         keys = (
             "success",
@@ -510,8 +528,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.csv:
         result.to_csv(args.csv)
     if args.json:
-        json.dump(result.to_dict(), sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        emit_json(result.to_dict())
     elif not args.csv:
         sys.stdout.write(result.csv_text())
     return 0
@@ -540,8 +557,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         print(f"lcegait: infeasible: {exc.reason}", file=sys.stderr)
         return 3
     if args.json:
-        json.dump(report, sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
+        emit_json(report)
     else:
         print(format_certificate(report))
     return 0

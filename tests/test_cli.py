@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -166,13 +167,19 @@ def test_design_sensor_reaches_the_camera(capsys) -> None:
 
 NATIVE_NOISE = """
 import ctypes, os, sys
+import casadi as ca
 import experiments.cli as cli
 
 def noisy(args):
-    # what a compiled solver does: write to descriptor 1 directly, and through C's printf
+    # what compiled solvers do: CasADi prints through Python's sys.stdout (here IPOPT's timing
+    # table), C code writes to descriptor 1 directly or through printf
+    x = ca.SX.sym("x")
+    solver = ca.nlpsol("s", "ipopt", {"x": x, "f": (x - 1) ** 2},
+                       {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": True})
+    solver(x0=0)
     os.write(1, b"solver says hello\\n")
     ctypes.CDLL(None).printf(b"printf from C\\n")
-    print('{"ok": true}')
+    cli.emit_json({"ok": True})
     return 0
 
 cli._cmd_simulate = noisy  # build_parser binds the subcommand's function when main() runs
@@ -182,7 +189,7 @@ sys.exit(cli.main(sys.argv[1:]))
 
 @pytest.mark.skipif(sys.platform == "win32", reason="C library handle by name: POSIX")
 def test_json_output_is_not_corrupted_by_native_prints() -> None:
-    """Native prints during a ``--json`` command go to standard error, the JSON alone to stdout."""
+    """Solver output during a ``--json`` command goes to stderr, the JSON alone to stdout."""
     proc = subprocess.run(
         [sys.executable, "-c", NATIVE_NOISE, "simulate", "gait-default", "--json"],
         capture_output=True,
@@ -192,3 +199,34 @@ def test_json_output_is_not_corrupted_by_native_prints() -> None:
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout) == {"ok": True}
     assert "solver says hello" in proc.stderr and "printf from C" in proc.stderr
+    assert "t_proc" in proc.stderr  # CasADi's timing table, printed through sys.stdout
+
+
+STRINGIO_STDERR = """
+import contextlib, io, json, os, sys
+import experiments.cli as cli
+
+def fds():
+    return sorted(os.listdir("/proc/self/fd"))
+
+cli._cmd_simulate = lambda args: cli.emit_json({"ok": True}) or 0
+before = fds()
+err = io.StringIO()
+with contextlib.redirect_stderr(err):
+    rc = cli.main(["simulate", "gait-default", "--json"])
+print(json.dumps({"rc": rc, "err": err.getvalue(), "leaked": fds() != before}), file=sys.__stderr__)
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="descriptor listing: Linux")
+def test_json_output_with_a_stderr_without_descriptor() -> None:
+    """A descriptor-less stderr (redirected in Python) does not fail a ``--json`` command.
+
+    No descriptor leaks, and the JSON still reaches standard output.
+    """
+    proc = subprocess.run(
+        [sys.executable, "-c", STRINGIO_STDERR], capture_output=True, text=True, check=False
+    )
+    assert json.loads(proc.stdout) == {"ok": True}, proc.stderr
+    status = json.loads(proc.stderr.strip().splitlines()[-1])
+    assert status == {"rc": 0, "err": "", "leaked": False}
