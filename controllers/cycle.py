@@ -672,7 +672,17 @@ def _with_cold_hold(plain: CycleRegulator, r_target: float, hold: float) -> Cycl
     )
     if not _startup_reaches(held):
         return plain
-    held.inverse_sensitivity = _held_inverse_sensitivity(held)
+    try:
+        held.inverse_sensitivity = _held_inverse_sensitivity(held)
+    except ValueError as exc:
+        # a coarsely quantised heater can keep the held orbit from settling or make its S
+        # singular; the pulse's S then serves (the integral law's pole moves, it still converges)
+        warnings.warn(
+            f"cycle regulator: the held orbit's sensitivity is unusable ({exc}); the integral "
+            "law uses the pulse's orbit's",
+            RuntimeWarning,
+            stacklevel=3,
+        )
     return held
 
 

@@ -9,9 +9,9 @@ or without the hold (:func:`cycle_outputs`, :func:`held_periodic_start`), its se
 
 With a hold the orbit is not the pulse's: the hold heats the strip at the cycle's end, so the
 next cycle starts from another state, and one knob step moves the extremes differently from the
-pulse's orbit (on ``gait-default`` at 14 s the no-hold sensitivity is 44 % off the closed-loop
-one).  The held orbit runs the regulator's own hold law (:class:`ColdHoldRegression` with
-nothing learnt) on the model, slot by slot.
+pulse's orbit (on ``gait-default`` at 14 s the no-hold sensitivity is up to 38 % of a column
+off the closed-loop one).  The held orbit runs the regulator's own hold law
+(:class:`ColdHoldRegression` with nothing learnt) on the model, slot by slot.
 """
 
 from __future__ import annotations
@@ -353,6 +353,7 @@ def solve_in_box(
     """
     lo, hi = bounds
     error = np.zeros(2) if error is None else error
+    theta = np.clip(theta, lo, hi)  # a start outside the box could otherwise be returned
     best, best_miss, boxed = theta, np.inf, False
     for _ in range(iterations):
         base = predict(theta)

@@ -588,26 +588,13 @@ class QuadratureCheck:
             if dev <= budget:
                 return points, dev
             tried.append((dev, points))
-        # none fits: the best tried by its deviation on every first sample (a count rejected on
-        # the hint samples alone has only a part of them)
-        coarse = self._coarse
-        if coarse is not None and (self._partial or self._partial_fine):
-            tried = [(self._full_deviation(p, d), p) for d, p in tried]
+        # none fits: the best tried by its full deviation. A count rejected on part of the
+        # samples (the hint, the largest peak's neighbourhood) or on its first samples (never
+        # refined) has only a lower bound of it, which made the reported estimate optimistic
+        # (2.2e-5 for 32 points where its refined deviation is 5.0e-5, at 1 ms output)
+        tried = [(self.deviation(p), p) for _, p in tried]  # no budget: refined, then kept
         dev, points = min(tried, key=lambda item: (item[0], item[1]))
         return points, dev
-
-    def _full_deviation(self, points: int, dev: float) -> float:
-        """What :meth:`deviation` rejected ``points`` with had it looked at all samples.
-
-        ``dev`` itself unless the count was rejected on part of them: on the hint samples (its
-        first samples' maximum then) or on the largest peak's neighbourhood (all the refined
-        samples then).
-        """
-        if points in self._partial and self._coarse is not None:
-            return float(self._coarse.deviation(points).max(initial=0.0))
-        if points in self._partial_fine:
-            return self.deviation(points)  # no budget: refined everywhere, then kept
-        return dev
 
 
 def _peak_windows(

@@ -247,3 +247,35 @@ def test_integral_law_with_the_hold_contracts_at_its_designed_pole(design) -> No
     assert sizes[1:] / sizes[:-1] == pytest.approx(
         np.full(6, 1 - regulator.learning_gain), abs=0.03
     )
+
+
+def test_solve_in_box_returns_knobs_in_the_box_from_a_start_outside_it() -> None:
+    """Review case: identity map, start and target (5, 5) outside the unit box."""
+    lo, hi = np.zeros(2), np.ones(2)
+    knobs = solve_in_box(
+        lambda theta: np.asarray(theta, dtype=float),
+        np.array([5.0, 5.0]),
+        np.array([5.0, 5.0]),
+        (lo, hi),
+        np.array([1e-3, 1e-3]),
+        iterations=6,
+    )
+    assert np.all((lo <= knobs) & (knobs <= hi)), knobs
+    # the closest point of the box to the target, as a brute-force search of the box sees it
+    assert np.allclose(knobs, hi)
+
+
+@pytest.mark.parametrize("resolution", [64, 256])
+def test_a_quantised_heater_keeps_the_hold_with_the_pulse_sensitivity(design, resolution) -> None:
+    """A coarse duty grid keeps the held orbit from settling: a warning, not a failed design."""
+    from dataclasses import replace
+
+    from controllers.cycle import _with_cold_hold
+
+    plain = design_cycle_regulator(design, period=14.0, cold_hold=0.0)
+    coarse = replace(plain, heater=replace(plain.heater, resolution=resolution))
+    with pytest.warns(RuntimeWarning, match="held orbit's sensitivity is unusable"):
+        held = _with_cold_hold(coarse, 27.4 * (1 - 0.015), 2.0)
+    assert held.cold_hold == 2.0
+    assert np.all(np.isfinite(held.inverse_sensitivity))
+    assert np.array_equal(held.inverse_sensitivity, plain.inverse_sensitivity)

@@ -160,8 +160,8 @@ def test_the_quadrature_choice_equals_every_count_checked_in_full(dt: float, n_m
         got = check.smallest(budget)
         if budget == 5e-4:  # the fast path was taken (counts 3 and 4 at both spacings)
             assert check._partial
-        # each count on its own check: its first samples in full, refined when within budget
-        full = {p: _check(scene, t, n_modes).deviation(p, budget) for p in QUADRATURE_CANDIDATES}
+        # each count on its own check, refined in full whatever the budget (no early exit)
+        full = {p: _check(scene, t, n_modes).deviation(p) for p in QUADRATURE_CANDIDATES}
         fits = [p for p in QUADRATURE_CANDIDATES if full[p] <= budget]
         want = (fits[0], full[fits[0]]) if fits else min(full.items(), key=lambda i: (i[1], i[0]))
         # the refined samples' references are shared between counts: equal up to rounding
