@@ -229,6 +229,10 @@ def cycle_errors(frames: Frames, plan: Array, design: CurvatureGaitDesign) -> Ar
         )
         if err is not None:
             out[k] = err
+    if math.isfinite(out[2]) and design.turn_lead > 0.0:
+        turn = slope_turn_error(frames, design)
+        if turn is not None:
+            out[2] = turn
     out[0] -= out[1]  # the boost's level against the hold's: does it overshoot or fall short?
     if _flat_turn(frames, design):
         # the strip cooled past the shrink onset, where the radius says nothing about how far:
@@ -237,6 +241,32 @@ def cycle_errors(frames: Frames, plan: Array, design: CurvatureGaitDesign) -> Ar
         if turn is not None:
             out[2] = min(turn, float(out[2])) if math.isfinite(out[2]) else turn
     return out
+
+
+def slope_turn_error(frames: Frames, design: CurvatureGaitDesign) -> float | None:
+    """The turn error [K] from the frames of the last ``turn_lead`` [s] of cooling and the turn.
+
+    Each cooling frame's error against the nominal orbit at its phase is carried to the
+    period's end by the strip's cooling rate less the nominal one (both over the cooling-rate
+    window, :func:`cooling_rate`), so the cooling frames before the turn window average the
+    camera noise without the bias of a strip that cools faster or slower than the design;
+    the turn window's frames count as they are.  None without the strip's cooling rate.
+    """
+    lo, hi = float(design.windows[2][0]), float(design.windows[2][1])
+    window = (float(design.windows[3][0]), float(design.windows[3][1]))
+    rate = cooling_rate(frames, window, design.static_map)
+    if rate is None or not math.isfinite(design.cooling_rate):
+        return None
+    diff = rate - design.cooling_rate
+    errors = []
+    for phase, radius in frames:
+        if radius is None or not lo - design.turn_lead - 1e-9 <= phase <= hi + 1e-9:
+            continue
+        err = equivalent_temperature(radius, *design.static_map) - float(
+            np.interp(phase, design.phase, design.temperature)
+        )
+        errors.append(err + diff * max(0.0, design.period - phase))
+    return float(np.mean(errors)) if len(errors) >= 2 else None
 
 
 def _flat_turn(frames: Frames, design: CurvatureGaitDesign) -> bool:
@@ -422,6 +452,7 @@ class CurvatureGaitDesign:
     slow_mode: tuple[float, float] = (math.nan, math.nan)
     model_scale: Array = field(default_factory=lambda: np.ones(2))
     model_boost: float = math.nan
+    turn_lead: float = 0.3
 
     def boost_end(self, hold_duty: float) -> float:
         """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.
