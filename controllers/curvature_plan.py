@@ -28,6 +28,7 @@ __all__ = [
     "plan_duties",
     "plan_duty",
     "plan_step",
+    "slope_turn_error",
     "window_error",
 ]
 
@@ -216,7 +217,8 @@ def cycle_errors(frames: Frames, plan: Array, design: CurvatureGaitDesign) -> Ar
     ndarray (3,)
         :func:`window_error` over the boost window (after ``plan[0]``, compared with the
         nominal orbit after its own boost end), the hold window (before ``plan[2]``, likewise)
-        and the turn window (the same phases).
+        and the turn window (the same phases; with ``design.turn_lead`` > 0 the cooling frames
+        before it too, :func:`slope_turn_error`).
     """
     shifts = (plan[0] - design.plan[0], plan[2] - design.plan[2], 0.0)
     anchors = (plan[0], plan[2], 0.0)
@@ -408,6 +410,11 @@ class CurvatureGaitDesign:
     model_boost : float
         The nominal mode's :func:`~controllers.curvature_model.boost_response` [K/s]; the
         boost offset's step is scaled by the strip's over it.
+    turn_lead : float
+        The turn error also averages the cooling frames this long before the turn window [s],
+        each carried to the onset by the strip's cooling rate less the nominal one
+        (:func:`slope_turn_error`; default 0.3 s: 6 frames at 10 frames/s instead of 3; 0: the
+        turn window alone).
     """
 
     period: float

@@ -25,6 +25,7 @@ from controllers.curvature_plan import (
     extrapolated_turn,
     plan_duty,
     plan_step,
+    slope_turn_error,
     window_error,
 )
 from controllers.curvature_sensor import CurvatureSensor
@@ -100,6 +101,25 @@ def test_window_error_compares_equivalent_temperatures() -> None:
     got = window_error(frames, (2.0, 3.2), nominal_phase, nominal_temp, 0.5, static_map)
     assert got == pytest.approx(((50.0 - 51.5) + (60.0 - 52.5)) / 2)
     assert window_error(frames, (2.0, 3.2), nominal_phase, nominal_temp, 0.5, static_map, 3) is None
+
+
+def test_slope_turn_error_removes_a_cooling_rate_mismatch(gait) -> None:
+    """A strip c warmer at the onset, cooling s K/s faster: the estimate is c, window means not.
+
+    Frames built from the nominal orbit's own equivalent temperatures (inverted through the
+    static map) with the offset c and, before the period's end, the extra slope s.
+    """
+    d = gait.design
+    c, s = 0.2, -1.5
+    kappa, temps = d.static_map
+    frames = []
+    for p, temp in zip(d.phase, d.temperature, strict=True):
+        strip = temp + c + (s * (p - d.period) if p <= d.period else 0.0)
+        frames.append((float(p), 1e3 / float(np.interp(strip, temps, kappa))))
+    assert slope_turn_error(frames, d) == pytest.approx(c, abs=0.02)
+    lead = (d.windows[2][0] - d.turn_lead, d.windows[2][1])
+    plain = window_error(frames, lead, d.phase, d.temperature, 0.0, d.static_map)
+    assert plain is not None and abs(plain - c) > 0.1  # the uncorrected mean is biased
 
 
 def test_extrapolated_turn_follows_the_strips_own_cooling(scene, gait) -> None:
@@ -252,7 +272,9 @@ def test_start_up_update_after_a_large_error_is_deadbeat(
 # failed in the first evaluated cycle, measured on the commit that added this test (15 periods,
 # 3 start-up, the certificate's noise seeds): h 9/9 at 15 °C, 0.36 W, diffusivity x0.8, shift
 # -2 K, bias -1 K: 4.278-28.73 mm before, 4.283-27.01 mm now; h 15/15 at 15 °C, 0.36 W,
-# diffusivity x1.2, shift -2 K, bias -1 K: 4.242-28.15 mm before, 4.273-27.58 mm now.
+# diffusivity x1.2, shift -2 K, bias -1 K: 4.242-28.15 mm before, 4.273-27.58 mm now.  The
+# Jacobian steps run with the three-frame turn they had (turn_lead 0; with the six-frame turn
+# they hold the second corner too).
 CORNERS = [
     ({"h_top": 9.0, "h_bottom": 9.0, "ambient": 15.0, "power_max": 0.36,
       "layers.1.diffusivity": 1.232e-6, "layers.1.shrink_shift": -2.0}, 2968811710),
@@ -268,7 +290,7 @@ def test_slow_mode_steps_hold_corners_the_jacobian_steps_did_not(
     jacobian_steps = CurvatureGait(
         dataclasses.replace(
             gait.design, model_step=False, early_cycles=3, early_turn_K=-0.05, settle_cycles=0,
-            model_boost=math.nan,
+            model_boost=math.nan, turn_lead=0.0,
         )
     )  # fmt: skip
     runs = {}
