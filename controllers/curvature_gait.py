@@ -257,10 +257,18 @@ class CurvatureGait:
             self._frames = [f for f in self._frames if f[0] >= keep_from - 1e-9]
 
     def errors(self, i: int) -> Array:
-        """Cycle ``i``'s (boost, hold, turn) errors [-] (NaN: too few frames)."""
+        """Cycle ``i``'s (boost, hold, turn) errors [-] (NaN: too few frames).
+
+        The cooling frames before the turn (``turn_lead``) count only in the updates of the
+        cycles before ``turn_lead_cycles`` (the start-up's, taken nearly deadbeat); the running
+        means after them average the three turn frames, which carry no bias.
+        """
         start = self.cycle_starts[i]
         frames = [(ft - start, r) for ft, r in self._frames if start - 1e-9 <= ft]
-        return cycle_errors(frames, self._plans[i], self.design)
+        d = self.design
+        if i >= d.turn_lead_cycles and d.turn_lead > 0.0:
+            d = dataclasses.replace(d, turn_lead=0.0)
+        return cycle_errors(frames, self._plans[i], d)
 
     def _jacobian(self, i: int) -> Array:
         """The design's response, scaled to this strip.

@@ -415,6 +415,11 @@ class CurvatureGaitDesign:
         each carried to the onset by the strip's cooling rate less the nominal one
         (:func:`slope_turn_error`; default 0.3 s: 6 frames at 10 frames/s instead of 3; 0: the
         turn window alone).
+    turn_lead_cycles : int
+        Only the updates of cycles before this one use ``turn_lead`` (default 3: the start-up's,
+        taken nearly deadbeat, where one cycle's camera noise reaches the first evaluated
+        cycle; the running means after them average the three turn frames, which carry no bias
+        on strips that cool unlike the design).
     """
 
     period: float
@@ -460,6 +465,7 @@ class CurvatureGaitDesign:
     model_scale: Array = field(default_factory=lambda: np.ones(2))
     model_boost: float = math.nan
     turn_lead: float = 0.3
+    turn_lead_cycles: int = 3
 
     def boost_end(self, hold_duty: float) -> float:
         """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.
