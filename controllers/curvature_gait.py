@@ -46,6 +46,7 @@ import numpy as np
 
 from plant import Plant
 
+from .actuators import HeaterSensor
 from .closed_loop import simulate_closed_loop
 from .curvature_design import _boost_rule, _static_map
 from .curvature_model import (
@@ -173,9 +174,10 @@ class CurvatureGait:
         t : float
             Slot start [s]; a new cycle starts every ``period_s`` from the first call.
         measurement : float or None
-            The heater reading [°C] (None: lost).  It steers only the first cycle, is fitted
-            with the duties by the strip's slow mode over the first ``design.fit_cycles``
-            cycles, and guards: above ``design.guard_C`` the heater is off for the slot.
+            The heater reading [°C] (None or not finite: lost).  It steers only the first
+            cycle, is fitted with the duties by the strip's slow mode over the first
+            ``design.fit_cycles`` cycles, and guards: above ``design.guard_C`` the heater is
+            off for the slot.
 
         Returns
         -------
@@ -183,6 +185,8 @@ class CurvatureGait:
             Duty [-] in [0, 1]: :func:`~controllers.curvature_plan.plan_duty` of the plan.
         """
         d = self.design
+        if measurement is not None and not math.isfinite(measurement):
+            measurement = None  # a NaN reading is a lost one, as for the estimator
         if not self.cycle_starts or t >= self.cycle_starts[-1] + d.period - 1e-9:
             self.cycle_starts.append(float(t))
             plan = self.plan.copy()
@@ -693,7 +697,9 @@ def _model_calibration(
     rise = float(model.outputs(model.steady_state(power), power).T_heater[0]) - model.ambient
     guess = (1.0 / float(model.rates[0]), rise)
     fixed = CurvatureGait(design, learning=False)
-    run = simulate_closed_loop(plant.scene, fixed, duration=design.period + design.slot, spec=spec)
+    # an ideal thermometer: the design must not depend on the scene's noise draw or bias
+    span = design.period + design.slot
+    run = simulate_closed_loop(plant.scene, fixed, duration=span, spec=spec, sensor=HeaterSensor())
     t, reading = run.t_measured, run.measured
     keep = t <= design.period + 1e-9
     duties = np.array([u for _, u in fixed._duties])

@@ -90,11 +90,12 @@ def fit_slow_mode(
         τ [s] and G [K] within 1/3–3 times the guess; None for fewer than 8 readings or a fit
         on a bound.
     """
-    if len(readings) < 8:
-        return None
     index = np.rint(np.asarray(times) / slot).astype(int)
-    keep = index <= len(duties)
-    index, y = index[keep], np.asarray(readings, dtype=float)[keep]
+    y = np.asarray(readings, dtype=float)
+    keep = (index <= len(duties)) & np.isfinite(y)
+    index, y = index[keep], y[keep]
+    if y.size < 8:
+        return None
 
     def residual(q: Array) -> Array:
         run = slow_mode_run((math.exp(q[0]), math.exp(q[1])), duties, slot)
@@ -177,7 +178,23 @@ def boost_response(mode: SlowMode, plan: Array, period: float, slot: float) -> f
     """d(rise 1.5 s after the boost end − rise 1 s before the heating end)/d(boost end) [K/s].
 
     On the plan's periodic orbit (the boost window's level against the hold window's, as the
-    gait's boost error).
+    gait's boost error), by a central difference of ±0.2 s in the boost end.
+
+    Parameters
+    ----------
+    mode : SlowMode
+        The strip's slow thermal mode (τ [s], G [K]).
+    plan : ndarray (3,)
+        ``boost_end`` [s], ``hold_duty`` [-], ``heat_end`` [s].
+    period : float
+        Gait period [s].
+    slot : float
+        Control slot [s].
+
+    Returns
+    -------
+    float
+        The boost error's sensitivity to the boost end [K/s].
     """
     start_levels = (cycle_levels(mode, plan, x, period, slot)[1] for x in (0.0, 1.0))
     turn0, turn1 = start_levels

@@ -81,7 +81,8 @@ def plan_duties(phases: Array, slot: float, plan: Array) -> Array:
     hi = lo + slot
     boost = np.maximum(0.0, np.minimum(hi, boost_end) - lo)
     hold = np.maximum(0.0, np.minimum(hi, heat_end) - np.maximum(lo, boost_end))
-    return np.asarray(np.minimum(1.0, np.maximum(0.0, (boost + hold_duty * hold) / slot)))
+    duty = np.minimum(1.0, np.maximum(0.0, (boost + hold_duty * hold) / slot))
+    return np.asarray(np.where(np.isnan(duty), 0.0, duty))  # a NaN plan heats nothing
 
 
 def equivalent_temperature(radius_mm: float, kappa: Array, temperature: Array) -> float:

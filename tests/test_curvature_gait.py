@@ -320,3 +320,32 @@ def test_first_update_after_the_warm_aims_takes_them_back_whole(gait, monkeypatc
     np.testing.assert_allclose(seen[0], [0.1, 0.6], rtol=1e-12)  # 0.45 + 0.75 * 0.2
     g._update(1)  # before it: aimed 0.45 K warmer, the whole error
     np.testing.assert_allclose(seen[1], [0.1, 0.2], rtol=1e-12)
+
+
+class _NanOnce(HeaterSensor):
+    """An ideal thermometer whose seventh reading comes back NaN (a glitch, not a dropout)."""
+
+    def read(self, true_temperature: float) -> float | None:
+        self.calls = getattr(self, "calls", 0) + 1
+        return float("nan") if self.calls == 7 else float(true_temperature)
+
+
+def test_a_nan_reading_counts_as_lost(scene, gait) -> None:
+    """A NaN reading crashed the slow-mode fit mid-run; it is a lost reading now.
+
+    The reference: the same run with that reading lost (None), as a dropout gives it.
+    """
+
+    class _LostOnce(HeaterSensor):
+        def read(self, true_temperature: float) -> float | None:
+            self.calls = getattr(self, "calls", 0) + 1
+            return None if self.calls == 7 else float(true_temperature)
+
+    nan_run = simulate_closed_loop(scene, gait, sensor=_NanOnce(), cycles=5)
+    lost_run = simulate_closed_loop(scene, gait, sensor=_LostOnce(), cycles=5)
+    assert np.array_equal(nan_run.power, lost_run.power)
+    assert math.isfinite(nan_run.summary["min_radius_mm"])
+
+
+def test_plan_duties_of_a_nan_plan_heat_nothing() -> None:
+    assert plan_duty(0.0, 0.5, np.array([np.nan, 0.5, 20.0])) == 0.0
