@@ -421,7 +421,7 @@ def _solve_pulsed_gait(
         static = _static_power(model, r_lo)
         off = _cooling_time(model, static, r_hi, period)
     if off is not None and period is not None:
-        x0 = np.array([static, min(max(1.0 - off / period, 0.05), 0.99)])
+        x0 = np.array([min(static, p_lim), min(max(1.0 - off / period, 0.05), 0.99)])
         sol = least_squares(residual, x0, bounds=bounds, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     if not sol.success or np.max(np.abs(sol.fun)) > 1e-6:
         reach = _reachable_band(model, p_lim, band_mm, period, heater)
