@@ -412,7 +412,6 @@ def _solve_pulsed_gait(
         x0 = np.array([2.0 * tau, 0.5 * tau])
         bounds = ([1e-6, 1e-6], [np.inf, np.inf])
     sol = least_squares(residual, x0, bounds=bounds, xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    off = None
     if period is not None and (not sol.success or np.max(np.abs(sol.fun)) > 1e-6):
         # At long periods an 80 % on-time leaves the strip cooling flat (radius inf) and the
         # mid power drives the shrink curve into saturation: both residuals lose their slope.
@@ -420,9 +419,9 @@ def _solve_pulsed_gait(
         # for the time the strip needs to relax from the hot edge to the cold edge.
         static = _static_power(model, r_lo)
         off = _cooling_time(model, static, r_hi, period)
-    if off is not None and period is not None:
-        x0 = np.array([min(static, p_lim), min(max(1.0 - off / period, 0.05), 0.99)])
-        sol = least_squares(residual, x0, bounds=bounds, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        if off is not None:
+            x0 = np.array([min(static, p_lim), min(max(1.0 - off / period, 0.05), 0.99)])
+            sol = least_squares(residual, x0, bounds=bounds, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     if not sol.success or np.max(np.abs(sol.fun)) > 1e-6:
         reach = _reachable_band(model, p_lim, band_mm, period, heater)
         raise Infeasible(

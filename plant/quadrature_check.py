@@ -580,20 +580,20 @@ class QuadratureCheck:
         """
         if not self.active:
             return 1, 0.0
-        tried: list[tuple[float, int]] = []
+        tried: list[int] = []
         for points in QUADRATURE_CANDIDATES:
             if most is not None and points > most:
                 break
             dev = self.deviation(points, budget)
             if dev <= budget:
                 return points, dev
-            tried.append((dev, points))
+            tried.append(points)
         # none fits: the best tried by its full deviation. A count rejected on part of the
         # samples (the hint, the largest peak's neighbourhood) or on its first samples (never
         # refined) has only a lower bound of it, which made the reported estimate optimistic
         # (2.2e-5 for 32 points where its refined deviation is 5.0e-5, at 1 ms output)
-        tried = [(self.deviation(p), p) for _, p in tried]  # no budget: refined, then kept
-        dev, points = min(tried, key=lambda item: (item[0], item[1]))
+        full = [(self.deviation(p), p) for p in tried]  # no budget: refined, then kept
+        dev, points = min(full)
         return points, dev
 
 
