@@ -231,7 +231,7 @@ class GaitSpec:
         if self.band_mm is None:
             raise ValueError(
                 "control.band_mm: this design needs a radius band [mm]; add band_mm = [low, high]"
-                " to the scene's [control] table or pass band_mm"
+                " to the scene's [control] table (or pass band_mm=(low, high) in Python)"
             )
         return self.band_mm
 

@@ -14,7 +14,7 @@ from plant import Plant, Scene
 from .closed_loop import Controller
 from .cycle import design_cycle_regulator
 from .design_model import ModalModel
-from .feedforward import design_pulsed_gait
+from .feedforward import Infeasible, design_pulsed_gait
 from .goal import GaitSpec
 from .open_loop import OpenLoopGait
 from .pi import design_pi_gait
@@ -62,11 +62,17 @@ def _cycle(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
 def _curvature(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
     from .curvature_gait import design_curvature_gait
 
+    return design_curvature_gait(design, spec=spec)
+
+
+def _require_camera(scene: Scene) -> None:
+    """The curvature loop reads the camera of the nominal scene's ``[sensor.curvature]``."""
     if scene.sensor is None or scene.sensor.curvature is None:
         raise ValueError(
-            "controller 'curvature' needs a curvature sensor: the scene has no [sensor.curvature]"
+            "controller 'curvature' needs a curvature sensor: the scene has no [sensor.curvature] "
+            "table (an [uncertainty] range of sensor.curvature.rate varies a camera, it does not "
+            "add one to the nominal design)"
         )
-    return design_curvature_gait(design, spec=spec)
 
 
 def _mpc(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
@@ -133,12 +139,45 @@ def design_controller(scene: Scene, name: str, design: Plant | None = None) -> C
         ``name`` is ``"curvature"`` and the scene has no ``[sensor.curvature]``.
     Infeasible
         If the band cannot be reached with the scene's heater, temperature limit and period.
+        A designer that fails otherwise (a PI loop whose margins cannot be met on a very slow
+        strip, say) is checked against the pulsed feedforward's reachability first, so an
+        unreachable band is reported as such and not as the designer's failure.
+    ValueError
+        Naming the controller and the scene, with the designer's reason, when the band is
+        reachable but this controller cannot be designed for it.
     """
     if name not in _DESIGNERS:
         raise ValueError(f"controller {name!r} is unknown; choose one of {', '.join(_DESIGNERS)}")
     spec = GaitSpec.from_scene(scene)
     spec.require_band()
-    return _DESIGNERS[name](scene, spec, design or design_plant(scene))
+    if name == "curvature":
+        _require_camera(scene)
+    design = design or design_plant(scene)
+    try:
+        return _DESIGNERS[name](scene, spec, design)
+    except Infeasible:
+        raise
+    except ValueError as exc:  # numpy's LinAlgError is one too
+        if name != "feedforward":
+            _raise_if_unreachable(scene, spec, design, exc)
+        raise ValueError(
+            f"controller {name!r} cannot be designed for scene {scene.name!r}: {exc}"
+        ) from exc
+
+
+def _raise_if_unreachable(scene: Scene, spec: GaitSpec, design: Plant, cause: Exception) -> None:
+    """Raise the pulsed feedforward's :class:`Infeasible` if the band cannot be reached at all.
+
+    Only called after another designer failed: the feedforward's reachability test (the band
+    against the usable power, the temperature limit and the period) then says whether the
+    goal, not that designer, is the limit.
+    """
+    try:
+        _feedforward(scene, spec, design)
+    except Infeasible as infeasible:
+        raise infeasible from cause
+    except (ValueError, ArithmeticError):  # the test itself fails: keep the designer's reason
+        return
 
 
 def design_controllers(

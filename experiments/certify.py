@@ -19,7 +19,13 @@ import plant
 
 from .timing import progress, progress_count
 
-__all__ = ["certify_report", "format_certificate", "plot_worst_cases", "read_uncertainty_file"]
+__all__ = [
+    "certify_report",
+    "format_certificate",
+    "open_executor",
+    "plot_worst_cases",
+    "read_uncertainty_file",
+]
 
 
 def read_uncertainty_file(path: str | Path) -> dict[str, Any]:
@@ -51,6 +57,35 @@ def read_uncertainty_file(path: str | Path) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise ValueError(f"--uncertainty {str(file)!r}: needs an [uncertainty] table")
     return table
+
+
+def open_executor(workers: int | None, scheduler: str | None) -> plant.Executor:
+    """:func:`plant.make_executor` of ``--workers`` / ``--scheduler``, failures as one line.
+
+    Parameters
+    ----------
+    workers : int, optional
+        ``--workers N``.
+    scheduler : str, optional
+        ``--scheduler ADDRESS``.
+
+    Returns
+    -------
+    Executor
+        Close it when done.
+
+    Raises
+    ------
+    ValueError
+        Naming the option: a bad value, or a scheduler that cannot be reached (Dask's
+        connection error, raised after its connect timeout, is an ``OSError``).
+    """
+    try:
+        return plant.make_executor(workers, scheduler)
+    except OSError as exc:
+        if scheduler is None:
+            raise
+        raise ValueError(f"--scheduler {scheduler!r}: cannot connect ({exc})") from None
 
 
 class _Progress:
@@ -145,7 +180,7 @@ def certify_report(
     )
     scene = plant.load_scene(scene_source)
     table = None if uncertainty_file is None else read_uncertainty_file(uncertainty_file)
-    executor = plant.make_executor(workers, scheduler)
+    executor = open_executor(workers, scheduler)
     try:
         cert = certify(
             scene,

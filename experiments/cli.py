@@ -358,7 +358,15 @@ def _plot_simulation(args: argparse.Namespace, result: Any, report: dict[str, An
     )
 
 
+def _require_count(option: str, value: int | None, least: int) -> None:
+    """Refuse an integer option below ``least``, naming the option (``--cycles: ...``)."""
+    if value is not None and value < least:
+        raise ValueError(f"{option}: must be an integer >= {least}, got {value!r}")
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    _require_count("--n-modes", args.n_modes, 1)
+    _require_count("--quadrature", args.quadrature, 1)
     report, result = simulation_report(
         args.scene,
         reference=args.reference,
@@ -385,6 +393,8 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from .gait_regulation import run_main_job
+
+    _require_count("--cycles", args.cycles, 1)
 
     run_main_job(args.scene, args.out, args.cycles)
     return 0
@@ -416,6 +426,9 @@ def _check_sensor(sensor: dict[str, float]) -> None:
 
     from controllers import CurvatureSensor, HeaterSensor
 
+    seed = sensor.get("seed", 0.0)
+    if not (seed >= 0 and float(seed).is_integer()):
+        raise ValueError(f"--sensor seed: must be an integer >= 0, got {seed!r}")
     settings = {k: v for k, v in sensor.items() if k != "seed" and not k.startswith("curvature.")}
     camera = {k[len("curvature.") :]: v for k, v in sensor.items() if k.startswith("curvature.")}
     try:
@@ -437,6 +450,7 @@ def _check_sensor(sensor: dict[str, float]) -> None:
 def _cmd_design(args: argparse.Namespace) -> int:
     from .gait_regulation import check_controller_names, design_report, run_main_job
 
+    _require_count("--cycles", args.cycles, 1)
     names = None if args.controller is None else check_controller_names(args.controller)
     overrides = _key_values(args.plant, "--plant")
     sensor = _key_values(args.sensor, "--sensor")
@@ -512,10 +526,11 @@ def _grid_axis(item: str) -> tuple[str, Any]:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     import plant
 
+    from .certify import open_executor
     from .timing import progress_count
 
     grid = dict(_grid_axis(item) for item in args.grid or [])
-    executor = plant.make_executor(args.workers, args.scheduler)
+    executor = open_executor(args.workers, args.scheduler)
     try:
         result = plant.design_sweep(
             args.scene,

@@ -60,18 +60,39 @@ def _base_value(base: Scene, key: str) -> float:
     return float(getattr(base.layers[int(index)], str(attr)))
 
 
-def _check_key(base: Scene, key: str, values: NDArray[np.float64]) -> None:
-    """Raise a ValueError naming ``key`` if it is no override key or a value is out of range."""
+# grid keys coupled by power <= power_max: with both in the grid, each is checked alone against
+# a partner that cannot break the coupling, which _check_coupled then checks per scene
+_COUPLED = {"power": "power_max", "power_max": "power"}
+
+
+def _partner(base: Scene, key: str, value: float, keys: frozenset[str]) -> dict[str, float]:
+    """The partner override that lets ``key`` = ``value`` be checked on its own."""
+    other = _COUPLED.get(key)
+    if other is None or other not in keys:
+        return {}
+    if key == "power":
+        limit = None if base.control is None else base.control.power_max
+        return {} if limit is None else {other: max(value, limit)}
+    return {other: min(value, base.heater.power)}
+
+
+def _check_key(
+    base: Scene, key: str, values: NDArray[np.float64], keys: frozenset[str] = frozenset()
+) -> None:
+    """Raise a ValueError naming ``key`` if it is no override key or a value is out of range.
+
+    ``keys`` are all the grid's keys (a coupled partner among them is checked per scene).
+    """
     if not isinstance(key, str):
         raise ValueError(f"grid key {key!r}: expected a string such as 'layers.1.thickness'")
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
         raise ValueError(
-            f"grid key {key!r}: value {values[bad[0]]!r} (scene {bad[0]}) is not finite"
+            f"grid key {key!r}: value {float(values[bad[0]])!r} (scene {int(bad[0])}) is not finite"
         )
     for value in sorted({float(values.min()), float(values.max())}):
         try:
-            changed = override(base, _overrides(key, value))
+            changed = override(base, _overrides(key, value) | _partner(base, key, value, keys))
         except SceneError as exc:
             raise ValueError(f"grid key {key!r} = {value!r}: {exc}") from None
         try:
@@ -85,7 +106,10 @@ def _product(grid: Mapping[str, ArrayLike]) -> dict[str, NDArray[np.float64]]:
     axes: dict[str, NDArray[np.float64]] = {}
     for key, raw in grid.items():
         try:
-            values = np.atleast_1d(np.asarray(raw, dtype=float))
+            given = np.asarray(raw)
+            if given.dtype.kind not in "iuf":  # bool, str, object: not a value in the key's unit
+                raise TypeError
+            values = np.atleast_1d(given.astype(float))
         except (TypeError, ValueError):
             raise ValueError(f"grid key {key!r}: expected numbers, got {raw!r}") from None
         if values.ndim != 1 or values.size == 0:
@@ -104,11 +128,13 @@ def _rows(base: Scene, grid: Sequence[Mapping[str, float]]) -> dict[str, NDArray
         if not isinstance(changes, Mapping):
             raise ValueError(f"grid[{i}]: expected a dict of overrides, got {changes!r}")
         keys.update(dict.fromkeys(changes))
+    _refuse_mixed_aliases(grid, keys)
     columns: dict[str, NDArray[np.float64]] = {}
     for key in keys:
         missing = np.array([key not in row for row in grid])
         values = np.array([_row_value(row, key, i) for i, row in enumerate(grid)])
-        _check_key(base, key, values[~missing])  # before the key is read from the base scene
+        # before the key is read from the base scene
+        _check_key(base, key, values[~missing], frozenset(keys))
         if np.any(missing):
             values[missing] = _base_value(base, key)
             if np.isnan(values[missing][0]):
@@ -120,14 +146,39 @@ def _rows(base: Scene, grid: Sequence[Mapping[str, float]]) -> dict[str, NDArray
     return columns
 
 
+def _refuse_mixed_aliases(grid: Sequence[Mapping[str, float]], keys: Mapping[str, None]) -> None:
+    """A list grid may not use ``h`` in one dict and ``h_top``/``h_bottom`` in another.
+
+    Every key is a column, and a dict without it keeps the base value: ``h`` there and
+    ``h_top`` elsewhere would give a scene two values of one face.
+    """
+    for alias, names in ALIASES.items():
+        if alias not in keys:
+            continue
+        for name in names:
+            if name not in keys:
+                continue
+            first = next(i for i, row in enumerate(grid) if alias in row)
+            other = next(i for i, row in enumerate(grid) if name in row)
+            where = f"grid[{first}]" if first == other else f"grid[{first}] and grid[{other}]"
+            raise ValueError(
+                f"grid keys {alias!r} and {name!r} both set {name!r} ({where}); in a list of "
+                f"dicts use {alias!r} or {', '.join(map(repr, names))} throughout, a dict without "
+                "a key keeps the base value"
+            )
+
+
 def _row_value(row: Mapping[str, float], key: str, index: int) -> float:
     """``row[key]`` as a float (NaN if absent); ValueError naming the row and key."""
     if key not in row:
         return np.nan
+    value = row[key]
+    if isinstance(value, bool | str | bytes):  # float() would read True or "10"
+        raise ValueError(f"grid[{index}][{key!r}]: expected a number, got {value!r}")
     try:
-        return float(row[key])
+        return float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"grid[{index}][{key!r}]: expected a number, got {row[key]!r}") from None
+        raise ValueError(f"grid[{index}][{key!r}]: expected a number, got {value!r}") from None
 
 
 def grid_columns(base: Scene, grid: Grid) -> dict[str, NDArray[np.float64]]:
@@ -159,7 +210,7 @@ def grid_columns(base: Scene, grid: Grid) -> dict[str, NDArray[np.float64]]:
         raise ValueError(f"grid: expected a dict of value arrays or a list of dicts, got {grid!r}")
     targets: dict[str, str] = {}
     for key, values in columns.items():
-        _check_key(base, key, values)
+        _check_key(base, key, values, frozenset(columns))
         for name in ALIASES.get(key, (key,)):
             if name in targets:
                 raise ValueError(f"grid keys {targets[name]!r} and {key!r} both set {name!r}")

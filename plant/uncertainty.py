@@ -229,14 +229,27 @@ def _resolve(entry: UncertainRange, nominal: float | None) -> tuple[float, float
     return (min(a, b), max(a, b))
 
 
-def _flatten(value: Mapping[str, Any], prefix: str) -> Iterator[tuple[str, Any]]:
-    """(dotted key, value) pairs; a table other than ``{ factor = ... }`` is a key group.
+def _is_group(key: str) -> bool:
+    """Whether ``key`` only groups keys: ``layers``, ``layers.N``, ``sensor``, ``sensor.curvature``.
 
-    TOML reads an unquoted dotted key ``layers.1.diffusivity = ...`` as nested tables.
+    Any other key names one range, so a table under it is a range's form, not a key group.
+    """
+    parts = key.split(".")
+    if parts[0] == "layers":
+        return len(parts) == 1 or (len(parts) == 2 and parts[1].isdigit())
+    return key in ("sensor", "sensor.curvature")
+
+
+def _flatten(value: Mapping[str, Any], prefix: str) -> Iterator[tuple[str, Any]]:
+    """(dotted key, value) pairs; a table under a key group is joined to it with dots.
+
+    TOML reads an unquoted dotted key ``layers.1.diffusivity = ...`` as nested tables.  A table
+    under a key that names one range (``ambient = { scale = [...] }``, or ``factor`` with other
+    keys beside it) is yielded as it is, so :func:`_read_entry` refuses its form by that key.
     """
     for k, v in value.items():
         key = f"{prefix}.{k}" if prefix else str(k)
-        if isinstance(v, Mapping) and set(v) != {"factor"}:
+        if isinstance(v, Mapping) and "factor" not in v and _is_group(key):
             yield from _flatten(v, key)
         else:
             yield key, v
@@ -246,6 +259,10 @@ def _read_entry(key: str, value: Any, has_nominal: bool) -> UncertainRange:
     """One entry, checked for shape, finiteness and order (``uncertainty.KEY`` in errors)."""
     where = f"uncertainty.{key}"
     relative = isinstance(value, Mapping)
+    if relative and set(value) != {"factor"}:
+        raise SceneError(
+            where, f"expected [low, high] or {{ factor = [low, high] }} alone, got {value!r}"
+        )
     raw = value["factor"] if relative else value
     if isinstance(raw, str | bytes) or not hasattr(raw, "__len__") or len(raw) != 2:
         raise SceneError(
@@ -339,7 +356,8 @@ def check_sensor_targets(uset: UncertaintySet, has_camera: bool, max_rate: float
         raise SceneError(
             f"uncertainty.{camera_keys[0]}",
             "the scene has no curvature sensor ([sensor.curvature]), so no run would use this "
-            "range; add the sensor or a sensor.curvature.rate range",
+            "range; add a [sensor.curvature] table to the scene (the curvature controller "
+            "needs one)",
         )
     if "sensor.curvature.rate" in keys:
         high = uset.bounds["sensor.curvature.rate"][1]

@@ -1,0 +1,245 @@
+"""Cases a user tries that the other tests never saw: edges of the domain, odd input, odd scenes.
+
+Each expectation is the documented contract (docs/cli.md, docs/scenes.md, docs/sweeps.md) or an
+independent computation (the per-scene path, the steady state), not the output of the code under
+test.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import plant
+from controllers import Infeasible, design_controller
+from experiments.cli import main
+
+
+def _run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = main(args)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _one_error_line(err: str) -> str:
+    """The single ``lcegait: error:`` line the contract promises for bad input."""
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("lcegait: error: "), err
+    return lines[0]
+
+
+def _scene_dict(**changes: Any) -> dict[str, Any]:
+    data = plant.scene_to_dict(plant.load_scene("gait-default"))
+    data.update(changes)
+    return data
+
+
+def _write(tmp_path: Path, data: dict[str, Any], name: str = "scene.toml") -> Path:
+    path = tmp_path / name
+    plant.dump_scene_toml(plant.load_scene(data), path)
+    return path
+
+
+def _thick_pi_scene() -> plant.Scene:
+    """gait-default with a 10 mm PI layer (the domain's thickest): the band is out of reach."""
+    data = _scene_dict(name="thick-pi")
+    data["layers"][0]["thickness"] = 1e-2
+    return plant.load_scene(data)
+
+
+def test_thick_layer_band_is_out_of_reach_by_the_steady_state() -> None:
+    # the independent reason: heating at the full capability forever bends the strip no more
+    # than to its steady radius, far above the band's 4.2 mm small edge
+    scene = _thick_pi_scene()
+    full = scene.control.power_max / scene.heater.power
+    steady = plant.Plant.build(scene).steady(full)["curvature"]
+    assert plant.radius_mm(np.array([steady]))[0] > 100 * scene.control.band_mm[0]
+
+
+@pytest.mark.parametrize("name", ["pi", "cycle"])
+def test_unreachable_band_is_infeasible_not_a_design_error(name: str) -> None:
+    # the PI loop's margins cannot be met on this slow strip either, but the band is the limit:
+    # the contract's Infeasible (exit 3), not the designer's ValueError (exit 2, "bad input")
+    with pytest.raises(Infeasible):
+        design_controller(_thick_pi_scene(), name)
+
+
+def test_design_cli_unreachable_band_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "thick.toml"
+    plant.dump_scene_toml(_thick_pi_scene(), path)
+    code, out, err = _run(["design", str(path), "--controller", "pi", "--json"], capsys)
+    assert code == 3, err
+    report = json.loads(out)
+    assert report["feasible"] is False
+    assert report["reason"]
+    assert report["reachable_band_mm"][0] > 4.2
+
+
+def test_certify_cli_unreachable_band_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "thick.toml"
+    plant.dump_scene_toml(_thick_pi_scene(), path)
+    args = ["certify", str(path), "--controller", "pi", "--samples", "1", "--cycles", "4"]
+    code, out, err = _run([*args, "--json"], capsys)
+    assert code == 3
+    assert out == ""
+    assert err.strip().startswith("lcegait: infeasible: ")
+    assert len(err.strip().splitlines()) == 1
+
+
+def _no_camera(tmp_path: Path, uncertainty: dict[str, Any] | None = None) -> Path:
+    data = _scene_dict(name="no-camera", sensor={"noise": 0.0, "bias": 0.0})
+    data["uncertainty"] = uncertainty or {"ambient": [20.0, 30.0]}
+    return _write(tmp_path, data)
+
+
+def test_curvature_controller_without_camera_says_why(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _no_camera(tmp_path)
+    args = ["certify", str(path), "--controller", "curvature", "--samples", "1", "--cycles", "4"]
+    code, out, err = _run([*args, "--json"], capsys)
+    assert code == 2 and out == ""
+    line = _one_error_line(err)
+    assert "curvature sensor" in line and "[sensor.curvature]" in line
+
+
+def test_a_camera_rate_range_does_not_stand_in_for_the_camera(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a rate range is accepted (it gives every run a camera), but the curvature controller is
+    # designed on the nominal scene, which must have one: the message says so
+    path = _no_camera(tmp_path, {"sensor.curvature.rate": [5.0, 10.0]})
+    args = ["certify", str(path), "--controller", "curvature", "--samples", "1", "--cycles", "4"]
+    code, _, err = _run(args, capsys)
+    assert code == 2
+    assert "sensor.curvature.rate" in _one_error_line(err)
+
+
+def test_camera_range_without_camera_points_at_the_table() -> None:
+    data = _scene_dict(sensor={"noise": 0.0})
+    data["uncertainty"] = {"sensor.curvature.noise": [0.0, 0.05]}
+    with pytest.raises(plant.SceneError, match=r"uncertainty\.sensor\.curvature\.noise") as info:
+        plant.load_scene(data)
+    assert "[sensor.curvature]" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "entry",
+    [
+        {"factor": [0.9, 1.1], "extra": 1.0},  # a relative range is the factor pair alone
+        {"scale": [0.9, 1.1]},  # not a form of range at all
+        {},
+    ],
+)
+def test_malformed_range_table_names_its_key(entry: dict[str, Any]) -> None:
+    data = _scene_dict()
+    data["uncertainty"] = {"ambient": entry}
+    with pytest.raises(plant.SceneError) as info:
+        plant.load_scene(data)
+    message = str(info.value)
+    assert message.startswith("uncertainty.ambient: "), message
+    assert "unknown override" not in message  # ambient is a known key: the form is the error
+
+
+def test_nested_key_groups_still_read_as_dotted_keys() -> None:
+    data = _scene_dict()
+    data["uncertainty"] = {
+        "layers": {"1": {"diffusivity": {"factor": [0.8, 1.2]}}},
+        "sensor": {"noise": [0.0, 0.5]},
+    }
+    bounds = plant.load_scene(data).uncertainty.bounds
+    assert bounds["layers.1.diffusivity"] == pytest.approx((0.8 * 1.54e-6, 1.2 * 1.54e-6))
+    assert bounds["sensor.noise"] == (0.0, 0.5)
+
+
+def test_degenerate_range_is_one_corner_and_a_constant_sample() -> None:
+    data = _scene_dict()
+    data["uncertainty"] = {"ambient": [25.0, 25.0], "h_top": {"factor": [1.0, 1.0]}}
+    uset = plant.load_scene(data).uncertainty
+    assert uset.corners() == [{"ambient": 25.0, "h_top": 12.0}]
+    assert all(p == {"ambient": 25.0, "h_top": 12.0} for p in uset.sample(3, seed=1))
+
+
+def _per_scene(base: str, changes: dict[str, float]) -> tuple[float, float]:
+    scene = plant.override(plant.load_scene(base), changes)
+    steady = plant.Plant.build(scene).steady()
+    return steady["T_heater"], float(plant.radius_mm(np.array([steady["curvature"]]))[0])
+
+
+def test_sweep_power_above_the_base_capability_with_a_larger_capability() -> None:
+    # power 0.45 W exceeds gait-default's power_max 0.4 W, but each scene raises power_max too:
+    # valid per scene (docs/sweeps.md: coupled constraints are checked per scene)
+    grid = {"power_max": [0.5, 0.6], "power": [0.3, 0.45]}
+    result = plant.design_sweep("gait-default", grid)
+    assert list(result["power"]) == [0.3, 0.45, 0.3, 0.45]
+    for i, (limit, power) in enumerate(zip(result["power_max"], result["power"], strict=True)):
+        expected_T, expected_r = _per_scene("gait-default", {"power_max": limit, "power": power})
+        assert result["steady_T_heater_C"][i] == pytest.approx(expected_T, rel=1e-9)
+        assert result["steady_radius_mm"][i] == pytest.approx(expected_r, rel=1e-9)
+
+
+def test_sweep_still_refuses_a_scene_with_power_above_its_capability() -> None:
+    with pytest.raises(ValueError, match=r"grid scene 1: power above power_max"):
+        plant.design_sweep("gait-default", {"power_max": [0.35], "power": [0.3, 0.38]})
+    with pytest.raises(ValueError, match=r"grid key 'power' = 0.5"):
+        plant.design_sweep("gait-default", {"power": [0.1, 0.5]})  # the base's 0.4 W
+
+
+def test_sweep_list_grid_mixing_h_and_one_face_names_both_dicts() -> None:
+    with pytest.raises(ValueError, match=r"grid\[0\] and grid\[1\]"):
+        plant.design_sweep("gait-default", [{"h": 10.0}, {"h_top": 20.0}])
+
+
+@pytest.mark.parametrize(
+    "grid", [{"h": [True]}, {"h": ["10"]}, [{"h": "10"}], [{"power": True}]]
+)
+def test_sweep_values_must_be_numbers(grid: Any) -> None:
+    # float() would read True as 1 W/(m² K) and "10" as 10: a typo, not a value in the key's unit
+    with pytest.raises(ValueError, match=r"'(h|power)'.*: expected (a number|numbers)"):
+        plant.design_sweep("gait-default", grid)
+
+
+@pytest.mark.parametrize(
+    ("args", "option"),
+    [
+        (["design", "--controller", "pi", "--cycles", "0", "--json"], "--cycles"),
+        (["design", "--controller", "pi", "--cycles", "-3", "--json"], "--cycles"),
+        (["design", "--controller", "pi", "--sensor", "seed=1.5", "--json"], "--sensor seed"),
+        (["simulate", "gait-default", "--n-modes", "0", "--json"], "--n-modes"),
+        (["simulate", "gait-default", "--quadrature", "-1"], "--quadrature"),
+        (["demo", "--cycles", "0"], "--cycles"),
+    ],
+)
+def test_bad_counts_exit_2_naming_the_option(
+    args: list[str], option: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, err = _run(args, capsys)
+    assert code == 2 and out == ""
+    assert _one_error_line(err).startswith(f"lcegait: error: {option}: ")
+
+
+def test_unreachable_scheduler_is_one_line_naming_the_option(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # what dask.distributed raises after its connect timeout (30 s by default), without waiting
+    def refuse(workers: int | None = None, scheduler: str | None = None) -> plant.Executor:
+        raise OSError(f"Timed out trying to connect to {scheduler} after 30 s")
+
+    monkeypatch.setattr(plant, "make_executor", refuse)
+    sweep = ["sweep", "gait-default", "--grid", "h=6:12:2", "--scheduler", "tcp://127.0.0.1:1"]
+    code, out, err = _run([*sweep, "--json"], capsys)
+    assert code == 2 and out == ""
+    assert _one_error_line(err).startswith("lcegait: error: --scheduler 'tcp://127.0.0.1:1': ")
+    certify = ["certify", "gait-default", "--controller", "pi", "--scheduler", "tcp://127.0.0.1:1"]
+    code, out, err = _run([*certify, "--json"], capsys)
+    assert code == 2 and out == ""
+    assert "--scheduler" in _one_error_line(err)
