@@ -364,9 +364,23 @@ def _require_count(option: str, value: int | None, least: int) -> None:
         raise ValueError(f"{option}: must be an integer >= {least}, got {value!r}")
 
 
+def _check_plot_path(path: str | None) -> None:
+    """Refuse a ``--plot`` file type matplotlib cannot write, before any run (not after it)."""
+    if path is None:
+        return
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    kind = Path(path).suffix.lower().lstrip(".")
+    supported = FigureCanvasBase.get_supported_filetypes()
+    if kind and kind not in supported:  # no suffix: matplotlib writes PNG
+        kinds = ", ".join(sorted(supported))
+        raise ValueError(f"--plot {path!r}: cannot write a .{kind} file (use one of {kinds})")
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     _require_count("--n-modes", args.n_modes, 1)
     _require_count("--quadrature", args.quadrature, 1)
+    _check_plot_path(args.plot)
     report, result = simulation_report(
         args.scene,
         reference=args.reference,
@@ -406,6 +420,8 @@ def _key_values(items: Sequence[str] | None, option: str) -> dict[str, float]:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise ValueError(f"{option} {item!r}: expected KEY=VALUE")
+        if key in out:  # the later value would silently replace the earlier one
+            raise ValueError(f"{option} {key}: given twice")
         try:
             out[key] = float(value)
         except ValueError:
@@ -529,7 +545,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from .certify import open_executor
     from .timing import progress_count
 
-    grid = dict(_grid_axis(item) for item in args.grid or [])
+    grid: dict[str, Any] = {}
+    for item in args.grid or []:
+        key, values = _grid_axis(item)
+        if key in grid:  # a second --grid of one key would silently replace the first
+            raise ValueError(f"--grid {key}: given twice")
+        grid[key] = values
+    folder = Path(args.csv or ".").resolve().parent
+    if args.csv and not folder.is_dir():  # refused before the sweep, not after it
+        raise ValueError(f"--csv {args.csv!r}: the folder {str(folder)!r} does not exist")
     executor = open_executor(args.workers, args.scheduler)
     try:
         result = plant.design_sweep(
@@ -554,6 +578,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
 
     from .certify import certify_report, format_certificate
 
+    _check_plot_path(args.plot)
     try:
         report = certify_report(
             args.scene,

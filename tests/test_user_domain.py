@@ -243,3 +243,25 @@ def test_unreachable_scheduler_is_one_line_naming_the_option(
     code, out, err = _run([*certify, "--json"], capsys)
     assert code == 2 and out == ""
     assert "--scheduler" in _one_error_line(err)
+
+
+@pytest.mark.parametrize(
+    ("args", "start"),
+    [
+        # a repeated key would silently keep only its last value
+        (["sweep", "gait-default", "--grid", "h=10:12:2", "--grid", "h=5:6:2"], "--grid h: "),
+        (["design", "--plant", "h_top=10", "--plant", "h_top=14", "--json"], "--plant h_top: "),
+        (["optimize", "--plant", "ambient=20", "--plant", "ambient=30"], "--plant ambient: "),
+        (["design", "--sensor", "noise=0.1", "--sensor", "noise=0.2"], "--sensor noise: "),
+        # refused before the work, not after it
+        (["sweep", "gait-default", "--grid", "h=10:12:2", "--csv", "/no/such/dir/a.csv"], "--csv "),
+        (["simulate", "gait-default", "--plot", "trace.txt"], "--plot "),
+        (["certify", "gait-default", "--controller", "pi", "--plot", "worst.doc"], "--plot "),
+    ],
+)
+def test_ambiguous_or_unwritable_options_exit_2(
+    args: list[str], start: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, err = _run(args, capsys)
+    assert code == 2 and out == ""
+    assert _one_error_line(err).startswith(f"lcegait: error: {start}")
