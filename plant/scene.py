@@ -629,7 +629,7 @@ def _nominal_value(scene: Scene, key: str) -> float | None:
         return scene.heater.power
     if key == "power_max":
         return scene.control.power_max if scene.control is not None else None
-    if not key.startswith("layers."):
+    if not key.startswith(("layers.", "layers[")):  # the forms override() accepts
         raise SceneError(key, _UNKNOWN_OVERRIDE)
     i, attr = _layer_override_key(key, len(scene.layers))
     layer = scene.layers[i]

@@ -255,8 +255,11 @@ def _flatten(value: Mapping[str, Any], prefix: str) -> Iterator[tuple[str, Any]]
             yield key, v
 
 
-def _read_entry(key: str, value: Any, has_nominal: bool) -> UncertainRange:
-    """One entry, checked for shape, finiteness and order (``uncertainty.KEY`` in errors)."""
+def _read_entry(key: str, value: Any, nominal: float | None) -> UncertainRange:
+    """One entry, checked for shape, finiteness and order (``uncertainty.KEY`` in errors).
+
+    ``nominal`` is the scene's value that a factor scales (None: the key has none).
+    """
     where = f"uncertainty.{key}"
     relative = isinstance(value, Mapping)
     if relative and set(value) != {"factor"}:
@@ -271,9 +274,15 @@ def _read_entry(key: str, value: Any, has_nominal: bool) -> UncertainRange:
     low, high = read_numbers(raw, f"{where}.factor" if relative else where, min_len=2)
     if not low <= high:
         raise SceneError(where, f"needs low <= high, got {value!r}")
-    if relative and not has_nominal:
+    if relative and nominal is None:
         raise SceneError(
             where, f"{key} has no nominal value to scale; give an absolute range, got {value!r}"
+        )
+    # a face held at its ambient (h = "inf") has no finite value to scale
+    if relative and nominal is not None and not math.isfinite(nominal):
+        raise SceneError(
+            where, f"the scene's {key} is {nominal!r}, which no factor scales to a finite value; "
+            f"give an absolute range, got {value!r}",
         )
     if relative and not low > 0:
         raise SceneError(where, f"factors must be > 0, got {value!r}")
@@ -314,6 +323,8 @@ def parse_uncertainty(
     ranges: list[UncertainRange] = []
     nominals: list[float | None] = []
     for key, raw in _flatten(value, ""):
+        if key in (r.key for r in ranges):  # quoted "layers.1.KEY" and a [layers.1] table
+            raise SceneError(f"uncertainty.{key}", f"given twice (the second is {raw!r})")
         if key in SENSOR_KEYS:
             nominal = None
         elif key.startswith("sensor."):
@@ -323,7 +334,7 @@ def parse_uncertainty(
             )
         else:
             nominal = _plant_nominal(key, raw, nominal_of)
-        entry = _read_entry(key, raw, nominal is not None)
+        entry = _read_entry(key, raw, nominal)
         ranges.append(entry)
         nominals.append(nominal)
     out = UncertaintySet(tuple(ranges), tuple(nominals))

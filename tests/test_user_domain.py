@@ -265,3 +265,24 @@ def test_ambiguous_or_unwritable_options_exit_2(
     code, out, err = _run(args, capsys)
     assert code == 2 and out == ""
     assert _one_error_line(err).startswith(f"lcegait: error: {start}")
+
+
+def test_a_key_given_quoted_and_as_a_table_is_refused() -> None:
+    # TOML allows both spellings side by side; one key may have one range
+    data = _scene_dict()
+    data["uncertainty"] = {
+        "layers.1.diffusivity": [1.0e-6, 2.0e-6],
+        "layers": {"1": {"diffusivity": [1.0e-6, 3.0e-6]}},
+    }
+    with pytest.raises(plant.SceneError, match=r"^uncertainty\.layers\.1\.diffusivity: given"):
+        plant.load_scene(data)
+
+
+def test_a_factor_of_a_held_face_asks_for_an_absolute_range() -> None:
+    data = _scene_dict()
+    data["environment"]["h_bottom"] = "inf"
+    data["uncertainty"] = {"h_bottom": {"factor": [0.75, 1.25]}}
+    with pytest.raises(plant.SceneError, match=r"^uncertainty\.h_bottom: .*absolute range"):
+        plant.load_scene(data)
+    data["uncertainty"] = {"h_bottom": [10.0, 20.0]}  # an absolute range of a held face is fine
+    assert plant.load_scene(data).uncertainty.bounds == {"h_bottom": (10.0, 20.0)}
