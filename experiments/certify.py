@@ -51,6 +51,8 @@ def read_uncertainty_file(path: str | Path) -> dict[str, Any]:
         data = tomllib.loads(file.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ValueError(f"--uncertainty {str(file)!r}: cannot read it ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:  # a binary file, or another encoding
+        raise ValueError(f"--uncertainty {str(file)!r}: not UTF-8 text ({exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"--uncertainty {str(file)!r}: not valid TOML ({exc})") from None
     table = data.get("uncertainty")

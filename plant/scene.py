@@ -549,7 +549,10 @@ def load_scene(source: str | Path | Mapping[str, Any] | Scene) -> Scene:
         )
     path = Path(source)
     if path.is_file():
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:  # a binary file, or another encoding
+            raise SceneError("", f"{path} is not UTF-8 text (TOML is): {exc.reason}") from None
         origin = str(path)
     else:
         name = str(source)

@@ -286,3 +286,16 @@ def test_a_factor_of_a_held_face_asks_for_an_absolute_range() -> None:
         plant.load_scene(data)
     data["uncertainty"] = {"h_bottom": [10.0, 20.0]}  # an absolute range of a held face is fine
     assert plant.load_scene(data).uncertainty.bounds == {"h_bottom": (10.0, 20.0)}
+
+
+def test_a_binary_file_is_named_as_not_text(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    binary = tmp_path / "photo.toml"
+    binary.write_bytes(b"\xff\xfe\x00\x01")
+    with pytest.raises(plant.SceneError, match=r"photo\.toml is not UTF-8 text"):
+        plant.load_scene(binary)
+    code, _, err = _run(["certify", "gait-default", "--controller", "pi", "--uncertainty",
+                         str(binary)], capsys)  # fmt: skip
+    assert code == 2
+    assert _one_error_line(err).startswith(f"lcegait: error: --uncertainty {str(binary)!r}: ")
