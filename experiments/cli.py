@@ -759,7 +759,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="KEY=START:STOP:N",
         help="N values (linspace) of an override key (h, h_top, h_bottom, ambient, power, "
-        "layers.N.KEY); several --grid give their Cartesian product",
+        "power_max, layers.N.KEY); several --grid give their Cartesian product",
     )
     sweep.add_argument("--csv", metavar="FILE", help="write the columns as CSV")
     sweep.add_argument("--json", action="store_true", help="print one JSON object of columns")

@@ -94,7 +94,8 @@ def _check_key(
         try:
             changed = override(base, _overrides(key, value) | _partner(base, key, value, keys))
         except SceneError as exc:
-            raise ValueError(f"grid key {key!r} = {value!r}: {exc}") from None
+            also = "; a sweep also takes h (both faces)" if "unknown override" in str(exc) else ""
+            raise ValueError(f"grid key {key!r} = {value!r}: {exc}{also}") from None
         try:
             require_batchable(changed)  # a contact resistance or a second ambient
         except ValueError as exc:
