@@ -134,12 +134,12 @@ class GaitSpec:
 
         band = pick("band_mm", None)
         return cls(
-            band_mm=None if band is None else (float(band[0]), float(band[1])),
-            period=float(pick("period", schedule_period or DEFAULT_PERIOD)),
-            power_max=float(pick("power_max", scene.heater.power)),
-            temperature_limit=float(pick("temperature_limit", math.inf)),
-            pwm_period=float(pick("pwm_period", DEFAULT_PWM_PERIOD)),
-            strip_length=float(pick("strip_length", DEFAULT_STRIP_LENGTH)),
+            band_mm=None if band is None else _band(band),
+            period=_number("period", pick("period", schedule_period or DEFAULT_PERIOD)),
+            power_max=_number("power_max", pick("power_max", scene.heater.power)),
+            temperature_limit=_number("temperature_limit", pick("temperature_limit", math.inf)),
+            pwm_period=_number("pwm_period", pick("pwm_period", DEFAULT_PWM_PERIOD)),
+            strip_length=_number("strip_length", pick("strip_length", DEFAULT_STRIP_LENGTH)),
         )
 
     @classmethod
@@ -201,8 +201,8 @@ class GaitSpec:
         unknown = sorted(set(given) - _FIELDS)
         if unknown:
             raise ValueError(f"unknown GaitSpec field(s) {unknown}; known: {sorted(_FIELDS)}")
-        if "band_mm" in given:
-            given["band_mm"] = (float(given["band_mm"][0]), float(given["band_mm"][1]))
+        for name, value in given.items():
+            given[name] = _band(value) if name == "band_mm" else _number(name, value)
         return dataclasses.replace(self, **given) if given else self
 
     @property
@@ -252,6 +252,23 @@ class GaitSpec:
 
 
 _FIELDS = frozenset(GaitSpec.__dataclass_fields__)
+
+
+def _number(name: str, value: Any) -> float:
+    """``value`` as a float, or a ValueError naming the field (a bool or a string is no value)."""
+    if isinstance(value, bool | str | bytes):  # float() would read True as 1 and "25" as 25
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+
+
+def _band(value: Any) -> tuple[float, float]:
+    """``band_mm`` as (low, high) [mm]: exactly two numbers (a third would be dropped)."""
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"band_mm must be [low, high] [mm], got {value!r}")
+    return (_number("band_mm", value[0]), _number("band_mm", value[1]))
 
 
 def _positive(name: str, value: float, unit: str) -> None:

@@ -299,3 +299,25 @@ def test_a_binary_file_is_named_as_not_text(
                          str(binary)], capsys)  # fmt: skip
     assert code == 2
     assert _one_error_line(err).startswith(f"lcegait: error: --uncertainty {str(binary)!r}: ")
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [
+        ({"band_mm": (4.2, 27.4, 50.0)}, "band_mm"),  # a third value was silently dropped
+        ({"band_mm": "4.2-27.4"}, "band_mm"),
+        ({"band_mm": 4.2}, "band_mm"),
+        ({"period": "25"}, "period"),  # a string was read as 25 s
+        ({"period": True}, "period"),  # a bool was read as 1 s
+        ({"power_max": "0.4"}, "power_max"),
+    ],
+)
+def test_gait_spec_refuses_values_that_are_not_numbers(
+    overrides: dict[str, Any], field: str
+) -> None:
+    from controllers import GaitSpec
+
+    with pytest.raises(ValueError, match=rf"^{field} must be"):
+        GaitSpec.from_scene("gait-default", **overrides)
+    with pytest.raises(ValueError, match=rf"^{field} must be"):
+        GaitSpec.from_scene("gait-default").replace(**overrides)
