@@ -75,10 +75,21 @@ def _require_camera(scene: Scene) -> None:
         )
 
 
-def _mpc(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
-    from .mpc import design_mpc  # CasADi only when an MPC is asked for
+# the optimiser's binding constraints that say the band is out of reach (docs/cli.md, optimize);
+# "exact_model_check" (the solution failed its check) gives no such verdict
+_UNREACHABLE = frozenset({"band_small_radius", "band_large_radius", "reach_small", "reach_large",
+                          "T_max"})  # fmt: skip
 
-    return design_mpc(design, spec=spec)
+
+def _mpc(scene: Scene, spec: GaitSpec, design: Plant) -> Controller:
+    from .duty_cycle import optimal_periodic_gait  # CasADi only when an MPC is asked for
+    from .mpc import design_mpc
+
+    # the reference gait design_mpc would compute itself; an unreachable band is Infeasible
+    gait = optimal_periodic_gait(ModalModel(design), spec=spec)
+    if not gait.success and gait.binding in _UNREACHABLE and gait.reachable_band_mm is not None:
+        raise Infeasible(gait.reason, gait.reachable_band_mm)
+    return design_mpc(design, gait=gait, spec=spec)
 
 
 _DESIGNERS: dict[str, Callable[[Scene, GaitSpec, Plant], Controller]] = {

@@ -321,3 +321,21 @@ def test_gait_spec_refuses_values_that_are_not_numbers(
         GaitSpec.from_scene("gait-default", **overrides)
     with pytest.raises(ValueError, match=rf"^{field} must be"):
         GaitSpec.from_scene("gait-default").replace(**overrides)
+
+
+@pytest.mark.slow  # the optimiser twice, about 5 s
+def test_mpc_on_a_band_the_optimiser_cannot_reach_is_infeasible() -> None:
+    # a [control] table with the band only: the capability defaults to heater.power (0.237 W),
+    # where the optimiser (lcegait optimize: success false, exit 3) finds the small edge out of
+    # reach; the MPC, whose reference gait that optimiser designs, must say the same (exit 3
+    # of certify), not "no reference gait" as a ValueError (exit 2, bad input)
+    from controllers import optimal_periodic_gait
+
+    data = _scene_dict(name="band-only", control={"band_mm": [4.2, 27.4]})
+    data.pop("uncertainty")
+    scene = plant.load_scene(data)
+    gait = optimal_periodic_gait(scene)
+    assert not gait.success and gait.binding == "reach_small"
+    with pytest.raises(Infeasible) as info:
+        design_controller(scene, "mpc")
+    assert info.value.reason == gait.reason
