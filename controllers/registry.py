@@ -187,7 +187,8 @@ def _raise_if_unreachable(scene: Scene, spec: GaitSpec, design: Plant, cause: Ex
         _feedforward(scene, spec, design)
     except Infeasible as infeasible:
         raise infeasible from cause
-    except (ValueError, ArithmeticError):  # the test itself fails: keep the designer's reason
+    # the test itself fails (a warning too, where warnings are errors): keep the designer's reason
+    except (ValueError, ArithmeticError, RuntimeWarning):
         return
 
 
