@@ -795,11 +795,32 @@ def main(argv: Sequence[str] | None = None) -> int:
             with native_output_to_stderr():
                 return int(args.func(args))
         return int(args.func(args))
+    except BrokenPipeError:
+        return _stdout_closed()
     except (ValueError, FileNotFoundError, IsADirectoryError, ModuleNotFoundError) as exc:
         # a missing extra (ModuleNotFoundError) names the pip install that provides it
         # scene errors are ValueErrors naming the key; one line, no traceback
         print(f"lcegait: error: {exc}", file=sys.stderr)
         return 2
+
+
+#: Exit code when standard output is closed early (128 + SIGPIPE, as a shell reports it).
+EXIT_STDOUT_CLOSED = 141
+
+
+def _stdout_closed() -> int:
+    """Stop quietly when the reader of standard output went away (``lcegait ... | head``).
+
+    Standard output is pointed at the null device, so the interpreter's final flush at exit
+    cannot raise the same error again (and print a traceback).
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # no descriptor behind sys.stdout
+        pass
+    return EXIT_STDOUT_CLOSED
 
 
 if __name__ == "__main__":

@@ -339,3 +339,22 @@ def test_mpc_on_a_band_the_optimiser_cannot_reach_is_infeasible() -> None:
     with pytest.raises(Infeasible) as info:
         design_controller(scene, "mpc")
     assert info.value.reason == gait.reason
+
+
+def test_a_reader_that_stops_early_gets_no_traceback() -> None:
+    # lcegait simulate --json | head -c 10: the JSON (about 0.5 MB) no longer fits the pipe
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    command = [sys.executable, "-m", "experiments.cli", "simulate", "gait-default", "--json"]
+    with subprocess.Popen(
+        command, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    ) as proc:
+        assert proc.stdout is not None and proc.stderr is not None
+        assert proc.stdout.read(10) == b'{"t": [0.0'
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+        code = proc.wait(timeout=120)
+    assert "Traceback" not in err, err
+    assert code == 141
