@@ -797,6 +797,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except BrokenPipeError:
         return _stdout_closed()
+    except KeyboardInterrupt:  # Ctrl-C during a long run: one line, not a traceback
+        # on a line of its own: an in-place run counter may have left its line open
+        print("\nlcegait: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (ValueError, FileNotFoundError, IsADirectoryError, ModuleNotFoundError) as exc:
         # a missing extra (ModuleNotFoundError) names the pip install that provides it
         # scene errors are ValueErrors naming the key; one line, no traceback
@@ -806,6 +810,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 #: Exit code when standard output is closed early (128 + SIGPIPE, as a shell reports it).
 EXIT_STDOUT_CLOSED = 141
+#: Exit code after Ctrl-C (128 + SIGINT).
+EXIT_INTERRUPTED = 130
 
 
 def _stdout_closed() -> int:

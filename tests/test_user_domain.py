@@ -358,3 +358,32 @@ def test_a_reader_that_stops_early_gets_no_traceback() -> None:
         code = proc.wait(timeout=120)
     assert "Traceback" not in err, err
     assert code == 141
+
+
+def test_ctrl_c_during_a_certification_is_one_line_and_code_130() -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    command = [sys.executable, "-m", "experiments.cli", "certify", "gait-default",
+               "--controller", "pi", "--samples", "64", "--cycles", "30", "--json"]  # fmt: skip
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    with subprocess.Popen(
+        command, cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    ) as proc:
+        assert proc.stdout is not None and proc.stderr is not None
+        seen = b""
+        while b"[certify" not in seen:  # the runs have started
+            chunk = proc.stderr.read(1)
+            assert chunk, seen
+            seen += chunk
+        proc.send_signal(signal.SIGINT)
+        err = (seen + proc.stderr.read()).decode()
+        out = proc.stdout.read()
+        code = proc.wait(timeout=60)
+    assert code == 130
+    assert out == b""
+    assert "Traceback" not in err
+    assert err.replace("\r", "\n").splitlines()[-1] == "lcegait: interrupted"
