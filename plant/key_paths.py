@@ -37,7 +37,8 @@ def parse_key_path(path: str) -> tuple[str | int, ...]:
     ------
     ValueError
         Naming the path: not a non-empty string, an empty segment (``"layers..thickness"``),
-        surrounding blanks, or the bracket syntax (the message shows the dotted form).
+        surrounding blanks, an index with leading zeros (``"layers.01.thickness"``), or the
+        bracket syntax (the message shows the dotted form).
     """
     if not isinstance(path, str) or not path:
         raise ValueError(f"key path must be a non-empty string, got {path!r}")
@@ -52,6 +53,11 @@ def parse_key_path(path: str) -> tuple[str | int, ...]:
         if not part or part != part.strip():
             raise ValueError(
                 f"key path {path!r}: bad segment {part!r} (expected e.g. layers.1.diffusivity)"
+            )
+        if _INDEX.fullmatch(part) and part.lstrip("-") != str(int(part.lstrip("-"))):
+            # one spelling per key: layers.01.KEY and layers.1.KEY would be two keys of a table
+            raise ValueError(
+                f"key path {path!r}: index {part!r} has leading zeros; write {int(part)}"
             )
         tokens.append(int(part) if _INDEX.fullmatch(part) else part)
     return tuple(tokens)

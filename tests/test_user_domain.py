@@ -387,3 +387,13 @@ def test_ctrl_c_during_a_certification_is_one_line_and_code_130() -> None:
     assert out == b""
     assert "Traceback" not in err
     assert err.replace("\r", "\n").splitlines()[-1] == "lcegait: interrupted"
+
+
+def test_an_index_with_leading_zeros_is_not_a_second_spelling() -> None:
+    # "layers.01.thickness" read as layer 1 would let one set or grid hold the key twice
+    data = _scene_dict()
+    data["uncertainty"] = {"layers.01.thickness": {"factor": [0.9, 1.1]}}
+    with pytest.raises(plant.SceneError, match=r"leading zeros; write 1"):
+        plant.load_scene(data)
+    with pytest.raises(ValueError, match=r"leading zeros"):
+        plant.override(plant.load_scene("gait-default"), {"layers.01.thickness": 1e-4})
