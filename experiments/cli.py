@@ -477,7 +477,13 @@ def _cmd_design(args: argparse.Namespace) -> int:
         )
     _check_sensor(sensor)
     if args.json or overrides or sensor:
-        count = 4 if names is None else len(names)
+        if names is None:  # the scene's defaults (the curvature loop with a camera) and the MPC
+            import plant
+            from controllers.registry import scene_controllers
+
+            count = len(scene_controllers(plant.load_scene(args.scene))) + 1
+        else:
+            count = len(names)
         with _heartbeat("design", f"designing and running {count} controllers on {args.scene}"):
             report = design_report(args.scene, overrides, sensor, args.cycles, names=names)
         if args.json:
