@@ -209,5 +209,8 @@ def design_controllers(
     dict
         Name → controller, in the order of ``names``.
     """
+    if isinstance(names, str):  # a string is a sequence too: "pi" would be 'p' and 'i'
+        raise ValueError(f"names: expected a sequence of controller names, got {names!r}; "
+                         f"write [{names!r}]")  # fmt: skip
     design = design_plant(scene)
     return {name: design_controller(scene, name, design) for name in names}

@@ -397,3 +397,10 @@ def test_an_index_with_leading_zeros_is_not_a_second_spelling() -> None:
         plant.load_scene(data)
     with pytest.raises(ValueError, match=r"leading zeros"):
         plant.override(plant.load_scene("gait-default"), {"layers.01.thickness": 1e-4})
+
+
+def test_design_controllers_refuses_a_bare_string() -> None:
+    from controllers import design_controllers
+
+    with pytest.raises(ValueError, match=r"write \['pi'\]"):
+        design_controllers(plant.load_scene("gait-default"), "pi")
