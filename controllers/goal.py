@@ -94,8 +94,11 @@ class GaitSpec:
         _positive("strip_length", self.strip_length, "m")
         if not (math.isfinite(self.pwm_period) and self.pwm_period >= 0):
             raise ValueError(f"pwm_period must be >= 0 s (0 = continuous), got {self.pwm_period!r}")
-        if math.isnan(self.temperature_limit):
-            raise ValueError("temperature_limit must be a number [°C] or inf, got nan")
+        if math.isnan(self.temperature_limit) or self.temperature_limit == -math.inf:
+            # -inf is no limit to has_temperature_limit (not finite): refuse it, as nan
+            raise ValueError(
+                f"temperature_limit must be a number [°C] or inf, got {self.temperature_limit!r}"
+            )
 
     @classmethod
     def from_scene(cls, scene: Scene | str | Mapping[str, Any], **overrides: Any) -> GaitSpec:

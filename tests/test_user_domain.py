@@ -8,6 +8,7 @@ test.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -310,6 +311,7 @@ def test_a_binary_file_is_named_as_not_text(
         ({"period": "25"}, "period"),  # a string was read as 25 s
         ({"period": True}, "period"),  # a bool was read as 1 s
         ({"power_max": "0.4"}, "power_max"),
+        ({"temperature_limit": -math.inf}, "temperature_limit"),  # was read as "no limit"
     ],
 )
 def test_gait_spec_refuses_values_that_are_not_numbers(
