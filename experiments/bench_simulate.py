@@ -18,9 +18,16 @@ times, side by side in one run (best of ``repeats``):
   the same outputs (T_heater, T_max, curvature); their largest differences from ``simulate``
   are reported beside the scene's tolerance.
 
+``plant.simulate`` and the floor are timed interleaved: each of ``repeats`` rounds times the best
+of ``INNER`` calls of each, the order alternating between rounds, so that a slow spell of the
+machine hits both alike.  Each case reports the ratio of every round
+(``simulate_over_floor_repeats``), their median (``simulate_over_floor_median``) and the ratio of
+the best times over all rounds (``simulate_over_floor``, ``simulate_s`` / ``floor_s``).
+
 ``--json`` prints one object: ``scene``, ``tolerance``, ``cases`` (one per spacing) and
-``acceptance`` (``bdf_over_simulate_1s`` — issue target ≥ 100 — and ``simulate_over_floor_1ms``
-— target ≤ 2).
+``acceptance`` (``bdf_over_simulate_1s`` — issue target ≥ 100 — and ``simulate_over_floor_1ms``,
+the median of the rounds' ratios — target ≤ 2 —, beside ``simulate_over_floor_1ms_best``, the
+ratio of the best times).
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -41,10 +49,13 @@ from plant.drive import simulation_segments
 
 SPACINGS = (1e-3, 0.1, 1.0)
 BDF_CELLS = 50
+INNER = 3  # calls of each per interleaved round (its best is the round's time)
 
 
-def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, repeats: int) -> float:
-    """Best time of an lfilter recursion of ``n_modes`` modes giving T_heater on grid ``t`` [s]."""
+def floor_function(
+    sc: plant.Scene, t: NDArray[np.float64], n_modes: int
+) -> Callable[[], NDArray[np.float64]]:
+    """An lfilter recursion of ``n_modes`` modes giving T_heater on grid ``t`` [s] (the floor)."""
     p = plant.Plant.build(sc, n_modes=n_modes)
     mu, g, c = p.basis.rates, p.input_gains, p.output_matrix[0]
     dt = float(t[1] - t[0])
@@ -59,7 +70,27 @@ def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, repeats: i
             y += c[i] * lfilter([0.0, bb[i]], [1.0, -a[i]], u)
         return y
 
-    return best_time(floor, repeats)[0]
+    return floor
+
+
+def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, repeats: int) -> float:
+    """Best time [s] of :func:`floor_function`'s recursion over ``repeats`` calls."""
+    return best_time(floor_function(sc, t, n_modes), repeats)[0]
+
+
+def interleaved(
+    first: Callable[[], Any], second: Callable[[], Any], repeats: int, inner: int = INNER
+) -> tuple[list[float], list[float]]:
+    """Per round, the best time [s] of ``inner`` calls of each function, alternating the order.
+
+    Returns the rounds' times of ``first`` and of ``second`` (``repeats`` each).
+    """
+    times: dict[int, list[float]] = {0: [], 1: []}
+    fns = (first, second)
+    for round_ in range(max(1, repeats)):
+        for which in (0, 1) if round_ % 2 == 0 else (1, 0):
+            times[which].append(best_time(fns[which], inner)[0])
+    return times[0], times[1]
 
 
 class _Capture:
@@ -115,12 +146,16 @@ def case(sc: plant.Scene, dt: float, repeats: int) -> dict[str, Any]:
     t = np.linspace(0.0, duration, round(duration / dt) + 1)
     plant.clear_fidelity_cache()
     cold, r = best_time(lambda: plant.simulate(sc, times=t), 1)
-    warm = best_time(lambda: plant.simulate(sc, times=t), repeats)[0]
+    n = int(r.info["n_modes"])
+    # simulate (warm) and the floor side by side: rounds alternate them (module docstring)
+    sims, floors = interleaved(
+        lambda: plant.simulate(sc, times=t), floor_function(sc, t, n), repeats
+    )
+    ratios = [a / b for a, b in zip(sims, floors, strict=True)]
+    warm, floor = min(sims), min(floors)
     choice = plant.choose_fidelity(sc, t)
     t_choice = best_time(lambda: plant.choose_fidelity(sc, t), repeats)[0]
     t_run = best_time(lambda: plant.simulate_choice(choice, t), repeats)[0]
-    n = int(r.info["n_modes"])
-    floor = bare_floor(sc, t, n, repeats)
     maps = map_timing(choice, t, repeats)
     progress("bench_simulate", f"dt = {dt:g} s: BDF method of lines, {BDF_CELLS} cells per layer")
     t_bdf, bdf = best_time(
@@ -139,6 +174,10 @@ def case(sc: plant.Scene, dt: float, repeats: int) -> dict[str, Any]:
         "floor_s": floor,
         "bdf_s": t_bdf,
         "simulate_over_floor": warm / floor,
+        "simulate_over_floor_median": float(np.median(ratios)),
+        "simulate_over_floor_repeats": ratios,
+        "floor_repeats_s": floors,
+        "simulate_repeats_s": sims,
         "run_over_floor": t_run / floor,
         "bdf_over_simulate": t_bdf / warm,
         "bdf_nodes": int(bdf.info["nodes"]),
@@ -166,7 +205,9 @@ def run(scene: str = "paper-calibrated-pulsed", repeats: int = 7) -> dict[str, A
         "cases": cases,
         "acceptance": {
             "bdf_over_simulate_1s": by_dt[1.0]["bdf_over_simulate"],
-            "simulate_over_floor_1ms": by_dt[1e-3]["simulate_over_floor"],
+            "simulate_over_floor_1ms": by_dt[1e-3]["simulate_over_floor_median"],
+            "simulate_over_floor_1ms_best": by_dt[1e-3]["simulate_over_floor"],
+            "simulate_over_floor_1ms_repeats": by_dt[1e-3]["simulate_over_floor_repeats"],
         },
     }
 
@@ -176,7 +217,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--scene", default="paper-calibrated-pulsed")
-    parser.add_argument("--repeats", type=int, default=7, help="timing repeats (best is kept)")
+    parser.add_argument(
+        "--repeats", type=int, default=7,
+        help="timing repeats (best is kept; interleaved rounds of simulate and the floor)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     out = run(args.scene, args.repeats)
     if args.json:
@@ -188,7 +232,8 @@ def main(argv: list[str] | None = None) -> None:
             f"gauss={c['quadrature_points']}: simulate {c['simulate_s'] * 1e3:7.2f} ms "
             f"(cold {c['simulate_cold_s'] * 1e3:6.2f}; choice {c['choice_s'] * 1e3:5.2f}, "
             f"run {c['run_s'] * 1e3:6.2f})  floor {c['floor_s'] * 1e3:6.2f} ms  "
-            f"ratio {c['simulate_over_floor']:5.2f}  BDF ({c['bdf_nodes']} nodes) "
+            f"ratio {c['simulate_over_floor']:5.2f} (median of rounds "
+            f"{c['simulate_over_floor_median']:5.2f})  BDF ({c['bdf_nodes']} nodes) "
             f"{c['bdf_s'] * 1e3:7.1f} ms = {c['bdf_over_simulate']:6.1f}x simulate; "
             f"vs BDF {c['max_dT_heater_vs_bdf_K']:.1e} K, {c['max_dR_rel_vs_bdf']:.1e} rel; "
             f"map {c['curvature_map_s'] * 1e3:.2f} ms (per sample "
@@ -199,7 +244,7 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"acceptance: 1 s output BDF / simulate = {acc['bdf_over_simulate_1s']:.0f} "
         f"(target >= 100); 1 ms output simulate / floor = {acc['simulate_over_floor_1ms']:.2f} "
-        "(target <= 2)"
+        f"(median of rounds; best times {acc['simulate_over_floor_1ms_best']:.2f}; target <= 2)"
     )
 
 

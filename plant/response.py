@@ -40,8 +40,9 @@ _TILE_RANGE = (256, 4096)
 # grids (measured on paper-calibrated-pulsed: 76 samples 0.135 against 0.525 ms, 3001 samples
 # 0.52 against 0.95 ms, 6001 samples 1.93 against 1.00 ms)
 _DIRECT_MAX_SAMPLES = 2048
-# Samples per block of the peak bound (see _run_peak)
+# Samples per block of the peak bound, and blocks evaluated per product (see _PeakRuns)
 _BLOCK = 64
+_PEAK_BLOCKS = 256
 # Magnitudes below _TINY (decay factors, coefficients) are flushed to exact 0: see _decay_table
 _TINY = 1e-150
 _TINY_EXPONENT = float(-np.log(_TINY))
@@ -383,6 +384,22 @@ def _flush_tiny(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return a
 
 
+class _Runs(NamedTuple):
+    """The samples of each segment that holds any: samples [first, stop) lie in segment ``seg``."""
+
+    first: NDArray[np.int64]
+    stop: NDArray[np.int64]
+    seg: NDArray[np.int64]
+
+
+def _sample_runs(t: NDArray[np.float64], s: NDArray[np.float64]) -> _Runs:
+    """The runs of ascending samples ``t`` [s] in the segments starting at ``s`` [s]."""
+    firsts = np.searchsorted(t, s, side="left")  # t ascending: a search per segment suffices
+    stops = np.append(firsts[1:], t.size)
+    keep = np.flatnonzero(stops > firsts)
+    return _Runs(firsts[keep], stops[keep], keep)
+
+
 def _uniform_outputs(
     mu: NDArray[np.float64],
     b: NDArray[np.float64],
@@ -405,125 +422,251 @@ def _uniform_outputs(
     tiles, each inside one segment, of about ``_TILE_WORK`` / (p (n + 1)) samples; the table
     e^{−μ j Δ} of one tile (with an extra row of ones that carries the constant part) is computed
     once and shared by all tiles, which leaves one small matrix product per tile, written
-    straight into the output — (n + 1)·p multiply-adds per sample and no exponential.  Tiles keep
-    the product in cache; they are also small enough for OpenBLAS to run them on one thread,
-    which avoids waiting for a second thread when the cores are busy (a multi-threaded product of
-    the whole grid was measured 30× slower under CPU contention).
+    straight into the output — (n + 1)·p multiply-adds per sample and no exponential.  The
+    coefficients of every tile are computed at once, and each segment's tiles go to BLAS in one
+    stacked product (one small product per tile inside it).  Tiles keep the product in cache;
+    they are also small enough for OpenBLAS to run them on one thread, which avoids waiting for
+    a second thread when the cores are busy (a multi-threaded product of the whole grid was
+    measured 30× slower under CPU contention).
 
     For the peak, the reference row (the largest at a run's last sample) is evaluated with each
-    tile like the outputs, and :func:`_run_peak` then adds the other rows where they can exceed
+    tile like the outputs, and :class:`_PeakRuns` then adds the other rows where they can exceed
     it.
     """
     n, p = mu.size, c.shape[0]
-    out = np.empty((p, t.size))
-    peak = None if pk is None else np.empty(t.size)
-    # samples [firsts[k], stops[k]) lie in segment k (t ascending: a search per segment suffices)
-    firsts = np.searchsorted(t, s, side="left")
-    stops = np.append(firsts[1:], t.size)
-    runs = [
-        (int(a), int(z), k) for k, (a, z) in enumerate(zip(firsts, stops, strict=True)) if z > a
-    ]
+    rows = p if pk is None else p + 1  # the peak's reference row is evaluated as row p
+    out = np.empty((rows, t.size))
+    runs = _sample_runs(t, s)
+    lengths = runs.stop - runs.first
     tile = int(np.clip(_TILE_WORK // (max(p, 1) * (n + 1)), *_TILE_RANGE))
-    tile = min(max(z - a for a, z, _ in runs), tile)
+    tile = min(int(lengths.max()), tile)
     table = np.empty((n + 1, tile))
     table[:n] = _decay_table(mu, spacing, tile)
     table[n] = 1.0
-    coef = np.empty((p, n + 1))
-    x_eq = b / mu
-    for first, stop, k in runs:
-        eq = x_eq * u[k]
-        # level of the static correction at every sample of the run but a first one sitting on
-        # the switch (handled below)
-        level = u[k]
-        ref_row, pcoef = -1, np.empty(0)
-        if pk is not None:
-            pcoef = _run_coefficients(pk, mu, x_start[k] - eq, float(t[first] - s[k]))
-            pcoef[:, n] = pk @ eq + (0.0 if e is None else e * level)
-            # the reference row: the largest at the run's last sample
-            last = np.exp(-np.minimum(mu * spacing * (stop - 1 - first), _TINY_EXPONENT))
-            ref_row = int(np.argmax(pcoef[:, :n] @ last + pcoef[:, n]))
-        for lo in range(first, stop, tile):
-            hi = min(lo + tile, stop)
-            amp = _decayed(mu, x_start[k] - eq, float(t[lo] - s[k]))
-            np.multiply(c, amp, out=coef[:, :n])
-            coef[:, n] = c @ eq + (0.0 if d is None else d * level)
-            _flush_tiny(coef)
-            np.matmul(coef, table[:, : hi - lo], out=out[:, lo:hi])
-            if pk is not None and peak is not None:
-                row = np.append(pk[ref_row] * amp, pcoef[ref_row, n])
-                np.matmul(_flush_tiny(row), table[:, : hi - lo], out=peak[lo:hi])
-        if pk is not None and peak is not None:
-            _run_peak(pcoef, ref_row, mu, spacing, peak[first:stop])
-        if t[first] == s[k]:
-            # exactly at the switch the feedthrough takes the left limit of the input
-            before = u[k - 1] if k > 0 else 0.0
-            if d is not None:
-                out[:, first] += d * (before - u[k])
-            if pk is not None and peak is not None and e is not None:
-                peak[first] = float(np.max(pk @ x_start[k] + e * before))
-    return out, peak
+    # every tile: its run, its first sample and the amplitudes (x_k − x_eq) e^{−μτ} there
+    counts = -(-lengths // tile)
+    ends = np.cumsum(counts)  # run i's tiles are [ends[i] − counts[i], ends[i])
+    tile_run = np.repeat(np.arange(counts.size), counts)
+    offsets = np.arange(int(ends[-1])) - (ends - counts)[tile_run]
+    tile_first = runs.first[tile_run] + offsets * tile
+    level = u[runs.seg]  # the static correction's level (a first sample on a switch: below)
+    eqs = (b / mu)[None, :] * level[:, None]
+    gaps = x_start[runs.seg] - eqs
+    amps = _decayed_rows(mu, gaps[tile_run], t[tile_first] - s[runs.seg[tile_run]])
+    coefs = np.empty((amps.shape[0], rows, n + 1))
+    np.multiply(c[None, :, :], amps[:, None, :], out=coefs[:, :p, :n])
+    constant = _stacked_gemv(c, eqs)  # (runs, p): C x_eq + D u_k on each run
+    if d is not None:
+        constant += d[None, :] * level[:, None]
+    coefs[:, :p, n] = constant[tile_run]
+    peaks = None
+    if pk is not None:
+        peaks = _PeakRuns(pk, e, mu, spacing, runs, amps[ends - counts], eqs, level)
+        peaks.tile_rows(amps, tile_run, out=coefs[:, p, :])
+    _flush_tiny(coefs)
+    for i, (first, stop) in enumerate(zip(runs.first.tolist(), runs.stop.tolist(), strict=True)):
+        _tiled_product(coefs[int(ends[i] - counts[i]) : int(ends[i])], table, out, first, stop)
+    peak = None
+    if peaks is not None:
+        peak = out[p]
+        peaks.raise_peak(peak)
+    _switch_samples(t, s, u, runs, x_start, out[:p], d, (pk, e, peak))
+    return out[:p], peak
 
 
-def _decayed(
-    mu: NDArray[np.float64], amplitude: NDArray[np.float64], tau: float
-) -> NDArray[np.float64]:
-    """Amplitude · e^{−μτ}, with factors below ``_TINY`` flushed to 0 (τ ≥ 0 [s])."""
-    exponent = mu * tau
-    live = exponent < _TINY_EXPONENT
-    return np.where(live, amplitude, 0.0) * np.exp(-np.where(live, exponent, 0.0))
+def _stacked_gemv(matrix: NDArray[np.float64], vectors: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``matrix @ vectors[i]`` for every row i of ``vectors``, shape (len(vectors), len(matrix)).
 
-
-def _run_coefficients(
-    rows: NDArray[np.float64], mu: NDArray[np.float64], amplitude: NDArray[np.float64], tau: float
-) -> NDArray[np.float64]:
-    """(r, n + 1) array: rows · diag(amplitude e^{−μτ}) in the first n columns (last: unset)."""
-    out = np.empty((rows.shape[0], mu.size + 1))
-    np.multiply(rows, _decayed(mu, amplitude, tau), out=out[:, : mu.size])
-    return out
-
-
-def _run_peak(
-    coef: NDArray[np.float64],
-    ref: int,
-    mu: NDArray[np.float64],
-    spacing: float,
-    peak: NDArray[np.float64],
-) -> None:
-    """Raise ``peak`` (holding row ``ref`` on one run) to the maximum over all rows of ``coef``.
-
-    ``coef`` is (r, n + 1): row i is wᵢ(jΔ) = coef[i, n] + Σ_{ν<n} coef[i, ν] e^{−μ_ν jΔ} for
-    j = 0 … L − 1 (the run's samples; ``peak`` has length L).  Row i is evaluated on a block of
-    ``_BLOCK`` samples only if the upper bound of its difference to the reference row there,
-    constant + Σ_{a>0} a e^{−μ τa} + Σ_{a<0} a e^{−μ τb} (a = coefficient difference, τa and τb
-    the block's first and last sample), is positive.  The result is the exact maximum over all
-    rows (to rounding), at the cost of a few rows where the maximum moves between rows.
+    A stacked matrix–vector product: the arithmetic of ``matrix @ vector``, once per row.
     """
-    n = mu.size
-    length = peak.size
-    if coef.shape[0] == 1 or length == 0:
+    return np.asarray(np.matmul(matrix[None, :, :], vectors[:, :, None])[:, :, 0], dtype=float)
+
+
+def _switch_samples(
+    t: NDArray[np.float64],
+    s: NDArray[np.float64],
+    u: NDArray[np.float64],
+    runs: _Runs,
+    x_start: NDArray[np.float64],
+    out: NDArray[np.float64],
+    d: NDArray[np.float64] | None,
+    peak_rows: tuple[
+        NDArray[np.float64] | None, NDArray[np.float64] | None, NDArray[np.float64] | None
+    ],
+) -> None:
+    """Exactly at a switch the feedthrough takes the input's left limit (``out``, peak in place).
+
+    ``peak_rows``: the peak rows P, their feedthrough E and the peak (each may be None).
+    """
+    pk, e, peak = peak_rows
+    on = np.flatnonzero(t[runs.first] == s[runs.seg])
+    if on.size == 0:
         return
-    _flush_tiny(coef)
-    diff = coef - coef[ref]  # the reference row's own bound is 0: it is never evaluated twice
-    firsts = np.arange(0, length, _BLOCK)
-    lasts = np.minimum(firsts + _BLOCK, length) - 1
-    bound = (
-        np.maximum(diff[:, :n], 0.0) @ _decay_at(mu, spacing, firsts)
-        + np.minimum(diff[:, :n], 0.0) @ _decay_at(mu, spacing, lasts)
-        + diff[:, n : n + 1]
-    )
-    need = bound > 0.0  # (rows, blocks)
-    busy = np.flatnonzero(need.any(axis=0))
-    if busy.size == 0:
-        return
-    # contiguous runs of blocks that need work, each evaluated with the rows it needs
-    cuts = np.flatnonzero(np.diff(busy) > 1) + 1
-    for group in np.split(busy, cuts) if cuts.size else (busy,):
-        which = need[:, group[0] : group[-1] + 1].any(axis=1)
-        first, stop = int(firsts[group[0]]), int(lasts[group[-1]]) + 1
-        for lo in range(first, stop, _TILE_RANGE[1]):  # bounded work arrays
-            hi = min(lo + _TILE_RANGE[1], stop)
-            vals = coef[which, :n] @ _decay_at(mu, spacing, np.arange(lo, hi)) + coef[which, n:]
-            np.maximum(peak[lo:hi], vals.max(axis=0), out=peak[lo:hi])
+    first, seg = runs.first[on], runs.seg[on]
+    before = np.where(seg > 0, u[np.maximum(seg - 1, 0)], 0.0)
+    if d is not None:
+        out[:, first] += d[:, None] * (before - u[seg])[None, :]
+    if pk is not None and peak is not None and e is not None:
+        at = _stacked_gemv(pk, x_start[seg]) + e[None, :] * before[:, None]
+        peak[first] = at.max(axis=1)
+
+
+def _tiled_product(
+    coefs: NDArray[np.float64],
+    table: NDArray[np.float64],
+    out: NDArray[np.float64],
+    first: int,
+    stop: int,
+) -> None:
+    """``out[:, lo:hi] = coefs[i] @ table[:, :hi − lo]`` for the tiles of samples [first, stop).
+
+    Tile i starts at ``first + i·L`` (L = the table's length); the full tiles go to BLAS in one
+    stacked product, the same small product per tile as one call each.
+    """
+    length = table.shape[1]
+    full = (stop - first) // length
+    cut = first + full * length
+    if full:
+        view = out[:, first:cut].reshape(out.shape[0], full, length).transpose(1, 0, 2)
+        np.matmul(coefs[:full], table, out=view)
+    if cut < stop:
+        np.matmul(coefs[full], table[:, : stop - cut], out=out[:, cut:stop])
+
+
+def _decayed_rows(
+    mu: NDArray[np.float64], amplitudes: NDArray[np.float64], taus: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Amplitudes[i] · e^{−μ τᵢ} for each τᵢ of ``taus`` [s] (≥ 0), factors below ``_TINY`` → 0.
+
+    ``amplitudes`` has one row per τ; the result has its shape (len(taus), n).
+    """
+    exponent = mu[None, :] * taus[:, None]
+    live = exponent < _TINY_EXPONENT
+    return np.where(live, amplitudes, 0.0) * np.exp(-np.where(live, exponent, 0.0))
+
+
+class _PeakRuns:
+    """The peak rows on every run: their coefficients, reference rows and peak search.
+
+    Row i on run k is wᵢ(jΔ) = ``coef[k, i, n]`` + Σ_{ν<n} ``coef[k, i, ν]`` e^{−μ_ν jΔ} for the
+    run's samples j = 0 … L − 1; its reference row is the largest at its last sample.
+
+    Parameters
+    ----------
+    pk, e : ndarray
+        The peak rows P (r, n) and their feedthrough E (r,) (or None).
+    mu : ndarray
+        Rates [1/s].
+    spacing : float
+        Sample spacing Δ [s].
+    runs : _Runs
+        The runs of samples.
+    amps, eqs : ndarray, shape (runs, n)
+        (x_k − x_eq) e^{−μτ} at each run's first sample, and x_eq of its segment.
+    level : ndarray, shape (runs,)
+        u_k of each run's segment.
+    """
+
+    def __init__(
+        self,
+        pk: NDArray[np.float64],
+        e: NDArray[np.float64] | None,
+        mu: NDArray[np.float64],
+        spacing: float,
+        runs: _Runs,
+        amps: NDArray[np.float64],
+        eqs: NDArray[np.float64],
+        level: NDArray[np.float64],
+    ) -> None:
+        n = mu.size
+        self.mu, self.spacing, self.pk, self.runs = mu, spacing, pk, runs
+        self.lengths = runs.stop - runs.first
+        coef = np.empty((amps.shape[0], pk.shape[0], n + 1))
+        np.multiply(pk[None, :, :], amps[:, None, :], out=coef[:, :, :n])
+        coef[:, :, n] = _stacked_gemv(pk, eqs)
+        if e is not None:
+            coef[:, :, n] += e[None, :] * level[:, None]
+        steps = (self.lengths - 1).astype(float)
+        last = np.exp(-np.minimum((mu * spacing)[None, :] * steps[:, None], _TINY_EXPONENT))
+        at_last = np.matmul(coef[:, :, :n], last[:, :, None])[:, :, 0] + coef[:, :, n]
+        self.ref = np.argmax(at_last, axis=1)
+        self.coef = _flush_tiny(coef)
+
+    def tile_rows(
+        self, amps: NDArray[np.float64], tile_run: NDArray[np.int64], out: NDArray[np.float64]
+    ) -> None:
+        """The reference row's coefficients on each tile (its amplitudes), into ``out``.
+
+        ``out`` has shape (tiles, n + 1), like one row of the tiles' coefficients.
+        """
+        n = self.mu.size
+        ref = self.ref[tile_run]
+        np.multiply(self.pk[ref], amps, out=out[:, :n])
+        out[:, n] = self.coef[tile_run, ref, n]
+
+    def raise_peak(self, peak: NDArray[np.float64]) -> None:
+        """Raise ``peak`` (every run holding its reference row) to the maximum over all rows.
+
+        On a block of ``_BLOCK`` samples of a run every row is evaluated where the upper bound
+        of some row's difference to the reference row there, constant + Σ_{a>0} a e^{−μ τa} +
+        Σ_{a<0} a e^{−μ τb} (a = coefficient difference, τa and τb the block's first and last
+        sample), is positive; elsewhere no row can exceed the reference row.  The result is the
+        exact maximum over all rows (to rounding), at the cost of the blocks where the maximum
+        moves between rows.  The blocks of all runs are bounded and evaluated together.
+        """
+        if self.coef.shape[1] == 1:  # the one row is the reference row
+            return
+        run, block = self._busy_blocks()
+        n = self.mu.size
+        lane = np.arange(_BLOCK)
+        for lo in range(0, run.size, _PEAK_BLOCKS):  # bounded work arrays
+            k, j = run[lo : lo + _PEAK_BLOCKS], block[lo : lo + _PEAK_BLOCKS]
+            steps = j[:, None] * _BLOCK + lane[None, :]  # offsets into the run, (blocks, lane)
+            exponent = self.mu[None, :, None] * (self.spacing * steps)[:, None, :]
+            decay = np.where(
+                exponent < _TINY_EXPONENT, np.exp(-np.minimum(exponent, _TINY_EXPONENT)), 0.0
+            )
+            coef = self.coef[k]
+            vals = np.matmul(coef[:, :, :n], decay) + coef[:, :, n:]  # (blocks, rows, lane)
+            inside = steps < self.lengths[k][:, None]  # the last block of a run may be shorter
+            where = (self.runs.first[k][:, None] + steps)[inside]
+            peak[where] = np.maximum(peak[where], vals.max(axis=1)[inside])
+
+    def _busy_blocks(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """(Run, block) of every block where some row's bound is positive.
+
+        The longest runs are bounded in one product over their common blocks, with as many
+        shorter runs as keep the padded blocks within twice the blocks they have; a run's
+        shorter last block is bounded as if full (a larger bound).
+        """
+        n = self.mu.size
+        blocks = -(-self.lengths // _BLOCK)
+        order = np.argsort(-blocks, kind="stable")
+        found: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = []
+        start = 0
+        while start < order.size:
+            size = int(blocks[order[start]])
+            held = np.cumsum(blocks[order[start:]])
+            padded = np.arange(1, held.size + 1) * size
+            fits = padded <= 2 * held
+            stop = order.size if fits[-1] else start + int(np.argmin(fits))
+            members = order[start:stop]
+            start = stop
+            coef = self.coef[members]
+            # the reference row's own bound is 0: it is never counted
+            diff = coef - coef[np.arange(members.size), self.ref[members]][:, None, :]
+            firsts = np.arange(size) * _BLOCK
+            at_first = _decay_at(self.mu, self.spacing, firsts)
+            at_last = _decay_at(self.mu, self.spacing, firsts + (_BLOCK - 1))
+            bound = (
+                np.maximum(diff[:, :, :n], 0.0) @ at_first
+                + np.minimum(diff[:, :, :n], 0.0) @ at_last
+                + diff[:, :, n : n + 1]
+            )
+            busy = (bound > 0.0).any(axis=1) & (np.arange(size)[None, :] < blocks[members, None])
+            which, block = np.nonzero(busy)
+            found.append((members[which], block))
+        return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])
 
 
 def _decay_at(
