@@ -43,6 +43,7 @@ _DIRECT_MAX_SAMPLES = 2048
 # Samples per block of the peak bound, and blocks evaluated per product (see _PeakRuns)
 _BLOCK = 64
 _PEAK_BLOCKS = 256
+_SPAN = 16  # blocks per span of the peak bound's first pass
 # Magnitudes below _TINY (decay factors, coefficients) are flushed to exact 0: see _decay_table
 _TINY = 1e-150
 _TINY_EXPONENT = float(-np.log(_TINY))
@@ -332,7 +333,10 @@ def modal_response(
     if tt.size > _DIRECT_MAX_SAMPLES:
         steps = np.diff(tt)
         spacing = float(steps[0])
-        if spacing > 0 and np.all(np.abs(steps - spacing) <= 1e-9 * max(spacing, float(tt[-1]))):
+        # every |step − spacing| within the tolerance, from the extreme steps alone (a rounded
+        # difference is monotone in the step)
+        tol = 1e-9 * max(spacing, float(tt[-1]))
+        if spacing > 0 and steps.max() - spacing <= tol and spacing - steps.min() <= tol:
             out, peak = _uniform_outputs(mu, b, c, s, u, tt, spacing, x_start, d, pk, e)
             return out.T, peak
     # (p, m) layout: samples contiguous, so per-sample reductions over outputs are fast
@@ -372,9 +376,12 @@ def _decay_table(mu: NDArray[np.float64], spacing: float, length: int) -> NDArra
     # samples up to which each mode's exponent stays above the cutoff (μ > 0)
     reach = np.floor(_TINY_EXPONENT / (mu * spacing)) + 1.0
     live = np.minimum(float(length), reach).astype(np.int64)
-    steps = spacing * np.arange(int(live.max(initial=0)))
-    for i, n_live in enumerate(live):
-        np.exp(-mu[i] * steps[:n_live], out=table[i, :n_live])
+    width = int(live.max(initial=0))
+    exponent = np.outer(-mu, spacing * np.arange(width))
+    dead = np.arange(width)[None, :] >= live[:, None]
+    exponent[dead] = 0.0  # e^0 is cheap; these entries are zeroed below
+    table[:, :width] = np.exp(exponent)
+    table[:, :width][dead] = 0.0
     return table
 
 
@@ -622,12 +629,8 @@ class _PeakRuns:
         for lo in range(0, run.size, _PEAK_BLOCKS):  # bounded work arrays
             k, j = run[lo : lo + _PEAK_BLOCKS], block[lo : lo + _PEAK_BLOCKS]
             steps = j[:, None] * _BLOCK + lane[None, :]  # offsets into the run, (blocks, lane)
-            exponent = self.mu[None, :, None] * (self.spacing * steps)[:, None, :]
-            decay = np.where(
-                exponent < _TINY_EXPONENT, np.exp(-np.minimum(exponent, _TINY_EXPONENT)), 0.0
-            )
             coef = self.coef[k]
-            vals = np.matmul(coef[:, :, :n], decay) + coef[:, :, n:]  # (blocks, rows, lane)
+            vals = np.matmul(coef[:, :, :n], self._decay(steps)) + coef[:, :, n:]
             inside = steps < self.lengths[k][:, None]  # the last block of a run may be shorter
             where = (self.runs.first[k][:, None] + steps)[inside]
             peak[where] = np.maximum(peak[where], vals.max(axis=1)[inside])
@@ -635,9 +638,12 @@ class _PeakRuns:
     def _busy_blocks(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """(Run, block) of every block where some row's bound is positive.
 
-        The longest runs are bounded in one product over their common blocks, with as many
-        shorter runs as keep the padded blocks within twice the blocks they have; a run's
-        shorter last block is bounded as if full (a larger bound).
+        The longest runs are bounded together over their common blocks, with as many shorter
+        runs as keep the padded blocks within twice the blocks they have.  The bound is first
+        taken over spans of ``_SPAN`` blocks (it is larger there: the span's first sample for
+        the positive terms, its last for the negative ones), then over the blocks of the spans
+        where it is positive; a run's shorter last block or span is bounded as if full (a larger
+        bound).
         """
         n = self.mu.size
         blocks = -(-self.lengths // _BLOCK)
@@ -647,26 +653,44 @@ class _PeakRuns:
         while start < order.size:
             size = int(blocks[order[start]])
             held = np.cumsum(blocks[order[start:]])
-            padded = np.arange(1, held.size + 1) * size
-            fits = padded <= 2 * held
+            fits = np.arange(1, held.size + 1) * size <= 2 * held
             stop = order.size if fits[-1] else start + int(np.argmin(fits))
             members = order[start:stop]
             start = stop
             coef = self.coef[members]
             # the reference row's own bound is 0: it is never counted
             diff = coef - coef[np.arange(members.size), self.ref[members]][:, None, :]
-            firsts = np.arange(size) * _BLOCK
-            at_first = _decay_at(self.mu, self.spacing, firsts)
-            at_last = _decay_at(self.mu, self.spacing, firsts + (_BLOCK - 1))
-            bound = (
-                np.maximum(diff[:, :, :n], 0.0) @ at_first
-                + np.minimum(diff[:, :, :n], 0.0) @ at_last
-                + diff[:, :, n : n + 1]
+            rise, fall, level = (
+                np.maximum(diff[:, :, :n], 0.0),
+                np.minimum(diff[:, :, :n], 0.0),
+                diff[:, :, n:],
             )
-            busy = (bound > 0.0).any(axis=1) & (np.arange(size)[None, :] < blocks[members, None])
-            which, block = np.nonzero(busy)
-            found.append((members[which], block))
+            spans = np.arange(-(-size // _SPAN))[None, :] * (_SPAN * _BLOCK)  # first samples
+            bound = (
+                np.matmul(rise, self._decay(spans)[0])
+                + np.matmul(fall, self._decay(spans + (_SPAN * _BLOCK - 1))[0])
+                + level
+            )
+            which, span = np.nonzero(
+                (bound > 0.0).any(axis=1) & (spans < self.lengths[members, None])
+            )
+            block = span[:, None] * _SPAN + np.arange(_SPAN)[None, :]  # (spans, blocks)
+            bound = (
+                np.matmul(rise[which], self._decay(block * _BLOCK))
+                + np.matmul(fall[which], self._decay(block * _BLOCK + (_BLOCK - 1)))
+                + level[which]
+            )
+            pair, sub = np.nonzero(
+                (bound > 0.0).any(axis=1) & (block < blocks[members[which], None])
+            )
+            found.append((members[which[pair]], block[pair, sub]))
         return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])
+
+    def _decay(self, steps: NDArray[np.int64]) -> NDArray[np.float64]:
+        """e^{−μₙ jΔ} at the sample offsets ``steps`` (rows, L): shape (rows, n, L), tiny → 0."""
+        exponent = self.mu[None, :, None] * (self.spacing * steps)[:, None, :]
+        live = exponent < _TINY_EXPONENT
+        return np.where(live, np.exp(-np.where(live, exponent, 0.0)), 0.0)
 
 
 def _decay_at(

@@ -89,3 +89,30 @@ def test_peak_when_the_maximum_changes_row_late_in_a_long_run() -> None:
     assert peak is not None
     assert np.any(dense[:, 1] > dense[:, 0]) and dense[-1, 0] > dense[-1, 1]
     np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("span, chunk", [(1, 1), (3, 7), (64, 256)])
+def test_peak_search_in_spans_and_chunks(
+    monkeypatch: pytest.MonkeyPatch, span: int, chunk: int
+) -> None:
+    """The two-pass bound (spans, then blocks) and the chunked evaluation keep the exact maximum.
+
+    The calibrated strip's profile under switches 1 ms to 20 s apart (runs of 1 to 20 000
+    samples, bounded in several groups): after each switch the hottest row moves.
+    """
+    from plant import response
+
+    monkeypatch.setattr(response, "_SPAN", span)
+    monkeypatch.setattr(response, "_PEAK_BLOCKS", chunk)
+    p = Plant.build(load_scene("paper-calibrated-pulsed"), n_modes=7)
+    rows = p.output_matrix[p.layout.profile]
+    feed = p.feedthrough[p.layout.profile]
+    starts = np.array([0.0, 0.001, 0.3, 0.31, 4.0, 4.0005, 24.0, 25.0])
+    levels = np.array([1.0, 0.2, 0.9, 0.0, 1.0, 0.4, 0.0, 1.0])
+    t = np.linspace(0.0, 30.0, 30_001)
+    args = (p.basis.rates, p.input_gains)
+    dense = modal_outputs(*args, rows, starts, levels, t, feed)
+    _, peak = modal_response(*args, rows[:1], starts, levels, t, feed[:1], None, rows, feed)
+    assert peak is not None
+    assert np.count_nonzero(dense.max(axis=1) > dense[:, 0] + 1e-9) > 1000  # the search matters
+    np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-10)
