@@ -27,6 +27,7 @@ _TILE = 4096
 # Samples per block of the piecewise-affine evaluation (see _blocked_resultants)
 _BLOCK = 512
 _MIN_BLOCKS = 16  # fewer samples than 16 blocks: every sample through np.interp
+_EXTREMES_BYTES = 1 << 20  # node temperatures per chunk of the block extremes (in cache)
 
 __all__ = [
     "CURVATURE_FLOOR",
@@ -347,8 +348,7 @@ def _blocked_resultants(
     if p == 0 or m < _MIN_BLOCKS * size:  # few samples: np.interp is as fast
         return None
     starts = np.arange(0, m, size)
-    lo = np.minimum.reduceat(rows, starts, axis=1)
-    hi = np.maximum.reduceat(rows, starts, axis=1)
+    lo, hi = _block_extremes(rows, starts)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         return None
     pieces = _block_pieces(cmap, lo, hi)
@@ -379,6 +379,29 @@ def _blocked_resultants(
         if nodes.size:
             out[:, tail] += basis[:, nodes] @ _node_strain(cmap, nodes, rows[nodes, tail])
     return out
+
+
+def _block_extremes(
+    rows: NDArray[np.float64], starts: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each row's least and largest value in each block (blocks start at ``starts``).
+
+    In chunks of about ``_EXTREMES_BYTES``: the maximum then reads the chunk the minimum has just
+    brought into cache (a pass over a few MB from memory costs as much as the reduction itself).
+    The chunks go from the last to the first, which leaves the first samples in cache for the
+    caller's next pass over the rows.
+    """
+    p, m = rows.shape
+    nb = starts.size
+    lo, hi = np.empty((p, nb)), np.empty((p, nb))
+    step = max(1, _EXTREMES_BYTES // (8 * max(p, 1) * max(int(starts[1] if nb > 1 else m), 1)))
+    for c0 in reversed(range(0, nb, step)):
+        c1 = min(c0 + step, nb)
+        first, stop = int(starts[c0]), int(starts[c1]) if c1 < nb else m
+        chunk, at = rows[:, first:stop], starts[c0:c1] - first
+        np.minimum.reduceat(chunk, at, axis=1, out=lo[:, c0:c1])
+        np.maximum.reduceat(chunk, at, axis=1, out=hi[:, c0:c1])
+    return lo, hi
 
 
 def _node_strain(

@@ -160,3 +160,18 @@ def test_below_the_onset_the_curvature_is_exactly_zero_on_long_inputs() -> None:
     rows = np.full((cmap.z.size, SAMPLES), 30.0)
     assert _blocked_resultants(cmap, rows, cmap._basis) is not None
     np.testing.assert_array_equal(cmap(rows.T), 0.0)
+
+
+@pytest.mark.parametrize("chunk_bytes", [1, 3 * 8 * 8 * 512, 5 * 8 * 8 * 512 + 7])
+def test_block_extremes_in_chunks(monkeypatch: pytest.MonkeyPatch, chunk_bytes: int) -> None:
+    """Chunked block minima and maxima equal one reduction over all samples; the map follows."""
+    from plant import curvature
+
+    monkeypatch.setattr(curvature, "_EXTREMES_BYTES", chunk_bytes)
+    cmap = curvature_map(bimorph(), 25.0, 8)
+    rows = pulsed_histories(cmap.z)
+    starts = np.arange(0, rows.shape[1], curvature._BLOCK)
+    lo, hi = curvature._block_extremes(rows, starts)
+    np.testing.assert_array_equal(lo, np.minimum.reduceat(rows, starts, axis=1))
+    np.testing.assert_array_equal(hi, np.maximum.reduceat(rows, starts, axis=1))
+    assert_close(cmap(rows.T), per_sample_reference(cmap, rows.T))
