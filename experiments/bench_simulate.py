@@ -49,7 +49,7 @@ from plant.drive import simulation_segments
 
 SPACINGS = (1e-3, 0.1, 1.0)
 BDF_CELLS = 50
-INNER = 3  # calls of each per interleaved round (its best is the round's time)
+INNER = 5  # calls of each per interleaved round (its best is the round's time)
 
 
 def floor_function(

@@ -16,6 +16,7 @@ bound on each output's exponential series; the result is still the exact maximum
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -385,6 +386,21 @@ def _decay_table(mu: NDArray[np.float64], spacing: float, length: int) -> NDArra
     return table
 
 
+@lru_cache(maxsize=8)  # at most (n + 1)·4096 or 131 072 entries each
+def _tile_table(rates: bytes, spacing: float, length: int) -> NDArray[np.float64]:
+    """The tiles' table (read-only): :func:`_decay_table` of the rates, then a row of ones.
+
+    It depends on the modes, the spacing and the tile length only, so repeated runs of one
+    plant on one grid share it (``rates``: the rates' bytes, a hashable key).
+    """
+    mu = np.frombuffer(rates, dtype=np.float64)
+    table = np.empty((mu.size + 1, length))
+    table[:-1] = _decay_table(mu, spacing, length)
+    table[-1] = 1.0
+    table.setflags(write=False)
+    return table
+
+
 def _flush_tiny(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """``a`` with entries of magnitude below ``_TINY`` set to 0 (in place; see _decay_table)."""
     a[np.abs(a) < _TINY] = 0.0
@@ -447,9 +463,7 @@ def _uniform_outputs(
     lengths = runs.stop - runs.first
     tile = int(np.clip(_TILE_WORK // (max(p, 1) * (n + 1)), *_TILE_RANGE))
     tile = min(int(lengths.max()), tile)
-    table = np.empty((n + 1, tile))
-    table[:n] = _decay_table(mu, spacing, tile)
-    table[n] = 1.0
+    table = _tile_table(mu.tobytes(), spacing, tile)
     # every tile: its run, its first sample and the amplitudes (x_k − x_eq) e^{−μτ} there
     counts = -(-lengths // tile)
     ends = np.cumsum(counts)  # run i's tiles are [ends[i] − counts[i], ends[i])
