@@ -45,6 +45,8 @@ _DIRECT_MAX_SAMPLES = 2048
 _BLOCK = 64
 _PEAK_BLOCKS = 256
 _SPAN = 16  # blocks per span of the peak bound's first pass
+_PEAK_ELEMENTS = 1 << 17  # the peak rows' coefficients of a batch of runs (1 MB)
+_SHORT_RUN = 4  # runs of at most this many samples: every row evaluated, no bound
 # Magnitudes below _TINY (decay factors, coefficients) are flushed to exact 0: see _decay_table
 _TINY = 1e-150
 _TINY_EXPONENT = float(-np.log(_TINY))
@@ -464,8 +466,51 @@ def _uniform_outputs(
     tile = int(np.clip(_TILE_WORK // (max(p, 1) * (n + 1)), *_TILE_RANGE))
     tile = min(int(lengths.max()), tile)
     table = _tile_table(mu.tobytes(), spacing, tile)
+    counts = -(-lengths // tile)  # tiles per run
+    # runs in batches whose work arrays stay small: the tiles' coefficients within
+    # _CHUNK_ELEMENTS, the peak rows' coefficients on each run (and their bounds) within
+    # _PEAK_ELEMENTS, so that they stay in cache (a fast PWM has a run per sample or two)
+    tiles = (n + 1) * rows * counts
+    per_run = (n + 1) * (0 if pk is None else pk.shape[0])
+    batch = np.maximum(
+        (np.cumsum(tiles) - tiles) // _CHUNK_ELEMENTS,
+        (per_run * np.arange(counts.size)) // _PEAK_ELEMENTS,
+    )
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(batch)) + 1, [batch.size]])
+    peak = None if pk is None else out[p]
+    for lo, hi in zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True):
+        part = _Runs(runs.first[lo:hi], runs.stop[lo:hi], runs.seg[lo:hi])
+        grid = (t, spacing)
+        _uniform_runs((mu, b, c, d), (pk, e), (s, u, x_start), grid, part, table, out, peak)
+    return out[:p], peak
+
+
+def _uniform_runs(
+    system: tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None
+    ],
+    peak_rows: tuple[NDArray[np.float64] | None, NDArray[np.float64] | None],
+    segments: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+    grid: tuple[NDArray[np.float64], float],
+    runs: _Runs,
+    table: NDArray[np.float64],
+    out: NDArray[np.float64],
+    peak: NDArray[np.float64] | None,
+) -> None:
+    """The outputs (and the peak) of the samples of ``runs`` into ``out`` (and ``peak``).
+
+    ``system``: rates, gains, output matrix C (p, n), feedthrough D or None; ``peak_rows``: P and
+    E (or None); ``segments``: starts, levels and the segment-start states; ``grid``: the output
+    times [s] and their spacing [s]; ``table``: the tiles' table (its length is the tile length).
+    See :func:`_uniform_outputs`.
+    """
+    mu, b, c, d = system
+    t, spacing = grid
+    pk, e = peak_rows
+    s, u, x_start = segments
+    n, p, tile = mu.size, c.shape[0], table.shape[1]
     # every tile: its run, its first sample and the amplitudes (x_k − x_eq) e^{−μτ} there
-    counts = -(-lengths // tile)
+    counts = -(-(runs.stop - runs.first) // tile)
     ends = np.cumsum(counts)  # run i's tiles are [ends[i] − counts[i], ends[i])
     tile_run = np.repeat(np.arange(counts.size), counts)
     offsets = np.arange(int(ends[-1])) - (ends - counts)[tile_run]
@@ -474,7 +519,7 @@ def _uniform_outputs(
     eqs = (b / mu)[None, :] * level[:, None]
     gaps = x_start[runs.seg] - eqs
     amps = _decayed_rows(mu, gaps[tile_run], t[tile_first] - s[runs.seg[tile_run]])
-    coefs = np.empty((amps.shape[0], rows, n + 1))
+    coefs = np.empty((amps.shape[0], out.shape[0], n + 1))
     np.multiply(c[None, :, :], amps[:, None, :], out=coefs[:, :p, :n])
     constant = _stacked_gemv(c, eqs)  # (runs, p): C x_eq + D u_k on each run
     if d is not None:
@@ -487,12 +532,9 @@ def _uniform_outputs(
     _flush_tiny(coefs)
     for i, (first, stop) in enumerate(zip(runs.first.tolist(), runs.stop.tolist(), strict=True)):
         _tiled_product(coefs[int(ends[i] - counts[i]) : int(ends[i])], table, out, first, stop)
-    peak = None
-    if peaks is not None:
-        peak = out[p]
+    if peaks is not None and peak is not None:
         peaks.raise_peak(peak)
     _switch_samples(t, s, u, runs, x_start, out[:p], d, (pk, e, peak))
-    return out[:p], peak
 
 
 def _stacked_gemv(matrix: NDArray[np.float64], vectors: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -639,13 +681,18 @@ class _PeakRuns:
             return
         run, block = self._busy_blocks()
         n = self.mu.size
-        lane = np.arange(_BLOCK)
+        # the samples of each busy block (a run's last block may be shorter): blocks of equal
+        # counts together, so a product spans only the samples its blocks have
+        count = np.minimum(_BLOCK, self.lengths[run] - block * _BLOCK)
+        order = np.argsort(-count, kind="stable")
+        run, block, count = run[order], block[order], count[order]
         for lo in range(0, run.size, _PEAK_BLOCKS):  # bounded work arrays
             k, j = run[lo : lo + _PEAK_BLOCKS], block[lo : lo + _PEAK_BLOCKS]
+            lane = np.arange(int(count[lo]))  # the chunk's largest count
             steps = j[:, None] * _BLOCK + lane[None, :]  # offsets into the run, (blocks, lane)
             coef = self.coef[k]
             vals = np.matmul(coef[:, :, :n], self._decay(steps)) + coef[:, :, n:]
-            inside = steps < self.lengths[k][:, None]  # the last block of a run may be shorter
+            inside = steps < self.lengths[k][:, None]
             where = (self.runs.first[k][:, None] + steps)[inside]
             peak[where] = np.maximum(peak[where], vals.max(axis=1)[inside])
 
@@ -656,13 +703,15 @@ class _PeakRuns:
         runs as keep the padded blocks within twice the blocks they have.  The bound is first
         taken over spans of ``_SPAN`` blocks (it is larger there: the span's first sample for
         the positive terms, its last for the negative ones), then over the blocks of the spans
-        where it is positive; a run's shorter last block or span is bounded as if full (a larger
-        bound).
+        where it is positive.
         """
         n = self.mu.size
         blocks = -(-self.lengths // _BLOCK)
+        # runs of a few samples are evaluated without a bound (it would cost as much)
+        short = self.lengths <= _SHORT_RUN
         order = np.argsort(-blocks, kind="stable")
-        found: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = []
+        order = order[~short[order]]
+        found = [(np.flatnonzero(short), np.zeros(int(np.count_nonzero(short)), dtype=np.int64))]
         start = 0
         while start < order.size:
             size = int(blocks[order[start]])
@@ -671,31 +720,40 @@ class _PeakRuns:
             stop = order.size if fits[-1] else start + int(np.argmin(fits))
             members = order[start:stop]
             start = stop
-            coef = self.coef[members]
+            contiguous = members.size == int(members[-1]) - int(members[0]) + 1 and bool(
+                np.all(np.diff(members) == 1)
+            )
+            coef = (
+                self.coef[int(members[0]) : int(members[-1]) + 1]
+                if contiguous
+                else self.coef[members]
+            )
             # the reference row's own bound is 0: it is never counted
             diff = coef - coef[np.arange(members.size), self.ref[members]][:, None, :]
-            rise, fall, level = (
-                np.maximum(diff[:, :, :n], 0.0),
-                np.minimum(diff[:, :, :n], 0.0),
-                diff[:, :, n:],
-            )
+            # Σ_{a>0} a e^{−μτa} + Σ_{a<0} a e^{−μτb}
+            #   = Σ a e^{−μτb} + Σ_{a>0} a (e^{−μτa} − e^{−μτb})
+            rise, level = np.maximum(diff[:, :, :n], 0.0), diff[:, :, n:]
+            length = self.lengths[members, None]
             spans = np.arange(-(-size // _SPAN))[None, :] * (_SPAN * _BLOCK)  # first samples
-            bound = (
-                np.matmul(rise, self._decay(spans)[0])
-                + np.matmul(fall, self._decay(spans + (_SPAN * _BLOCK - 1))[0])
-                + level
+            last = np.minimum(spans + _SPAN * _BLOCK, length) - 1  # (members, spans)
+            at_last = self._decay(last)
+            bound = np.matmul(diff[:, :, :n], at_last) + np.matmul(
+                rise, self._decay(spans)[0] - at_last
             )
-            which, span = np.nonzero(
-                (bound > 0.0).any(axis=1) & (spans < self.lengths[members, None])
-            )
-            block = span[:, None] * _SPAN + np.arange(_SPAN)[None, :]  # (spans, blocks)
-            bound = (
-                np.matmul(rise[which], self._decay(block * _BLOCK))
-                + np.matmul(fall[which], self._decay(block * _BLOCK + (_BLOCK - 1)))
-                + level[which]
+            which, span = np.nonzero(((bound + level) > 0.0).any(axis=1) & (spans < length))
+            if size == 1:  # one block per run: the span is the block, its bound the block's
+                found.append((members[which], span))
+                continue
+            # the blocks of the spans where the bound is positive
+            width = int(np.minimum(_SPAN, blocks[members[which]] - span * _SPAN).max(initial=0))
+            block = span[:, None] * _SPAN + np.arange(width)[None, :]  # (spans, blocks)
+            first = block * _BLOCK
+            at_last = self._decay(np.minimum(first + _BLOCK, length[which]) - 1)
+            bound = np.matmul(diff[which, :, :n], at_last) + np.matmul(
+                rise[which], self._decay(first) - at_last
             )
             pair, sub = np.nonzero(
-                (bound > 0.0).any(axis=1) & (block < blocks[members[which], None])
+                ((bound + level[which]) > 0.0).any(axis=1) & (first < length[which])
             )
             found.append((members[which[pair]], block[pair, sub]))
         return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])

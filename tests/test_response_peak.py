@@ -116,3 +116,33 @@ def test_peak_search_in_spans_and_chunks(
     assert peak is not None
     assert np.count_nonzero(dense.max(axis=1) > dense[:, 0] + 1e-9) > 1000  # the search matters
     np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("limits", [(None, None), (64, 64)])
+def test_peak_and_outputs_of_a_fast_pwm_in_batches(
+    monkeypatch: pytest.MonkeyPatch, limits: tuple[int | None, int | None]
+) -> None:
+    """Runs of 3-4 samples (no bound: every row evaluated) and runs in small batches.
+
+    The outputs are bitwise those of one batch; the peak is the dense maximum.
+    """
+    from plant import response
+
+    p = Plant.build(load_scene("paper-calibrated-pulsed"), n_modes=7)
+    rows = p.output_matrix[p.layout.profile]
+    feed = p.feedthrough[p.layout.profile]
+    t = np.linspace(0.0, 3.0, 3001)
+    starts = np.concatenate([np.arange(0.0, 1.5, 0.0035), [1.5, 2.2]])  # 3-4 samples, then long
+    levels = np.resize([1.0, 0.0, 0.6], starts.size)
+    args = (p.basis.rates, p.input_gains)
+    dense = modal_outputs(*args, rows, starts, levels, t, feed)
+    whole, _ = modal_response(*args, rows[:3], starts, levels, t, feed[:3], None, rows, feed)
+    if limits[0] is not None:
+        monkeypatch.setattr(response, "_CHUNK_ELEMENTS", limits[0])
+        monkeypatch.setattr(response, "_PEAK_ELEMENTS", limits[1])
+    out, peak = modal_response(*args, rows[:3], starts, levels, t, feed[:3], None, rows, feed)
+    assert peak is not None
+    np.testing.assert_array_equal(out, whole)
+    np.testing.assert_allclose(out, dense[:, :3], rtol=0, atol=1e-10)
+    assert np.count_nonzero(dense.max(axis=1) > dense[:, 0] + 1e-9) > 100  # the search matters
+    np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-10)
