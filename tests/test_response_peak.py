@@ -89,3 +89,60 @@ def test_peak_when_the_maximum_changes_row_late_in_a_long_run() -> None:
     assert peak is not None
     assert np.any(dense[:, 1] > dense[:, 0]) and dense[-1, 0] > dense[-1, 1]
     np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("span, chunk", [(1, 1), (3, 7), (64, 256)])
+def test_peak_search_in_spans_and_chunks(
+    monkeypatch: pytest.MonkeyPatch, span: int, chunk: int
+) -> None:
+    """The two-pass bound (spans, then blocks) and the chunked evaluation keep the exact maximum.
+
+    The calibrated strip's profile under switches 1 ms to 20 s apart (runs of 1 to 20 000
+    samples, bounded in several groups): after each switch the hottest row moves.
+    """
+    from plant import response
+
+    monkeypatch.setattr(response, "_SPAN", span)
+    monkeypatch.setattr(response, "_PEAK_BLOCKS", chunk)
+    p = Plant.build(load_scene("paper-calibrated-pulsed"), n_modes=7)
+    rows = p.output_matrix[p.layout.profile]
+    feed = p.feedthrough[p.layout.profile]
+    starts = np.array([0.0, 0.001, 0.3, 0.31, 4.0, 4.0005, 24.0, 25.0])
+    levels = np.array([1.0, 0.2, 0.9, 0.0, 1.0, 0.4, 0.0, 1.0])
+    t = np.linspace(0.0, 30.0, 30_001)
+    args = (p.basis.rates, p.input_gains)
+    dense = modal_outputs(*args, rows, starts, levels, t, feed)
+    _, peak = modal_response(*args, rows[:1], starts, levels, t, feed[:1], None, rows, feed)
+    assert peak is not None
+    assert np.count_nonzero(dense.max(axis=1) > dense[:, 0] + 1e-9) > 1000  # the search matters
+    np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("limits", [(None, None), (64, 64)])
+def test_peak_and_outputs_of_a_fast_pwm_in_batches(
+    monkeypatch: pytest.MonkeyPatch, limits: tuple[int | None, int | None]
+) -> None:
+    """Runs of 3-4 samples (no bound: every row evaluated) and runs in small batches.
+
+    The outputs are bitwise those of one batch; the peak is the dense maximum.
+    """
+    from plant import response
+
+    p = Plant.build(load_scene("paper-calibrated-pulsed"), n_modes=7)
+    rows = p.output_matrix[p.layout.profile]
+    feed = p.feedthrough[p.layout.profile]
+    t = np.linspace(0.0, 3.0, 3001)
+    starts = np.concatenate([np.arange(0.0, 1.5, 0.0035), [1.5, 2.2]])  # 3-4 samples, then long
+    levels = np.resize([1.0, 0.0, 0.6], starts.size)
+    args = (p.basis.rates, p.input_gains)
+    dense = modal_outputs(*args, rows, starts, levels, t, feed)
+    whole, _ = modal_response(*args, rows[:3], starts, levels, t, feed[:3], None, rows, feed)
+    if limits[0] is not None:
+        monkeypatch.setattr(response, "_CHUNK_ELEMENTS", limits[0])
+        monkeypatch.setattr(response, "_PEAK_ELEMENTS", limits[1])
+    out, peak = modal_response(*args, rows[:3], starts, levels, t, feed[:3], None, rows, feed)
+    assert peak is not None
+    np.testing.assert_array_equal(out, whole)
+    np.testing.assert_allclose(out, dense[:, :3], rtol=0, atol=1e-10)
+    assert np.count_nonzero(dense.max(axis=1) > dense[:, 0] + 1e-9) > 100  # the search matters
+    np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-10)
