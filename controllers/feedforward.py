@@ -20,6 +20,7 @@ from plant import radius_mm
 from .actuators import Heater
 from .design_model import ModalModel
 from .goal import GaitSpec
+from .orientation import bending_sign
 
 __all__ = [
     "Infeasible",
@@ -227,7 +228,11 @@ def static_inverse(model: ModalModel, curvature: float) -> StaticPoint:
     model : ModalModel
         The design model (power in watts).
     curvature : float
-        Target curvature [1/m] (> 0; a radius R [mm] is ``1 / (R * 1e-3)``).
+        Target bending curvature [1/m] (> 0; a radius R [mm] is ``1 / (R * 1e-3)``): the
+        curvature's magnitude in the direction heating curls the strip
+        (:func:`~controllers.orientation.bending_sign`; the plant's signed curvature is
+        ``bending_sign(model) * curvature``), so a strip built either way up has the same
+        operating points.
 
     Returns
     -------
@@ -246,12 +251,13 @@ def static_inverse(model: ModalModel, curvature: float) -> StaticPoint:
         t for layer in cmap.layers if layer.shrink_strain for t in layer.shrink_strain.temperature
     ]
     t_top = max([*temps, ambient + 1.0])
+    sign = bending_sign(model)
 
     def uniform(temp: float) -> float:
-        return float(cmap(np.full(nodes, temp))) - curvature
+        return sign * float(cmap(np.full(nodes, temp))) - curvature
 
     if nodes == 0 or uniform(t_top) < 0 or curvature <= 0:
-        reach = float(cmap(np.full(nodes, t_top))) if nodes else 0.0
+        reach = sign * float(cmap(np.full(nodes, t_top))) if nodes else 0.0
         raise Infeasible(
             f"curvature {curvature:.4g} 1/m is outside what the shrink curve can give "
             f"(at most {reach:.4g} 1/m)",
@@ -262,7 +268,7 @@ def static_inverse(model: ModalModel, curvature: float) -> StaticPoint:
     unit = model.steady_state(1.0)
 
     def steady_gap(power: float) -> float:
-        return float(model.outputs(unit * power, power).curvature[0]) - curvature
+        return sign * float(model.outputs(unit * power, power).curvature[0]) - curvature
 
     p_hi = 1.0
     while steady_gap(p_hi) < 0:
@@ -287,7 +293,8 @@ def _reachable_band(
     the shrink curve's onset (a flat strip), ``high = inf`` when the strip cools flat.  The
     search runs on curvature [1/m], which stays finite where the radius does not.
     """
-    steady_k = float(model.outputs(model.steady_state(p_lim), p_lim).curvature[0])
+    # a radius is a magnitude: the strip may curl toward either face
+    steady_k = abs(float(model.outputs(model.steady_state(p_lim), p_lim).curvature[0]))
     if not steady_k > 0.0:
         return math.inf, math.inf
     steady_r = 1e3 / steady_k

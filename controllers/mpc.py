@@ -71,6 +71,7 @@ from .estimator import EstimatorSettings, ModalKalmanFilter
 from .goal import GaitSpec
 from .ocp import DutyOCP, OCPModel, OCPSolution, SolverSettings
 from .orbit import hold_core, kappa_per_kelvin, orbit_hold, orbit_profile
+from .orientation import bending_sign
 
 __all__ = ["MPCController", "MPCDesign", "MPCSettings", "MPCState", "design_mpc"]
 
@@ -772,10 +773,15 @@ def _orbit_targets(
     """
     duty = np.asarray(gait.duty, dtype=float)
     t_start, k_start, peak = orbit_profile(model, duty, heater, slot)
-    hold = orbit_hold(k_start, settings.hold_fraction)
+    # the MPC works in bending curvature (controllers.orientation): the plant's times the sign
+    sign = bending_sign(model, heater.power_max)
+    hold = orbit_hold(sign * k_start, settings.hold_fraction)
     core = hold_core(hold, settings.hold_trim)
     y_ref = np.array([peak, float(np.mean(t_start[core]))])
     per_k = kappa_per_kelvin(model, duty, heater, slot)
+    if sign < 0:
+        # kappa_per_kelvin orders its (hot, cold) secants by the signed curvature's argmax/argmin
+        per_k = -per_k[::-1]
     if gait.check is not None and settings.cold_aim > 0:
         aim = band[1] * (1.0 - settings.cold_aim)
         if aim < gait.check.max_radius_mm:

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from plant import Plant
 
 from .design_model import ModalModel
+from .orientation import bending_sign
 
 __all__ = ["OCPModel", "ShrinkGroup", "curvature_expression", "slot_samples", "smooth_curvature"]
 
@@ -54,7 +55,8 @@ class OCPModel:
     ambient : float
         Design ambient [°C].
     kappa_weight : ndarray (q,)
-        aᵢ = Eᵢ wᵢ (z_b − zᵢ) / D [1/m per unit eigenstrain]: κ = Σ aᵢ ε⁰ᵢ.
+        s·aᵢ, aᵢ = Eᵢ wᵢ (z_b − zᵢ) / D [1/m per unit eigenstrain]: the bending curvature
+        s·κ = Σ s·aᵢ ε⁰ᵢ, positive whichever face heating curls the strip toward.
     groups : tuple
         Per layer with nodes: (node indices, s₀, knots Tⱼ [°C], slope changes Δⱼ [1/K],
         thermal expansion [1/K]); ε⁰ = −s(T) + α (T − ambient).
@@ -63,6 +65,10 @@ class OCPModel:
         two face ambients make the heater-off state linear in z).
     base_nodes : ndarray (q,)
         The same at the curvature nodes [K] (empty: zeros).
+    orientation : float
+        s = :func:`~controllers.orientation.bending_sign` (+1: heating curls the strip toward
+        its top face, −1: toward its bottom face); the OCP's κ is the plant's times s, so a
+        radius R [mm] is always κ = 1e3 / R and the small-radius edge its largest value.
     """
 
     rates: Array
@@ -78,6 +84,7 @@ class OCPModel:
     groups: tuple[ShrinkGroup, ...]
     base_heater: float = 0.0
     base_nodes: Array = field(default_factory=lambda: np.zeros(0))
+    orientation: float = 1.0
 
     def __post_init__(self) -> None:
         if self.base_nodes.size == 0:
@@ -95,8 +102,10 @@ class OCPModel:
         Returns
         -------
         OCPModel
-            Rates [1/s], gains [K/(s W)], output rows [K], curvature weights [1/m] and groups.
+            Rates [1/s], gains [K/(s W)], output rows [K], curvature weights [1/m] (times the
+            strip's orientation) and groups.
         """
+        sign = bending_sign(ModalModel(plant))
         layout = plant.layout
         c = np.asarray(plant.output_matrix, dtype=float)
         d = np.asarray(plant.feedthrough_per_watt, dtype=float)
@@ -116,11 +125,12 @@ class OCPModel:
             d_nodes=d[layout.nodes],
             ambient=ambient,
             kappa_weight=np.asarray(
-                cmap.weights * (sec.neutral_axis - cmap.z) / sec.bending, dtype=float
+                sign * cmap.weights * (sec.neutral_axis - cmap.z) / sec.bending, dtype=float
             ),
             groups=_shrink_groups(cmap),
             base_heater=float(base[layout.heater]),
             base_nodes=base[layout.nodes],
+            orientation=sign,
         )
 
     @classmethod
@@ -189,7 +199,9 @@ def _shrink_groups(cmap: Any) -> tuple[ShrinkGroup, ...]:
 
 
 def curvature_expression(om: OCPModel, temps: Any, width: float, sqrt: Callable[[Any], Any]) -> Any:
-    """κ [1/m] from node temperatures [°C] with kinks of width ``width`` [K] rounded.
+    """Bending curvature s·κ [1/m] from node temperatures [°C], kinks of width ``width`` [K] rounded.
+
+    s is ``om.orientation`` (:attr:`OCPModel.kappa_weight` carries it).
 
     ``temps`` is indexed by node (numpy arrays or CasADi expressions, ``sqrt`` the matching
     square root).
@@ -231,6 +243,9 @@ def curvature_expression(om: OCPModel, temps: Any, width: float, sqrt: Callable[
 def smooth_curvature(model: ModalModel, temperatures: Array, width: float) -> Array:
     """The OCP's smoothed curvature [1/m] for node temperatures [°C], shape (..., q).
 
+    The plant's signed curvature (the OCP's bending curvature times the orientation), to compare
+    with ``model.cmap``.
+
     Used to measure the smoothing error against ``model.cmap`` on a trajectory; ``width`` is the
     kink width w [K] (0: the exact piecewise-linear curve).
 
@@ -250,7 +265,7 @@ def smooth_curvature(model: ModalModel, temperatures: Array, width: float) -> Ar
     """
     om = OCPModel.from_modal(model)
     temps = np.moveaxis(np.asarray(temperatures, dtype=float), -1, 0)
-    return np.asarray(curvature_expression(om, temps, width, np.sqrt), dtype=float)
+    return np.asarray(om.orientation * curvature_expression(om, temps, width, np.sqrt), dtype=float)
 
 
 def slot_samples(
