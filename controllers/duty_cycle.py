@@ -84,7 +84,8 @@ class DutyCycleResult:
     pwm_period : float
         PWM period of the heater the duties are for [s] (0: continuous power).
     kappa_ocp : list of float
-        The OCP model's curvature at the 2N samples of the period [1/m] (a reference for MPC).
+        The OCP model's bending curvature at the 2N samples of the period [1/m] (a reference
+        for MPC; the plant's curvature times :attr:`~controllers.ocp.OCPModel.orientation`).
     model_bias : dict
         OCP-model minus exact curvature at the hot and cold extremes [1/m] and exact minus OCP
         peak temperature [K], as used in the final solve.
@@ -372,13 +373,18 @@ def _classify(
         )
         return "reach_small", (
             f"the band's small-radius edge {band[0]:g} mm needs more curvature than "
-            f"{p_max:.4g} W can give within {t_limit:g} °C ({limiter} binds)"
+            f"{p_max:.4g} W can give {_limit_words(t_limit)} ({limiter} binds)"
         )
     if worst == "reach_large":
         return "reach_large", (
             f"the strip cannot cool from {band[0]:g} mm to {band[1]:g} mm within {period:g} s"
         )
     return worst, f"{_BINDING_TEXT[worst]} cannot be met (slack {slacks[worst]:.3g})"
+
+
+def _limit_words(t_limit: float) -> str:
+    """'within 120 °C', or 'with no temperature limit' for a scene without one (inf) [°C]."""
+    return f"within {t_limit:g} °C" if math.isfinite(t_limit) else "with no temperature limit"
 
 
 def _static_reach(model: ModalModel, p_max: float, t_limit: float) -> tuple[float, str | None]:
@@ -547,7 +553,7 @@ def _diagnose(
     if steady_r >= band[0]:
         reason = (
             f"the band's small-radius edge {band[0]:g} mm needs more curvature than "
-            f"{p_max:.4g} W can give within {t_limit:g} °C ({limiter} binds; "
+            f"{p_max:.4g} W can give {_limit_words(t_limit)} ({limiter} binds; "
             f"{steady_radius_text(steady_r)})"
         )
         # every radius above the steady one can be reached; the static analysis does not bound

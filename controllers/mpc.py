@@ -183,7 +183,7 @@ class MPCDesign:
     heater : controllers.actuators.Heater
         The controller's view of the heater at the nominal capability (PWM or continuous).
     kappa_band : (float, float)
-        Band in the OCP model's curvature [1/m] (model bias included).
+        Band in the OCP model's bending curvature [1/m] (model bias included).
     t_limit : float
         Temperature limit of the OCP [°C] (margin and model bias included; ``inf``: none).
     sample_time : float
@@ -192,7 +192,7 @@ class MPCDesign:
         (peak, hold level) heater temperature on the nominal optimal orbit, the hold target
         moved by the cold aim [°C].
     kappa_per_K : ndarray (2,)
-        d(curvature)/d(heater T) at the (hot, cold) extreme [1/m/K], to turn the temperature
+        d(bending curvature)/d(heater T) at the (hot, cold) extreme [1/m/K], to turn the temperature
         errors into curvature offsets.
     hold_slots, core_slots, ilc_slots : ndarray of bool (slots per period,)
         Phases of the nominal cold hold, of its core (the hold level) and of the per-slot

@@ -83,7 +83,8 @@ class OCPSolution:
     solve_time_s : float
         Wall time of the solve [s] (a fallback's includes the SQP's attempt).
     kappa : ndarray (2N,)
-        Predicted (smoothed-model) curvature at the samples [1/m].
+        Predicted (smoothed-model) bending curvature at the samples [1/m] (positive whichever
+        face the strip curls toward: :attr:`OCPModel.orientation`).
     T_max : ndarray (N,)
         Predicted heater-plane temperature at the hot sample of each slot [°C].
     x0 : ndarray (n,)
@@ -434,7 +435,8 @@ class DutyOCP:
         p_max : float
             Heater capability [W].
         kappa_band : (float, float)
-            Curvature band (low, high) [1/m] that every masked sample must respect.
+            Bending-curvature band (low, high) [1/m] that every masked sample must respect
+            (1e3 / radius for radii in mm, whichever face the strip curls toward).
         t_limit : float
             Never-exceed heater-plane temperature [°C]; ``inf`` for none (:meth:`solve` then
             drops the limit rows' upper bound).

@@ -199,7 +199,7 @@ def _shrink_groups(cmap: Any) -> tuple[ShrinkGroup, ...]:
 
 
 def curvature_expression(om: OCPModel, temps: Any, width: float, sqrt: Callable[[Any], Any]) -> Any:
-    """Bending curvature s·κ [1/m] from node temperatures [°C], kinks of width ``width`` [K] rounded.
+    """Bending curvature s·κ [1/m] of node temperatures [°C], kinks of width ``width`` [K] rounded.
 
     s is ``om.orientation`` (:attr:`OCPModel.kappa_weight` carries it).
 

@@ -30,7 +30,8 @@ from controllers import (
     pulse_duties,
 )
 from controllers.duty_cycle import DutyCycleResult, optimal_periodic_gait
-from controllers.mpc import design_mpc
+from controllers.mpc import MPCController, design_mpc
+from controllers.registry import design_controller
 from plant.scene import override
 
 from .cases import (
@@ -173,11 +174,21 @@ def mpc_metrics(
 ) -> dict[str, Any]:
     """The ``"mpc"`` entry of ``lcegait design``: :data:`METRIC_KEYS` of the MPC.
 
-    The MPC is designed on the nominal scene and run with :func:`run_case` (same start-up and
-    cycle count as the other controllers); ``info`` adds solver failures and step times.
+    The MPC is designed on the nominal scene by :func:`controllers.registry.design_controller`
+    and run with :func:`run_case` (same start-up and cycle count as the other controllers);
+    ``info`` adds solver failures and step times.
+
+    Raises
+    ------
+    Infeasible
+        If the band cannot be reached (as ``lcegait certify --controller mpc`` reports it).
+    ValueError
+        If the band is reachable but no MPC can be designed for it.
     """
     sc = plant.load_scene(scene)
-    ctl = design_mpc(sc)
+    ctl = design_controller(sc, "mpc")
+    if not isinstance(ctl, MPCController):  # pragma: no cover - the registry's "mpc" is one
+        raise TypeError(f"the registry's 'mpc' designed a {type(ctl).__name__}")
     res = run_case(sc, ctl, dict(plant_overrides or {}), dict(sensor or {}), cycles)
     out: dict[str, Any] = dict(metrics(res))
     times = np.asarray(ctl.step_times_s)
