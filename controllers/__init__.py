@@ -50,6 +50,7 @@ from .mpc import MPCController, MPCDesign, MPCSettings, MPCState, design_mpc
 from .ocp import DutyOCP, OCPModel, SolverSettings
 from .open_loop import OpenLoopGait
 from .orbit import GaitCheck, verify_periodic_duties
+from .orientation import bending_sign
 from .pi import PIController, PIGains, PIGait, PISpec, design_pi, design_pi_gait
 from .registry import CONTROLLER_NAMES, design_controller, design_controllers, design_plant
 
@@ -92,6 +93,7 @@ __all__ = [
     "UnreachableStartup",
     "WorstCase",
     "band_check",
+    "bending_sign",
     "certify",
     "certify_uncertainty",
     "chord_mm",

@@ -35,20 +35,19 @@ learned from the readings (the integral action on what is measured):
   and the reference ahead shifted by the bias still to come.  The bias is one-sided: a slot that
   is too cold (a large radius: the band) is corrected, one that is too warm only unwinds it.
 
-The temperature errors become curvature through the orbit's local d(curvature)/d(T)
-(:func:`~controllers.orbit.kappa_per_kelvin`).  The first updates use gain 1 (the first period
-and the first hold, which follow the heating from ambient, are skipped), ``learning_gain`` /
+The temperature errors become (bending) curvature through the orbit's local d(curvature)/d(T)
+(:func:`~controllers.orbit.kappa_per_kelvin`). The first updates use gain 1 (the first period and
+the first hold, which follow the heating from ambient, are skipped), ``learning_gain`` /
 ``ilc_gain`` after.
 
 The OCP tracks the reference curvature, with a small energy weight and the band (and the
-temperature limit) as soft constraints after start-up.  It is solved, warm-started from the
-previous solution shifted one slot, by the condensed Gauss–Newton SQP on qpOASES
+temperature limit) as soft constraints after start-up. It is solved, warm-started from the previous
+solution shifted one slot, by the condensed Gauss–Newton SQP on qpOASES
 (:mod:`controllers.condensed_qp`: the dynamics are linear in the state, so the states are
-eliminated); when that does not converge IPOPT solves the step (counted as
-``ipopt_fallbacks``), and when IPOPT fails as well (``stats()['success']`` False) the previous
-plan, shifted, is applied instead and the failure is counted in ``info``.  The
-design (:class:`MPCDesign`, fixed) and what is learned while running (:class:`MPCState`) are
-kept apart.
+eliminated); when that does not converge IPOPT solves the step (counted as ``ipopt_fallbacks``),
+and when IPOPT fails as well (``stats()['success']`` False) the previous plan, shifted, is applied
+instead and the failure is counted in ``info``. The design (:class:`MPCDesign`, fixed) and what is
+learned while running (:class:`MPCState`) are kept apart.
 """
 
 from __future__ import annotations
@@ -773,15 +772,12 @@ def _orbit_targets(
     """
     duty = np.asarray(gait.duty, dtype=float)
     t_start, k_start, peak = orbit_profile(model, duty, heater, slot)
-    # the MPC works in bending curvature (controllers.orientation): the plant's times the sign
-    sign = bending_sign(model, heater.power_max)
+    sign = bending_sign(model, heater.power_max)  # the MPC works in bending curvature
     hold = orbit_hold(sign * k_start, settings.hold_fraction)
     core = hold_core(hold, settings.hold_trim)
     y_ref = np.array([peak, float(np.mean(t_start[core]))])
-    per_k = kappa_per_kelvin(model, duty, heater, slot)
-    if sign < 0:
-        # kappa_per_kelvin orders its (hot, cold) secants by the signed curvature's argmax/argmin
-        per_k = -per_k[::-1]
+    # kappa_per_kelvin orders its (hot, cold) secants by the signed curvature: reversed if s < 0
+    per_k = (sign * kappa_per_kelvin(model, duty, heater, slot))[:: int(sign)]
     if gait.check is not None and settings.cold_aim > 0:
         aim = band[1] * (1.0 - settings.cold_aim)
         if aim < gait.check.max_radius_mm:

@@ -157,6 +157,14 @@ def test_no_temperature_limit_is_an_infinite_bound(model, monkeypatch) -> None:
     assert math.isinf(res.temperature_limit) and res.slacks["T_max"] <= 1e-5
 
 
+def test_unreachable_without_temperature_limit_says_so(model) -> None:
+    # 2 mm is beyond the 3.04 mm steady radius at 0.4 W: the heater binds, and there is no limit
+    res = optimal_periodic_gait(model, (2.0, 27.4), temperature_limit=math.inf)
+    assert res.success is False and res.binding == "reach_small"
+    assert "with no temperature limit" in res.reason and "inf" not in res.reason, res.reason
+    assert "heater capability" in res.reason
+
+
 def test_zero_power_max_is_rejected(model) -> None:
     with pytest.raises(ValueError, match="power_max"):
         optimal_periodic_gait(model, BAND, power_max=0.0)

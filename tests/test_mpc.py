@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -85,6 +87,22 @@ def test_mpc_goal_bugs_fixed(scene) -> None:
     assert ctl.gait.pwm_period == 0.0
     with pytest.raises(ValueError, match="pwm_period"):
         design_mpc(scene, ctl.gait)
+
+
+def test_design_json_mpc_entry_is_infeasible_like_certify(scene) -> None:
+    # lcegait design --controller mpc --json designs through mpc_metrics: an unreachable band
+    # must be the registry's Infeasible (certify's exit 3), not design_mpc's ValueError
+    from controllers import Infeasible, design_controller
+    from experiments.optimize import mpc_metrics
+
+    far = dataclasses.replace(
+        scene, control=dataclasses.replace(scene.control, band_mm=(2.0, 27.4))
+    )
+    with pytest.raises(Infeasible, match="small-radius edge 2 mm") as via_registry:
+        design_controller(far, "mpc")
+    with pytest.raises(Infeasible, match="small-radius edge 2 mm") as via_design:
+        mpc_metrics(far, cycles=1)
+    assert via_design.value.reachable_band_mm == via_registry.value.reachable_band_mm
 
 
 def test_hold_core_trims_the_cyclic_hold() -> None:

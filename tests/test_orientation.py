@@ -171,6 +171,7 @@ def test_feedforward_closed_loop_on_the_mirror(scenes) -> None:
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="controllers/cold_hold.py cold_hold_point takes np.min of the signed curvature; "
     "it needs bending_sign(model, heater.power_max) * out.curvature (owner H2)",
 )
@@ -183,3 +184,13 @@ def test_feedback_closed_loop_on_the_mirror(scenes, name) -> None:
 def test_mpc_closed_loop_on_the_mirror(scenes) -> None:
     a, b = _runs(scenes, "mpc")
     _same_run(a, b)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=IndexError,
+    reason="controllers/curvature_design.py _static_map keeps the signed curvature rising; it "
+    "needs bending_sign(model) * out.curvature (owner H3)",
+)
+def test_curvature_loop_on_the_mirror(scenes) -> None:
+    _same_run(*_runs(scenes, "curvature"))
