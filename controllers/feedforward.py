@@ -61,7 +61,8 @@ class StaticPoint:
     Attributes
     ----------
     curvature : float
-        The curvature of the point [1/m].
+        The bending curvature of the point [1/m] (> 0: the magnitude, whichever face the strip
+        curls toward; :func:`~controllers.orientation.bending_sign`).
     temperature_C : float
         Uniform LCE temperature with that curvature (the static map's inverse) [°C].
     power_W : float
