@@ -20,7 +20,7 @@ from plant import radius_mm
 from .actuators import Heater
 from .design_model import ModalModel
 from .goal import GaitSpec
-from .orientation import bending_sign
+from .orientation import bending_sign, shrink_curve_top
 
 __all__ = [
     "Infeasible",
@@ -251,7 +251,7 @@ def static_inverse(model: ModalModel, curvature: float) -> StaticPoint:
     temps = [
         t for layer in cmap.layers if layer.shrink_strain for t in layer.shrink_strain.temperature
     ]
-    t_top = max([*temps, ambient + 1.0])
+    t_top = shrink_curve_top(model)
     sign = bending_sign(model)
 
     def uniform(temp: float) -> float:

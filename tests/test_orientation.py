@@ -12,6 +12,7 @@ relative for every design and closed-loop run; the tests ask for 1e-9, the OCP's
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 from pathlib import Path
@@ -30,7 +31,7 @@ from controllers import (
     simulate_closed_loop,
     static_inverse,
 )
-from controllers.orientation import bending_sign
+from controllers.orientation import bending_sign, shrink_curve_top
 from controllers.registry import design_plant
 
 SCENE_FILE = Path(plant.__file__).parent / "scenes" / "gait-default.toml"
@@ -92,13 +93,31 @@ def test_the_mirror_is_the_strip_turned_over(models) -> None:
         bending_sign(up, 0.0)
 
 
-def test_a_flat_strip_is_infeasible_not_a_sign_error(models) -> None:
-    # 5 mW keeps the LCE below the shrink curve's onset: no curvature at all, either way up
-    for model in models:
+def test_a_flat_strip_is_infeasible_not_a_sign_error(scenes, models) -> None:
+    # 5 mW keeps the LCE below the shrink curve's onset: no curvature at all, either way up; the
+    # sign then comes from the static map at the top of the shrink curve
+    for model, sign in zip(models, (1.0, -1.0), strict=True):
         assert model.outputs(model.steady_state(0.005), 0.005).curvature[0] == 0.0
-        assert bending_sign(model, 0.005) == 1.0
+        assert bending_sign(model, 0.005) == sign
+        assert shrink_curve_top(model) == 100.0  # the last knot of the LCE's shrink curve
         with pytest.raises(Infeasible, match="stays flat"):
             design_pulsed_gait(model, power_max=0.005, temperature_limit=120.0)
+    weak = [
+        dataclasses.replace(
+            scene,
+            control=dataclasses.replace(scene.control, power_max=0.005),
+            heater=dataclasses.replace(scene.heater, power=0.004),
+        )
+        for scene in scenes
+    ]
+    for name in ("feedforward", "pi", "cycle", "mpc"):
+        reasons = []
+        for scene in weak:
+            with pytest.raises(Infeasible) as err:
+                design_controller(scene, name)
+            reasons.append((err.value.reason, err.value.reachable_band_mm))
+        assert reasons[0] == reasons[1], name
+        assert "0.005 W" in reasons[1][0], reasons[1]
 
 
 def test_static_inverse_either_way_up(models) -> None:
@@ -194,3 +213,17 @@ def test_mpc_closed_loop_on_the_mirror(scenes) -> None:
 )
 def test_curvature_loop_on_the_mirror(scenes) -> None:
     _same_run(*_runs(scenes, "curvature"))
+
+
+def test_lcegait_optimize_either_way_up(raw) -> None:
+    from experiments.optimize import optimize_report
+
+    a, b = optimize_report("gait-default"), optimize_report(mirrored(raw))
+    assert a["success"] and b["success"], (a["reason"], b["reason"])
+    for key in ("min_radius_mm", "max_radius_mm", "energy_per_mm_J", "speed_mm_s"):
+        assert close(a[key], b[key], 1e-7), key
+    assert np.allclose(a["duty"], b["duty"], rtol=0.0, atol=1e-7)
+    pa, pb = a["paper_schedule"], b["paper_schedule"]
+    assert pa["success"] and pb["success"]
+    for key in ("power_W", "on_time_s", "min_radius_mm", "max_radius_mm"):
+        assert close(pa[key], pb[key]), key
