@@ -776,8 +776,7 @@ def _orbit_targets(
     hold = orbit_hold(sign * k_start, settings.hold_fraction)
     core = hold_core(hold, settings.hold_trim)
     y_ref = np.array([peak, float(np.mean(t_start[core]))])
-    # kappa_per_kelvin orders its (hot, cold) secants by the signed curvature: reversed if s < 0
-    per_k = (sign * kappa_per_kelvin(model, duty, heater, slot))[:: int(sign)]
+    per_k = kappa_per_kelvin(model, duty, heater, slot)
     if gait.check is not None and settings.cold_aim > 0:
         aim = band[1] * (1.0 - settings.cold_aim)
         if aim < gait.check.max_radius_mm:

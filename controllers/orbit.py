@@ -25,6 +25,7 @@ from .actuators import Heater
 from .closed_loop import chord_mm
 from .design_model import ModalModel
 from .ocp import smooth_curvature
+from .orientation import bending_sign
 
 __all__ = [
     "GaitCheck",
@@ -341,13 +342,15 @@ def kappa_per_kelvin(model: ModalModel, duty: Array, heater: Heater, slot: float
             temps.append(model.temperatures(x, power)[0])
     layout = model.layout
     arr = np.array(temps)
-    kap = np.asarray(model.cmap(layout.split(arr).nodes), dtype=float)
+    # bending curvature (controllers.orientation): the hot extreme is its largest value
+    sign = bending_sign(model, heater.power_max)
+    kap = sign * np.asarray(model.cmap(layout.split(arr).nodes), dtype=float)
     out = []
     for i in (int(np.argmax(kap)), int(np.argmin(kap))):
         base = layout.split(model.base_temperature[None, :])
         rise = layout.split(arr[i] - model.base_temperature)
         hi = base.nodes[0] + rise.nodes * 1.02
         lo = base.nodes[0] + rise.nodes * 0.98
-        dk = float(model.cmap(hi[None, :])[0]) - float(model.cmap(lo[None, :])[0])
+        dk = sign * (float(model.cmap(hi[None, :])[0]) - float(model.cmap(lo[None, :])[0]))
         out.append(dk / (0.04 * float(rise.heater)))
     return np.array(out)

@@ -491,7 +491,13 @@ def _cmd_design(args: argparse.Namespace) -> int:
         else:
             print(json.dumps(jsonable(report), indent=2, allow_nan=False))
         return 0 if report["feasible"] else 3
-    run_main_job(args.scene, args.out, args.cycles, names)
+    from controllers import Infeasible
+
+    try:
+        run_main_job(args.scene, args.out, args.cycles, names)
+    except Infeasible as exc:  # as with --json: an unreachable band is exit 3, not bad input
+        print(f"lcegait: infeasible: {exc.reason}", file=sys.stderr)
+        return 3
     return 0
 
 

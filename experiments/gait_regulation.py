@@ -151,7 +151,15 @@ def design_report(
     if include_mpc:
         from .optimize import mpc_metrics  # CasADi only when the MPC entry is asked for
 
-        mpc = mpc_metrics(scene, plant_overrides, sensor, cycles)
+        try:
+            mpc = mpc_metrics(scene, plant_overrides, sensor, cycles)
+        except Infeasible as exc:  # the registry's verdict, as for the other controllers
+            lo, hi = exc.reachable_band_mm
+            return {
+                "feasible": False,
+                "reason": exc.reason,
+                "reachable_band_mm": [lo, plant.finite_or_none(hi)],
+            }
         out["controllers"]["mpc"] = {key: mpc[key] for key in METRIC_KEYS}
     return out
 

@@ -83,6 +83,33 @@ def test_design_cli_unreachable_band_exits_3(
     assert report["reachable_band_mm"][0] > 4.2
 
 
+def test_design_main_job_unreachable_band_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # without --json and overrides, design runs the main job; an unreachable band is still the
+    # documented exit 3 with one "infeasible" line, not exit 2 ("bad input")
+    path = tmp_path / "thick.toml"
+    plant.dump_scene_toml(_thick_pi_scene(), path)
+    args = ["design", str(path), "--controller", "pi", "--out", str(tmp_path / "out")]
+    code, _out, err = _run(args, capsys)
+    assert code == 3, err
+    lines = [line for line in err.splitlines() if line.startswith("lcegait:")]
+    assert len(lines) == 1 and lines[0].startswith("lcegait: infeasible: "), err
+
+
+def test_design_cli_mpc_unreachable_band_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the MPC entry is designed through the registry too: the same exit 3 and JSON verdict
+    path = tmp_path / "thick.toml"
+    plant.dump_scene_toml(_thick_pi_scene(), path)
+    code, out, err = _run(["design", str(path), "--controller", "mpc", "--json"], capsys)
+    assert code == 3, err
+    report = json.loads(out)
+    assert report["feasible"] is False
+    assert report["reachable_band_mm"][0] > 4.2
+
+
 def test_certify_cli_unreachable_band_exits_3(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
