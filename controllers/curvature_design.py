@@ -2,23 +2,27 @@
 
 :func:`_static_map` is the nominal steady states' curvature-to-temperature map (the
 equivalent temperature's table); :func:`_boost_rule` fits
-:meth:`~controllers.curvature_plan.CurvatureGaitDesign.boost_end` to the nominal boost.
-Both are used by :func:`controllers.curvature_gait.design_curvature_gait` only.
+:meth:`~controllers.curvature_plan.CurvatureGaitDesign.boost_end` to the nominal boost;
+:func:`_cycle_frames` and :func:`_statistics` cut and summarise a design recording's frames.
+All are used by :func:`controllers.curvature_gait.design_curvature_gait` only.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
 from plant import Plant
 
-from .curvature_plan import Array, CurvatureGaitDesign
+from .curvature_plan import Array, CurvatureGaitDesign, Frames
 from .design_model import ModalModel
 
 __all__: list[str] = []
+
+_FLAT_MM = 400.0  # a flat frame counts as this radius [mm] in the design's log statistics
 
 
 def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:
@@ -62,3 +66,23 @@ def _boost_rule(
     room = 1.0 / float(design.plan[1]) - r0
     fraction = room * (1.0 - math.exp(-float(design.plan[0]) / tau)) / (1.0 - r0)
     return dataclasses.replace(design, slow_tau=tau, start_ratio=r0, boost_fraction=fraction)
+
+
+def _cycle_frames(
+    run: Any, start: float, design: CurvatureGaitDesign
+) -> list[tuple[float, float | None]]:
+    """A run's frames from ``start`` [s] to two slots past the period, as phases [s]."""
+    t, r = run.frames[:, 0], run.frames[:, 1]
+    sel = (t >= start - 1e-9) & (t <= start + design.period + 2 * design.slot - 0.1)
+    return [(float(a - start), float(b)) for a, b in zip(t[sel], r[sel], strict=True)]
+
+
+def _statistics(frames: Frames, plan: Array, windows: Array) -> Array:
+    """Mean log radius [log mm] over the boost, hold and turn windows of one cycle."""
+    out = np.empty(3)
+    anchors = (plan[0], plan[2], 0.0)
+    for k in range(3):
+        lo, hi = anchors[k] + windows[k][0], anchors[k] + windows[k][1]
+        vals = [math.log(min(r, _FLAT_MM)) for p, r in frames if r and lo - 1e-9 <= p <= hi + 1e-9]
+        out[k] = float(np.mean(vals))
+    return out

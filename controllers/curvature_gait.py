@@ -40,7 +40,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -48,7 +47,7 @@ from plant import Plant
 
 from .actuators import HeaterSensor
 from .closed_loop import simulate_closed_loop
-from .curvature_design import _boost_rule, _static_map
+from .curvature_design import _FLAT_MM, _boost_rule, _cycle_frames, _static_map, _statistics
 from .curvature_model import (
     SlowMode,
     boost_response,
@@ -60,7 +59,7 @@ from .curvature_model import (
 from .curvature_plan import (
     Array,
     CurvatureGaitDesign,
-    Frames,
+    _flat_turn,
     cooling_rate,
     cycle_errors,
     equivalent_temperature,
@@ -68,12 +67,11 @@ from .curvature_plan import (
     plan_step,
 )
 from .curvature_sensor import CurvatureSensor
+from .curvature_turn import cooling_onset_error
 from .design_model import ModalModel
 from .goal import GaitSpec
 
 __all__ = ["CurvatureGait", "design_curvature_gait"]
-
-_FLAT_MM = 400.0  # a flat frame counts as this radius [mm] in the design's log statistics
 
 
 @dataclass
@@ -272,7 +270,16 @@ class CurvatureGait:
         d = self.design
         if i >= d.turn_lead_cycles and d.turn_lead > 0.0:
             d = dataclasses.replace(d, turn_lead=0.0)
-        return cycle_errors(frames, self._plans[i], d)
+        out = cycle_errors(frames, self._plans[i], d)
+        start_up = d.startup_cooling and i < d.turn_lead_cycles and d.orbit_radius.size > 0
+        mode = self._slow_mode(i) if start_up else None
+        if mode is not None and math.isfinite(out[2]) and not _flat_turn(frames, d):
+            # the start-up's turn from the strip's whole cooling along its own slow mode
+            onset_mm = float(np.interp(d.period, d.phase, d.orbit_radius))
+            start = float(self._plans[i][2]) + d.cooling_after
+            turn = cooling_onset_error(frames, d.period, start, mode[0], onset_mm, d.fine_map)
+            out[2] = out[2] if turn is None else turn
+        return out
 
     def _jacobian(self, i: int) -> Array:
         """The design's response, scaled to this strip.
@@ -507,15 +514,6 @@ class CurvatureGait:
         )  # fmt: skip
 
 
-def _cycle_frames(
-    run: Any, start: float, design: CurvatureGaitDesign
-) -> list[tuple[float, float | None]]:
-    """A run's frames from ``start`` [s] to two slots past the period, as phases [s]."""
-    t, r = run.frames[:, 0], run.frames[:, 1]
-    sel = (t >= start - 1e-9) & (t <= start + design.period + 2 * design.slot - 0.1)
-    return [(float(a - start), float(b)) for a, b in zip(t[sel], r[sel], strict=True)]
-
-
 def _probe(
     plant: Plant, design: CurvatureGaitDesign, plan: Array, spec: GaitSpec, cycles: int
 ) -> tuple[Array, Array]:
@@ -558,17 +556,6 @@ def _orbit(
     last = run.cycles[-1]
     extremes = np.array([last.min_radius_mm, last.max_radius_mm])
     return _cycle_frames(run, last.start, design), extremes
-
-
-def _statistics(frames: Frames, plan: Array, windows: Array) -> Array:
-    """Mean log radius [log mm] over the boost, hold and turn windows of one cycle."""
-    out = np.empty(3)
-    anchors = (plan[0], plan[2], 0.0)
-    for k in range(3):
-        lo, hi = anchors[k] + windows[k][0], anchors[k] + windows[k][1]
-        vals = [math.log(min(r, _FLAT_MM)) for p, r in frames if r and lo - 1e-9 <= p <= hi + 1e-9]
-        out[k] = float(np.mean(vals))
-    return out
 
 
 def _solve_plan(
@@ -667,6 +654,8 @@ def design_curvature_gait(
         temperature=np.array(
             [equivalent_temperature(r or _FLAT_MM, *design.static_map) for _, r in frames]
         ),
+        orbit_radius=np.array([r or _FLAT_MM for _, r in frames]),
+        fine_map=_static_map(plant, 2000),
         cooling_rate=cooling_rate(
             frames, (float(windows[3][0]), float(windows[3][1])), design.static_map
         )

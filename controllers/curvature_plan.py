@@ -467,6 +467,10 @@ class CurvatureGaitDesign:
     model_boost: float = math.nan
     turn_lead: float = 0.3
     turn_lead_cycles: int = 3
+    startup_cooling: bool = True
+    cooling_after: float = 0.5
+    orbit_radius: Array = field(default_factory=lambda: np.zeros(0))
+    fine_map: tuple[Array, Array] = (np.zeros(0), np.zeros(0))
 
     def boost_end(self, hold_duty: float) -> float:
         """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.
