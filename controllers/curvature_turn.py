@@ -33,6 +33,7 @@ def cooling_onset_error(
     nominal_onset_mm: float,
     fine_map: tuple[Array, Array],
     min_frames: int = 8,
+    weighted: bool = True,
 ) -> float | None:
     """The strip's error at the onset [K] from its whole cooling, one exponential of ``tau``.
 
@@ -75,5 +76,11 @@ def cooling_onset_error(
         return None
     decay = np.exp(-(np.asarray(phases) - onset) / tau)
     design = np.column_stack([np.ones_like(decay), decay])
-    coef = np.linalg.lstsq(design, np.asarray(values), rcond=None)[0]
+    y = np.asarray(values)
+    if weighted:
+        # a frame's relative radius noise is kelvin-sized by dT/d(ln kappa) at its curvature:
+        # 0.1 K per 2 % at the onset, 0.2-0.3 K early in the cooling; weight by its inverse
+        spread = np.interp(y, temps, np.gradient(temps, np.log(kappa)))
+        design, y = design / spread[:, None], y / spread
+    coef = np.linalg.lstsq(design, y, rcond=None)[0]
     return float(coef[0] + coef[1] - np.interp(1e3 / nominal_onset_mm, kappa, temps))

@@ -9,15 +9,17 @@ import pytest
 
 from controllers.curvature_turn import cooling_onset_error
 
-# a smooth, strictly rising steady-state map T(kappa) = 30 + 0.9 kappa - 0.004 kappa^2 [°C]
-KAPPA = np.linspace(10.0, 100.0, 4000)
-FINE = (KAPPA, 30.0 + 0.9 * KAPPA - 0.004 * KAPPA**2)
+# a smooth, strictly rising steady-state map, nearly linear like gait-default's near the turn:
+# T(kappa) = 50 + 0.15 kappa - 0.0002 kappa^2 [°C], so 2 % of radius noise is 4x more kelvin at
+# the hot end of the cooling than at the onset
+KAPPA = np.linspace(10.0, 300.0, 6000)
+FINE = (KAPPA, 50.0 + 0.15 * KAPPA - 0.0002 * KAPPA**2)
 ONSET = 25.0
 
 
 def _kappa(temp: float) -> float:
     """The closed-form inverse of the map [1/m]."""
-    return (0.9 - math.sqrt(0.81 - 0.016 * (temp - 30.0))) / 0.008
+    return (0.15 - math.sqrt(0.0225 - 0.0008 * (temp - 50.0))) / 0.0004
 
 
 def _frames(
@@ -54,12 +56,12 @@ def test_cooling_onset_error_is_the_exponentials_value_at_the_onset(amplitude, t
 
 
 def test_cooling_onset_error_with_a_wrong_time_constant_is_off() -> None:
-    """The strip's own tau matters: 15 % off moves this estimate by 0.045 K."""
+    """The strip's own tau matters: 15 % off moves this estimate by 0.03 K."""
     frames = _frames(40.5, 14.0, 8.7, heat_end=20.3)
     right = cooling_onset_error(frames, ONSET, 20.8, 8.7, 1e3 / _kappa(54.0), FINE)
     wrong = cooling_onset_error(frames, ONSET, 20.8, 10.0, 1e3 / _kappa(54.0), FINE)
     assert right is not None and wrong is not None
-    assert abs(wrong - right) > 0.03
+    assert abs(wrong - right) > 0.02
 
 
 def test_cooling_onset_error_needs_enough_usable_frames() -> None:
@@ -72,3 +74,24 @@ def test_cooling_onset_error_needs_enough_usable_frames() -> None:
     flat = [(p, math.inf if p < 24.0 else r) for p, r in frames]
     assert cooling_onset_error(flat, ONSET, 20.8, 8.7, onset_mm, FINE, min_frames=12) is None
     assert cooling_onset_error(frames, ONSET, 20.8, 0.0, onset_mm, FINE) is None
+
+
+def test_weighting_by_the_frames_noise_lowers_the_scatter() -> None:
+    """Weighting each frame by its noise in kelvin scatters the estimate less (400 draws).
+
+    With 2 % radius noise the hot early frames are noisier in kelvin than those near the onset;
+    both fits stay unbiased, the weighted one scatters less than the plain one.
+    """
+    rng = np.random.default_rng(7)
+    clean = _frames(40.5, 14.0, 8.7, heat_end=20.3)
+    onset_mm, want = 1e3 / _kappa(54.0), 40.5 + 14.0 - 54.0
+    errors: dict[bool, list[float]] = {True: [], False: []}
+    for _ in range(400):
+        noisy = [(p, r if r is None else r * (1 + 0.02 * rng.standard_normal())) for p, r in clean]
+        for weighted in (True, False):
+            got = cooling_onset_error(noisy, ONSET, 20.8, 8.7, onset_mm, FINE, weighted=weighted)
+            assert got is not None
+            errors[weighted].append(got - want)
+    for weighted in (True, False):
+        assert abs(np.mean(errors[weighted])) < 0.02
+    assert np.std(errors[True]) < 0.95 * np.std(errors[False])
