@@ -9,7 +9,8 @@ shape the cycle with the thermometer: each cycle runs a fixed-period *plan*
 
 * *hold* error: the last 2 s of the heating (the small-radius edge) against the nominal orbit;
 * *turn* error: the three frames around the next onset (the large-radius edge, where the radius
-  changes by about 20 % per kelvin);
+  changes by about 20 % per kelvin); in the start-up's updates the onset of the strip's whole
+  cooling along its fitted slow mode (:mod:`controllers.curvature_turn`);
 * both as equivalent temperatures [K]; the plan moves to the one whose cycle lands them on zero
   on the strip's *slow mode* (:mod:`controllers.curvature_model`: one first-order lag fitted to
   the thermometer's readings of the first three cycles, so the strip's own heating gain,
@@ -262,8 +263,10 @@ class CurvatureGait:
         """Cycle ``i``'s (boost, hold, turn) errors [-] (NaN: too few frames).
 
         The cooling frames before the turn (``turn_lead``) count only in the updates of the
-        cycles before ``turn_lead_cycles`` (the start-up's, taken nearly deadbeat); the running
-        means after them average the three turn frames, which carry no bias.
+        cycles before ``turn_lead_cycles`` (the start-up's, taken nearly deadbeat; there, with
+        ``startup_cooling``, the turn is the onset of the whole cooling fitted on the strip's
+        slow mode); the running means after them average the three turn frames, which carry
+        no bias.
         """
         start = self.cycle_starts[i]
         frames = [(ft - start, r) for ft, r in self._frames if start - 1e-9 <= ft]

@@ -421,6 +421,15 @@ class CurvatureGaitDesign:
         taken nearly deadbeat, where one cycle's camera noise reaches the first evaluated
         cycle; the running means after them average the three turn frames, which carry no bias
         on strips that cool unlike the design).
+    startup_cooling, cooling_after : bool, float
+        In those updates the turn error is the onset of one exponential of the strip's fitted
+        slow mode through every frame from ``cooling_after`` [s] after the heating end
+        (:func:`~controllers.curvature_turn.cooling_onset_error`; default True, 0.5 s).
+    orbit_radius : ndarray
+        The nominal orbit's radius [mm] at ``phase``.
+    fine_map : (ndarray, ndarray)
+        The nominal steady states' curvature [1/m] and heater temperature [°C] at 2000
+        powers: the units of the start-up's cooling fit (``static_map``'s 200 powers bend it).
     """
 
     period: float

@@ -80,7 +80,9 @@ def cooling_onset_error(
     if weighted:
         # a frame's relative radius noise is kelvin-sized by dT/d(ln kappa) at its curvature:
         # 0.1 K per 2 % at the onset, 0.2-0.3 K early in the cooling; weight by its inverse
-        spread = np.interp(y, temps, np.gradient(temps, np.log(kappa)))
+        curved = kappa > 0.0  # the map starts at the flat strip's curvature, 0
+        per_log = np.gradient(temps[curved], np.log(kappa[curved]))
+        spread = np.interp(y, temps[curved], per_log)
         design, y = design / spread[:, None], y / spread
     coef = np.linalg.lstsq(design, y, rcond=None)[0]
     return float(coef[0] + coef[1] - np.interp(1e3 / nominal_onset_mm, kappa, temps))

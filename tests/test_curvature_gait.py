@@ -273,8 +273,8 @@ def test_start_up_update_after_a_large_error_is_deadbeat(
 # 3 start-up, the certificate's noise seeds): h 9/9 at 15 °C, 0.36 W, diffusivity x0.8, shift
 # -2 K, bias -1 K: 4.278-28.73 mm before, 4.283-27.01 mm now; h 15/15 at 15 °C, 0.36 W,
 # diffusivity x1.2, shift -2 K, bias -1 K: 4.242-28.15 mm before, 4.273-27.58 mm now.  The
-# Jacobian steps run with the three-frame turn they had (turn_lead 0; with the six-frame turn
-# they hold the second corner too).
+# Jacobian steps run with the three-frame turn they had (turn_lead 0, no start-up cooling fit;
+# with the six-frame turn or the cooling fit they hold the second corner too).
 CORNERS = [
     ({"h_top": 9.0, "h_bottom": 9.0, "ambient": 15.0, "power_max": 0.36,
       "layers.1.diffusivity": 1.232e-6, "layers.1.shrink_shift": -2.0}, 2968811710),
@@ -290,7 +290,7 @@ def test_slow_mode_steps_hold_corners_the_jacobian_steps_did_not(
     jacobian_steps = CurvatureGait(
         dataclasses.replace(
             gait.design, model_step=False, early_cycles=3, early_turn_K=-0.05, settle_cycles=0,
-            model_boost=math.nan, turn_lead=0.0,
+            model_boost=math.nan, turn_lead=0.0, startup_cooling=False,
         )
     )  # fmt: skip
     runs = {}
@@ -349,3 +349,33 @@ def test_a_nan_reading_counts_as_lost(scene, gait) -> None:
 
 def test_plan_duties_of_a_nan_plan_heat_nothing() -> None:
     assert plan_duty(0.0, 0.5, np.array([np.nan, 0.5, 20.0])) == 0.0
+
+
+# Two corners whose first evaluated cycle ended warm of the 5 % window at the certificate's seed 1
+# with the six-frame start-up turn (measured on the commit that added this test: largest radius
+# of cycle 3 26.03 and 25.71 mm, the window's edge 26.03): h 9/15 at 15 °C, 0.4 W, shift -2 K,
+# bias +1 K, diffusivity x0.8 and x1.2; the certificate's own noise seeds.
+WARM_CORNERS = [
+    ({"h_top": 9.0, "h_bottom": 15.0, "ambient": 15.0, "power_max": 0.4,
+      "layers.1.diffusivity": 1.232e-6, "layers.1.shrink_shift": -2.0}, 3011238929),
+    ({"h_top": 9.0, "h_bottom": 15.0, "ambient": 15.0, "power_max": 0.4,
+      "layers.1.diffusivity": 1.848e-6, "layers.1.shrink_shift": -2.0}, 1356025330),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("overrides", "seed"), WARM_CORNERS)
+def test_startup_cooling_fit_brings_the_first_evaluated_onset_into_the_window(
+    scene, gait, overrides, seed
+) -> None:
+    """The start-up turn from the whole cooling: the first evaluated cycle reaches 26.03 mm."""
+    six_frames = CurvatureGait(dataclasses.replace(gait.design, startup_cooling=False))
+    reached = {}
+    for name, controller in (("six", six_frames), ("cooling", gait)):
+        thermometer, camera = sensor_models(scene, {"bias": 1.0}, seed=seed)
+        run = simulate_closed_loop(
+            scene, controller, overrides, sensor=thermometer, curvature_sensor=camera, cycles=15
+        )
+        reached[name] = run.summary["cycle_max_radius_mm"][0]
+        if name == "cooling":
+            assert band_check(run.summary, BAND), reached
+    assert reached["six"] < BAND[1] * 0.95 <= reached["cooling"]
