@@ -279,8 +279,8 @@ class CurvatureGait:
         if mode is not None and math.isfinite(out[2]) and not _flat_turn(frames, d):
             # the start-up's turn from the strip's whole cooling along its own slow mode
             onset_mm = float(np.interp(d.period, d.phase, d.orbit_radius))
-            start = float(self._plans[i][2]) + d.cooling_after
-            turn = cooling_onset_error(frames, d.period, start, mode[0], onset_mm, d.fine_map)
+            fit_from = float(self._plans[i][2]) + d.cooling_after
+            turn = cooling_onset_error(frames, d.period, fit_from, mode[0], onset_mm, d.fine_map)
             out[2] = out[2] if turn is None else turn
         return out
 

@@ -57,6 +57,9 @@ def cooling_onset_error(
         Curvature [1/m] (increasing) and heater temperature [°C] of the nominal steady states.
     min_frames : int
         Fewer usable frames (flat ones and those beyond the map's ends left out) give None.
+    weighted : bool
+        Weight each frame by the inverse of its noise in kelvin, dT/d(ln κ) of the map at its
+        value (the camera's noise is relative to the radius); False: a plain fit.
 
     Returns
     -------
