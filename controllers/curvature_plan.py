@@ -421,6 +421,15 @@ class CurvatureGaitDesign:
         taken nearly deadbeat, where one cycle's camera noise reaches the first evaluated
         cycle; the running means after them average the three turn frames, which carry no bias
         on strips that cool unlike the design).
+    startup_cooling, cooling_after : bool, float
+        In those updates the turn error is the onset of one exponential of the strip's fitted
+        slow mode through every frame from ``cooling_after`` [s] after the heating end
+        (:func:`~controllers.curvature_turn.cooling_onset_error`; default True, 0.5 s).
+    orbit_radius : ndarray
+        The nominal orbit's radius [mm] at ``phase``.
+    fine_map : (ndarray, ndarray)
+        The nominal steady states' curvature [1/m] and heater temperature [°C] at 2000
+        powers: the units of the start-up's cooling fit (``static_map``'s 200 powers bend it).
     """
 
     period: float
@@ -467,6 +476,10 @@ class CurvatureGaitDesign:
     model_boost: float = math.nan
     turn_lead: float = 0.3
     turn_lead_cycles: int = 3
+    startup_cooling: bool = True
+    cooling_after: float = 0.5
+    orbit_radius: Array = field(default_factory=lambda: np.zeros(0))
+    fine_map: tuple[Array, Array] = (np.zeros(0), np.zeros(0))
 
     def boost_end(self, hold_duty: float) -> float:
         """The boost end [s] for ``hold_duty`` [-]: the slow mode's way to its hold value.
