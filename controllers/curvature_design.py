@@ -19,6 +19,7 @@ from plant import Plant
 
 from .curvature_plan import Array, CurvatureGaitDesign, Frames
 from .design_model import ModalModel
+from .orientation import bending_sign
 
 __all__: list[str] = []
 
@@ -36,7 +37,9 @@ def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:
     powers = np.linspace(0.0, 2.0 * (150.0 - model.ambient) / unit, points)
     states = np.array([model.steady_state(p) for p in powers])
     out = model.outputs(states, powers)
-    kappa, temps = np.asarray(out.curvature), np.asarray(out.T_heater)
+    # bending curvature (controllers.orientation): a radius is 1e3 / kappa whichever face it curls to
+    kappa = bending_sign(model) * np.asarray(out.curvature)
+    temps = np.asarray(out.T_heater)
     # from the last state still at the flat strip's curvature on, strictly rising
     # (and up to the most curved one: beyond the shrink curve's end the map would fold back)
     start = int(np.flatnonzero(kappa <= kappa[0] + 1e-9)[-1])

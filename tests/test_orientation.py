@@ -205,12 +205,6 @@ def test_mpc_closed_loop_on_the_mirror(scenes) -> None:
     _same_run(a, b)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=IndexError,
-    reason="controllers/curvature_design.py _static_map keeps the signed curvature rising; it "
-    "needs bending_sign(model) * out.curvature (owner H3)",
-)
 def test_curvature_loop_on_the_mirror(scenes) -> None:
     _same_run(*_runs(scenes, "curvature"))
 
