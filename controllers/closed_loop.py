@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from plant import Plant, Scene, load_scene, radius_mm
+from plant import ModalBasis, Plant, Scene, ThermalStack, load_scene, modal_basis, radius_mm
 from plant.scene import override
 
 from .actuators import Heater, HeaterSensor
@@ -195,6 +195,41 @@ class ClosedLoopResult:
         return radius_mm(self.curvature)
 
 
+# the true plants' modal bases by thermal stack and mode count: the corners of an uncertainty set
+# share a few stacks (only h and the layers' thermal keys change the modes), and the root search
+# of the eigenvalues is most of a plant's build
+_BASES: dict[tuple[Any, ...], ModalBasis] = {}
+_KEEP_BASES = 64
+
+
+def _stack_key(stack: ThermalStack, n_modes: int) -> tuple[Any, ...]:
+    """Everything the modal basis of ``stack`` depends on, hashable."""
+    return (
+        stack.thickness.tobytes(),
+        stack.conductivity.tobytes(),
+        stack.diffusivity.tobytes(),
+        stack.contact.tobytes(),
+        stack.h_bottom,
+        stack.h_top,
+        n_modes,
+    )
+
+
+def _true_basis(scene: Scene, n_modes: int) -> ModalBasis:
+    """The modal basis of ``scene``'s stack, computed once per stack (bit for bit the same)."""
+    stack = ThermalStack.from_scene(scene)
+    key = _stack_key(stack, n_modes)
+    basis = _BASES.get(key)
+    if basis is None:
+        if len(_BASES) >= _KEEP_BASES:
+            _BASES.pop(next(iter(_BASES)))
+        basis = modal_basis(stack, n_modes)
+        for values in (basis.rates, basis.wavenumbers, basis.phases, basis.coefficients):
+            values.setflags(write=False)  # shared by every plant of this stack
+        _BASES[key] = basis
+    return basis
+
+
 def true_plant(
     scene: Scene,
     overrides: Mapping[str, float] | None = None,
@@ -230,7 +265,8 @@ def true_plant(
     """
     changes = dict(overrides or {})
     true_scene = override(scene, changes)
-    plant = Plant.build(true_scene, n_modes=n_modes, quadrature_points=8)
+    basis = _true_basis(true_scene, n_modes)
+    plant = Plant.build(true_scene, n_modes=n_modes, quadrature_points=8, basis=basis)
     if spec is None:
         return plant, GaitSpec.from_scene(true_scene).power_max
     return plant, float(changes.get("power_max", spec.power_max))
