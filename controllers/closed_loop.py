@@ -410,25 +410,68 @@ def _run_slots(
     """Step the controller and the true plant slot by slot (exact within each slot)."""
     slot = float(controller.sample_time)
     trace = _Trace(n_slots)
+    if frames is None:
+        _run_plain_slots(stepper, controller, heater, sensor, trace, slot)
+        trace.sample(n_slots * slot, stepper, stepper.last_power)
+        return trace
     for k in range(n_slots):
         t = k * slot
         reading = sensor.read(stepper.heater_temperature())
         trace.t_measured[k] = t
         trace.measured[k] = np.nan if reading is None else reading
-        if frames is not None:
-            frames.deliver(t)
+        frames.deliver(t)
         duty = float(controller.step(t, reading))
         trace.duty[k] = duty
         elapsed = 0.0
         for length, power in heater.segments(duty, slot):
             trace.sample(t + elapsed, stepper, power)
-            if frames is None:
-                stepper.advance(length, power)
-            else:
-                frames.advance(stepper, t + elapsed, length, power)
+            frames.advance(stepper, t + elapsed, length, power)
             elapsed += length
     trace.sample(n_slots * slot, stepper, stepper.last_power)
     return trace
+
+
+def _run_plain_slots(
+    stepper: _ExactStepper,
+    controller: Controller,
+    heater: Heater,
+    sensor: HeaterSensor,
+    trace: _Trace,
+    slot: float,
+) -> None:
+    """:func:`_run_slots` without curvature frames: the same steps, the calls inlined.
+
+    The slot loop is most of a run's cost; its readings and duties are kept in lists and
+    written to the trace's arrays at the end (the same values).
+    """
+    model = stepper.model
+    advance, heater_at = model.advance, model.heater_at
+    read, step, segments = sensor.read, controller.step, heater.segments
+    times, states = trace.times, trace.states
+    powers_before, powers = trace.powers_before, trace.power
+    measured: list[float] = []
+    duties: list[float] = []
+    x, last = stepper.x, stepper.last_power
+    nan = math.nan
+    for k in range(trace.n_slots):
+        t = k * slot
+        reading = read(heater_at(x, last))
+        measured.append(nan if reading is None else reading)
+        duty = float(step(t, reading))
+        duties.append(duty)
+        elapsed = 0.0
+        for length, power in segments(duty, slot):
+            times.append(t + elapsed)
+            states.append(x)  # advancing makes a new array: the recorded one stays
+            powers_before.append(last)
+            powers.append(power)
+            x = advance(x, length, power)
+            last = power
+            elapsed += length
+    stepper.x, stepper.last_power = x, last
+    trace.t_measured[:] = np.arange(trace.n_slots) * slot
+    trace.measured[:] = measured
+    trace.duty[:] = duties
 
 
 def _complete_cycle_starts(starts: Sequence[float], t_end: float) -> list[float]:

@@ -197,7 +197,10 @@ def _slot_end(terms: _HoldTerms, free: float, duty: float, slot: float) -> float
     # x_end = e^{-μ s} x + (e^{-μ (1 - d) s} - e^{-μ s}) b P / μ
     if not terms.pwm:  # the whole slot at d·P
         return free + terms.forced_constant * duty
-    on = np.exp(terms.neg_rates * (1.0 - duty) * slot) - terms.decay
+    on = terms.neg_rates * (1.0 - duty)
+    on *= slot  # in place: the same values as one expression, fewer arrays
+    np.exp(on, out=on)
+    on -= terms.decay
     return free + float(terms.forced @ on)
 
 

@@ -104,7 +104,8 @@ class ModalModel:
         if decay is None:
             if len(self._decays) >= _DECAY_CACHE:
                 self._decays.clear()
-            decay = np.exp(self._neg_rates * duration)
+            decay = self._neg_rates * duration
+            np.exp(decay, out=decay)  # in place: one array, the same values
             decay.setflags(write=False)
             self._decays[duration] = decay
         return decay
@@ -145,7 +146,11 @@ class ModalModel:
             equilibrium = self.gain_per_watt * power / self.rates
             equilibrium.setflags(write=False)
             self._equilibria[power] = equilibrium
-        return equilibrium + (x - equilibrium) * decay
+        # equilibrium + (x − equilibrium)·decay in one new array (the same values)
+        out = x - equilibrium
+        out *= decay
+        out += equilibrium
+        return out
 
     def advance_mode(self, value: float, mode: int, duration: float, power: float) -> float:
         """One mode of :meth:`advance`: ``advance(x, duration, power)[mode]`` for x[mode] = value.

@@ -150,7 +150,9 @@ class ModalKalmanFilter:
         if measurement is None or not math.isfinite(measurement):
             return None
         innovation = float(measurement - self.T_heater)
-        self.x = self.x + self.gain * innovation
+        x = self.gain * innovation
+        x += self.x  # x + gain·innovation, in one new array
+        self.x = x
         return innovation
 
     def predict(self, segments: Sequence[tuple[float, float]]) -> None:
@@ -169,8 +171,8 @@ class ModalKalmanFilter:
     def T_heater(self) -> float:
         """Estimated heater-plane temperature [°C] (offset included)."""
         x = self.x
-        modes = self._modes_row @ x[: self.n]
-        return float(modes + self._feedthrough * self.last_power + self._base + x[-1])
+        modes = float(self._modes_row @ x[: self.n])  # in floats: the same sums, faster
+        return modes + self._feedthrough * self.last_power + self._base + float(x[-1])
 
     def curvature(self) -> float:
         """Estimated curvature [1/m], treating the offset as an ambient shift of every layer.
