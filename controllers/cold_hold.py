@@ -29,6 +29,7 @@ from scipy.optimize import brentq
 
 from .actuators import Heater
 from .design_model import ModalModel
+from .estimator import ModalKalmanFilter
 from .feedforward import Infeasible
 
 __all__ = [
@@ -412,6 +413,38 @@ class ColdHoldRegression:
             The slot's power pieces.
         """
         self.state, self.sensitivity, self.last_power = self._advanced(segments)
+
+    def predict_with(
+        self, estimator: ModalKalmanFilter, segments: list[tuple[float, float]]
+    ) -> None:
+        """:meth:`predict` and ``estimator.predict(segments)`` together, bit for bit both.
+
+        A filter on this regression's model advances over the same segments: the two states,
+        stacked, take one elementwise step per segment instead of two.
+
+        Parameters
+        ----------
+        estimator : ModalKalmanFilter
+            The loop's filter (its model must be this regression's).
+        segments : list of (float, float)
+            The slot's (duration [s], power [W]) pieces.
+        """
+        if estimator.model is not self.model:
+            self.predict(segments)
+            estimator.predict(segments)
+            return
+        n = estimator.n
+        both = np.array((estimator.x[:n], self.state))
+        advance = self.model.advance
+        rate, gain = self._slow
+        s = self.sensitivity
+        for duration, power in segments:
+            _, s = slow_sensitivity(float(both[1, 0]), s, rate, gain, duration, power)
+            both = advance(both, duration, power)
+        estimator.x[:n] = both[0]
+        self.state, self.sensitivity = both[1], s
+        if segments:
+            self.last_power = estimator.last_power = float(segments[-1][1])
 
     def duty(self, heater: Heater, t: float, slot: float, aim: float) -> float:
         """Duty [-] of a slot after heating: off until the aim [°C] is crossed, then the hold.

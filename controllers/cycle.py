@@ -483,8 +483,6 @@ class CycleRegulator:
         if self.cold is not None and phase >= on_time:
             duty = self.heater.quantise(self.cold.duty(self.heater, t, slot, float(self.target[1])))
         segments = self.heater.segments(duty, slot)
-        if self.cold is not None:
-            self.cold.predict(segments)
         if phase <= on_time < phase + slot:
             # the heating ends in this slot: predict the heater temperature at that instant
             x = self.estimator.x[:-1]
@@ -494,7 +492,10 @@ class CycleRegulator:
             self.peak = float(
                 self.estimator.model.heater_temperature(x_end, p_left)[0] + self.estimator.offset
             )
-        self.estimator.predict(segments)
+        if self.cold is not None:
+            self.cold.predict_with(self.estimator, segments)  # both models' steps at once
+        else:
+            self.estimator.predict(segments)
         return duty
 
 

@@ -325,15 +325,16 @@ class PIGait:
             self._heating_done = True
         duty = self.heater.quantise(duty)
         segments = self.heater.segments(duty, slot)
-        if self.cold is not None:
-            self.cold.predict(segments)
         m = self.model
         if reference is not None:
             zero = np.zeros_like(self._excursion)
             self._excursion = m.run(self._excursion, segments) - m.run(zero, [(slot, reference)])
         elif self._heating_done and self.cold is None:  # with a cold hold it is never read
             self._excursion = m.advance(self._excursion, slot, 0.0)
-        self.estimator.predict(segments)
+        if self.cold is not None:
+            self.cold.predict_with(self.estimator, segments)  # both models' steps at once
+        else:
+            self.estimator.predict(segments)
         return duty
 
     def _holding_cold(self) -> bool:
