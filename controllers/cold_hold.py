@@ -20,6 +20,7 @@ one-slot deadbeat on the model, :func:`slow_sensitivity` the sensitivity's exact
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -133,6 +134,10 @@ class _HoldTerms:
     power_max: float  # [W]
     pwm: bool
     resolution: int
+    slot: float = 0.0  # [s] the terms are for
+    # a PWM slot's forced rise at the slot end [K], heater off and fully on (every slot's ends)
+    rise_off: float = 0.0
+    rise_full: float = 0.0
 
 
 def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
@@ -140,7 +145,7 @@ def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
     row, feedthrough = model.heater_output
     decay = np.exp(-rates * slot)
     forced = row * model.gain_per_watt * heater.power_max / rates
-    return _HoldTerms(
+    terms = _HoldTerms(
         neg_rates=-rates,
         decay=decay,
         row=row,
@@ -150,7 +155,12 @@ def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
         power_max=heater.power_max,
         pwm=heater.pwm_period != 0.0,
         resolution=heater.resolution,
+        slot=slot,
     )
+    if not terms.pwm:
+        return terms
+    off, full = _forced_rise(terms, 0.0, slot), _forced_rise(terms, 1.0, slot)
+    return dataclasses.replace(terms, rise_off=off, rise_full=full)
 
 
 def hold_duty(
@@ -198,11 +208,16 @@ def _slot_end(terms: _HoldTerms, free: float, duty: float, slot: float) -> float
     # x_end = e^{-μ s} x + (e^{-μ (1 - d) s} - e^{-μ s}) b P / μ
     if not terms.pwm:  # the whole slot at d·P
         return free + terms.forced_constant * duty
+    return free + _forced_rise(terms, duty, slot)
+
+
+def _forced_rise(terms: _HoldTerms, duty: float, slot: float) -> float:
+    """A PWM slot's forced part of the heater plane at the slot end [K] under ``duty``."""
     on = terms.neg_rates * (1.0 - duty)
     on *= slot  # in place: the same values as one expression, fewer arrays
     np.exp(on, out=on)
     on -= terms.decay
-    return free + float(terms.forced @ on)
+    return float(terms.forced @ on)
 
 
 def _slot_ends(
@@ -210,6 +225,8 @@ def _slot_ends(
 ) -> tuple[float, float, float]:
     """(free part, slot end off, slot end at full power) [°C] of a slot from state ``x``."""
     free = float(terms.row @ (terms.decay * x)) + terms.base
+    if terms.pwm and slot == terms.slot:  # both ends' rises are the terms' own
+        return free, free + terms.rise_off, free + terms.rise_full
     return free, _slot_end(terms, free, 0.0, slot), _slot_end(terms, free, 1.0, slot)
 
 
