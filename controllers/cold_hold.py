@@ -217,14 +217,14 @@ def _forced_rise(terms: _HoldTerms, duty: float, slot: float) -> float:
     on *= slot  # in place: the same values as one expression, fewer arrays
     np.exp(on, out=on)
     on -= terms.decay
-    return float(terms.forced @ on)
+    return float(terms.forced.dot(on))  # dot: the same BLAS call as @, less dispatch
 
 
 def _slot_ends(
     terms: _HoldTerms, x: NDArray[np.float64], slot: float
 ) -> tuple[float, float, float]:
     """(free part, slot end off, slot end at full power) [°C] of a slot from state ``x``."""
-    free = float(terms.row @ (terms.decay * x)) + terms.base
+    free = float(terms.row.dot(terms.decay * x)) + terms.base
     if terms.pwm and slot == terms.slot:  # both ends' rises are the terms' own
         return free, free + terms.rise_off, free + terms.rise_full
     return free, _slot_end(terms, free, 0.0, slot), _slot_end(terms, free, 1.0, slot)
@@ -377,11 +377,11 @@ class ColdHoldRegression:
     def heater_temperature(self) -> float:
         """The model's heater-plane temperature at the current slot start [°C]."""
         row, feedthrough, base = self._heater
-        return float(row @ self.state) + feedthrough * self.last_power + base
+        return float(row.dot(self.state)) + feedthrough * self.last_power + base
 
     def level(self) -> float:
         """The strip's heater-plane temperature at the current slot start: model + error [°C]."""
-        error = float(self.coef @ self._regressors(self.state, self.sensitivity))
+        error = float(self.coef.dot(self._regressors(self.state, self.sensitivity)))
         return self.heater_temperature() + error
 
     def observe(self, reading: float | None) -> None:
@@ -487,12 +487,12 @@ class ColdHoldRegression:
         def target(duty: float) -> float:
             # the aim on the model's scale: less the fitted error at the slot's end
             x0, s = self._slow_after(heater.segments(duty, slot))
-            return aim - float(self.coef @ np.array([1.0, x0, s]))
+            return aim - float(self.coef.dot(np.array([1.0, x0, s])))
 
         if self.start is None:
             now = self.level()
             row, _, base = self._heater
-            off = float(row @ m.advance(self.state, slot, 0.0)) + base
+            off = float(row.dot(m.advance(self.state, slot, 0.0))) + base
             lowest = off - target(0.0) + aim  # the strip's temperature at the slot end, off
             if lowest > aim:
                 return 0.0

@@ -171,7 +171,7 @@ class ModalKalmanFilter:
     def T_heater(self) -> float:
         """Estimated heater-plane temperature [°C] (offset included)."""
         x = self.x
-        modes = float(self._modes_row @ x[: self.n])  # in floats: the same sums, faster
+        modes = float(self._modes_row.dot(x[: self.n]))  # floats, dot: the same sums, faster
         return modes + self._feedthrough * self.last_power + self._base + float(x[-1])
 
     def curvature(self) -> float:
