@@ -241,18 +241,45 @@ def _oscillation_angle(stack: ThermalStack, root_rate: NDArray[np.float64]) -> N
     small and carry their full relative precision, where ψ itself would sit next to π/2 and lose
     it to cancellation.
     """
+    return _angle_of(_AngleTerms.of(stack), root_rate)
+
+
+@dataclass(frozen=True)
+class _AngleTerms:
+    """The stack's constants :func:`_oscillation_angle` needs, computed once per root search."""
+
+    k: NDArray[np.float64]  # conductivity per layer [W/(m K)]
+    d: NDArray[np.float64]  # thickness per layer [m]
+    root_a: NDArray[np.float64]  # √α per layer [m/s^½]
+    effusivity: NDArray[np.float64]  # k/√α per layer
+    ratios: tuple[float, ...]  # effusivity ratios across the interfaces [-]
+    contact: NDArray[np.float64]  # [m² K/W]
+    h_bottom: float
+    h_top: float
+
+    @classmethod
+    def of(cls, stack: ThermalStack) -> _AngleTerms:
+        effusivity = stack.effusivity
+        ratios = effusivity[1:] / effusivity[:-1]
+        return cls(
+            stack.conductivity, stack.thickness, np.sqrt(stack.diffusivity), effusivity,
+            tuple(float(r) for r in ratios), stack.contact, stack.h_bottom, stack.h_top,
+        )  # fmt: skip
+
+
+def _angle_of(terms: _AngleTerms, root_rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_oscillation_angle` from the stack's :class:`_AngleTerms` (the same expressions)."""
     s = np.asarray(root_rate, dtype=float)
-    k, a, d = stack.conductivity, stack.diffusivity, stack.thickness
-    ratios = stack.effusivity[1:] / stack.effusivity[:-1]
-    contact = stack.contact
-    chi = -np.arctan2(stack.h_bottom, k[0] * s / np.sqrt(a[0]))
-    for i in range(stack.n_layers):
-        chi = chi + s * d[i] / np.sqrt(a[i])
-        if i < stack.n_layers - 1 and contact[i] > 0.0:
-            chi = _contact_co_remap(chi, float(ratios[i]), stack.effusivity[i + 1] * s * contact[i])
-        elif i < stack.n_layers - 1:
-            chi = _co_remap(chi, float(ratios[i]))
-    angle: NDArray[np.float64] = chi - np.arctan2(stack.h_top, k[-1] * s / np.sqrt(a[-1]))
+    k, d, root_a, contact = terms.k, terms.d, terms.root_a, terms.contact
+    layers = d.size
+    chi = -np.arctan2(terms.h_bottom, k[0] * s / root_a[0])
+    for i in range(layers):
+        chi = chi + s * d[i] / root_a[i]
+        if i < layers - 1 and contact[i] > 0.0:
+            chi = _contact_co_remap(chi, terms.ratios[i], terms.effusivity[i + 1] * s * contact[i])
+        elif i < layers - 1:
+            chi = _co_remap(chi, terms.ratios[i])
+    angle: NDArray[np.float64] = chi - np.arctan2(terms.h_top, k[-1] * s / root_a[-1])
     return angle
 
 
@@ -283,15 +310,16 @@ def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
     hi = (n + layers) * _PI / tau
     # Illinois (modified false position) on each bracket, vectorised over all modes: G is smooth
     # and monotone there, so it converges superlinearly, and the bracket never loses its root.
-    g_lo = _oscillation_angle(stack, lo) - target
-    g_hi = _oscillation_angle(stack, hi) - target
+    terms = _AngleTerms.of(stack)
+    g_lo = _angle_of(terms, lo) - target
+    g_hi = _angle_of(terms, hi) - target
     side = np.zeros(n_modes, dtype=int)
     eps = 4.0 * np.finfo(float).eps
     for _ in range(200):
         with np.errstate(invalid="ignore", divide="ignore"):  # flat bracket: bisect instead
             x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
-        g = _oscillation_angle(stack, x) - target
+        g = _angle_of(terms, x) - target
         left = g < 0  # root above x
         lo = np.where(left, x, lo)
         hi = np.where(left, hi, x)
