@@ -138,6 +138,9 @@ class _HoldTerms:
     # a PWM slot's forced rise at the slot end [K], heater off and fully on (every slot's ends)
     rise_off: float = 0.0
     rise_full: float = 0.0
+    # −μ·slot when the slot is a power of two [-]: scaling by it is exact, so
+    # (−μ·slot)·(1 − d) is bit for bit (−μ·(1 − d))·slot with one product fewer
+    neg_rates_slot: NDArray[np.float64] | None = None
 
 
 def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
@@ -160,7 +163,8 @@ def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
     if not terms.pwm:
         return terms
     off, full = _forced_rise(terms, 0.0, slot), _forced_rise(terms, 1.0, slot)
-    return dataclasses.replace(terms, rise_off=off, rise_full=full)
+    scaled = terms.neg_rates * slot if slot > 0.0 and math.frexp(slot)[0] == 0.5 else None
+    return dataclasses.replace(terms, rise_off=off, rise_full=full, neg_rates_slot=scaled)
 
 
 def hold_duty(
@@ -213,8 +217,11 @@ def _slot_end(terms: _HoldTerms, free: float, duty: float, slot: float) -> float
 
 def _forced_rise(terms: _HoldTerms, duty: float, slot: float) -> float:
     """A PWM slot's forced part of the heater plane at the slot end [K] under ``duty``."""
-    on = terms.neg_rates * (1.0 - duty)
-    on *= slot  # in place: the same values as one expression, fewer arrays
+    if terms.neg_rates_slot is not None and slot == terms.slot:
+        on = terms.neg_rates_slot * (1.0 - duty)
+    else:
+        on = terms.neg_rates * (1.0 - duty)
+        on *= slot  # in place: the same values as one expression, fewer arrays
     np.exp(on, out=on)
     on -= terms.decay
     return float(terms.forced.dot(on))  # dot: the same BLAS call as @, less dispatch
