@@ -245,7 +245,8 @@ class ModalModel:
         float
             Heater-plane temperature [°C].
         """
-        row = float(self._heater_block.dot(x)[self._heater_index])  # dot: the same BLAS call as @, less dispatch
+        # ndarray.dot: the same BLAS call as @, without the gufunc's dispatch
+        row = float(self._heater_block.dot(x)[self._heater_index])
         return row + power * self._heater_d + self._heater_base
 
     def temperatures_each(

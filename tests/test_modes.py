@@ -278,3 +278,34 @@ def test_first_rate_keeps_relative_precision_at_tiny_biot(h: float) -> None:
     for n in (1, 16):
         mu1 = modal_rates(slab(d, k, a, 0.0, h), n)[0]
         assert mu1 == pytest.approx(beta2 * a / d**2, rel=1e-14)
+
+
+def test_angle_from_kept_stack_constants_is_the_plain_expression() -> None:
+    # modal_rates keeps the stack's constants of the Prüfer angle for its whole root search;
+    # the angle must be the plain expression's, bit for bit (the roots then are too)
+    from plant.modes import _angle_of, _AngleTerms, _co_remap, _contact_co_remap
+
+    rng = np.random.default_rng(4)
+    for n_layers in (1, 2, 3):
+        for contact in (False, True):
+            stack = ThermalStack(
+                thickness=10 ** rng.uniform(-5, -3, n_layers),
+                conductivity=10 ** rng.uniform(-1, 1, n_layers),
+                diffusivity=10 ** rng.uniform(-7, -5, n_layers),
+                h_bottom=float(10 ** rng.uniform(-1, 3)),
+                h_top=float(10 ** rng.uniform(-1, 3)),
+                contact_resistance=np.full(n_layers - 1, 1e-4 if contact else 0.0),
+            )
+            s = 10 ** rng.uniform(0, 4, 64)
+            k, a, d = stack.conductivity, stack.diffusivity, stack.thickness
+            eff = k / np.sqrt(a)
+            chi = -np.arctan2(stack.h_bottom, k[0] * s / np.sqrt(a[0]))
+            for i in range(n_layers):
+                chi = chi + s * d[i] / np.sqrt(a[i])
+                ratio = float(eff[i + 1] / eff[i]) if i < n_layers - 1 else 0.0
+                if i < n_layers - 1 and contact:
+                    chi = _contact_co_remap(chi, ratio, eff[i + 1] * s * 1e-4)
+                elif i < n_layers - 1:
+                    chi = _co_remap(chi, ratio)
+            plain = chi - np.arctan2(stack.h_top, k[-1] * s / np.sqrt(a[-1]))
+            assert np.array_equal(_angle_of(_AngleTerms.of(stack), s), plain)
