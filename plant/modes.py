@@ -315,24 +315,26 @@ def modal_rates(stack: ThermalStack, n_modes: int) -> NDArray[np.float64]:
     g_hi = _angle_of(terms, hi) - target
     side = np.zeros(n_modes, dtype=int)
     eps = 4.0 * np.finfo(float).eps
-    for _ in range(200):
-        with np.errstate(invalid="ignore", divide="ignore"):  # flat bracket: bisect instead
+    # one error-state context for the whole search (entering one per iteration is not free):
+    # a flat bracket gives 0/0 here, and the bisection below replaces it
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for _ in range(200):
             x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
-        x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
-        g = _angle_of(terms, x) - target
-        left = g < 0  # root above x
-        lo = np.where(left, x, lo)
-        hi = np.where(left, hi, x)
-        g_lo_new = np.where(left, g, g_lo)
-        g_hi_new = np.where(left, g_hi, g)
-        # Illinois step: halve the stale end's value when the same end moves twice running
-        g_hi_new = np.where(left & (side == 1), 0.5 * g_hi_new, g_hi_new)
-        g_lo_new = np.where(~left & (side == -1), 0.5 * g_lo_new, g_lo_new)
-        side = np.where(left, 1, -1)
-        g_lo, g_hi = g_lo_new, g_hi_new
-        done = (hi - lo <= eps * hi) | (g == 0)
-        if np.all(done):
-            break
+            x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
+            g = _angle_of(terms, x) - target
+            left = g < 0  # root above x
+            lo = np.where(left, x, lo)
+            hi = np.where(left, hi, x)
+            g_lo_new = np.where(left, g, g_lo)
+            g_hi_new = np.where(left, g_hi, g)
+            # Illinois step: halve the stale end's value when the same end moves twice running
+            g_hi_new = np.where(left & (side == 1), 0.5 * g_hi_new, g_hi_new)
+            g_lo_new = np.where(~left & (side == -1), 0.5 * g_lo_new, g_lo_new)
+            side = np.where(left, 1, -1)
+            g_lo, g_hi = g_lo_new, g_hi_new
+            done = (hi - lo <= eps * hi) | (g == 0)
+            if done.all():
+                break
     s = np.where(g == 0, x, 0.5 * (lo + hi))
     return s * s
 
