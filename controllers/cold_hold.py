@@ -249,14 +249,30 @@ def _solve_hold(
     The two bounds' ends are known (brentq asks for them again, and a slot solves twice).
     """
     free, off, full = ends
+    scaled = terms.neg_rates_slot if terms.pwm and slot == terms.slot else None
+    if scaled is not None and not terms.resolution:
+        # the common case, _slot_end's expression inlined (brentq calls it ~7 times a solve)
+        decay, forced = terms.decay, terms.forced
 
-    def end(d: float) -> float:
-        d = heater.quantise(d) if terms.resolution else d
-        if d == 0.0:
-            return off - target
-        if d == 1.0:
-            return full - target
-        return _slot_end(terms, free, d, slot) - target
+        def end(d: float) -> float:
+            if d == 0.0:
+                return off - target
+            if d == 1.0:
+                return full - target
+            on = scaled * (1.0 - d)
+            np.exp(on, out=on)
+            on -= decay
+            return free + float(forced.dot(on)) - target
+
+    else:
+
+        def end(d: float) -> float:
+            d = heater.quantise(d) if terms.resolution else d
+            if d == 0.0:
+                return off - target
+            if d == 1.0:
+                return full - target
+            return _slot_end(terms, free, d, slot) - target
 
     if off - target >= 0.0:
         return 0.0
