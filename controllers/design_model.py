@@ -102,12 +102,17 @@ class ModalModel:
         """
         decay = self._decays.get(duration)
         if decay is None:
-            if len(self._decays) >= _DECAY_CACHE:
-                self._decays.clear()
-            decay = self._neg_rates * duration
-            np.exp(decay, out=decay)  # in place: one array, the same values
-            decay.setflags(write=False)
-            self._decays[duration] = decay
+            decay = self._new_decay(duration)
+        decay.setflags(write=False)  # handed out: read-only (advance's own use never writes)
+        return decay
+
+    def _new_decay(self, duration: float) -> NDArray[np.float64]:
+        """e^(−μ·duration), computed and kept (the cache starts over when full)."""
+        if len(self._decays) >= _DECAY_CACHE:
+            self._decays.clear()
+        decay = self._neg_rates * duration
+        np.exp(decay, out=decay)  # in place: one array, the same values
+        self._decays[duration] = decay
         return decay
 
     @property
@@ -133,9 +138,14 @@ class ModalModel:
         ndarray
             The modal state after ``duration``.
         """
-        decay = self._decays.get(duration)
-        if decay is None:
-            decay = self.decay(duration)
+        decays = self._decays
+        decay = decays.get(duration)
+        if decay is None:  # _new_decay, inlined: a PWM slot's two lengths are new every slot
+            if len(decays) >= _DECAY_CACHE:
+                decays.clear()
+            decay = self._neg_rates * duration
+            np.exp(decay, out=decay)
+            decays[duration] = decay
         if power == 0.0:
             # the equilibrium is zero: (x − 0)·decay + 0 is x·decay (but for the sign of a zero)
             return x * decay
