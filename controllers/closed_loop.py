@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -200,6 +201,7 @@ class ClosedLoopResult:
 # of the eigenvalues is most of a plant's build
 _BASES: dict[tuple[Any, ...], ModalBasis] = {}
 _KEEP_BASES = 64
+_BASES_LOCK = threading.Lock()
 
 
 def _stack_key(stack: ThermalStack, n_modes: int) -> tuple[Any, ...]:
@@ -221,12 +223,13 @@ def _true_basis(scene: Scene, n_modes: int) -> ModalBasis:
     key = _stack_key(stack, n_modes)
     basis = _BASES.get(key)
     if basis is None:
-        if len(_BASES) >= _KEEP_BASES:
-            _BASES.pop(next(iter(_BASES)))
         basis = modal_basis(stack, n_modes)
         for values in (basis.rates, basis.wavenumbers, basis.phases, basis.coefficients):
             values.setflags(write=False)  # shared by every plant of this stack
-        _BASES[key] = basis
+        with _BASES_LOCK:  # a threaded worker runs several tasks at once
+            if len(_BASES) >= _KEEP_BASES:
+                _BASES.pop(next(iter(_BASES)))
+            _BASES[key] = basis
     return basis
 
 
