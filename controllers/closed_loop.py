@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -24,7 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from plant import Plant, Scene, load_scene, radius_mm
+from plant import ModalBasis, Plant, Scene, ThermalStack, load_scene, modal_basis, radius_mm
 from plant.scene import override
 
 from .actuators import Heater, HeaterSensor
@@ -195,6 +196,43 @@ class ClosedLoopResult:
         return radius_mm(self.curvature)
 
 
+# the true plants' modal bases by thermal stack and mode count: the corners of an uncertainty set
+# share a few stacks (only h and the layers' thermal keys change the modes), and the root search
+# of the eigenvalues is most of a plant's build
+_BASES: dict[tuple[Any, ...], ModalBasis] = {}
+_KEEP_BASES = 64
+_BASES_LOCK = threading.Lock()
+
+
+def _stack_key(stack: ThermalStack, n_modes: int) -> tuple[Any, ...]:
+    """Everything the modal basis of ``stack`` depends on, hashable."""
+    return (
+        stack.thickness.tobytes(),
+        stack.conductivity.tobytes(),
+        stack.diffusivity.tobytes(),
+        stack.contact.tobytes(),
+        stack.h_bottom,
+        stack.h_top,
+        n_modes,
+    )
+
+
+def _true_basis(scene: Scene, n_modes: int) -> ModalBasis:
+    """The modal basis of ``scene``'s stack, computed once per stack (bit for bit the same)."""
+    stack = ThermalStack.from_scene(scene)
+    key = _stack_key(stack, n_modes)
+    basis = _BASES.get(key)
+    if basis is None:
+        basis = modal_basis(stack, n_modes)
+        for values in (basis.rates, basis.wavenumbers, basis.phases, basis.coefficients):
+            values.setflags(write=False)  # shared by every plant of this stack
+        with _BASES_LOCK:  # a threaded worker runs several tasks at once
+            if len(_BASES) >= _KEEP_BASES:
+                _BASES.pop(next(iter(_BASES)))
+            _BASES[key] = basis
+    return basis
+
+
 def true_plant(
     scene: Scene,
     overrides: Mapping[str, float] | None = None,
@@ -230,7 +268,8 @@ def true_plant(
     """
     changes = dict(overrides or {})
     true_scene = override(scene, changes)
-    plant = Plant.build(true_scene, n_modes=n_modes, quadrature_points=8)
+    basis = _true_basis(true_scene, n_modes)
+    plant = Plant.build(true_scene, n_modes=n_modes, quadrature_points=8, basis=basis)
     if spec is None:
         return plant, GaitSpec.from_scene(true_scene).power_max
     return plant, float(changes.get("power_max", spec.power_max))
@@ -374,25 +413,68 @@ def _run_slots(
     """Step the controller and the true plant slot by slot (exact within each slot)."""
     slot = float(controller.sample_time)
     trace = _Trace(n_slots)
+    if frames is None:
+        _run_plain_slots(stepper, controller, heater, sensor, trace, slot)
+        trace.sample(n_slots * slot, stepper, stepper.last_power)
+        return trace
     for k in range(n_slots):
         t = k * slot
         reading = sensor.read(stepper.heater_temperature())
         trace.t_measured[k] = t
         trace.measured[k] = np.nan if reading is None else reading
-        if frames is not None:
-            frames.deliver(t)
+        frames.deliver(t)
         duty = float(controller.step(t, reading))
         trace.duty[k] = duty
         elapsed = 0.0
         for length, power in heater.segments(duty, slot):
             trace.sample(t + elapsed, stepper, power)
-            if frames is None:
-                stepper.advance(length, power)
-            else:
-                frames.advance(stepper, t + elapsed, length, power)
+            frames.advance(stepper, t + elapsed, length, power)
             elapsed += length
     trace.sample(n_slots * slot, stepper, stepper.last_power)
     return trace
+
+
+def _run_plain_slots(
+    stepper: _ExactStepper,
+    controller: Controller,
+    heater: Heater,
+    sensor: HeaterSensor,
+    trace: _Trace,
+    slot: float,
+) -> None:
+    """:func:`_run_slots` without curvature frames: the same steps, the calls inlined.
+
+    The slot loop is most of a run's cost; its readings and duties are kept in lists and
+    written to the trace's arrays at the end (the same values).
+    """
+    model = stepper.model
+    advance, heater_at = model.advance, model.heater_at
+    read, step, segments = sensor.read, controller.step, heater.segments
+    times, states = trace.times, trace.states
+    powers_before, powers = trace.powers_before, trace.power
+    measured: list[float] = []
+    duties: list[float] = []
+    x, last = stepper.x, stepper.last_power
+    nan = math.nan
+    for k in range(trace.n_slots):
+        t = k * slot
+        reading = read(heater_at(x, last))
+        measured.append(nan if reading is None else reading)
+        duty = float(step(t, reading))
+        duties.append(duty)
+        elapsed = 0.0
+        for length, power in segments(duty, slot):
+            times.append(t + elapsed)
+            states.append(x)  # advancing makes a new array: the recorded one stays
+            powers_before.append(last)
+            powers.append(power)
+            x = advance(x, length, power)
+            last = power
+            elapsed += length
+    stepper.x, stepper.last_power = x, last
+    trace.t_measured[:] = np.arange(trace.n_slots) * slot
+    trace.measured[:] = measured
+    trace.duty[:] = duties
 
 
 def _complete_cycle_starts(starts: Sequence[float], t_end: float) -> list[float]:

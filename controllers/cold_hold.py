@@ -20,6 +20,7 @@ one-slot deadbeat on the model, :func:`slow_sensitivity` the sensitivity's exact
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -29,6 +30,7 @@ from scipy.optimize import brentq
 
 from .actuators import Heater
 from .design_model import ModalModel
+from .estimator import ModalKalmanFilter
 from .feedforward import Infeasible
 
 __all__ = [
@@ -132,6 +134,13 @@ class _HoldTerms:
     power_max: float  # [W]
     pwm: bool
     resolution: int
+    slot: float = 0.0  # [s] the terms are for
+    # a PWM slot's forced rise at the slot end [K], heater off and fully on (every slot's ends)
+    rise_off: float = 0.0
+    rise_full: float = 0.0
+    # −μ·slot when the slot is a power of two [-]: scaling by it is exact, so
+    # (−μ·slot)·(1 − d) is bit for bit (−μ·(1 − d))·slot with one product fewer
+    neg_rates_slot: NDArray[np.float64] | None = None
 
 
 def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
@@ -139,7 +148,7 @@ def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
     row, feedthrough = model.heater_output
     decay = np.exp(-rates * slot)
     forced = row * model.gain_per_watt * heater.power_max / rates
-    return _HoldTerms(
+    terms = _HoldTerms(
         neg_rates=-rates,
         decay=decay,
         row=row,
@@ -149,7 +158,13 @@ def _hold_terms(model: ModalModel, heater: Heater, slot: float) -> _HoldTerms:
         power_max=heater.power_max,
         pwm=heater.pwm_period != 0.0,
         resolution=heater.resolution,
+        slot=slot,
     )
+    if not terms.pwm:
+        return terms
+    off, full = _forced_rise(terms, 0.0, slot), _forced_rise(terms, 1.0, slot)
+    scaled = terms.neg_rates * slot if slot > 0.0 and math.frexp(slot)[0] == 0.5 else None
+    return dataclasses.replace(terms, rise_off=off, rise_full=full, neg_rates_slot=scaled)
 
 
 def hold_duty(
@@ -197,15 +212,28 @@ def _slot_end(terms: _HoldTerms, free: float, duty: float, slot: float) -> float
     # x_end = e^{-μ s} x + (e^{-μ (1 - d) s} - e^{-μ s}) b P / μ
     if not terms.pwm:  # the whole slot at d·P
         return free + terms.forced_constant * duty
-    on = np.exp(terms.neg_rates * (1.0 - duty) * slot) - terms.decay
-    return free + float(terms.forced @ on)
+    return free + _forced_rise(terms, duty, slot)
+
+
+def _forced_rise(terms: _HoldTerms, duty: float, slot: float) -> float:
+    """A PWM slot's forced part of the heater plane at the slot end [K] under ``duty``."""
+    if terms.neg_rates_slot is not None and slot == terms.slot:
+        on = terms.neg_rates_slot * (1.0 - duty)
+    else:
+        on = terms.neg_rates * (1.0 - duty)
+        on *= slot  # in place: the same values as one expression, fewer arrays
+    np.exp(on, out=on)
+    on -= terms.decay
+    return float(terms.forced.dot(on))  # dot: the same BLAS call as @, less dispatch
 
 
 def _slot_ends(
     terms: _HoldTerms, x: NDArray[np.float64], slot: float
 ) -> tuple[float, float, float]:
     """(free part, slot end off, slot end at full power) [°C] of a slot from state ``x``."""
-    free = float(terms.row @ (terms.decay * x)) + terms.base
+    free = float(terms.row.dot(terms.decay * x)) + terms.base
+    if terms.pwm and slot == terms.slot:  # both ends' rises are the terms' own
+        return free, free + terms.rise_off, free + terms.rise_full
     return free, _slot_end(terms, free, 0.0, slot), _slot_end(terms, free, 1.0, slot)
 
 
@@ -221,14 +249,30 @@ def _solve_hold(
     The two bounds' ends are known (brentq asks for them again, and a slot solves twice).
     """
     free, off, full = ends
+    scaled = terms.neg_rates_slot if terms.pwm and slot == terms.slot else None
+    if scaled is not None and not terms.resolution:
+        # the common case, _slot_end's expression inlined (brentq calls it ~7 times a solve)
+        decay, forced = terms.decay, terms.forced
 
-    def end(d: float) -> float:
-        d = heater.quantise(d) if terms.resolution else d
-        if d == 0.0:
-            return off - target
-        if d == 1.0:
-            return full - target
-        return _slot_end(terms, free, d, slot) - target
+        def end(d: float) -> float:
+            if d == 0.0:
+                return off - target
+            if d == 1.0:
+                return full - target
+            on = scaled * (1.0 - d)
+            np.exp(on, out=on)
+            on -= decay
+            return free + float(forced.dot(on)) - target
+
+    else:
+
+        def end(d: float) -> float:
+            d = heater.quantise(d) if terms.resolution else d
+            if d == 0.0:
+                return off - target
+            if d == 1.0:
+                return full - target
+            return _slot_end(terms, free, d, slot) - target
 
     if off - target >= 0.0:
         return 0.0
@@ -356,11 +400,11 @@ class ColdHoldRegression:
     def heater_temperature(self) -> float:
         """The model's heater-plane temperature at the current slot start [°C]."""
         row, feedthrough, base = self._heater
-        return float(row @ self.state) + feedthrough * self.last_power + base
+        return float(row.dot(self.state)) + feedthrough * self.last_power + base
 
     def level(self) -> float:
         """The strip's heater-plane temperature at the current slot start: model + error [°C]."""
-        error = float(self.coef @ self._regressors(self.state, self.sensitivity))
+        error = float(self.coef.dot(self._regressors(self.state, self.sensitivity)))
         return self.heater_temperature() + error
 
     def observe(self, reading: float | None) -> None:
@@ -410,6 +454,38 @@ class ColdHoldRegression:
         """
         self.state, self.sensitivity, self.last_power = self._advanced(segments)
 
+    def predict_with(
+        self, estimator: ModalKalmanFilter, segments: list[tuple[float, float]]
+    ) -> None:
+        """:meth:`predict` and ``estimator.predict(segments)`` together, bit for bit both.
+
+        A filter on this regression's model advances over the same segments: the two states,
+        stacked, take one elementwise step per segment instead of two.
+
+        Parameters
+        ----------
+        estimator : ModalKalmanFilter
+            The loop's filter (its model must be this regression's).
+        segments : list of (float, float)
+            The slot's (duration [s], power [W]) pieces.
+        """
+        if estimator.model is not self.model:
+            self.predict(segments)
+            estimator.predict(segments)
+            return
+        n = estimator.n
+        both = np.array((estimator.x[:n], self.state))
+        advance = self.model.advance
+        rate, gain = self._slow
+        s = self.sensitivity
+        for duration, power in segments:
+            _, s = slow_sensitivity(float(both[1, 0]), s, rate, gain, duration, power)
+            both = advance(both, duration, power)
+        estimator.x[:n] = both[0]
+        self.state, self.sensitivity = both[1], s
+        if segments:
+            self.last_power = estimator.last_power = float(segments[-1][1])
+
     def duty(self, heater: Heater, t: float, slot: float, aim: float) -> float:
         """Duty [-] of a slot after heating: off until the aim [°C] is crossed, then the hold.
 
@@ -434,12 +510,12 @@ class ColdHoldRegression:
         def target(duty: float) -> float:
             # the aim on the model's scale: less the fitted error at the slot's end
             x0, s = self._slow_after(heater.segments(duty, slot))
-            return aim - float(self.coef @ np.array([1.0, x0, s]))
+            return aim - float(self.coef.dot(np.array([1.0, x0, s])))
 
         if self.start is None:
             now = self.level()
             row, _, base = self._heater
-            off = float(row @ m.advance(self.state, slot, 0.0)) + base
+            off = float(row.dot(m.advance(self.state, slot, 0.0))) + base
             lowest = off - target(0.0) + aim  # the strip's temperature at the slot end, off
             if lowest > aim:
                 return 0.0

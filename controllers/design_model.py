@@ -102,11 +102,17 @@ class ModalModel:
         """
         decay = self._decays.get(duration)
         if decay is None:
-            if len(self._decays) >= _DECAY_CACHE:
-                self._decays.clear()
-            decay = np.exp(self._neg_rates * duration)
-            decay.setflags(write=False)
-            self._decays[duration] = decay
+            decay = self._new_decay(duration)
+        decay.setflags(write=False)  # handed out: read-only (advance's own use never writes)
+        return decay
+
+    def _new_decay(self, duration: float) -> NDArray[np.float64]:
+        """e^(−μ·duration), computed and kept (the cache starts over when full)."""
+        if len(self._decays) >= _DECAY_CACHE:
+            self._decays.clear()
+        decay = self._neg_rates * duration
+        np.exp(decay, out=decay)  # in place: one array, the same values
+        self._decays[duration] = decay
         return decay
 
     @property
@@ -132,9 +138,14 @@ class ModalModel:
         ndarray
             The modal state after ``duration``.
         """
-        decay = self._decays.get(duration)
-        if decay is None:
-            decay = self.decay(duration)
+        decays = self._decays
+        decay = decays.get(duration)
+        if decay is None:  # _new_decay, inlined: a PWM slot's two lengths are new every slot
+            if len(decays) >= _DECAY_CACHE:
+                decays.clear()
+            decay = self._neg_rates * duration
+            np.exp(decay, out=decay)
+            decays[duration] = decay
         if power == 0.0:
             # the equilibrium is zero: (x − 0)·decay + 0 is x·decay (but for the sign of a zero)
             return x * decay
@@ -145,7 +156,11 @@ class ModalModel:
             equilibrium = self.gain_per_watt * power / self.rates
             equilibrium.setflags(write=False)
             self._equilibria[power] = equilibrium
-        return equilibrium + (x - equilibrium) * decay
+        # equilibrium + (x − equilibrium)·decay in one new array (the same values)
+        out = x - equilibrium
+        out *= decay
+        out += equilibrium
+        return out
 
     def advance_mode(self, value: float, mode: int, duration: float, power: float) -> float:
         """One mode of :meth:`advance`: ``advance(x, duration, power)[mode]`` for x[mode] = value.
@@ -240,7 +255,8 @@ class ModalModel:
         float
             Heater-plane temperature [°C].
         """
-        row = float((self._heater_block @ x)[self._heater_index])
+        # ndarray.dot: the same BLAS call as @, without the gufunc's dispatch
+        row = float(self._heater_block.dot(x)[self._heater_index])
         return row + power * self._heater_d + self._heater_base
 
     def temperatures_each(
