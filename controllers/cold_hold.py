@@ -32,6 +32,7 @@ from .actuators import Heater
 from .design_model import ModalModel
 from .estimator import ModalKalmanFilter
 from .feedforward import Infeasible
+from .orientation import bending_sign
 
 __all__ = [
     "ColdHoldPoint",
@@ -91,13 +92,16 @@ def cold_hold_point(
         If no hold power peaks at ``r_target`` or the end of heating is not above that hold.
     """
 
+    # bending curvature (controllers.orientation): the cold edge is its smallest value
+    sign = bending_sign(model, heater.power_max)
+
     def orbit(power: float) -> tuple[float, float]:
         # (smallest curvature [1/m], sampled heater-plane temperature [°C]) of the PWM hold
         segs = heater.segments(power / heater.power_max, slot)
         x0 = model.periodic_start(segs)
         _, xs, ps = model.trajectory(x0, segs, 16, power_before=segs[-1][1])
         out = model.outputs(xs, ps)
-        return float(np.min(out.curvature)), float(out.T_heater[0])
+        return float(np.min(sign * out.curvature)), float(out.T_heater[0])
 
     lo, hi = 1e-3 * heater.power_max, heater.power_max
     wanted = 1e3 / r_target

@@ -188,12 +188,6 @@ def test_feedforward_closed_loop_on_the_mirror(scenes) -> None:
     _same_run(*_runs(scenes, "feedforward"))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="controllers/cold_hold.py cold_hold_point takes np.min of the signed curvature; "
-    "it needs bending_sign(model, heater.power_max) * out.curvature (owner H2)",
-)
 @pytest.mark.parametrize("name", ["pi", "cycle"])
 def test_feedback_closed_loop_on_the_mirror(scenes, name) -> None:
     _same_run(*_runs(scenes, name))
