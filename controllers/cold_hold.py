@@ -91,7 +91,6 @@ def cold_hold_point(
     Infeasible
         If no hold power peaks at ``r_target`` or the end of heating is not above that hold.
     """
-
     # bending curvature (controllers.orientation): the cold edge is its smallest value
     sign = bending_sign(model, heater.power_max)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from .curvature_plan import Array, CurvatureGaitDesign, Frames
 from .design_model import ModalModel
 from .orientation import bending_sign
 
-__all__: list[str] = []
+__all__ = ["damped_newton"]
 
 _FLAT_MM = 400.0  # a flat frame counts as this radius [mm] in the design's log statistics
 
@@ -37,7 +38,7 @@ def _static_map(plant: Plant, points: int = 200) -> tuple[Array, Array]:
     powers = np.linspace(0.0, 2.0 * (150.0 - model.ambient) / unit, points)
     states = np.array([model.steady_state(p) for p in powers])
     out = model.outputs(states, powers)
-    # bending curvature (controllers.orientation): a radius is 1e3 / kappa whichever face it curls to
+    # bending curvature (controllers.orientation): radius 1e3 / kappa whichever face it curls to
     kappa = bending_sign(model) * np.asarray(out.curvature)
     temps = np.asarray(out.T_heater)
     # from the last state still at the flat strip's curvature on, strictly rising
@@ -87,5 +88,73 @@ def _statistics(frames: Frames, plan: Array, windows: Array) -> Array:
     for k in range(3):
         lo, hi = anchors[k] + windows[k][0], anchors[k] + windows[k][1]
         vals = [math.log(min(r, _FLAT_MM)) for p, r in frames if r and lo - 1e-9 <= p <= hi + 1e-9]
-        out[k] = float(np.mean(vals))
+        out[k] = float(np.mean(vals)) if vals else math.nan  # no frame read: no level
     return out
+
+
+def damped_newton(
+    residual: Callable[[Array], Array], start: Array, steps: Array, lower: Array, upper: Array
+) -> tuple[Array | None, Array, Array]:
+    """Newton with forward-difference Jacobians and step halving on a rough residual.
+
+    Stops at a largest residual below 1e-4; the iterates stay in [``lower``, ``upper``]; a
+    step is halved (up to 6 times) while the residual it leads to is not finite (a flat
+    strip's infinite radius) or not smaller. With no descent left, a largest residual below
+    5e-3 is accepted: the radii are read from sampled frames, so near the solution the
+    residual is rough at ~5e-4 in log radius, and 0.5 % is inside the aims' 1.5–2 % margins
+    within the band.
+
+    Parameters
+    ----------
+    residual : callable
+        Maps a plan (n,) to its residual (m,) [log mm, -]; not finite where it cannot be read.
+    start : ndarray
+        The first plan (n,).
+    steps : ndarray
+        Forward-difference step of each plan entry (n,) [s, -, s].
+    lower, upper : ndarray
+        Bounds of the plan's entries (n,).
+
+    Returns
+    -------
+    solution : ndarray or None
+        The accepted plan, or None (a non-finite start or slope, a singular Jacobian, or a
+        residual that stayed above 5e-3).
+    residual : ndarray
+        The last residual.
+    last : ndarray
+        The last iterate (what the failure message reports on).
+    """
+
+    def size(res: Array) -> float:
+        return float(np.max(np.abs(res))) if np.all(np.isfinite(res)) else math.inf
+
+    plan = np.array(start, dtype=float)
+    res = residual(plan)
+    for _ in range(12):
+        if size(res) < 1e-4:
+            return plan, res, plan
+        if size(res) == math.inf:
+            return None, res, plan
+        jac = np.empty((res.size, plan.size))
+        for j in range(plan.size):
+            dp = np.zeros(plan.size)
+            dp[j] = steps[j]
+            jac[:, j] = (residual(plan + dp) - res) / steps[j]
+        if not np.all(np.isfinite(jac)):
+            return None, res, plan  # a flat (infinite-radius) neighbour: no usable slope here
+        try:
+            step = np.linalg.solve(jac, res)
+        except np.linalg.LinAlgError:  # e.g. the hold duty at full power: a column of zeros
+            return None, res, plan
+        for _ in range(6):
+            moved = np.clip(plan - step, lower, upper)
+            trial = residual(moved)
+            if size(trial) < size(res):
+                break
+            step = step / 2.0
+        else:
+            break
+        plan, res = moved, trial
+    return (plan if size(res) < 5e-3 else None), res, plan
+

@@ -48,7 +48,14 @@ from plant import Plant
 
 from .actuators import HeaterSensor
 from .closed_loop import simulate_closed_loop
-from .curvature_design import _FLAT_MM, _boost_rule, _cycle_frames, _static_map, _statistics
+from .curvature_design import (
+    _FLAT_MM,
+    _boost_rule,
+    _cycle_frames,
+    _static_map,
+    _statistics,
+    damped_newton,
+)
 from .curvature_model import (
     SlowMode,
     boost_response,
@@ -70,6 +77,7 @@ from .curvature_plan import (
 from .curvature_sensor import CurvatureSensor
 from .curvature_turn import cooling_onset_error
 from .design_model import ModalModel
+from .feedforward import Infeasible, static_inverse
 from .goal import GaitSpec
 
 __all__ = ["CurvatureGait", "design_curvature_gait"]
@@ -566,27 +574,30 @@ def _solve_plan(
 ) -> Array:
     """Newton on the nominal orbit: min radius, max radius and boost level on their aims.
 
-    ``aims`` = (log min radius, log max radius, boost − hold window level) [log mm, -].
+    ``aims`` = (log min radius, log max radius, boost − hold window level) [log mm, -]; from a
+    generic guess, else from the steady hold duty of the small edge's aim, heating to the end.
     """
-    steps = np.array([0.1, 0.01, 0.1])
 
     def residual(plan: Array) -> Array:
         frames, extremes = _orbit(plant, design, plan, spec, cycles)
         stats = _statistics(frames, plan, design.windows)
         return np.array([math.log(extremes[0]), math.log(extremes[1]), stats[0] - stats[1]]) - aims
 
-    plan = design.plan.copy()
-    for _ in range(8):
-        res = residual(plan)
-        if np.all(np.abs(res) < 1e-4):
-            return plan
-        jac = np.empty((3, 3))
-        for j in range(3):
-            dp = np.zeros(3)
-            dp[j] = steps[j]
-            jac[:, j] = (residual(plan + dp) - res) / steps[j]
-        plan = plan - np.linalg.solve(jac, res)
-    raise ValueError(f"the curvature gait's nominal plan did not converge (residual {res})")
+    bounds = (np.array([0.1, 0.01, 0.1]), design.lower, design.upper)
+    plan, res, last = damped_newton(residual, design.plan, *bounds)
+    if plan is None:
+        try:
+            hold = static_inverse(ModalModel(plant), math.exp(-aims[0]) * 1e3).power_W
+        except Infeasible:
+            hold = spec.power_max
+        guess = design.plan.copy()
+        guess[1] = min(max(hold / spec.power_max, 0.05), 0.95)
+        guess[2] = design.upper[2]  # heating to the latest end: the orbit's large radius finite
+        plan, res, last = damped_newton(residual, guess, *bounds)
+    if plan is None:
+        why = "; its hold at full power: too short a period for the heater" if last[1] >= 1 else ""
+        raise ValueError(f"the curvature gait's nominal plan did not converge ({res}{why})")
+    return plan
 
 
 def design_curvature_gait(
