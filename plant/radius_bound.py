@@ -45,7 +45,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CURVATURE_FLOOR, CurvatureMap
-from .modal_error import InitialError, SwitchMemory, _decay, node_error_terms, sorted_times
+from .modal_error import (
+    _EXPONENT_CAP,
+    InitialError,
+    SwitchMemory,
+    _decay,
+    node_error_terms,
+    sorted_times,
+)
 from .model import Plant
 from .modes import ModalBasis
 from .quadrature_check import sum_by_sample
@@ -277,6 +284,19 @@ class _NodeBound:
             out = out + slow * self.fixed.init_weight[0] + root_g * self.fixed.init_weight[1]
         return np.asarray(out, dtype=float)
 
+    def floor_elapsed(self) -> float:
+        """Time [s] after a switch from which :meth:`cheap_kappa` is constant (its floor).
+
+        Every exponential e^{−μ (t − sₖ)} of the switch memory is clipped at e^{−600} there.
+        +inf where the cheap bound has other terms (no static correction: a constant; an
+        initial state's decay).
+        """
+        rates = self.fixed.pool_rates[self.group_modes]
+        if not self.correction or self.fixed.initial is not None or rates.size == 0:
+            return float("inf")
+        slowest = float(rates.min())
+        return _EXPONENT_CAP / slowest if slowest > 0.0 else float("inf")
+
     @staticmethod
     def cheap_rel(bound: NDArray[np.float64]) -> NDArray[np.float64]:
         """The cheap bound D / (1 − D) on the relative radius error from |Δκ| ≤ D [-]."""
@@ -394,8 +414,10 @@ def radius_error_bound(
     enough : float
         When the cheap bound (each group of dropped modes at its slowest rate, every node at the
         steepest slope of its layer) is at most ``enough`` [-] at every sample, that bound is
-        returned without evaluating the per-sample bound (``samples_evaluated`` 0).  Default 0:
-        always the per-sample bound.
+        returned without evaluating the per-sample bound (``samples_evaluated`` 0); a segment
+        whose cheap bound is at most ``enough`` and stopped decreasing (every exponential at its
+        floor) is not evaluated further (its cheap bound is reported where it is the largest).
+        Default 0: always the per-sample bound.
 
     Returns
     -------
@@ -593,6 +615,11 @@ def _largest_bound(
     samples = _SegmentSamples(bound, ts, lo, length)
     top = np.zeros(lo.size)  # the largest per-sample bound among each segment's picks
     nxt = np.full(lo.size, -np.inf)  # the cheap bound at each open segment's next sample
+    # time after a switch from which the cheap bound stays at its floor (e^{-600} per term):
+    # a segment's samples beyond it are not evaluated (below); never for a bound without it
+    floor = float(getattr(bound, "floor_elapsed", lambda: np.inf)())
+    switch_at = s[live]
+    stalled = np.zeros(lo.size, dtype=bool)  # segments no longer grown
     grow = np.arange(lo.size)
     best, done, rest, count = 0.0, 0, 0.0, 1
     # the first evaluation covers several rounds of every segment (a sample costs little
@@ -615,7 +642,15 @@ def _largest_bound(
         if rest == -np.inf:  # every segment exhausted
             rest = 0.0
             break
-        grow = np.flatnonzero(nxt > best)
+        # a segment whose next sample has every exponential of the cheap bound at its floor
+        # (e^{-600}, plant.modal_error._decay) keeps that cheap bound to its end: when it is
+        # within ``enough``, evaluating the rest could only show a still smaller maximum, so its
+        # cheap bound (in ``rest``) bounds its remaining samples (paper-calibrated-constant at
+        # 1 ms output: 512 of the 60 000 samples evaluated, 135 -> 5 ms; 5e-263 -> 7e-262)
+        if np.isfinite(floor):
+            settled = ts[lo[alive] + count] - switch_at[alive] >= floor
+            stalled[alive] = settled & (nxt[alive] <= enough)
+        grow = np.flatnonzero((nxt > best) & ~stalled)
         if grow.size == 0 or done >= _RADIUS_MAX_SAMPLES:
             break
         count *= 2
