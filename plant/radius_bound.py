@@ -481,6 +481,7 @@ def sorted_radius_bound(
 # call of the per-sample bound costs about as much as 400 more samples in it
 _FIRST_SAMPLES = 256
 _FIRST_AHEAD = 8
+_FEW_SEGMENTS = 32  # up to this many segments the search's bookkeeping is on Python lists
 _AHEAD = 4  # a later evaluation covers this round's samples and those of the next two
 
 
@@ -613,12 +614,29 @@ def _largest_bound(
     if cheap_first <= enough:  # the cheap bound alone is small enough
         return {"radius_rel": cheap_first, "curvature_1_per_m": peak, "samples_evaluated": 0.0}
     samples = _SegmentSamples(bound, ts, lo, length)
-    top = np.zeros(lo.size)  # the largest per-sample bound among each segment's picks
-    nxt = np.full(lo.size, -np.inf)  # the cheap bound at each open segment's next sample
     # time after a switch from which the cheap bound stays at its floor (e^{-600} per term):
     # a segment's samples beyond it are not evaluated (below); never for a bound without it
     floor = float(getattr(bound, "floor_elapsed", lambda: np.inf)())
-    switch_at = s[live]
+    search = _search_few if lo.size <= _FEW_SEGMENTS else _search_many
+    best, rest, done = search(samples, s[live], floor, enough)
+    return {
+        "radius_rel": max(best, rest),
+        "curvature_1_per_m": peak,
+        "samples_evaluated": float(done),
+    }
+
+
+def _search_many(
+    samples: _SegmentSamples, switch_at: NDArray[np.float64], floor: float, enough: float
+) -> tuple[float, float, int]:
+    """The rounds of :func:`_largest_bound`: (largest value, cheap bound of the rest, samples).
+
+    ``switch_at``: each segment's start [s]; ``floor``: the time after a switch from which the
+    cheap bound is constant; ``enough``: as in :func:`radius_error_bound`.
+    """
+    ts, lo, length = samples.ts, samples.lo, samples.length
+    top = np.zeros(lo.size)  # the largest per-sample bound among each segment's picks
+    nxt = np.full(lo.size, -np.inf)  # the cheap bound at each open segment's next sample
     stalled = np.zeros(lo.size, dtype=bool)  # segments no longer grown
     grow = np.arange(lo.size)
     best, done, rest, count = 0.0, 0, 0.0, 1
@@ -640,8 +658,7 @@ def _largest_bound(
         nxt[alive] = samples.cheap_at(count, alive)
         rest = float(nxt.max())
         if rest == -np.inf:  # every segment exhausted
-            rest = 0.0
-            break
+            return best, 0.0, done
         # a segment whose next sample has every exponential of the cheap bound at its floor
         # (e^{-600}, plant.modal_error._decay) keeps that cheap bound to its end: when it is
         # within ``enough``, evaluating the rest could only show a still smaller maximum, so its
@@ -652,10 +669,59 @@ def _largest_bound(
             stalled[alive] = settled & (nxt[alive] <= enough)
         grow = np.flatnonzero((nxt > best) & ~stalled)
         if grow.size == 0 or done >= _RADIUS_MAX_SAMPLES:
-            break
+            return best, rest, done
         count *= 2
-    return {
-        "radius_rel": max(best, rest),
-        "curvature_1_per_m": peak,
-        "samples_evaluated": float(done),
-    }
+
+
+def _search_few(
+    samples: _SegmentSamples, switch_at: NDArray[np.float64], floor: float, enough: float
+) -> tuple[float, float, int]:
+    """:func:`_search_many` for a few segments, its bookkeeping on Python lists.
+
+    The same rounds, evaluations and comparisons (so the same result); on a few segments the
+    arrays' per-call cost was most of the search (6 segments: 0.5 -> 0.25 ms).
+    """
+    count_all = samples.lo.size
+    lo, length = samples.lo.tolist(), samples.length.tolist()
+    starts = switch_at.tolist()
+    top = [0.0] * count_all
+    nxt = [-np.inf] * count_all
+    stalled = [False] * count_all
+    prefix: list[list[float]] = [[] for _ in range(count_all)]  # each segment's known values
+    grow = list(range(count_all))
+    best, done, rest, count = 0.0, 0, 0.0, 1
+    ahead = max(_AHEAD, min(_FIRST_AHEAD, _FIRST_SAMPLES // count_all))
+    settles = np.isfinite(floor)
+    while True:
+        picked = [min(count, length[k]) for k in grow]
+        if any(len(prefix[k]) < p for k, p in zip(grow, picked, strict=True)):
+            segs = np.asarray(grow, dtype=np.int64)
+            samples.evaluate(segs, ahead * count, _RADIUS_MAX_SAMPLES - done)
+            ahead = _AHEAD
+            known = samples.known.tolist()
+            if any(known[k] < p for k, p in zip(grow, picked, strict=True)):
+                samples.evaluate(segs, count)  # beyond the cap: the picks themselves
+                known = samples.known.tolist()
+            for k in grow:
+                prefix[k] = samples.values[lo[k] : lo[k] + known[k]].tolist()
+        done += sum(picked) - (count // 2) * len(grow)
+        for k, p in zip(grow, picked, strict=True):
+            top[k] = max(top[k], max(prefix[k][count // 2 : p]))
+        best = max(top)
+        for k in grow:
+            nxt[k] = -np.inf
+        alive = [k for k in grow if length[k] > count]
+        if alive:
+            cheap = samples.cheap_at(count, np.asarray(alive, dtype=np.int64)).tolist()
+            for k, value in zip(alive, cheap, strict=True):
+                nxt[k] = value
+                # at the cheap bound's floor and within ``enough``: see _search_many
+                if settles and value <= enough:
+                    stalled[k] = float(samples.ts[lo[k] + count]) - starts[k] >= floor
+        rest = max(nxt)
+        if rest == -np.inf:  # every segment exhausted
+            return best, 0.0, done
+        grow = [k for k in range(count_all) if nxt[k] > best and not stalled[k]]
+        if not grow or done >= _RADIUS_MAX_SAMPLES:
+            return best, rest, done
+        count *= 2

@@ -191,3 +191,50 @@ def test_a_nan_radius_bound_escalates_the_fidelity(monkeypatch: pytest.MonkeyPat
     assert est["radius_rel_modal"] == np.inf
     assert "not reached" in choice.info["fidelity"]["n_modes"]
     clear_fidelity_cache()
+
+
+def test_the_few_segment_search_matches_the_array_search(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The two bookkeepings of the search (Python lists, arrays) give the same result."""
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        starts = np.concatenate([[0.0], np.sort(rng.uniform(0.0, 10.0, rng.integers(0, 50)))])
+        ts = np.sort(rng.uniform(0.0, 10.0, rng.integers(1, 4000)))
+        peak = rng.uniform(0.1, 2.0)
+        results = []
+        for few in (0, 10**6):  # every search on arrays, then every one on lists
+            monkeypatch.setattr(radius_bound, "_FEW_SEGMENTS", few)
+            bound = _FakeBound(
+                lambda t, s=starts, p=peak: _segment_decay(s, t, p) * np.cos(3 * t) ** 2,
+                lambda t, s=starts, p=peak: _segment_decay(s, t, p),
+            )
+            results.append((_largest_bound(bound, ts, starts, NONE), bound.evaluated))  # type: ignore[arg-type]
+        assert results[0] == results[1]
+        assert results[0][0]["radius_rel"] == _brute_force(bound, ts, starts)
+
+
+@pytest.mark.parametrize("few", [0, 10**6])
+def test_a_segment_at_the_cheap_bounds_floor_stops_the_search(
+    monkeypatch: pytest.MonkeyPatch, few: int
+) -> None:
+    """A constant input at 1 ms output: the search ends where the cheap bound stops decaying.
+
+    Its result still bounds the per-sample bound at every sample (brute force), and it is
+    within the ``enough`` it was given; far fewer samples are evaluated than there are.
+    """
+    monkeypatch.setattr(radius_bound, "_FEW_SEGMENTS", few)
+    scene = plant.load_scene("paper-calibrated-constant")
+    t = np.linspace(0.0, 8.0, 8001)
+    starts, levels = plant.schedule_segments(scene.heater.schedule, 8.0)
+    pool = thermal_problem(scene).pool(32)
+    p = plant.Plant.build(scene, 7, True, 8, basis=pool)
+    enough = 1e-8
+    got = radius_error_bound(p, pool, starts, levels, t, enough=enough)
+    bound = _NodeBound(p, radius_bound.NodeTerms(p, pool), starts, levels, None)
+    assert np.isfinite(bound.floor_elapsed())
+    want = float(np.max(bound.local_values(t[t > starts[0]])))
+    assert want <= got["radius_rel"] <= enough
+    assert 0 < got["samples_evaluated"] < t.size / 4
+    # without ``enough`` every sample is evaluated and the maximum is exact
+    exact = radius_error_bound(p, pool, starts, levels, t)
+    assert exact["radius_rel"] == want
+    assert exact["samples_evaluated"] == t.size - 1
