@@ -60,7 +60,12 @@ from .modal_error import (
 )
 from .model import Plant, initial_modes
 from .modes import ModalBasis, ThermalStack
-from .quadrature_check import QUADRATURE_CANDIDATES, QUADRATURE_REFERENCE, QuadratureCheck
+from .quadrature_check import (
+    QUADRATURE_CANDIDATES,
+    QUADRATURE_REFERENCE,
+    QuadratureCheck,
+    StartStates,
+)
 from .radius_bound import radius_error_bound, sorted_radius_bound
 from .scene import Scene
 
@@ -199,6 +204,8 @@ class _Chooser:
         if scene.initial is not None and scene.initial.kind == "orbit":
             self.input_before = initial_modes(scene, self.problem.pool(1), np.ones(1))[1]
         self.memory: dict[int, SwitchMemory] = {}  # switch memory of each pool's rates
+        # the segment-start states of each model, shared by the quadrature check and radius bound
+        self.start_states = StartStates(self.segments.starts, self.segments.levels)
         self.big: ModalBasis  # the candidate pool (set by modes_for_temperature)
         self.bounds = np.zeros(0)
         self.n = 0
@@ -275,6 +282,7 @@ class _Chooser:
             node_data=lambda points: self.problem.quadrature_nodes(points, big),
             heater_shapes=self.problem.heater_data(big)[0],
             shared=self.problem.check_nodes(big, n, self.correction),
+            start_states=self.start_states,
         )
 
     def first_quadrature(self, quadrature_points: int | None) -> None:
@@ -306,7 +314,9 @@ class _Chooser:
         enough = _CHEAP_ENOUGH * self.tol.radius
         memory = self.memory[big.n_modes]
         t = self.sorted_t
-        bound = sorted_radius_bound(built, big, starts, levels, t, memory, terms, enough)
+        bound = sorted_radius_bound(
+            built, big, starts, levels, t, memory, terms, enough, self.start_states
+        )
         return built, bound
 
     def meet_radius(self, modes_forced: bool) -> None:

@@ -330,18 +330,51 @@ class SwitchMemory:
             raise ValueError("starts and levels must be equal-length 1-D arrays with >= 1 entry")
         if mu.ndim != 1 or not np.all(np.isfinite(mu)) or np.any(mu < 0.0):
             raise ValueError("rates must be a 1-D array of finite decay rates >= 0 [1/s]")
-        self.starts, self.rates, self.signed = s, mu, signed
-        jumps = np.diff(np.concatenate([[u_before], u]))
-        self.jumps = jumps if signed else np.abs(jumps)
-        memo = np.zeros((s.size, mu.size))  # memory just before each switch
-        carry = _decay(np.diff(s)[:, None] * mu[None, :])
-        for k in range(1, s.size):
+        self.starts, self.rates, self.u_before = s, mu, u_before
+        self._twins: dict[bool, SwitchMemory] = {}
+        self._signed_jumps = np.diff(np.concatenate([[u_before], u]))
+        self._carry = _decay(np.diff(s)[:, None] * mu[None, :])
+        self._fill(signed)
+
+    def _fill(self, signed: bool) -> None:
+        """The tables from the jumps and the decay factors between the switches."""
+        self.signed = signed
+        self.jumps = self._signed_jumps if signed else np.abs(self._signed_jumps)
+        carry = self._carry
+        memo = np.zeros((self.starts.size, self.rates.size))  # memory just before each switch
+        for k in range(1, self.starts.size):
             memo[k] = (memo[k - 1] + self.jumps[k - 1]) * carry[k - 1]
         self.before = memo
         self.table = memo + self.jumps[:, None]  # just after, that switch included
         self._picked: dict[
             bytes, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
         ] = {}
+
+    def twin(self, signed: bool) -> SwitchMemory:
+        """The memory of the same segments and rates with or without the jumps' signs.
+
+        It shares this one's decay factors (the same values as a new :class:`SwitchMemory`,
+        without checking and computing them again).
+
+        Parameters
+        ----------
+        signed : bool
+            Keep the sign of the jumps (Mₙ) instead of their magnitude (Sₙ).
+
+        Returns
+        -------
+        SwitchMemory
+        """
+        if signed == self.signed:
+            return self
+        if signed not in self._twins:  # kept: the radius search asks for it once per plant
+            other = object.__new__(SwitchMemory)
+            other.starts, other.rates, other.u_before = self.starts, self.rates, self.u_before
+            other._signed_jumps, other._carry = self._signed_jumps, self._carry
+            other._twins = {self.signed: self}
+            other._fill(signed)
+            self._twins[signed] = other
+        return self._twins[signed]
 
     def at(self, t: ArrayLike, columns: ArrayLike | None = None) -> NDArray[np.float64]:
         """The memory [-] at times ``t``, shape (len(t), len(columns)) (default: every rate).

@@ -45,6 +45,7 @@ __all__ = [
     "SPLIT_POINTS",
     "CheckNodes",
     "QuadratureCheck",
+    "StartStates",
     "quadrature_nodes",
     "sum_by_sample",
 ]
@@ -178,6 +179,51 @@ def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.f
         strain[first:stop] = eigenstrain(cmap.layers[i], rows[first:stop], cmap.ambient)
     kappa: NDArray[np.float64] = (cmap._curvature_weights @ strain)[0]
     return kappa
+
+
+class StartStates:
+    """:func:`plant.response.segment_start_states` of one input, kept per model.
+
+    The quadrature check and the radius bound of one fidelity choice integrate the same N-mode
+    model over the same segments: the states are computed once for both (keyed by the exact
+    rates, gains and initial state).
+
+    Parameters
+    ----------
+    starts, levels : ndarray
+        Input segments [s], [-].
+    """
+
+    def __init__(self, starts: NDArray[np.float64], levels: NDArray[np.float64]) -> None:
+        self.starts, self.levels = starts, levels
+        self._kept: dict[tuple[bytes, bytes, bytes | None], NDArray[np.float64]] = {}
+
+    def __call__(
+        self,
+        rates: NDArray[np.float64],
+        gains: NDArray[np.float64],
+        x0: NDArray[np.float64] | None,
+    ) -> NDArray[np.float64]:
+        """The modal states at the segment starts, (segments, modes) (as the function).
+
+        Parameters
+        ----------
+        rates : ndarray
+            Decay rates μ [1/s].
+        gains : ndarray
+            Input gains [K/s].
+        x0 : ndarray or None
+            The state at t = 0 (None: zero).
+
+        Returns
+        -------
+        ndarray, shape (segments, modes)
+            x(starts[k]).
+        """
+        key = (rates.tobytes(), gains.tobytes(), None if x0 is None else x0.tobytes())
+        if key not in self._kept:
+            self._kept[key] = segment_start_states(rates, gains, self.starts, self.levels, x0)
+        return self._kept[key]
 
 
 class CheckNodes:
@@ -370,6 +416,9 @@ class QuadratureCheck:
         Where the node data of this pool, N and correction are kept between checks (a thermal
         problem's, :meth:`plant.fidelity_cache.ThermalProblem.check_nodes`); the check's own
         when absent.
+    start_states : StartStates, optional
+        The segment-start states of these segments, shared with the radius bound (computed here
+        when absent).
     """
 
     def __init__(
@@ -383,8 +432,10 @@ class QuadratureCheck:
         node_data: Callable[[int], PoolNodes] | None = None,
         heater_shapes: NDArray[np.float64] | None = None,
         shared: CheckNodes | None = None,
+        start_states: StartStates | None = None,
     ) -> None:
         basis = pool.truncate(n_modes)
+        self._start_states = start_states
         self.scene = scene
         self.basis = basis
         self.correction = correction
@@ -478,7 +529,12 @@ class QuadratureCheck:
         """
         if self._x_start is None:
             mu = self.basis.rates
-            self._x_start = segment_start_states(mu, self.gains, self.starts, self.levels, self.x0)
+            if self._start_states is None:
+                self._x_start = segment_start_states(
+                    mu, self.gains, self.starts, self.levels, self.x0
+                )
+            else:
+                self._x_start = self._start_states(mu, self.gains, self.x0)
             self._x_eq = (self.gains / mu)[:, None] * self.levels[None, :]
         mu, s, x_eq = self.basis.rates, self.starts, self._x_eq
         # x = x_eq + (x_k − x_eq) e^{−μτ} in segment k, the arithmetic of plant.response

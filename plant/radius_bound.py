@@ -55,7 +55,7 @@ from .modal_error import (
 )
 from .model import Plant
 from .modes import ModalBasis
-from .quadrature_check import sum_by_sample
+from .quadrature_check import StartStates, sum_by_sample
 from .response import segment_start_states
 
 __all__ = ["NodeTerms", "radius_error_bound", "sorted_radius_bound"]
@@ -234,6 +234,8 @@ class _NodeBound:
         Input segments.
     memory : SwitchMemory, optional
         Switch memory of the pool's rates on these segments (built when absent).
+    start_states : StartStates, optional
+        The segment-start states of these segments, kept per model (computed when absent).
     """
 
     def __init__(
@@ -243,6 +245,7 @@ class _NodeBound:
         starts: NDArray[np.float64],
         levels: NDArray[np.float64],
         memory: SwitchMemory | None,
+        start_states: StartStates | None = None,
     ) -> None:
         self.plant, self.starts, self.levels = plant, starts, levels
         self.correction = fixed.correction
@@ -257,15 +260,25 @@ class _NodeBound:
             self.table = (
                 memory if memory is not None else SwitchMemory(starts, levels, rates, before=before)
             )
-            self.signed = SwitchMemory(
-                starts, levels, rates[self.modes[:-1]], signed=True, before=before
-            )
+            # the signed memory of the dropped modes: columns of the pool memory's signed twin
+            # when that one is of this input (the same values, computed once per choice)
+            self.signed_cols: NDArray[np.int64] | None = None
+            if memory is not None and memory.u_before == float(before):
+                self.signed = memory.twin(signed=True)
+                self.signed_cols = self.modes[:-1]
+            else:
+                self.signed = SwitchMemory(
+                    starts, levels, rates[self.modes[:-1]], signed=True, before=before
+                )
         # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
         self.u_max = float(np.max(np.abs(levels), initial=0.0))
         # the plant's modal states at the segment starts, for its node temperatures anywhere
         x0 = plant.initial_state if plant.scene.initial is not None else None
         mu, gains = plant.basis.rates, plant.input_gains
-        self.x_start = segment_start_states(mu, gains, starts, levels, x0)
+        if start_states is None:
+            self.x_start = segment_start_states(mu, gains, starts, levels, x0)
+        else:  # shared with the quadrature check (the same values where the model is the same)
+            self.x_start = start_states(mu, gains, x0)
         self.x_eq = (gains / mu)[:, None] * levels[None, :]  # (n, segments)
 
     def memory(self, t: NDArray[np.float64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -322,7 +335,7 @@ class _NodeBound:
         if rest is not None:
             tail = tail + rest
         if self.correction:
-            e_pool = self.signed.at(t_b) @ terms[:-1]  # exact for the pool's modes
+            e_pool = self.signed.at(t_b, self.signed_cols) @ terms[:-1]  # exact for the pool's
             if e_init is not None:
                 e_pool = e_pool + e_init
             spread = np.abs(e_pool) + tail  # Eᵢ(t) [K]
@@ -446,6 +459,7 @@ def sorted_radius_bound(
     memory: SwitchMemory | None = None,
     terms: NodeTerms | None = None,
     enough: float = 0.0,
+    start_states: StartStates | None = None,
 ) -> dict[str, float]:
     """:func:`radius_error_bound` on checked inputs: float arrays, non-empty increasing times.
 
@@ -463,6 +477,9 @@ def sorted_radius_bound(
         Output times [s], non-empty and non-decreasing.
     memory, terms, enough
         As in :func:`radius_error_bound`.
+    start_states : StartStates, optional
+        The segment-start states of these segments, kept per model (the fidelity choice shares
+        them with its quadrature check; computed when absent).
 
     Returns
     -------
@@ -473,7 +490,7 @@ def sorted_radius_bound(
     if plant.curvature.z.size == 0:
         return none
     fixed = NodeTerms(plant, pool) if terms is None else terms
-    bound = _NodeBound(plant, fixed, starts, levels, memory)
+    bound = _NodeBound(plant, fixed, starts, levels, memory, start_states)
     return _largest_bound(bound, sorted_t, starts, none, float(enough))
 
 
