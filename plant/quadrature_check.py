@@ -25,6 +25,7 @@ once per check, and the node data of each (pool, N, correction) are kept by the 
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -37,7 +38,7 @@ from .modal_error import _decay
 from .modes import ModalBasis, base_profile, modal_rates, steady_profile
 from .quadrature_reference import split_reference
 from .response import segment_start_states
-from .scene import Scene
+from .scene import Scene, ShrinkCurve
 
 __all__ = [
     "QUADRATURE_CANDIDATES",
@@ -176,9 +177,28 @@ def sum_by_sample(cmap: CurvatureMap, rows: NDArray[np.float64]) -> NDArray[np.f
     """
     strain = np.empty(rows.shape)
     for i, first, stop in cmap._ranges:
-        strain[first:stop] = eigenstrain(cmap.layers[i], rows[first:stop], cmap.ambient)
+        layer = cmap.layers[i]
+        if layer.shrink_strain is None:
+            strain[first:stop] = eigenstrain(layer, rows[first:stop], cmap.ambient)
+            continue
+        # plant.curvature.eigenstrain's arithmetic, the shrink table's arrays made once
+        knots, table = _shrink_table(layer.shrink_strain)
+        block = strain[first:stop]
+        np.negative(np.interp(rows[first:stop], knots, table), out=block)
+        if layer.thermal_expansion != 0.0:
+            block += layer.thermal_expansion * (rows[first:stop] - cmap.ambient)
     kappa: NDArray[np.float64] = (cmap._curvature_weights @ strain)[0]
     return kappa
+
+
+@lru_cache(maxsize=64)
+def _shrink_table(curve: ShrinkCurve) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The knots [°C] and strains [-] of a shrink curve as arrays (np.interp's inputs)."""
+    knots = np.asarray(curve.temperature, dtype=float)
+    table = np.asarray(curve.strain, dtype=float)
+    knots.setflags(write=False)
+    table.setflags(write=False)
+    return knots, table
 
 
 class StartStates:
