@@ -29,6 +29,10 @@ segment until the cheap bound of each segment's next sample is below the largest
 the result is the maximum of the per-sample bound over *all* output samples, although usually
 only the first few samples after each switch are evaluated (``radius_samples_evaluated``; the
 first 8 of every segment, at most 256 in all, in one evaluation that serves the first rounds).
+A segment whose next sample has every exponential of the cheap bound at its floor (e^{−600})
+keeps that cheap bound to its end; when it is within the caller's ``enough`` the segment is not
+grown further and its cheap bound bounds the rest (on a constant input at 1 ms output 512 of
+60 000 samples are evaluated instead of all).
 A per-sample or cheap bound that is not a number counts as unbounded (+inf): the fidelity choice
 then takes more modes, or says the tolerance is not reached.  The
 estimate this replaces, max E_T · max slope / (1 1/m), gave 0.015 on the printed pulsed scene at
