@@ -185,9 +185,8 @@ class _Chooser:
         check_one_d(scene, "plant.choose_fidelity")
         self.scene, self.correction = scene, correction
         self.tol = scene.simulation.tolerance
-        # the stack is part of the thermal problem: built once per problem (34 us a call)
-        self.problem: ThermalProblem = thermal_problem(scene)
-        self.stack = self.problem.stack
+        self.stack = ThermalStack.from_scene(scene)
+        self.problem: ThermalProblem = thermal_problem(scene, self.stack)
         if basis is not None and not _same_stack(basis.stack, self.stack):
             raise ValueError("basis: it was computed for another stack than the scene's")
         self.basis = basis
