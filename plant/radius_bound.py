@@ -29,6 +29,10 @@ segment until the cheap bound of each segment's next sample is below the largest
 the result is the maximum of the per-sample bound over *all* output samples, although usually
 only the first few samples after each switch are evaluated (``radius_samples_evaluated``; the
 first 8 of every segment, at most 256 in all, in one evaluation that serves the first rounds).
+A segment whose next sample has every exponential of the cheap bound at its floor (e^{−600})
+keeps that cheap bound to its end; when it is within the caller's ``enough`` the segment is not
+grown further and its cheap bound bounds the rest (on a constant input at 1 ms output 512 of
+60 000 samples are evaluated instead of all).
 A per-sample or cheap bound that is not a number counts as unbounded (+inf): the fidelity choice
 then takes more modes, or says the tolerance is not reached.  The
 estimate this replaces, max E_T · max slope / (1 1/m), gave 0.015 on the printed pulsed scene at
@@ -45,10 +49,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .curvature import CURVATURE_FLOOR, CurvatureMap
-from .modal_error import InitialError, SwitchMemory, _decay, node_error_terms, sorted_times
+from .modal_error import (
+    _EXPONENT_CAP,
+    InitialError,
+    SwitchMemory,
+    _decay,
+    node_error_terms,
+    sorted_times,
+)
 from .model import Plant
 from .modes import ModalBasis
-from .quadrature_check import sum_by_sample
+from .quadrature_check import StartStates, sum_by_sample
 from .response import segment_start_states
 
 __all__ = ["NodeTerms", "radius_error_bound", "sorted_radius_bound"]
@@ -227,6 +238,8 @@ class _NodeBound:
         Input segments.
     memory : SwitchMemory, optional
         Switch memory of the pool's rates on these segments (built when absent).
+    start_states : StartStates, optional
+        The segment-start states of these segments, kept per model (computed when absent).
     """
 
     def __init__(
@@ -236,6 +249,7 @@ class _NodeBound:
         starts: NDArray[np.float64],
         levels: NDArray[np.float64],
         memory: SwitchMemory | None,
+        start_states: StartStates | None = None,
     ) -> None:
         self.plant, self.starts, self.levels = plant, starts, levels
         self.correction = fixed.correction
@@ -250,15 +264,25 @@ class _NodeBound:
             self.table = (
                 memory if memory is not None else SwitchMemory(starts, levels, rates, before=before)
             )
-            self.signed = SwitchMemory(
-                starts, levels, rates[self.modes[:-1]], signed=True, before=before
-            )
+            # the signed memory of the dropped modes: columns of the pool memory's signed twin
+            # when that one is of this input (the same values, computed once per choice)
+            self.signed_cols: NDArray[np.int64] | None = None
+            if memory is not None and memory.u_before == float(before):
+                self.signed = memory.twin(signed=True)
+                self.signed_cols = self.modes[:-1]
+            else:
+                self.signed = SwitchMemory(
+                    starts, levels, rates[self.modes[:-1]], signed=True, before=before
+                )
         # without the correction the dropped modes' states are only bounded: |xₙ| ≤ bₙ max u / μₙ
         self.u_max = float(np.max(np.abs(levels), initial=0.0))
         # the plant's modal states at the segment starts, for its node temperatures anywhere
         x0 = plant.initial_state if plant.scene.initial is not None else None
         mu, gains = plant.basis.rates, plant.input_gains
-        self.x_start = segment_start_states(mu, gains, starts, levels, x0)
+        if start_states is None:
+            self.x_start = segment_start_states(mu, gains, starts, levels, x0)
+        else:  # shared with the quadrature check (the same values where the model is the same)
+            self.x_start = start_states(mu, gains, x0)
         self.x_eq = (gains / mu)[:, None] * levels[None, :]  # (n, segments)
 
     def memory(self, t: NDArray[np.float64], cols: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -276,6 +300,19 @@ class _NodeBound:
             slow = _decay(np.maximum(t, 0.0) * initial.next_rate)
             out = out + slow * self.fixed.init_weight[0] + root_g * self.fixed.init_weight[1]
         return np.asarray(out, dtype=float)
+
+    def floor_elapsed(self) -> float:
+        """Time [s] after a switch from which :meth:`cheap_kappa` is constant (its floor).
+
+        Every exponential e^{−μ (t − sₖ)} of the switch memory is clipped at e^{−600} there.
+        +inf where the cheap bound has other terms (no static correction: a constant; an
+        initial state's decay).
+        """
+        rates = self.fixed.pool_rates[self.group_modes]
+        if not self.correction or self.fixed.initial is not None or rates.size == 0:
+            return float("inf")
+        slowest = float(rates.min())
+        return _EXPONENT_CAP / slowest if slowest > 0.0 else float("inf")
 
     @staticmethod
     def cheap_rel(bound: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -302,7 +339,7 @@ class _NodeBound:
         if rest is not None:
             tail = tail + rest
         if self.correction:
-            e_pool = self.signed.at(t_b) @ terms[:-1]  # exact for the pool's modes
+            e_pool = self.signed.at(t_b, self.signed_cols) @ terms[:-1]  # exact for the pool's
             if e_init is not None:
                 e_pool = e_pool + e_init
             spread = np.abs(e_pool) + tail  # Eᵢ(t) [K]
@@ -394,8 +431,10 @@ def radius_error_bound(
     enough : float
         When the cheap bound (each group of dropped modes at its slowest rate, every node at the
         steepest slope of its layer) is at most ``enough`` [-] at every sample, that bound is
-        returned without evaluating the per-sample bound (``samples_evaluated`` 0).  Default 0:
-        always the per-sample bound.
+        returned without evaluating the per-sample bound (``samples_evaluated`` 0); a segment
+        whose cheap bound is at most ``enough`` and stopped decreasing (every exponential at its
+        floor) is not evaluated further (its cheap bound is reported where it is the largest).
+        Default 0: always the per-sample bound.
 
     Returns
     -------
@@ -424,6 +463,7 @@ def sorted_radius_bound(
     memory: SwitchMemory | None = None,
     terms: NodeTerms | None = None,
     enough: float = 0.0,
+    start_states: StartStates | None = None,
 ) -> dict[str, float]:
     """:func:`radius_error_bound` on checked inputs: float arrays, non-empty increasing times.
 
@@ -441,6 +481,9 @@ def sorted_radius_bound(
         Output times [s], non-empty and non-decreasing.
     memory, terms, enough
         As in :func:`radius_error_bound`.
+    start_states : StartStates, optional
+        The segment-start states of these segments, kept per model (the fidelity choice shares
+        them with its quadrature check; computed when absent).
 
     Returns
     -------
@@ -451,7 +494,7 @@ def sorted_radius_bound(
     if plant.curvature.z.size == 0:
         return none
     fixed = NodeTerms(plant, pool) if terms is None else terms
-    bound = _NodeBound(plant, fixed, starts, levels, memory)
+    bound = _NodeBound(plant, fixed, starts, levels, memory, start_states)
     return _largest_bound(bound, sorted_t, starts, none, float(enough))
 
 
@@ -459,6 +502,7 @@ def sorted_radius_bound(
 # call of the per-sample bound costs about as much as 400 more samples in it
 _FIRST_SAMPLES = 256
 _FIRST_AHEAD = 8
+_FEW_SEGMENTS = 32  # up to this many segments the search's bookkeeping is on Python lists
 _AHEAD = 4  # a later evaluation covers this round's samples and those of the next two
 
 
@@ -591,8 +635,30 @@ def _largest_bound(
     if cheap_first <= enough:  # the cheap bound alone is small enough
         return {"radius_rel": cheap_first, "curvature_1_per_m": peak, "samples_evaluated": 0.0}
     samples = _SegmentSamples(bound, ts, lo, length)
+    # time after a switch from which the cheap bound stays at its floor (e^{-600} per term):
+    # a segment's samples beyond it are not evaluated (below); never for a bound without it
+    floor = float(getattr(bound, "floor_elapsed", lambda: np.inf)())
+    search = _search_few if lo.size <= _FEW_SEGMENTS else _search_many
+    best, rest, done = search(samples, s[live], floor, enough)
+    return {
+        "radius_rel": max(best, rest),
+        "curvature_1_per_m": peak,
+        "samples_evaluated": float(done),
+    }
+
+
+def _search_many(
+    samples: _SegmentSamples, switch_at: NDArray[np.float64], floor: float, enough: float
+) -> tuple[float, float, int]:
+    """The rounds of :func:`_largest_bound`: (largest value, cheap bound of the rest, samples).
+
+    ``switch_at``: each segment's start [s]; ``floor``: the time after a switch from which the
+    cheap bound is constant; ``enough``: as in :func:`radius_error_bound`.
+    """
+    ts, lo, length = samples.ts, samples.lo, samples.length
     top = np.zeros(lo.size)  # the largest per-sample bound among each segment's picks
     nxt = np.full(lo.size, -np.inf)  # the cheap bound at each open segment's next sample
+    stalled = np.zeros(lo.size, dtype=bool)  # segments no longer grown
     grow = np.arange(lo.size)
     best, done, rest, count = 0.0, 0, 0.0, 1
     # the first evaluation covers several rounds of every segment (a sample costs little
@@ -613,14 +679,70 @@ def _largest_bound(
         nxt[alive] = samples.cheap_at(count, alive)
         rest = float(nxt.max())
         if rest == -np.inf:  # every segment exhausted
-            rest = 0.0
-            break
-        grow = np.flatnonzero(nxt > best)
+            return best, 0.0, done
+        # a segment whose next sample has every exponential of the cheap bound at its floor
+        # (e^{-600}, plant.modal_error._decay) keeps that cheap bound to its end: when it is
+        # within ``enough``, evaluating the rest could only show a still smaller maximum, so its
+        # cheap bound (in ``rest``) bounds its remaining samples (paper-calibrated-constant at
+        # 1 ms output: 512 of the 60 000 samples evaluated, 135 -> 5 ms; 5e-263 -> 7e-262)
+        if np.isfinite(floor):
+            settled = ts[lo[alive] + count] - switch_at[alive] >= floor
+            stalled[alive] = settled & (nxt[alive] <= enough)
+        grow = np.flatnonzero((nxt > best) & ~stalled)
         if grow.size == 0 or done >= _RADIUS_MAX_SAMPLES:
-            break
+            return best, rest, done
         count *= 2
-    return {
-        "radius_rel": max(best, rest),
-        "curvature_1_per_m": peak,
-        "samples_evaluated": float(done),
-    }
+
+
+def _search_few(
+    samples: _SegmentSamples, switch_at: NDArray[np.float64], floor: float, enough: float
+) -> tuple[float, float, int]:
+    """:func:`_search_many` for a few segments, its bookkeeping on Python lists.
+
+    The same rounds, evaluations and comparisons (so the same result); on a few segments the
+    arrays' per-call cost was most of the search (6 segments: 0.5 -> 0.25 ms).
+    """
+    count_all = samples.lo.size
+    lo, length = samples.lo.tolist(), samples.length.tolist()
+    starts = switch_at.tolist()
+    top = [0.0] * count_all
+    nxt = [-np.inf] * count_all
+    stalled = [False] * count_all
+    prefix: list[list[float]] = [[] for _ in range(count_all)]  # each segment's known values
+    grow = list(range(count_all))
+    best, done, rest, count = 0.0, 0, 0.0, 1
+    ahead = max(_AHEAD, min(_FIRST_AHEAD, _FIRST_SAMPLES // count_all))
+    settles = np.isfinite(floor)
+    while True:
+        picked = [min(count, length[k]) for k in grow]
+        if any(len(prefix[k]) < p for k, p in zip(grow, picked, strict=True)):
+            segs = np.asarray(grow, dtype=np.int64)
+            samples.evaluate(segs, ahead * count, _RADIUS_MAX_SAMPLES - done)
+            ahead = _AHEAD
+            known = samples.known.tolist()
+            if any(known[k] < p for k, p in zip(grow, picked, strict=True)):
+                samples.evaluate(segs, count)  # beyond the cap: the picks themselves
+                known = samples.known.tolist()
+            for k in grow:
+                prefix[k] = samples.values[lo[k] : lo[k] + known[k]].tolist()
+        done += sum(picked) - (count // 2) * len(grow)
+        for k, p in zip(grow, picked, strict=True):
+            top[k] = max(top[k], max(prefix[k][count // 2 : p]))
+        best = max(top)
+        for k in grow:
+            nxt[k] = -np.inf
+        alive = [k for k in grow if length[k] > count]
+        if alive:
+            cheap = samples.cheap_at(count, np.asarray(alive, dtype=np.int64)).tolist()
+            for k, value in zip(alive, cheap, strict=True):
+                nxt[k] = value
+                # at the cheap bound's floor and within ``enough``: see _search_many
+                if settles and value <= enough:
+                    stalled[k] = float(samples.ts[lo[k] + count]) - starts[k] >= floor
+        rest = max(nxt)
+        if rest == -np.inf:  # every segment exhausted
+            return best, 0.0, done
+        grow = [k for k in range(count_all) if nxt[k] > best and not stalled[k]]
+        if not grow or done >= _RADIUS_MAX_SAMPLES:
+            return best, rest, done
+        count *= 2
