@@ -313,9 +313,11 @@ def _steady_line(report: dict[str, Any]) -> str:
     steady = report["steady"]
     if steady["T_heater"] is None:  # a 2-D run: these are the 1-D model's quantities
         return "steady (constant heating): n/a (1-D quantities; this scene ran on the 2-D model)"
+    time = report["response_time"]
+    response = "none (the strip stays flat)" if time is None else f"{time:.4g} s"
     return (
         f"steady (constant heating): T_heater {steady['T_heater']:.3f} °C, "
-        f"radius {_fmt(steady['radius_mm'])} mm, response time {_fmt(report['response_time'])} s"
+        f"radius {_fmt(steady['radius_mm'])} mm, response time {response}"
     )
 
 

@@ -626,14 +626,18 @@ def response_time(plant: Plant, fraction: float = 0.8, u: float = 1.0) -> float 
     Returns
     -------
     float or None
-        The time [s], or ``None`` when the steady curvature is 0 (nothing to respond).
+        The time [s], or ``None`` when the steady curvature is 0 to rounding (below 1e-12 of
+        the curvature a unit strain across the stack's thickness would give: nothing to
+        respond; e.g. a one-point quadrature of a layer whose shrink is symmetric about the
+        strip's mid-plane gives ~1e-16 1/m, whose crossings are rounding noise).
     """
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
     from scipy.optimize import brentq
 
     steady = plant.steady(u)["curvature"]
-    if steady == 0.0:
+    thickness = sum(layer.thickness for layer in plant.scene.layers)
+    if abs(steady) <= 1e-12 / thickness:
         return None
     target = fraction * abs(steady)
     starts, levels = np.array([0.0]), np.array([float(u)])

@@ -433,3 +433,25 @@ def test_design_controllers_refuses_a_bare_string() -> None:
 
     with pytest.raises(ValueError, match=r"write \['pi'\]"):
         design_controllers(plant.load_scene("gait-default"), "pi")
+
+
+def _symmetric_three_layers(tmp_path: Path) -> Path:
+    # PI / LCE / PI heated at the top face: the chosen one-point quadrature of the LCE sees its
+    # mean temperature only, and a symmetric stack then stays flat to rounding (~1e-16 1/m)
+    data = _scene_dict(name="three-top")
+    data["layers"].append({**data["layers"][0], "name": "PI-cap"})
+    data["heater"]["interface"] = 3
+    return _write(tmp_path, data)
+
+
+def test_a_strip_flat_to_rounding_has_no_response_time(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _symmetric_three_layers(tmp_path)
+    one_point = plant.Plant.build(plant.load_scene(path), quadrature_points=1)
+    assert abs(one_point.steady(1.0)["curvature"]) < 1e-12  # the premise: rounding only
+    assert plant.response_time(one_point) is None  # was brentq's "different signs"
+    code, out, err = _run(["simulate", str(path), "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["response_time"] is None
+
