@@ -81,6 +81,11 @@ class ShrinkCurve:
     temperature: tuple[float, ...]
     strain: tuple[float, ...]
 
+    def __post_init__(self) -> None:
+        # lists or arrays evaluate the same but do not hash (curves are cache keys): tuples
+        object.__setattr__(self, "temperature", tuple(float(v) for v in self.temperature))
+        object.__setattr__(self, "strain", tuple(float(v) for v in self.strain))
+
     def __call__(self, temperature_c: NDArray[np.float64] | float) -> NDArray[np.float64]:
         """Shrink strain [-] at temperatures ``temperature_c`` [°C] (clamped at the ends)."""
         return np.asarray(np.interp(temperature_c, self.temperature, self.strain), dtype=float)

@@ -7,6 +7,7 @@ test.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -455,3 +456,18 @@ def test_a_strip_flat_to_rounding_has_no_response_time(
     assert code == 0, err
     assert json.loads(out)["response_time"] is None
 
+
+
+def test_a_shrink_curve_built_from_lists_simulates_like_tuples() -> None:
+    # ShrinkCurve's fields are typed as tuples but lists evaluate the same; a cache keyed on
+    # the curve object raised "unhashable type: 'list'" inside simulate
+    scene = plant.load_scene("gait-default")
+    lce = scene.layers[1]
+    assert lce.shrink_strain is not None
+    listed = plant.ShrinkCurve(
+        list(lce.shrink_strain.temperature), list(lce.shrink_strain.strain)  # type: ignore[arg-type]
+    )
+    layers = (scene.layers[0], dataclasses.replace(lce, shrink_strain=listed))
+    b = plant.simulate(dataclasses.replace(scene, layers=layers))  # first: no cached choice
+    a = plant.simulate(scene)
+    assert np.array_equal(a.curvature, b.curvature)
