@@ -97,12 +97,12 @@ def damped_newton(
 ) -> tuple[Array | None, Array, Array]:
     """Newton with forward-difference Jacobians and step halving on a rough residual.
 
-    Stops at a largest residual below 1e-4; the iterates stay in [``lower``, ``upper``]; a
-    step is halved (up to 6 times) while the residual it leads to is not finite (a flat
-    strip's infinite radius) or not smaller. With no descent left, a largest residual below
-    5e-3 is accepted: the radii are read from sampled frames, so near the solution the
-    residual is rough at ~5e-4 in log radius, and 0.5 % is inside the aims' 1.5–2 % margins
-    within the band.
+    Stops at a largest residual below 1e-4; the iterates stay in [``lower``, ``upper``] (an
+    entry at its upper bound is differenced backwards); a step is halved (up to 6 times)
+    while the residual it leads to is not finite (a flat strip's infinite radius) or not
+    smaller. When the iteration stops short, a largest residual below 5e-3 is accepted: the
+    radii are read from sampled frames, so near the solution the residual is rough at ~5e-4
+    in log radius, and 0.5 % is inside the aims' 1.5–2 % margins within the band.
 
     Parameters
     ----------
@@ -118,8 +118,8 @@ def damped_newton(
     Returns
     -------
     solution : ndarray or None
-        The accepted plan, or None (a non-finite start or slope, a singular Jacobian, or a
-        residual that stayed above 5e-3).
+        The accepted plan, or None (a non-finite start, or a residual above 5e-3 when the
+        iteration stopped: no descent, a non-finite or singular Jacobian, 12 iterations).
     residual : ndarray
         The last residual.
     last : ndarray
@@ -139,14 +139,15 @@ def damped_newton(
         jac = np.empty((res.size, plan.size))
         for j in range(plan.size):
             dp = np.zeros(plan.size)
-            dp[j] = steps[j]
-            jac[:, j] = (residual(plan + dp) - res) / steps[j]
+            # a backward difference at the upper bound (a duty of 1.01 is clipped: no slope)
+            dp[j] = steps[j] if plan[j] + steps[j] <= upper[j] else -steps[j]
+            jac[:, j] = (residual(plan + dp) - res) / dp[j]
         if not np.all(np.isfinite(jac)):
-            return None, res, plan  # a flat (infinite-radius) neighbour: no usable slope here
+            break  # a flat (infinite-radius) neighbour: no usable slope here
         try:
             step = np.linalg.solve(jac, res)
         except np.linalg.LinAlgError:  # e.g. the hold duty at full power: a column of zeros
-            return None, res, plan
+            break
         for _ in range(6):
             moved = np.clip(plan - step, lower, upper)
             trial = residual(moved)

@@ -250,7 +250,8 @@ def orbit_hold(kappa: Array, hold_fraction: float = 0.05) -> NDArray[np.bool_]:
     Parameters
     ----------
     kappa : ndarray
-        Curvature at each slot start [1/m] (:func:`orbit_profile`).
+        Bending curvature at each slot start [1/m] (:func:`orbit_profile`'s times
+        :func:`controllers.bending_sign`: the cold hold is its minimum on either face).
     hold_fraction : float
         Fraction of the curvature span above its minimum [-].
 
@@ -305,7 +306,9 @@ def orbit_peak_and_hold(
         The slots of the (trimmed) cold hold.
     """
     t_start, k_start, peak = orbit_profile(model, duty, heater, slot)
-    hold = hold_core(orbit_hold(k_start, hold_fraction), trim)
+    # the cold hold is the smallest *bending* curvature (controllers.orientation)
+    sign = bending_sign(model, heater.power_max)
+    hold = hold_core(orbit_hold(sign * k_start, hold_fraction), trim)
     return np.array([peak, float(np.mean(t_start[hold]))]), hold
 
 

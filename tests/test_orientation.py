@@ -215,3 +215,18 @@ def test_lcegait_optimize_either_way_up(raw) -> None:
     assert pa["success"] and pb["success"]
     for key in ("power_W", "on_time_s", "min_radius_mm", "max_radius_mm"):
         assert close(pa[key], pb[key]), key
+
+
+def test_orbit_peak_and_hold_either_way_up(models) -> None:
+    # the cold hold is where the strip is least bent: the smallest *bending* curvature, which on
+    # the mirror is the largest signed one (the signed minimum there is the hot peak)
+    from controllers import Heater
+    from controllers.orbit import orbit_peak_and_hold
+
+    duty = np.r_[np.ones(16), np.full(14, 0.3), np.zeros(20)]
+    (y_up, hold_up), (y_down, hold_down) = (
+        orbit_peak_and_hold(m, duty, Heater(0.4), 0.5) for m in models
+    )
+    assert hold_up[-5:].all() and not hold_up[8:30].any()  # the cooled end, not the heating
+    assert np.array_equal(hold_up, hold_down)
+    assert np.allclose(y_up, y_down, rtol=RTOL, atol=0.0) and y_up[1] < y_up[0]
