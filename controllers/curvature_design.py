@@ -158,4 +158,3 @@ def damped_newton(
             break
         plan, res = moved, trial
     return (plan if size(res) < 5e-3 else None), res, plan
-

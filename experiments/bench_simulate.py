@@ -73,11 +73,6 @@ def floor_function(
     return floor
 
 
-def bare_floor(sc: plant.Scene, t: NDArray[np.float64], n_modes: int, repeats: int) -> float:
-    """Best time [s] of :func:`floor_function`'s recursion over ``repeats`` calls."""
-    return best_time(floor_function(sc, t, n_modes), repeats)[0]
-
-
 def interleaved(
     first: Callable[[], Any], second: Callable[[], Any], repeats: int, inner: int = INNER
 ) -> tuple[list[float], list[float]]:

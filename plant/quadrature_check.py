@@ -242,7 +242,9 @@ class StartStates:
         """
         key = (rates.tobytes(), gains.tobytes(), None if x0 is None else x0.tobytes())
         if key not in self._kept:
-            self._kept[key] = segment_start_states(rates, gains, self.starts, self.levels, x0)
+            states = segment_start_states(rates, gains, self.starts, self.levels, x0)
+            states.setflags(write=False)  # shared by its callers: none may edit it in place
+            self._kept[key] = states
         return self._kept[key]
 
 

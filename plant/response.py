@@ -763,11 +763,3 @@ class _PeakRuns:
         exponent = self.mu[None, :, None] * (self.spacing * steps)[:, None, :]
         live = exponent < _TINY_EXPONENT
         return np.where(live, np.exp(-np.where(live, exponent, 0.0)), 0.0)
-
-
-def _decay_at(
-    mu: NDArray[np.float64], spacing: float, steps: NDArray[np.int64]
-) -> NDArray[np.float64]:
-    """e^{−μₙ jΔ} for the sample offsets j in ``steps``, shape (n, len(steps)), tiny → 0."""
-    exponent = np.outer(mu, spacing * steps)
-    return np.where(exponent < _TINY_EXPONENT, np.exp(-np.minimum(exponent, _TINY_EXPONENT)), 0.0)

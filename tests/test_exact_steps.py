@@ -41,6 +41,26 @@ def test_true_plant_of_a_kept_basis_is_the_plain_build(scene) -> None:
         assert not kept.basis.rates.flags.writeable  # shared between plants: read-only
 
 
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"h_top": 12.5},
+        {"h_bottom": 12.5},
+        {"layers.1.diffusivity": 1.6e-6},
+        {"layers.1.conductivity": 0.41},
+        {"layers.0.thickness": 5.1e-5},
+    ],
+)
+def test_a_kept_basis_is_never_another_stacks(scene, changes) -> None:
+    # with the nominal stack's basis kept, a stack differing in one thermal datum gets its own
+    true_plant(scene, {})
+    kept, _ = true_plant(scene, changes)
+    plain = Plant.build(override(scene, changes), n_modes=24, quadrature_points=8)
+    assert np.array_equal(kept.basis.rates, plain.basis.rates)
+    assert np.array_equal(kept.basis.coefficients, plain.basis.coefficients)
+    assert np.array_equal(kept.gain_per_watt, plain.gain_per_watt)
+
+
 def test_stacked_predict_is_both_predicts(scene) -> None:
     pi = design_controller(scene, "pi")
     cold, kf = pi.cold, pi.estimator

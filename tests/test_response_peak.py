@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -91,6 +93,15 @@ def test_peak_when_the_maximum_changes_row_late_in_a_long_run() -> None:
     np.testing.assert_allclose(peak, dense.max(axis=1), rtol=0, atol=1e-12)
 
 
+def _direct_outputs(*args: Any) -> np.ndarray:
+    """modal_outputs by its direct path (no uniform-grid tiles): the independent reference."""
+    from plant import response
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(response, "_DIRECT_MAX_SAMPLES", 10**9)
+        return np.asarray(modal_outputs(*args))
+
+
 @pytest.mark.parametrize("span, chunk", [(1, 1), (3, 7), (64, 256)])
 def test_peak_search_in_spans_and_chunks(
     monkeypatch: pytest.MonkeyPatch, span: int, chunk: int
@@ -111,7 +122,7 @@ def test_peak_search_in_spans_and_chunks(
     levels = np.array([1.0, 0.2, 0.9, 0.0, 1.0, 0.4, 0.0, 1.0])
     t = np.linspace(0.0, 30.0, 30_001)
     args = (p.basis.rates, p.input_gains)
-    dense = modal_outputs(*args, rows, starts, levels, t, feed)
+    dense = _direct_outputs(*args, rows, starts, levels, t, feed)
     _, peak = modal_response(*args, rows[:1], starts, levels, t, feed[:1], None, rows, feed)
     assert peak is not None
     assert np.count_nonzero(dense.max(axis=1) > dense[:, 0] + 1e-9) > 1000  # the search matters
@@ -135,7 +146,7 @@ def test_peak_and_outputs_of_a_fast_pwm_in_batches(
     starts = np.concatenate([np.arange(0.0, 1.5, 0.0035), [1.5, 2.2]])  # 3-4 samples, then long
     levels = np.resize([1.0, 0.0, 0.6], starts.size)
     args = (p.basis.rates, p.input_gains)
-    dense = modal_outputs(*args, rows, starts, levels, t, feed)
+    dense = _direct_outputs(*args, rows, starts, levels, t, feed)
     whole, _ = modal_response(*args, rows[:3], starts, levels, t, feed[:3], None, rows, feed)
     if limits[0] is not None:
         monkeypatch.setattr(response, "_CHUNK_ELEMENTS", limits[0])
