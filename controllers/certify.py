@@ -196,6 +196,11 @@ def certify_uncertainty(
     if isinstance(uncertainty, UncertaintySet):
         uset = uncertainty
     elif uncertainty is not None:
+        if not isinstance(uncertainty, Mapping):
+            raise ValueError(
+                "uncertainty must be an UncertaintySet or an [uncertainty] table (a mapping of "
+                f"keys to ranges), got {type(uncertainty).__name__} {uncertainty!r}"
+            )
         data = scene_to_dict(scene)
         data["uncertainty"] = dict(uncertainty)
         parsed = load_scene(data).uncertainty
@@ -210,7 +215,9 @@ def certify_uncertainty(
     return uset
 
 
-def _check_args(controller: str, samples: int, cycles: int, startup_cycles: int) -> None:
+def _check_args(
+    controller: str, samples: int, seed: int, cycles: int, startup_cycles: int
+) -> None:
     """Refuse bad arguments, naming them."""
     if controller not in CONTROLLER_NAMES:
         raise ValueError(
@@ -218,6 +225,8 @@ def _check_args(controller: str, samples: int, cycles: int, startup_cycles: int)
         )
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles <= startup_cycles:
         raise ValueError(
             f"cycles must be an integer > the {startup_cycles} start-up cycles, got {cycles!r}"
@@ -250,7 +259,8 @@ def _corners(uset: UncertaintySet) -> tuple[list[dict[str, float]], str]:
     if len(free) > MAX_CORNER_KEYS:
         return [], f"no corners ({len(free)} keys vary, more than {MAX_CORNER_KEYS})"
     corners = uset.corners()
-    return corners, f"all {len(corners)} corners of the {len(free)} varying keys"
+    keys = "key" if len(free) == 1 else "keys"
+    return corners, f"all {len(corners)} corners of the {len(free)} varying {keys}"
 
 
 def _violation(run: RunOutcome, band: tuple[float, float]) -> float:
@@ -400,7 +410,7 @@ def certify(
         If the controller cannot be designed for the nominal band.
     """
     start = time.perf_counter()
-    _check_args(controller, samples, cycles, startup_cycles)
+    _check_args(controller, samples, seed, cycles, startup_cycles)
     _check_counts(search_steps=search_steps, physics_checks=physics_checks)
     nominal = load_scene(scene)
     spec = GaitSpec.from_scene(nominal)
@@ -429,7 +439,7 @@ def certify(
         f"{corner_words}, {samples} scrambled Sobol points (seed {seed}) and a pattern search "
         f"({len(searched)} runs) from the {search_starts} worst runs of each edge; "
         f"{cycles} gait periods per run ({startup_cycles} start-up), each with its own noise "
-        f"seed; optimiser checks at {len(checks)} failing points",
+        f"seed; optimiser checks at {len(checks)} failing point{'' if len(checks) == 1 else 's'}",
         (samples, len(corners), len(searched), seed, cycles),
         (time.perf_counter() - start, time.perf_counter() - physics_start),
     )  # fmt: skip

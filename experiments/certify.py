@@ -99,8 +99,9 @@ class _Progress:
     def __call__(self, stage: str, done: int, total: int) -> None:
         if stage != self.stage:
             self.stage = stage
+            plural = "" if total == 1 else "s"
             progress("certify", f"{stage}: {total} runs" if stage != "physics" else
-                     f"optimiser checks at {total} failing points")  # fmt: skip
+                     f"optimiser checks at {total} failing point{plural}")  # fmt: skip
         progress_count(f"certify {stage}", done, total)
 
 

@@ -471,3 +471,20 @@ def test_a_shrink_curve_built_from_lists_simulates_like_tuples() -> None:
     b = plant.simulate(dataclasses.replace(scene, layers=layers))  # first: no cached choice
     a = plant.simulate(scene)
     assert np.array_equal(a.curvature, b.curvature)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        ({"seed": -1}, "seed"),
+        ({"seed": None}, "seed"),
+        ({"seed": 1.5}, "seed"),
+        ({"uncertainty": [1, 2]}, "uncertainty"),
+    ],
+)
+def test_certify_refuses_bad_arguments_naming_them(kwargs: dict[str, Any], named: str) -> None:
+    # before any run: numpy's "expected non-negative integer" / a bare TypeError from dict()
+    from controllers import certify
+
+    with pytest.raises(ValueError, match=rf"^{named} must be"):
+        certify("gait-default", "pi", samples=1, cycles=4, **kwargs)
