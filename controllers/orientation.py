@@ -40,7 +40,9 @@ def bending_sign(model: ModalModel, power: float | None = None) -> float:
     model : ModalModel
         The design model (power in watts).
     power : float, optional
-        Constant heater power [W] (> 0); default the scene's ``control.power_max``, else 1 W.
+        Constant heater power [W] (> 0); default the control goal's capability, the scene's
+        ``control.power_max`` or else the heater's rated power (as :class:`~controllers.GaitSpec`
+        takes it), so every designer of one scene takes the sign at the same power.
 
     Returns
     -------
@@ -54,7 +56,8 @@ def bending_sign(model: ModalModel, power: float | None = None) -> float:
     """
     if power is None:
         control = model.plant.scene.control
-        power = control.power_max if control is not None and control.power_max else 1.0
+        rated = model.plant.scene.heater.power
+        power = control.power_max if control is not None and control.power_max else rated
     if not (power > 0 and power < float("inf")):
         raise ValueError(f"power must be a finite power > 0 W, got {power!r}")
     kappa = float(model.outputs(model.steady_state(power), power).curvature[0])
