@@ -390,9 +390,9 @@ class ColdHoldRegression:
         self._hold = None
 
     def reset(self) -> None:
-        """A new run from ambient: the model at rest, nothing learnt."""
+        """A new run: the model at the design scene's initial state (at rest), nothing learnt."""
         self._constants()
-        self.state = np.zeros(self.model.n_states)
+        self.state = self.model.initial_state
         self.last_power = self.sensitivity = 0.0
         self.start, self.fits, self._rows = None, 0, []
         self.coef, self._gram, self._moment = np.zeros(3), np.zeros((3, 3)), np.zeros(3)

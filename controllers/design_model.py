@@ -116,6 +116,16 @@ class ModalModel:
         return decay
 
     @property
+    def initial_state(self) -> NDArray[np.float64]:
+        """Modal state at t = 0 of the design scene (its ``[initial]`` table; zeros without).
+
+        The estimators start here: a strip known to start warm (e.g. at 40 °C) is otherwise
+        read as a sensor offset, which a low offset gain unlearns only over many cycles.
+        """
+        start = np.asarray(self.plant.initial_state, dtype=float)
+        return start.copy() if start.size == self.n_states else np.zeros(self.n_states)
+
+    @property
     def heater_output(self) -> tuple[NDArray[np.float64], float]:
         """The heater plane's row of the output matrix [K per state] and feedthrough [K/W]."""
         row = self.layout.heater

@@ -123,8 +123,8 @@ class ModalKalmanFilter:
         self.reset()
 
     def reset(self) -> None:
-        """Start from ambient (zero state, zero offset)."""
-        self.x = np.zeros(self.n + 1)
+        """Start from the design scene's initial state (default: at rest), zero offset."""
+        self.x = np.append(self.model.initial_state, 0.0)
         self.last_power = 0.0
 
     @property

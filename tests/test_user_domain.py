@@ -488,3 +488,22 @@ def test_certify_refuses_bad_arguments_naming_them(kwargs: dict[str, Any], named
 
     with pytest.raises(ValueError, match=rf"^{named} must be"):
         certify("gait-default", "pi", samples=1, cycles=4, **kwargs)
+
+
+@pytest.mark.parametrize("name", ["pi", "cycle"])
+def test_a_strip_that_starts_warm_keeps_the_band(name: str) -> None:
+    # an [initial] table (the strip at 40 °C) is part of the design scene: the filter and the
+    # cold-hold model start there (they started at rest, read the warm strip as an offset and
+    # ended the first evaluated cycle at 28.12 mm, past the band's +2 %, for ten cycles)
+    scene = plant.load_scene(_scene_dict(name="warm-start", initial={"temperature": 40.0}))
+    summary = simulate_closed_loop_summary(scene, name)
+    lo, hi = scene.control.band_mm
+    assert all(hi * 0.95 <= r <= hi * 1.02 for r in summary["cycle_max_radius_mm"])
+    assert all(lo * 0.98 <= r <= lo * 1.05 for r in summary["cycle_min_radius_mm"])
+
+
+def simulate_closed_loop_summary(scene: plant.Scene, name: str) -> dict[str, Any]:
+    from controllers import simulate_closed_loop
+
+    gait = design_controller(scene, name)
+    return simulate_closed_loop(scene, gait, cycles=8, startup_cycles=3).summary
